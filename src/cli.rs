@@ -1,0 +1,108 @@
+//! Command-line definitions (clap derive only, no logic).
+
+use clap::{ArgAction, Args, Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+/// Active object detection from a UAV: render or load a view-grid dataset, and (in later
+/// stages) train a detector and a camera policy that moves to where the detector does well.
+#[derive(Debug, Parser)]
+#[command(name = "aod", version, about, long_about = None)]
+pub struct Cli {
+    /// The command to run.
+    #[command(subcommand)]
+    pub command: Command,
+    /// Options every command takes.
+    #[command(flatten)]
+    pub global: GlobalArgs,
+}
+
+/// Options every command takes.
+#[derive(Debug, Args)]
+pub struct GlobalArgs {
+    /// Experiment config (JSON); unknown keys are an error.
+    #[arg(long, short, global = true, default_value = "configs/default.json")]
+    pub config: PathBuf,
+    /// Master seed; overrides the config's `seed`.
+    #[arg(long, global = true)]
+    pub seed: Option<u64>,
+    /// No progress bars and no informational output, only errors and the final summary.
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
+    /// More logging (-v, -vv).
+    #[arg(short, long, global = true, action = ArgAction::Count)]
+    pub verbose: u8,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Generate, inspect or preview a view-grid dataset.
+    Dataset(DatasetArgs),
+}
+
+/// `aod dataset ...`
+#[derive(Debug, Args)]
+pub struct DatasetArgs {
+    /// What to do with the dataset.
+    #[command(subcommand)]
+    pub command: DatasetCommand,
+}
+
+/// The dataset commands.
+#[derive(Debug, Subcommand)]
+pub enum DatasetCommand {
+    /// Render the built-in synthetic benchmark (images, COCO-style annotations, grid, split).
+    Generate(GenerateArgs),
+    /// Validate a dataset and print its statistics (instances per class, box size per scale, occlusion per view).
+    Inspect(InspectArgs),
+    /// Draw one scenario's views with their ground-truth boxes on one PNG contact sheet.
+    Preview(PreviewArgs),
+}
+
+/// Built-in world presets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Preset {
+    /// CARLA-AOD-shaped: urban, town and rural scenarios, cars, vans, trucks and buses.
+    CarlaAod,
+}
+
+/// `aod dataset generate`
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// World preset; overrides the config's `dataset.preset`.
+    #[arg(long, value_enum)]
+    pub preset: Option<Preset>,
+    /// Output folder; overrides the config's `dataset.dir`.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Replace the output folder if it exists.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `aod dataset inspect`
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// Dataset folder; defaults to the config's `dataset.dir`.
+    pub dir: Option<PathBuf>,
+    /// Also write the statistics as JSON to this file.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Print the statistics as JSON instead of tables.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `aod dataset preview`
+#[derive(Debug, Args)]
+pub struct PreviewArgs {
+    /// Dataset folder; defaults to the config's `dataset.dir`.
+    pub dir: Option<PathBuf>,
+    /// The scenario to draw.
+    #[arg(long, short)]
+    pub scenario: String,
+    /// Output PNG; defaults to `runs/<experiment>/preview/<scenario>.png`.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+}

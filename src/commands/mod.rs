@@ -1,0 +1,5 @@
+//! One file per subcommand: load the config and inputs, call a stage, write its outputs.
+
+pub mod generate;
+pub mod inspect;
+pub mod preview;

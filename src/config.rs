@@ -1,0 +1,278 @@
+//! The experiment config: one JSON file with every stage's settings. Unknown keys are an
+//! error that names the key; `validate` checks values right after loading.
+
+use crate::cli::{GlobalArgs, Preset};
+use crate::grid::ViewGrid;
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A config value outside what the code accepts.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("config field `{field}` = {value}: expected {expected}")]
+pub struct ConfigError {
+    /// Dotted path of the field.
+    pub field: String,
+    /// The value found, as text.
+    pub value: String,
+    /// What was expected.
+    pub expected: String,
+}
+
+impl ConfigError {
+    fn new(field: &str, value: impl std::fmt::Display, expected: &str) -> Self {
+        Self {
+            field: field.into(),
+            value: value.to_string(),
+            expected: expected.into(),
+        }
+    }
+}
+
+/// The whole experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// Experiment name: outputs of the run go to `<runs_dir>/<name>/`.
+    pub name: String,
+    /// Master seed; every stage derives its own seeds from it.
+    pub seed: u64,
+    /// Folder that holds the run folders.
+    pub runs_dir: PathBuf,
+    /// The dataset: where it lives and, for the built-in benchmark, how it is made.
+    pub dataset: DatasetConfig,
+}
+
+impl Default for ExperimentConfig {
+    fn default() -> Self {
+        Self {
+            name: "default".into(),
+            seed: 0,
+            runs_dir: PathBuf::from("runs"),
+            dataset: DatasetConfig::default(),
+        }
+    }
+}
+
+/// Where the dataset lives and how `aod dataset generate` makes it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DatasetConfig {
+    /// Dataset folder, read by every stage and written by `aod dataset generate`.
+    pub dir: PathBuf,
+    /// Built-in world preset used by `aod dataset generate`.
+    pub preset: Preset,
+    /// Scenarios of each kind (urban, town, rural); the paper's CARLA-AOD has 6 of each.
+    pub scenarios_per_kind: usize,
+    /// Share of scenarios in the training split (the paper: 3:2, i.e. 0.6), stratified by kind.
+    pub train_fraction: f64,
+    /// The view grid the camera moves on.
+    pub grid: ViewGrid,
+    /// The renderer's settings.
+    pub render: RenderConfig,
+}
+
+impl Default for DatasetConfig {
+    fn default() -> Self {
+        Self {
+            dir: PathBuf::from("datasets/carla-aod-synth"),
+            preset: Preset::CarlaAod,
+            scenarios_per_kind: 6,
+            train_fraction: 0.6,
+            grid: ViewGrid::carla_aod(),
+            render: RenderConfig::default(),
+        }
+    }
+}
+
+/// The software renderer's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RenderConfig {
+    /// Image width in pixels (a multiple of 32, for a 5-level FPN).
+    pub width: u32,
+    /// Image height in pixels (a multiple of 32).
+    pub height: u32,
+    /// Horizontal field of view in degrees (48: a car is ~10 px long at 80 m at 160 px width).
+    pub hfov_deg: f64,
+    /// Supersampling factor per axis (anti-aliasing and finer visibility counts).
+    pub supersample: u32,
+    /// Standard deviation of the Gaussian sensor noise, in 8-bit grey levels.
+    pub noise_sigma: f64,
+    /// Side of the square sun shadow map in texels.
+    pub shadow_map_size: u32,
+}
+
+impl Default for RenderConfig {
+    fn default() -> Self {
+        Self {
+            width: 160,
+            height: 128,
+            hfov_deg: 48.0,
+            supersample: 2,
+            noise_sigma: 2.0,
+            shadow_map_size: 1024,
+        }
+    }
+}
+
+impl ExperimentConfig {
+    /// Reads and validates a config file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading config {}", path.display()))?;
+        let cfg =
+            Self::from_json(&text).with_context(|| format!("in config {}", path.display()))?;
+        Ok(cfg)
+    }
+
+    /// Parses and validates a config from JSON text; errors name the offending key.
+    pub fn from_json(text: &str) -> Result<Self> {
+        let de = &mut serde_json::Deserializer::from_str(text);
+        let cfg: Self = serde_path_to_error::deserialize(de).map_err(|e| {
+            let path = e.path().to_string();
+            anyhow::anyhow!("at `{path}`: {}", e.into_inner())
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Loads the config named by the global options and applies `--seed`.
+    pub fn from_args(global: &GlobalArgs) -> Result<Self> {
+        let mut cfg = Self::load(&global.config)?;
+        if let Some(seed) = global.seed {
+            cfg.seed = seed;
+        }
+        Ok(cfg)
+    }
+
+    /// The run folder `<runs_dir>/<name>`.
+    pub fn run_dir(&self) -> PathBuf {
+        self.runs_dir.join(&self.name)
+    }
+
+    /// Checks every value the code relies on.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.name.is_empty() || self.name.contains(['/', '\\']) {
+            return Err(ConfigError::new(
+                "name",
+                format!("{:?}", self.name),
+                "a non-empty name without slashes",
+            ));
+        }
+        let d = &self.dataset;
+        if !(1..=99).contains(&d.scenarios_per_kind) {
+            return Err(ConfigError::new(
+                "dataset.scenarios_per_kind",
+                d.scenarios_per_kind,
+                "1 to 99",
+            ));
+        }
+        if !(d.train_fraction > 0.0 && d.train_fraction < 1.0) {
+            return Err(ConfigError::new(
+                "dataset.train_fraction",
+                d.train_fraction,
+                "a share strictly between 0 and 1",
+            ));
+        }
+        d.grid
+            .validate()
+            .map_err(|e| ConfigError::new("dataset.grid", e, "a valid view grid"))?;
+        let r = &d.render;
+        for (field, v) in [
+            ("dataset.render.width", r.width),
+            ("dataset.render.height", r.height),
+        ] {
+            if v == 0 || v % 32 != 0 || v > 4096 {
+                return Err(ConfigError::new(
+                    field,
+                    v,
+                    "a positive multiple of 32 up to 4096 pixels",
+                ));
+            }
+        }
+        if !(r.hfov_deg > 1.0 && r.hfov_deg < 170.0) {
+            return Err(ConfigError::new(
+                "dataset.render.hfov_deg",
+                r.hfov_deg,
+                "degrees in (1, 170)",
+            ));
+        }
+        if !(1..=4).contains(&r.supersample) {
+            return Err(ConfigError::new(
+                "dataset.render.supersample",
+                r.supersample,
+                "1 to 4",
+            ));
+        }
+        if !(r.noise_sigma >= 0.0 && r.noise_sigma <= 64.0) {
+            return Err(ConfigError::new(
+                "dataset.render.noise_sigma",
+                r.noise_sigma,
+                "grey levels in [0, 64]",
+            ));
+        }
+        if !(64..=8192).contains(&r.shadow_map_size) {
+            return Err(ConfigError::new(
+                "dataset.render.shadow_map_size",
+                r.shadow_map_size,
+                "64 to 8192 texels",
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_config_holds_the_papers_grid_and_validates() {
+        let c = ExperimentConfig::default();
+        c.validate().unwrap();
+        assert_eq!(c.dataset.grid.len(), 120);
+        assert_eq!(c.dataset.scenarios_per_kind * 3, 18);
+    }
+
+    #[test]
+    fn shipped_configs_load() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let full = ExperimentConfig::load(&root.join("configs/default.json")).unwrap();
+        assert_eq!(full, ExperimentConfig { ..full.clone() });
+        assert_eq!(full.dataset.scenarios_per_kind, 6);
+        let smoke = ExperimentConfig::load(&root.join("configs/smoke.json")).unwrap();
+        assert_eq!(smoke.dataset.grid.len(), 120);
+        assert!(smoke.dataset.scenarios_per_kind < full.dataset.scenarios_per_kind);
+    }
+
+    #[test]
+    fn unknown_key_is_named_with_its_path() {
+        let err =
+            ExperimentConfig::from_json(r#"{"dataset": {"render": {"widht": 160}}}"#).unwrap_err();
+        let msg = format!("{err:#}");
+        assert!(msg.contains("widht"), "{msg}");
+        assert!(msg.contains("dataset.render"), "{msg}");
+    }
+
+    #[test]
+    fn bad_values_name_the_field() {
+        let err =
+            ExperimentConfig::from_json(r#"{"dataset": {"render": {"width": 150}}}"#).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("dataset.render.width"),
+            "{err:#}"
+        );
+        let err =
+            ExperimentConfig::from_json(r#"{"dataset": {"train_fraction": 1.5}}"#).unwrap_err();
+        assert!(
+            format!("{err:#}").contains("dataset.train_fraction"),
+            "{err:#}"
+        );
+        let err = ExperimentConfig::from_json(
+            r#"{"dataset": {"grid": {"longitudes_deg": [], "wrap_longitude": true, "latitudes_deg": [30], "distances_m": [40]}}}"#,
+        )
+        .unwrap_err();
+        assert!(format!("{err:#}").contains("longitudes_deg"), "{err:#}");
+    }
+}

@@ -1,0 +1,1 @@
+//! Contact-sheet previews (to be written).

@@ -1,0 +1,97 @@
+//! The train/test split by scenario (the paper: 3:2), stratified by scenario kind so both
+//! halves see urban, town and rural scenes.
+
+use super::coco::SplitFile;
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+
+/// Splits `scenarios` (name, kind) so that `round(n * train_fraction)` of them train.
+/// Within each kind the order is shuffled by `seed`; kinds take turns giving a scenario
+/// to the test split, so no kind ends up only on one side when it has two or more.
+pub fn split_scenarios(
+    scenarios: &[(String, String)],
+    train_fraction: f64,
+    seed: u64,
+) -> SplitFile {
+    let n = scenarios.len();
+    let n_test = n - ((n as f64 * train_fraction).round() as usize).clamp(1.min(n), n);
+    let mut kinds: Vec<&str> = Vec::new();
+    for (_, k) in scenarios {
+        if !kinds.contains(&k.as_str()) {
+            kinds.push(k);
+        }
+    }
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut pools: Vec<Vec<&str>> = kinds
+        .iter()
+        .map(|k| {
+            let mut names: Vec<&str> = scenarios
+                .iter()
+                .filter(|(_, kk)| kk == k)
+                .map(|(n, _)| n.as_str())
+                .collect();
+            names.shuffle(&mut rng);
+            names
+        })
+        .collect();
+    let mut test = Vec::with_capacity(n_test);
+    'outer: while test.len() < n_test {
+        for pool in pools.iter_mut() {
+            if test.len() == n_test {
+                break 'outer;
+            }
+            if let Some(name) = pool.pop() {
+                test.push(name.to_string());
+            }
+        }
+    }
+    let mut train: Vec<String> = scenarios
+        .iter()
+        .map(|(n, _)| n.clone())
+        .filter(|n| !test.contains(n))
+        .collect();
+    train.sort();
+    test.sort();
+    SplitFile { train, test }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenes(per_kind: usize) -> Vec<(String, String)> {
+        ["urban", "town", "rural"]
+            .iter()
+            .flat_map(|k| (1..=per_kind).map(move |i| (format!("{k}-{i:02}"), k.to_string())))
+            .collect()
+    }
+
+    #[test]
+    fn paper_split_is_three_to_two_and_covers_every_kind() {
+        let s = split_scenarios(&scenes(6), 0.6, 7);
+        assert_eq!((s.train.len(), s.test.len()), (11, 7));
+        for k in ["urban", "town", "rural"] {
+            assert!(s.train.iter().any(|n| n.starts_with(k)), "{k} in train");
+            assert!(s.test.iter().any(|n| n.starts_with(k)), "{k} in test");
+        }
+        let mut all: Vec<_> = s.train.iter().chain(&s.test).cloned().collect();
+        all.sort();
+        all.dedup();
+        assert_eq!(all.len(), 18);
+    }
+
+    #[test]
+    fn split_is_deterministic_and_seed_dependent() {
+        let a = split_scenarios(&scenes(6), 0.6, 1);
+        assert_eq!(a, split_scenarios(&scenes(6), 0.6, 1));
+        let differs = (2..20).any(|seed| split_scenarios(&scenes(6), 0.6, seed) != a);
+        assert!(differs);
+    }
+
+    #[test]
+    fn smoke_split_keeps_one_test_scenario() {
+        let s = split_scenarios(&scenes(1), 0.6, 0);
+        assert_eq!((s.train.len(), s.test.len()), (2, 1));
+    }
+}

@@ -1,0 +1,1 @@
+//! Dataset statistics (to be written).

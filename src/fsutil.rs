@@ -1,0 +1,133 @@
+//! Atomic writes: every output is written under a temporary name beside its final path and
+//! renamed into place, so an interrupted command never leaves a half-written file or folder.
+
+use anyhow::{Context, Result, bail};
+use std::path::{Path, PathBuf};
+
+/// The parent folder of `path`, created if missing (`.` for a bare file name).
+fn parent_dir(path: &Path) -> Result<PathBuf> {
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent).with_context(|| format!("creating {}", parent.display()))?;
+    Ok(parent)
+}
+
+/// Writes `bytes` to `path` atomically (temporary file in the same folder, then rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
+    let parent = parent_dir(path)?;
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".aod-")
+        .suffix(".tmp")
+        .tempfile_in(&parent)
+        .with_context(|| format!("creating a temporary file in {}", parent.display()))?;
+    tmp.write_all(bytes)
+        .with_context(|| format!("writing {}", path.display()))?;
+    tmp.persist(path)
+        .with_context(|| format!("renaming into {}", path.display()))?;
+    Ok(())
+}
+
+/// Serialises `value` as pretty JSON (with a final newline) to `path`, atomically.
+pub fn write_json_atomic<T: serde::Serialize + ?Sized>(path: &Path, value: &T) -> Result<()> {
+    let mut bytes = serde_json::to_vec_pretty(value).context("serialising JSON")?;
+    bytes.push(b'\n');
+    write_atomic(path, &bytes)
+}
+
+/// A folder being built under a temporary name beside `target`; [`StagingDir::commit`]
+/// renames it into place. Dropped without commit, it is removed.
+pub struct StagingDir {
+    tmp: Option<tempfile::TempDir>,
+    target: PathBuf,
+}
+
+impl StagingDir {
+    /// Starts a staging folder for `target`. Fails if `target` exists, unless `replace`.
+    pub fn new(target: &Path, replace: bool) -> Result<Self> {
+        if target.exists() && !replace {
+            bail!(
+                "{} already exists; pass --force to replace it",
+                target.display()
+            );
+        }
+        let parent = parent_dir(target)?;
+        let tmp = tempfile::Builder::new()
+            .prefix(".aod-staging-")
+            .tempdir_in(&parent)
+            .with_context(|| format!("creating a staging folder in {}", parent.display()))?;
+        Ok(Self {
+            tmp: Some(tmp),
+            target: target.to_path_buf(),
+        })
+    }
+
+    /// The staging folder, to write into.
+    pub fn path(&self) -> &Path {
+        self.tmp
+            .as_ref()
+            .expect("staging folder is live until commit")
+            .path()
+    }
+
+    /// Moves the finished folder to its target, replacing an older one.
+    pub fn commit(mut self) -> Result<PathBuf> {
+        let tmp = self.tmp.take().expect("commit is called once").keep();
+        if self.target.exists() {
+            // Move the old folder aside first so the target is never half old, half new.
+            let old = self.target.with_extension("old.tmp");
+            if old.exists() {
+                std::fs::remove_dir_all(&old)
+                    .with_context(|| format!("removing {}", old.display()))?;
+            }
+            std::fs::rename(&self.target, &old)
+                .with_context(|| format!("moving the old {} aside", self.target.display()))?;
+            std::fs::rename(&tmp, &self.target)
+                .with_context(|| format!("renaming into {}", self.target.display()))?;
+            std::fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
+        } else {
+            std::fs::rename(&tmp, &self.target)
+                .with_context(|| format!("renaming into {}", self.target.display()))?;
+        }
+        Ok(self.target.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn staging_dir_commits_and_replaces_and_cleans_up() {
+        let root = tempfile::tempdir().unwrap();
+        let target = root.path().join("data");
+        let s = StagingDir::new(&target, false).unwrap();
+        std::fs::write(s.path().join("a.txt"), "1").unwrap();
+        s.commit().unwrap();
+        assert_eq!(std::fs::read_to_string(target.join("a.txt")).unwrap(), "1");
+        assert!(StagingDir::new(&target, false).is_err());
+        let s = StagingDir::new(&target, true).unwrap();
+        std::fs::write(s.path().join("b.txt"), "2").unwrap();
+        s.commit().unwrap();
+        assert!(!target.join("a.txt").exists());
+        assert!(target.join("b.txt").exists());
+        // A dropped staging folder leaves nothing behind.
+        drop(StagingDir::new(&root.path().join("other"), false).unwrap());
+        let names: Vec<_> = std::fs::read_dir(root.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("data")]);
+    }
+
+    #[test]
+    fn write_atomic_leaves_only_the_final_file() {
+        let root = tempfile::tempdir().unwrap();
+        let p = root.path().join("x.json");
+        write_json_atomic(&p, &vec![1, 2]).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "[\n  1,\n  2\n]\n");
+        assert_eq!(std::fs::read_dir(root.path()).unwrap().count(), 1);
+    }
+}

@@ -1,0 +1,29 @@
+//! `aod`: active object detection from a UAV, after "Active Object Detection for UAV Remote
+//! Sensing via Behavior Cloning and Enhanced Q-Network with Shallow Features".
+//!
+//! The library holds every stage; the `aod` binary is a thin shell over [`run`].
+
+pub mod cli;
+pub mod commands;
+pub mod config;
+pub mod dataset;
+pub mod fsutil;
+pub mod grid;
+pub mod logging;
+pub mod progress;
+pub mod render;
+pub mod world;
+
+use cli::{Cli, Command, DatasetCommand};
+
+/// Runs one parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    let global = &cli.global;
+    match &cli.command {
+        Command::Dataset(d) => match &d.command {
+            DatasetCommand::Generate(args) => commands::generate::run(global, args),
+            DatasetCommand::Inspect(args) => commands::inspect::run(global, args),
+            DatasetCommand::Preview(args) => commands::preview::run(global, args),
+        },
+    }
+}
