@@ -1,0 +1,236 @@
+//! Making the built-in benchmark: build every scenario's world (re-drawing a layout that does
+//! not pose an active problem), render every grid state in parallel, and write the dataset
+//! format. Same config and seed, same bytes.
+
+use super::coco::{CocoAnnotation, CocoCategory, CocoFile, CocoImage};
+use super::split::split_scenarios;
+use super::write::DatasetWriter;
+use crate::config::{ExperimentConfig, RenderConfig};
+use crate::grid::{CameraState, ViewGrid};
+use crate::render::{ObjectLabel, Renderer};
+use crate::world::{Scene, VehicleClass, carla, mix_seed};
+use anyhow::Result;
+use glam::Vec3;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Layout draws tried per scenario before the last one is kept anyway (with a warning).
+pub const MAX_LAYOUT_ATTEMPTS: u32 = 40;
+
+/// What `generate_dataset` made.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct GenerateReport {
+    /// The finished dataset folder.
+    pub dir: PathBuf,
+    /// Number of scenarios.
+    pub scenarios: usize,
+    /// Number of images.
+    pub images: usize,
+    /// Number of ground-truth boxes.
+    pub instances: usize,
+    /// Layout draws per scenario (1 = the first draw posed an active problem).
+    pub layout_attempts: Vec<u32>,
+    /// Wall-clock seconds of the whole command.
+    pub seconds: f64,
+}
+
+/// The four vehicle categories, ids 1 to 4.
+pub fn vehicle_categories() -> Vec<CocoCategory> {
+    VehicleClass::ALL
+        .iter()
+        .map(|c| CocoCategory {
+            id: c.category_id(),
+            name: c.name().to_string(),
+            supercategory: Some("vehicle".into()),
+        })
+        .collect()
+}
+
+/// Camera centres of every grid state (flat-index order).
+pub fn camera_positions(grid: &ViewGrid, render: &RenderConfig) -> Vec<Vec3> {
+    grid.states()
+        .filter_map(|s| grid.pose(s))
+        .map(|(lon, lat, d)| {
+            crate::render::camera::Camera::on_hemisphere(
+                lon,
+                lat,
+                d,
+                render.width,
+                render.height,
+                render.hfov_deg,
+            )
+            .position
+        })
+        .collect()
+}
+
+/// Whether a scene poses the active problem, judged on cheap half-resolution label renders:
+/// some view has >= 40% of its vehicles at visibility < 0.45, and some view shows every
+/// vehicle at visibility >= 0.6 (margins over the 30% / 0.5 the benchmark promises).
+pub fn poses_active_problem(scene: &Scene, grid: &ViewGrid, render: &RenderConfig) -> bool {
+    let cheap = RenderConfig {
+        width: render.width / 2,
+        height: render.height / 2,
+        supersample: 1,
+        shadow_map_size: 64,
+        ..render.clone()
+    };
+    let r = Renderer::new(scene, &cheap);
+    let (mut hard, mut clean) = (false, false);
+    for s in grid.states() {
+        let Some((lon, lat, d)) = grid.pose(s) else {
+            continue;
+        };
+        let labels = r.labels_only(&r.camera(lon, lat, d));
+        if labels.is_empty() {
+            continue;
+        }
+        let hidden = labels.iter().filter(|l| l.visibility < 0.45).count();
+        hard |= hidden as f32 >= 0.4 * labels.len() as f32;
+        clean |= labels.len() == scene.vehicles.len() && labels.iter().all(|l| l.visibility >= 0.6);
+        if hard && clean {
+            return true;
+        }
+    }
+    false
+}
+
+/// Builds scenario `index` of the preset, re-drawing its layout until it poses an active problem.
+pub fn build_screened_scene(
+    cfg: &ExperimentConfig,
+    name: &str,
+    kind: crate::world::ScenarioKind,
+    index: usize,
+    cameras: &[Vec3],
+) -> (Scene, u32) {
+    let d = &cfg.dataset;
+    let mut attempt = 0;
+    loop {
+        let scene = carla::build_scene(cfg.seed, name, kind, index, attempt, cameras);
+        if poses_active_problem(&scene, &d.grid, &d.render) || attempt + 1 >= MAX_LAYOUT_ATTEMPTS {
+            if attempt + 1 >= MAX_LAYOUT_ATTEMPTS {
+                log::warn!(
+                    "{name}: no layout in {MAX_LAYOUT_ATTEMPTS} draws posed an active problem; keeping the last"
+                );
+            }
+            return (scene, attempt + 1);
+        }
+        attempt += 1;
+    }
+}
+
+/// Renders the preset named in `cfg` into `out` (replacing it if `replace`).
+pub fn generate_dataset(
+    cfg: &ExperimentConfig,
+    out: &Path,
+    replace: bool,
+    quiet: bool,
+) -> Result<GenerateReport> {
+    let start = Instant::now();
+    let d = &cfg.dataset;
+    let writer = DatasetWriter::create(out, replace)?;
+    let list = carla::scenario_list(d.scenarios_per_kind);
+    let cameras = camera_positions(&d.grid, &d.render);
+
+    let pb = crate::progress::bar(list.len() as u64, "worlds", quiet);
+    let scenes: Vec<(Scene, u32)> = list
+        .par_iter()
+        .enumerate()
+        .map(|(i, (name, kind))| {
+            let index = i % d.scenarios_per_kind;
+            let r = build_screened_scene(cfg, name, *kind, index, &cameras);
+            pb.inc(1);
+            r
+        })
+        .collect();
+    pb.finish_and_clear();
+    let renderers: Vec<Renderer> = scenes
+        .par_iter()
+        .map(|(s, _)| Renderer::new(s, &d.render))
+        .collect();
+
+    let states: Vec<CameraState> = d.grid.states().collect();
+    let jobs: Vec<(usize, usize)> = (0..scenes.len())
+        .flat_map(|i| (0..states.len()).map(move |j| (i, j)))
+        .collect();
+    let pb = crate::progress::bar(jobs.len() as u64, "render", quiet);
+    let rendered: Vec<Result<(String, Vec<ObjectLabel>)>> = jobs
+        .par_iter()
+        .map(|&(i, j)| {
+            let s = states[j];
+            let (lon, lat, dist) = d.grid.pose(s).expect("state from the grid");
+            let view = renderers[i].render(
+                lon,
+                lat,
+                dist,
+                mix_seed(&[cfg.seed, 0x5E45, i as u64, j as u64]),
+            );
+            let file = writer.write_image(&scenes[i].0.name, s, &view.image)?;
+            pb.inc(1);
+            Ok((file, view.labels))
+        })
+        .collect();
+    pb.finish_and_clear();
+
+    let mut images = Vec::with_capacity(jobs.len());
+    let mut annotations = Vec::new();
+    for (&(i, j), r) in jobs.iter().zip(rendered) {
+        let (file_name, labels) = r?;
+        let image_id = (i * states.len() + j + 1) as u64;
+        images.push(CocoImage {
+            id: image_id,
+            file_name,
+            width: d.render.width,
+            height: d.render.height,
+            scenario: scenes[i].0.name.clone(),
+            camera: states[j],
+            license: None,
+            date_captured: None,
+        });
+        for l in labels {
+            let bbox = l.bbox.map(|v| (v as f64 * 100.0).round() / 100.0);
+            annotations.push(CocoAnnotation {
+                id: annotations.len() as u64 + 1,
+                image_id,
+                category_id: l.class.category_id(),
+                bbox,
+                area: ((bbox[2] * bbox[3]) * 100.0).round() / 100.0,
+                iscrowd: 0,
+                visibility: Some((l.visibility as f64 * 1e4).round() / 1e4),
+                truncated: Some(l.truncated),
+                instance_id: Some(l.vehicle as u64 + 1),
+                segmentation: None,
+            });
+        }
+    }
+    let instances = annotations.len();
+    let coco = CocoFile {
+        info: Some(serde_json::json!({
+            "description": "aod synthetic CARLA-AOD-shaped benchmark",
+            "preset": d.preset,
+            "seed": cfg.seed,
+            "generator": format!("aod {}", env!("CARGO_PKG_VERSION")),
+            "render": d.render,
+            "scenario_kinds": scenes.iter().map(|(s, _)| (s.name.clone(), s.kind)).collect::<std::collections::BTreeMap<_, _>>(),
+        })),
+        licenses: None,
+        images,
+        annotations,
+        categories: vehicle_categories(),
+    };
+    let named: Vec<(String, String)> = scenes
+        .iter()
+        .map(|(s, _)| (s.name.clone(), s.kind.name().to_string()))
+        .collect();
+    let split = split_scenarios(&named, d.train_fraction, mix_seed(&[cfg.seed, 0x5911]));
+    let dir = writer.finish(&coco, &d.grid, &split)?;
+    Ok(GenerateReport {
+        dir,
+        scenarios: scenes.len(),
+        images: jobs.len(),
+        instances,
+        layout_attempts: scenes.iter().map(|(_, a)| *a).collect(),
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
