@@ -2,6 +2,7 @@
 //! the train/test split, statistics and previews. Real and synthetic data take the same path.
 
 pub mod coco;
+pub mod generate;
 pub mod load;
 pub mod preview;
 pub mod split;
