@@ -21,11 +21,7 @@ pub struct ConfigError {
 
 impl ConfigError {
     fn new(field: &str, value: impl std::fmt::Display, expected: &str) -> Self {
-        Self {
-            field: field.into(),
-            value: value.to_string(),
-            expected: expected.into(),
-        }
+        Self { field: field.into(), value: value.to_string(), expected: expected.into() }
     }
 }
 
@@ -45,12 +41,7 @@ pub struct ExperimentConfig {
 
 impl Default for ExperimentConfig {
     fn default() -> Self {
-        Self {
-            name: "default".into(),
-            seed: 0,
-            runs_dir: PathBuf::from("runs"),
-            dataset: DatasetConfig::default(),
-        }
+        Self { name: "default".into(), seed: 0, runs_dir: PathBuf::from("runs"), dataset: DatasetConfig::default() }
     }
 }
 
@@ -105,24 +96,15 @@ pub struct RenderConfig {
 
 impl Default for RenderConfig {
     fn default() -> Self {
-        Self {
-            width: 160,
-            height: 128,
-            hfov_deg: 48.0,
-            supersample: 2,
-            noise_sigma: 2.0,
-            shadow_map_size: 1024,
-        }
+        Self { width: 160, height: 128, hfov_deg: 48.0, supersample: 2, noise_sigma: 2.0, shadow_map_size: 1024 }
     }
 }
 
 impl ExperimentConfig {
     /// Reads and validates a config file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading config {}", path.display()))?;
-        let cfg =
-            Self::from_json(&text).with_context(|| format!("in config {}", path.display()))?;
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
+        let cfg = Self::from_json(&text).with_context(|| format!("in config {}", path.display()))?;
         Ok(cfg)
     }
 
@@ -154,19 +136,11 @@ impl ExperimentConfig {
     /// Checks every value the code relies on.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.name.is_empty() || self.name.contains(['/', '\\']) {
-            return Err(ConfigError::new(
-                "name",
-                format!("{:?}", self.name),
-                "a non-empty name without slashes",
-            ));
+            return Err(ConfigError::new("name", format!("{:?}", self.name), "a non-empty name without slashes"));
         }
         let d = &self.dataset;
         if !(1..=99).contains(&d.scenarios_per_kind) {
-            return Err(ConfigError::new(
-                "dataset.scenarios_per_kind",
-                d.scenarios_per_kind,
-                "1 to 99",
-            ));
+            return Err(ConfigError::new("dataset.scenarios_per_kind", d.scenarios_per_kind, "1 to 99"));
         }
         if !(d.train_fraction > 0.0 && d.train_fraction < 1.0) {
             return Err(ConfigError::new(
@@ -175,49 +149,24 @@ impl ExperimentConfig {
                 "a share strictly between 0 and 1",
             ));
         }
-        d.grid
-            .validate()
-            .map_err(|e| ConfigError::new("dataset.grid", e, "a valid view grid"))?;
+        d.grid.validate().map_err(|e| ConfigError::new("dataset.grid", e, "a valid view grid"))?;
         let r = &d.render;
-        for (field, v) in [
-            ("dataset.render.width", r.width),
-            ("dataset.render.height", r.height),
-        ] {
+        for (field, v) in [("dataset.render.width", r.width), ("dataset.render.height", r.height)] {
             if v == 0 || v % 32 != 0 || v > 4096 {
-                return Err(ConfigError::new(
-                    field,
-                    v,
-                    "a positive multiple of 32 up to 4096 pixels",
-                ));
+                return Err(ConfigError::new(field, v, "a positive multiple of 32 up to 4096 pixels"));
             }
         }
         if !(r.hfov_deg > 1.0 && r.hfov_deg < 170.0) {
-            return Err(ConfigError::new(
-                "dataset.render.hfov_deg",
-                r.hfov_deg,
-                "degrees in (1, 170)",
-            ));
+            return Err(ConfigError::new("dataset.render.hfov_deg", r.hfov_deg, "degrees in (1, 170)"));
         }
         if !(1..=4).contains(&r.supersample) {
-            return Err(ConfigError::new(
-                "dataset.render.supersample",
-                r.supersample,
-                "1 to 4",
-            ));
+            return Err(ConfigError::new("dataset.render.supersample", r.supersample, "1 to 4"));
         }
         if !(r.noise_sigma >= 0.0 && r.noise_sigma <= 64.0) {
-            return Err(ConfigError::new(
-                "dataset.render.noise_sigma",
-                r.noise_sigma,
-                "grey levels in [0, 64]",
-            ));
+            return Err(ConfigError::new("dataset.render.noise_sigma", r.noise_sigma, "grey levels in [0, 64]"));
         }
         if !(64..=8192).contains(&r.shadow_map_size) {
-            return Err(ConfigError::new(
-                "dataset.render.shadow_map_size",
-                r.shadow_map_size,
-                "64 to 8192 texels",
-            ));
+            return Err(ConfigError::new("dataset.render.shadow_map_size", r.shadow_map_size, "64 to 8192 texels"));
         }
         Ok(())
     }
@@ -248,8 +197,7 @@ mod tests {
 
     #[test]
     fn unknown_key_is_named_with_its_path() {
-        let err =
-            ExperimentConfig::from_json(r#"{"dataset": {"render": {"widht": 160}}}"#).unwrap_err();
+        let err = ExperimentConfig::from_json(r#"{"dataset": {"render": {"widht": 160}}}"#).unwrap_err();
         let msg = format!("{err:#}");
         assert!(msg.contains("widht"), "{msg}");
         assert!(msg.contains("dataset.render"), "{msg}");
@@ -257,18 +205,10 @@ mod tests {
 
     #[test]
     fn bad_values_name_the_field() {
-        let err =
-            ExperimentConfig::from_json(r#"{"dataset": {"render": {"width": 150}}}"#).unwrap_err();
-        assert!(
-            format!("{err:#}").contains("dataset.render.width"),
-            "{err:#}"
-        );
-        let err =
-            ExperimentConfig::from_json(r#"{"dataset": {"train_fraction": 1.5}}"#).unwrap_err();
-        assert!(
-            format!("{err:#}").contains("dataset.train_fraction"),
-            "{err:#}"
-        );
+        let err = ExperimentConfig::from_json(r#"{"dataset": {"render": {"width": 150}}}"#).unwrap_err();
+        assert!(format!("{err:#}").contains("dataset.render.width"), "{err:#}");
+        let err = ExperimentConfig::from_json(r#"{"dataset": {"train_fraction": 1.5}}"#).unwrap_err();
+        assert!(format!("{err:#}").contains("dataset.train_fraction"), "{err:#}");
         let err = ExperimentConfig::from_json(
             r#"{"dataset": {"grid": {"longitudes_deg": [], "wrap_longitude": true, "latitudes_deg": [30], "distances_m": [40]}}}"#,
         )

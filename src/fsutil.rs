@@ -23,10 +23,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .suffix(".tmp")
         .tempfile_in(&parent)
         .with_context(|| format!("creating a temporary file in {}", parent.display()))?;
-    tmp.write_all(bytes)
-        .with_context(|| format!("writing {}", path.display()))?;
-    tmp.persist(path)
-        .with_context(|| format!("renaming into {}", path.display()))?;
+    tmp.write_all(bytes).with_context(|| format!("writing {}", path.display()))?;
+    tmp.persist(path).with_context(|| format!("renaming into {}", path.display()))?;
     Ok(())
 }
 
@@ -48,28 +46,19 @@ impl StagingDir {
     /// Starts a staging folder for `target`. Fails if `target` exists, unless `replace`.
     pub fn new(target: &Path, replace: bool) -> Result<Self> {
         if target.exists() && !replace {
-            bail!(
-                "{} already exists; pass --force to replace it",
-                target.display()
-            );
+            bail!("{} already exists; pass --force to replace it", target.display());
         }
         let parent = parent_dir(target)?;
         let tmp = tempfile::Builder::new()
             .prefix(".aod-staging-")
             .tempdir_in(&parent)
             .with_context(|| format!("creating a staging folder in {}", parent.display()))?;
-        Ok(Self {
-            tmp: Some(tmp),
-            target: target.to_path_buf(),
-        })
+        Ok(Self { tmp: Some(tmp), target: target.to_path_buf() })
     }
 
     /// The staging folder, to write into.
     pub fn path(&self) -> &Path {
-        self.tmp
-            .as_ref()
-            .expect("staging folder is live until commit")
-            .path()
+        self.tmp.as_ref().expect("staging folder is live until commit").path()
     }
 
     /// Moves the finished folder to its target, replacing an older one.
@@ -79,17 +68,14 @@ impl StagingDir {
             // Move the old folder aside first so the target is never half old, half new.
             let old = self.target.with_extension("old.tmp");
             if old.exists() {
-                std::fs::remove_dir_all(&old)
-                    .with_context(|| format!("removing {}", old.display()))?;
+                std::fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
             }
             std::fs::rename(&self.target, &old)
                 .with_context(|| format!("moving the old {} aside", self.target.display()))?;
-            std::fs::rename(&tmp, &self.target)
-                .with_context(|| format!("renaming into {}", self.target.display()))?;
+            std::fs::rename(&tmp, &self.target).with_context(|| format!("renaming into {}", self.target.display()))?;
             std::fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
         } else {
-            std::fs::rename(&tmp, &self.target)
-                .with_context(|| format!("renaming into {}", self.target.display()))?;
+            std::fs::rename(&tmp, &self.target).with_context(|| format!("renaming into {}", self.target.display()))?;
         }
         Ok(self.target.clone())
     }
@@ -115,10 +101,7 @@ mod tests {
         assert!(target.join("b.txt").exists());
         // A dropped staging folder leaves nothing behind.
         drop(StagingDir::new(&root.path().join("other"), false).unwrap());
-        let names: Vec<_> = std::fs::read_dir(root.path())
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
+        let names: Vec<_> = std::fs::read_dir(root.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(names, vec![std::ffi::OsString::from("data")]);
     }
 

@@ -23,6 +23,7 @@ pub struct ViewGrid {
 
 /// A camera state as indices into the grid's three axes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CameraState {
     /// Index into `longitudes_deg`.
     pub lon_idx: usize,
@@ -35,21 +36,13 @@ pub struct CameraState {
 impl CameraState {
     /// A state from its three indices.
     pub const fn new(lon_idx: usize, lat_idx: usize, scale_idx: usize) -> Self {
-        Self {
-            lon_idx,
-            lat_idx,
-            scale_idx,
-        }
+        Self { lon_idx, lat_idx, scale_idx }
     }
 }
 
 impl fmt::Display for CameraState {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "({}, {}, {})",
-            self.lon_idx, self.lat_idx, self.scale_idx
-        )
+        write!(f, "({}, {}, {})", self.lon_idx, self.lat_idx, self.scale_idx)
     }
 }
 
@@ -75,15 +68,8 @@ pub enum Action {
 
 impl Action {
     /// All actions, in the order of their index (the policy's output order).
-    pub const ALL: [Action; 7] = [
-        Action::Up,
-        Action::Down,
-        Action::Left,
-        Action::Right,
-        Action::Forward,
-        Action::Backward,
-        Action::Stop,
-    ];
+    pub const ALL: [Action; 7] =
+        [Action::Up, Action::Down, Action::Left, Action::Right, Action::Forward, Action::Backward, Action::Stop];
     /// Number of actions.
     pub const COUNT: usize = 7;
 
@@ -133,10 +119,9 @@ impl fmt::Display for Action {
 impl FromStr for Action {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Action::ALL
-            .into_iter()
-            .find(|a| a.name() == s)
-            .ok_or_else(|| format!("unknown action `{s}`, expected one of up, down, left, right, forward, backward, stop"))
+        Action::ALL.into_iter().find(|a| a.name() == s).ok_or_else(|| {
+            format!("unknown action `{s}`, expected one of up, down, left, right, forward, backward, stop")
+        })
     }
 }
 
@@ -162,9 +147,7 @@ pub enum GridError {
         expected: &'static str,
     },
     /// Values are not strictly increasing.
-    #[error(
-        "`{axis}` must be strictly increasing, but [{index}] = {value} does not exceed the value before it"
-    )]
+    #[error("`{axis}` must be strictly increasing, but [{index}] = {value} does not exceed the value before it")]
     NotIncreasing {
         /// The field name.
         axis: &'static str,
@@ -201,27 +184,9 @@ impl ViewGrid {
     /// Checks that every axis is non-empty, finite, in range and strictly increasing.
     pub fn validate(&self) -> Result<(), GridError> {
         let axes: [(&'static str, &[f64], f64, f64, &'static str); 3] = [
-            (
-                "longitudes_deg",
-                &self.longitudes_deg,
-                0.0,
-                360.0,
-                "a longitude in [0, 360) degrees",
-            ),
-            (
-                "latitudes_deg",
-                &self.latitudes_deg,
-                0.0,
-                90.0,
-                "a latitude in (0, 90] degrees",
-            ),
-            (
-                "distances_m",
-                &self.distances_m,
-                0.0,
-                f64::INFINITY,
-                "a distance > 0 metres",
-            ),
+            ("longitudes_deg", &self.longitudes_deg, 0.0, 360.0, "a longitude in [0, 360) degrees"),
+            ("latitudes_deg", &self.latitudes_deg, 0.0, 90.0, "a latitude in (0, 90] degrees"),
+            ("distances_m", &self.distances_m, 0.0, f64::INFINITY, "a distance > 0 metres"),
         ];
         for (axis, values, lo, hi, expected) in axes {
             if values.is_empty() {
@@ -233,12 +198,7 @@ impl ViewGrid {
                     _ => value > lo && value <= hi,
                 };
                 if !value.is_finite() || !in_range {
-                    return Err(GridError::BadValue {
-                        axis,
-                        index,
-                        value,
-                        expected,
-                    });
+                    return Err(GridError::BadValue { axis, index, value, expected });
                 }
                 if index > 0 && value <= values[index - 1] {
                     return Err(GridError::NotIncreasing { axis, index, value });
@@ -286,8 +246,7 @@ impl ViewGrid {
     /// The flat index of a state: `(lon * n_lat + lat) * n_scale + scale`, the nesting of the
     /// mAP matrix `M[lon][lat][scale]`. `None` outside the grid.
     pub fn index_of(&self, s: CameraState) -> Option<usize> {
-        self.contains(s)
-            .then(|| (s.lon_idx * self.n_lat() + s.lat_idx) * self.n_scale() + s.scale_idx)
+        self.contains(s).then(|| (s.lon_idx * self.n_lat() + s.lat_idx) * self.n_scale() + s.scale_idx)
     }
 
     /// The state with flat index `i`, `None` when `i >= len()`.
@@ -337,11 +296,7 @@ impl ViewGrid {
     /// wraps when the grid does).
     pub fn distance(&self, a: CameraState, b: CameraState) -> usize {
         let dlon = a.lon_idx.abs_diff(b.lon_idx);
-        let dlon = if self.wrap_longitude {
-            dlon.min(self.n_lon() - dlon)
-        } else {
-            dlon
-        };
+        let dlon = if self.wrap_longitude { dlon.min(self.n_lon() - dlon) } else { dlon };
         dlon + a.lat_idx.abs_diff(b.lat_idx) + a.scale_idx.abs_diff(b.scale_idx)
     }
 
@@ -362,13 +317,8 @@ impl ViewGrid {
 
     /// The camera's angles and distance at `s`: (longitude deg, latitude deg, distance m).
     pub fn pose(&self, s: CameraState) -> Option<(f64, f64, f64)> {
-        self.contains(s).then(|| {
-            (
-                self.longitudes_deg[s.lon_idx],
-                self.latitudes_deg[s.lat_idx],
-                self.distances_m[s.scale_idx],
-            )
-        })
+        self.contains(s)
+            .then(|| (self.longitudes_deg[s.lon_idx], self.latitudes_deg[s.lat_idx], self.distances_m[s.scale_idx]))
     }
 }
 
@@ -402,35 +352,17 @@ mod tests {
             assert_eq!(g.states().count(), g.len());
         }
         // The nesting is M[lon][lat][scale].
-        assert_eq!(
-            paper().index_of(CameraState::new(1, 2, 3)),
-            Some((3 + 2) * 5 + 3)
-        );
+        assert_eq!(paper().index_of(CameraState::new(1, 2, 3)), Some((3 + 2) * 5 + 3));
     }
 
     #[test]
     fn longitude_wraps_on_the_full_circle() {
         let g = paper();
-        assert_eq!(
-            g.step(CameraState::new(7, 1, 2), Action::Right),
-            Some(CameraState::new(0, 1, 2))
-        );
-        assert_eq!(
-            g.step(CameraState::new(0, 1, 2), Action::Left),
-            Some(CameraState::new(7, 1, 2))
-        );
-        assert_eq!(
-            g.distance(CameraState::new(0, 0, 0), CameraState::new(7, 0, 0)),
-            1
-        );
-        assert_eq!(
-            g.distance(CameraState::new(1, 0, 0), CameraState::new(5, 0, 0)),
-            4
-        );
-        assert_eq!(
-            g.distance(CameraState::new(0, 0, 0), CameraState::new(6, 2, 4)),
-            2 + 2 + 4
-        );
+        assert_eq!(g.step(CameraState::new(7, 1, 2), Action::Right), Some(CameraState::new(0, 1, 2)));
+        assert_eq!(g.step(CameraState::new(0, 1, 2), Action::Left), Some(CameraState::new(7, 1, 2)));
+        assert_eq!(g.distance(CameraState::new(0, 0, 0), CameraState::new(7, 0, 0)), 1);
+        assert_eq!(g.distance(CameraState::new(1, 0, 0), CameraState::new(5, 0, 0)), 4);
+        assert_eq!(g.distance(CameraState::new(0, 0, 0), CameraState::new(6, 2, 4)), 2 + 2 + 4);
     }
 
     #[test]
@@ -444,16 +376,10 @@ mod tests {
         assert_eq!(g.step(bottom, Action::Up), Some(CameraState::new(3, 1, 2)));
         let nearest = CameraState::new(3, 1, 0);
         assert_eq!(g.step(nearest, Action::Forward), None);
-        assert_eq!(
-            g.step(nearest, Action::Backward),
-            Some(CameraState::new(3, 1, 1))
-        );
+        assert_eq!(g.step(nearest, Action::Backward), Some(CameraState::new(3, 1, 1)));
         let furthest = CameraState::new(3, 1, 4);
         assert_eq!(g.step(furthest, Action::Backward), None);
-        assert_eq!(
-            g.step(furthest, Action::Forward),
-            Some(CameraState::new(3, 1, 3))
-        );
+        assert_eq!(g.step(furthest, Action::Forward), Some(CameraState::new(3, 1, 3)));
         // A corner: only the moves that stay inside are valid, and stop always is.
         let corner = CameraState::new(0, 0, 0);
         let valid = g.valid_actions(corner);
@@ -473,10 +399,7 @@ mod tests {
         assert_eq!(g.step(east, Action::Right), None);
         assert_eq!(g.step(east, Action::Up), None);
         assert_eq!(g.distance(west, CameraState::new(4, 0, 2)), 4);
-        assert_eq!(
-            g.valid_actions(east),
-            [false, true, true, false, true, true, true]
-        );
+        assert_eq!(g.valid_actions(east), [false, true, true, false, true, true, true]);
     }
 
     #[test]
@@ -526,10 +449,7 @@ mod tests {
             assert_eq!(a.index(), i);
             assert_eq!(Action::from_index(i), Some(a));
             assert_eq!(a.name().parse::<Action>(), Ok(a));
-            assert_eq!(
-                serde_json::to_string(&a).unwrap(),
-                format!("\"{}\"", a.name())
-            );
+            assert_eq!(serde_json::to_string(&a).unwrap(), format!("\"{}\"", a.name()));
         }
         assert_eq!(Action::from_index(7), None);
         assert!("jump".parse::<Action>().unwrap_err().contains("jump"));
@@ -539,34 +459,14 @@ mod tests {
     fn bad_grids_are_rejected_with_the_field() {
         let mut g = paper();
         g.latitudes_deg = vec![30.0, 30.0];
-        assert!(
-            g.validate()
-                .unwrap_err()
-                .to_string()
-                .contains("latitudes_deg")
-        );
+        assert!(g.validate().unwrap_err().to_string().contains("latitudes_deg"));
         let mut g = paper();
         g.distances_m.clear();
-        assert_eq!(
-            g.validate(),
-            Err(GridError::EmptyAxis {
-                axis: "distances_m"
-            })
-        );
+        assert_eq!(g.validate(), Err(GridError::EmptyAxis { axis: "distances_m" }));
         let mut g = paper();
         g.longitudes_deg.push(360.0);
-        assert!(
-            g.validate()
-                .unwrap_err()
-                .to_string()
-                .contains("longitudes_deg[8]")
-        );
+        assert!(g.validate().unwrap_err().to_string().contains("longitudes_deg[8]"));
         let json = r#"{"longitudes_deg":[0],"wrap_longitude":false,"latitudes_deg":[30],"distances_m":[40],"extra":1}"#;
-        assert!(
-            serde_json::from_str::<ViewGrid>(json)
-                .unwrap_err()
-                .to_string()
-                .contains("extra")
-        );
+        assert!(serde_json::from_str::<ViewGrid>(json).unwrap_err().to_string().contains("extra"));
     }
 }

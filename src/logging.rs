@@ -10,7 +10,5 @@ pub fn init(verbose: u8, quiet: bool) {
     };
     let env = env_logger::Env::default().default_filter_or(level);
     // A second init (tests that call `run` twice) is harmless.
-    let _ = env_logger::Builder::from_env(env)
-        .format_timestamp(None)
-        .try_init();
+    let _ = env_logger::Builder::from_env(env).format_timestamp(None).try_init();
 }

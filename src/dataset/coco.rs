@@ -110,8 +110,5 @@ pub struct SplitFile {
 
 /// The file name of a state's image inside a scenario: `images/<scenario>/<lon>_<lat>_<scale>.png`.
 pub fn image_file_name(scenario: &str, s: CameraState) -> String {
-    format!(
-        "images/{scenario}/{}_{}_{}.png",
-        s.lon_idx, s.lat_idx, s.scale_idx
-    )
+    format!("images/{scenario}/{}_{}_{}.png", s.lon_idx, s.lat_idx, s.scale_idx)
 }

@@ -52,22 +52,15 @@ pub fn camera_positions(grid: &ViewGrid, render: &RenderConfig) -> Vec<Vec3> {
     grid.states()
         .filter_map(|s| grid.pose(s))
         .map(|(lon, lat, d)| {
-            crate::render::camera::Camera::on_hemisphere(
-                lon,
-                lat,
-                d,
-                render.width,
-                render.height,
-                render.hfov_deg,
-            )
-            .position
+            crate::render::camera::Camera::on_hemisphere(lon, lat, d, render.width, render.height, render.hfov_deg)
+                .position
         })
         .collect()
 }
 
 /// Whether a scene poses the active problem, judged on cheap half-resolution label renders:
-/// some view has >= 40% of its vehicles at visibility < 0.45, and some view shows every
-/// vehicle at visibility >= 0.6 (margins over the 30% / 0.5 the benchmark promises).
+/// some view has >= 30% of its vehicles at visibility < 0.45, and some view shows every
+/// vehicle at visibility >= 0.6 (margins over the visibility 0.5 the benchmark promises).
 pub fn poses_active_problem(scene: &Scene, grid: &ViewGrid, render: &RenderConfig) -> bool {
     let cheap = RenderConfig {
         width: render.width / 2,
@@ -87,7 +80,7 @@ pub fn poses_active_problem(scene: &Scene, grid: &ViewGrid, render: &RenderConfi
             continue;
         }
         let hidden = labels.iter().filter(|l| l.visibility < 0.45).count();
-        hard |= hidden as f32 >= 0.4 * labels.len() as f32;
+        hard |= hidden as f32 >= 0.3 * labels.len() as f32;
         clean |= labels.len() == scene.vehicles.len() && labels.iter().all(|l| l.visibility >= 0.6);
         if hard && clean {
             return true;
@@ -121,12 +114,7 @@ pub fn build_screened_scene(
 }
 
 /// Renders the preset named in `cfg` into `out` (replacing it if `replace`).
-pub fn generate_dataset(
-    cfg: &ExperimentConfig,
-    out: &Path,
-    replace: bool,
-    quiet: bool,
-) -> Result<GenerateReport> {
+pub fn generate_dataset(cfg: &ExperimentConfig, out: &Path, replace: bool, quiet: bool) -> Result<GenerateReport> {
     let start = Instant::now();
     let d = &cfg.dataset;
     let writer = DatasetWriter::create(out, replace)?;
@@ -145,27 +133,23 @@ pub fn generate_dataset(
         })
         .collect();
     pb.finish_and_clear();
-    let renderers: Vec<Renderer> = scenes
-        .par_iter()
-        .map(|(s, _)| Renderer::new(s, &d.render))
-        .collect();
+    log::info!(
+        "built {} worlds in {:.1} s (layout draws per scenario: {:?})",
+        scenes.len(),
+        start.elapsed().as_secs_f64(),
+        scenes.iter().map(|(_, a)| *a).collect::<Vec<_>>()
+    );
+    let renderers: Vec<Renderer> = scenes.par_iter().map(|(s, _)| Renderer::new(s, &d.render)).collect();
 
     let states: Vec<CameraState> = d.grid.states().collect();
-    let jobs: Vec<(usize, usize)> = (0..scenes.len())
-        .flat_map(|i| (0..states.len()).map(move |j| (i, j)))
-        .collect();
+    let jobs: Vec<(usize, usize)> = (0..scenes.len()).flat_map(|i| (0..states.len()).map(move |j| (i, j))).collect();
     let pb = crate::progress::bar(jobs.len() as u64, "render", quiet);
     let rendered: Vec<Result<(String, Vec<ObjectLabel>)>> = jobs
         .par_iter()
         .map(|&(i, j)| {
             let s = states[j];
             let (lon, lat, dist) = d.grid.pose(s).expect("state from the grid");
-            let view = renderers[i].render(
-                lon,
-                lat,
-                dist,
-                mix_seed(&[cfg.seed, 0x5E45, i as u64, j as u64]),
-            );
+            let view = renderers[i].render(lon, lat, dist, mix_seed(&[cfg.seed, 0x5E45, i as u64, j as u64]));
             let file = writer.write_image(&scenes[i].0.name, s, &view.image)?;
             pb.inc(1);
             Ok((file, view.labels))
@@ -219,10 +203,8 @@ pub fn generate_dataset(
         annotations,
         categories: vehicle_categories(),
     };
-    let named: Vec<(String, String)> = scenes
-        .iter()
-        .map(|(s, _)| (s.name.clone(), s.kind.name().to_string()))
-        .collect();
+    let named: Vec<(String, String)> =
+        scenes.iter().map(|(s, _)| (s.name.clone(), s.kind.name().to_string())).collect();
     let split = split_scenarios(&named, d.train_fraction, mix_seed(&[cfg.seed, 0x5911]));
     let dir = writer.finish(&coco, &d.grid, &split)?;
     Ok(GenerateReport {

@@ -9,11 +9,7 @@ use rand::seq::SliceRandom;
 /// Splits `scenarios` (name, kind) so that `round(n * train_fraction)` of them train.
 /// Within each kind the order is shuffled by `seed`; kinds take turns giving a scenario
 /// to the test split, so no kind ends up only on one side when it has two or more.
-pub fn split_scenarios(
-    scenarios: &[(String, String)],
-    train_fraction: f64,
-    seed: u64,
-) -> SplitFile {
+pub fn split_scenarios(scenarios: &[(String, String)], train_fraction: f64, seed: u64) -> SplitFile {
     let n = scenarios.len();
     let n_test = n - ((n as f64 * train_fraction).round() as usize).clamp(1.min(n), n);
     let mut kinds: Vec<&str> = Vec::new();
@@ -26,11 +22,7 @@ pub fn split_scenarios(
     let mut pools: Vec<Vec<&str>> = kinds
         .iter()
         .map(|k| {
-            let mut names: Vec<&str> = scenarios
-                .iter()
-                .filter(|(_, kk)| kk == k)
-                .map(|(n, _)| n.as_str())
-                .collect();
+            let mut names: Vec<&str> = scenarios.iter().filter(|(_, kk)| kk == k).map(|(n, _)| n.as_str()).collect();
             names.shuffle(&mut rng);
             names
         })
@@ -46,11 +38,7 @@ pub fn split_scenarios(
             }
         }
     }
-    let mut train: Vec<String> = scenarios
-        .iter()
-        .map(|(n, _)| n.clone())
-        .filter(|n| !test.contains(n))
-        .collect();
+    let mut train: Vec<String> = scenarios.iter().map(|(n, _)| n.clone()).filter(|n| !test.contains(n)).collect();
     train.sort();
     test.sort();
     SplitFile { train, test }

@@ -1,1 +1,560 @@
-//! Dataset statistics (to be written).
+//! Dataset statistics for `aod dataset inspect`: instances per class, box size per scale
+//! (the paper's scale axis: nearer views give bigger boxes) and, per scenario, how occluded
+//! the targets are in each view (the reason an active camera helps). Plain Rust, no tensors.
+//!
+//! Visibility and truncation are optional in the format (real datasets rarely have them);
+//! the statistics built on them are `None` when no annotation carries them.
+
+use super::Dataset;
+use crate::grid::ViewGrid;
+use serde::Serialize;
+use std::collections::{BTreeMap, HashSet};
+
+/// An instance counts as occluded when its visibility is below this.
+pub const OCCLUDED_BELOW: f32 = 0.5;
+/// A view counts as heavily occluded when at least this share (in percent) of its instances is occluded.
+pub const HEAVY_VIEW_PERCENT: usize = 30;
+
+/// Everything `aod dataset inspect` reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DatasetStats {
+    /// The view grid.
+    pub grid: ViewGrid,
+    /// Image width in pixels.
+    pub image_width: u32,
+    /// Image height in pixels.
+    pub image_height: u32,
+    /// Number of scenarios.
+    pub n_scenarios: usize,
+    /// Number of training scenarios.
+    pub n_train_scenarios: usize,
+    /// Number of test scenarios.
+    pub n_test_scenarios: usize,
+    /// Number of images.
+    pub n_images: usize,
+    /// Number of annotated instances (boxes) over all images.
+    pub n_instances: usize,
+    /// Mean number of instances per image.
+    pub instances_per_image_mean: f64,
+    /// Class names in category order.
+    pub class_names: Vec<String>,
+    /// Instances per class name.
+    pub instances_per_class: BTreeMap<String, usize>,
+    /// Mean box height in pixels per class at the nearest scale (`None` for a class without boxes there).
+    pub nearest_scale_mean_box_height_px: BTreeMap<String, Option<f64>>,
+    /// Box sizes per scale, nearest first.
+    pub per_scale: Vec<ScaleStats>,
+    /// Per-scenario counts and occlusion, sorted by name.
+    pub per_scenario: Vec<ScenarioStats>,
+    /// Instances with visibility exactly 0 (fully hidden); `None` when no visibility is known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub n_hidden: Option<usize>,
+    /// Instances cut by the image border; `None` when no truncation flag is known.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub n_truncated: Option<usize>,
+}
+
+/// Box sizes at one distance.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScaleStats {
+    /// Index into the grid's distances.
+    pub scale_idx: usize,
+    /// Camera distance in metres.
+    pub distance_m: f64,
+    /// Number of boxes.
+    pub n_boxes: usize,
+    /// Mean box width in pixels (`None` without boxes).
+    pub mean_box_width_px: Option<f64>,
+    /// Mean box height in pixels (`None` without boxes).
+    pub mean_box_height_px: Option<f64>,
+}
+
+/// One scenario's counts and occlusion.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScenarioStats {
+    /// Scenario name.
+    pub name: String,
+    /// `train` or `test`.
+    pub split: String,
+    /// Number of images.
+    pub n_images: usize,
+    /// Number of instances over all its images.
+    pub n_instances: usize,
+    /// Number of distinct target objects: distinct `instance_id`s when every box has one,
+    /// otherwise the most boxes in any one image.
+    pub n_targets: usize,
+    /// Whether `n_targets` counts `instance_id`s (true) or is the per-image maximum (false).
+    pub targets_from_instance_ids: bool,
+    /// Occlusion per view; `None` when no box of the scenario has a visibility.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub occlusion: Option<OcclusionStats>,
+}
+
+/// The share of occluded instances (visibility < [`OCCLUDED_BELOW`]) in each view of one
+/// scenario, summarised over the views that have instances with a known visibility.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OcclusionStats {
+    /// Views summarised (images with at least one instance of known visibility).
+    pub n_views: usize,
+    /// Smallest share in [0, 1].
+    pub min_share: f64,
+    /// Mean share in [0, 1].
+    pub mean_share: f64,
+    /// Largest share in [0, 1].
+    pub max_share: f64,
+    /// Views where no instance is occluded.
+    pub n_views_unoccluded: usize,
+    /// Views where at least [`HEAVY_VIEW_PERCENT`] % of the instances are occluded.
+    pub n_views_heavily_occluded: usize,
+}
+
+/// The mean of `sum / n`, `None` for `n == 0`.
+fn mean(sum: f64, n: usize) -> Option<f64> {
+    (n > 0).then(|| sum / n as f64)
+}
+
+/// Occlusion of one scenario's views.
+fn occlusion(scenario: &super::Scenario) -> Option<OcclusionStats> {
+    let mut shares = Vec::new();
+    let mut unoccluded = 0;
+    let mut heavy = 0;
+    for img in &scenario.images {
+        let known: Vec<f32> = img.objects.iter().filter_map(|o| o.visibility).collect();
+        if known.is_empty() {
+            continue;
+        }
+        let occluded = known.iter().filter(|&&v| v < OCCLUDED_BELOW).count();
+        if occluded == 0 {
+            unoccluded += 1;
+        }
+        // Integer comparison: a share of exactly 30 % counts.
+        if occluded * 100 >= HEAVY_VIEW_PERCENT * known.len() {
+            heavy += 1;
+        }
+        shares.push(occluded as f64 / known.len() as f64);
+    }
+    let n_views = shares.len();
+    Some(OcclusionStats {
+        n_views,
+        min_share: shares.iter().copied().reduce(f64::min)?,
+        mean_share: mean(shares.iter().sum(), n_views)?,
+        max_share: shares.iter().copied().reduce(f64::max)?,
+        n_views_unoccluded: unoccluded,
+        n_views_heavily_occluded: heavy,
+    })
+}
+
+/// Computes the statistics of a loaded dataset.
+pub fn dataset_stats(ds: &Dataset) -> DatasetStats {
+    let n_classes = ds.categories.len();
+    let n_scale = ds.grid.n_scale();
+    let mut per_class = vec![0usize; n_classes];
+    let mut nearest_height = vec![(0.0f64, 0usize); n_classes];
+    // (sum w, sum h, n) per scale.
+    let mut per_scale = vec![(0.0f64, 0.0f64, 0usize); n_scale];
+    let (mut n_visibility, mut n_hidden) = (0usize, 0usize);
+    let (mut n_truncation, mut n_truncated) = (0usize, 0usize);
+    let mut per_scenario = Vec::with_capacity(ds.scenarios.len());
+    for sc in &ds.scenarios {
+        let mut ids = HashSet::new();
+        let mut all_have_ids = true;
+        let mut max_per_image = 0;
+        let mut n_instances = 0;
+        for img in &sc.images {
+            max_per_image = max_per_image.max(img.objects.len());
+            n_instances += img.objects.len();
+            for o in &img.objects {
+                let [_, _, w, h] = o.bbox.map(f64::from);
+                // Classes come from the loader and index `categories`; the guards keep a
+                // hand-built dataset with a bad index from panicking here.
+                if let Some(c) = per_class.get_mut(o.class) {
+                    *c += 1;
+                }
+                if img.camera.scale_idx == 0
+                    && let Some((sum, n)) = nearest_height.get_mut(o.class)
+                {
+                    *sum += h;
+                    *n += 1;
+                }
+                if let Some((sw, sh, n)) = per_scale.get_mut(img.camera.scale_idx) {
+                    *sw += w;
+                    *sh += h;
+                    *n += 1;
+                }
+                if let Some(v) = o.visibility {
+                    n_visibility += 1;
+                    n_hidden += usize::from(v == 0.0);
+                }
+                if let Some(t) = o.truncated {
+                    n_truncation += 1;
+                    n_truncated += usize::from(t);
+                }
+                match o.instance_id {
+                    Some(id) => {
+                        ids.insert(id);
+                    }
+                    None => all_have_ids = false,
+                }
+            }
+        }
+        let from_ids = all_have_ids && n_instances > 0;
+        let split = if ds.split.train.contains(&sc.name) { "train" } else { "test" };
+        per_scenario.push(ScenarioStats {
+            name: sc.name.clone(),
+            split: split.into(),
+            n_images: sc.images.len(),
+            n_instances,
+            n_targets: if from_ids { ids.len() } else { max_per_image },
+            targets_from_instance_ids: from_ids,
+            occlusion: occlusion(sc),
+        });
+    }
+    let n_images = ds.n_images();
+    let n_instances: usize = per_class.iter().sum();
+    let class_names: Vec<String> = ds.categories.iter().map(|c| c.name.clone()).collect();
+    DatasetStats {
+        grid: ds.grid.clone(),
+        image_width: ds.width,
+        image_height: ds.height,
+        n_scenarios: ds.scenarios.len(),
+        n_train_scenarios: ds.split.train.len(),
+        n_test_scenarios: ds.split.test.len(),
+        n_images,
+        n_instances,
+        instances_per_image_mean: mean(n_instances as f64, n_images).unwrap_or(0.0),
+        instances_per_class: class_names.iter().cloned().zip(per_class).collect(),
+        nearest_scale_mean_box_height_px: class_names
+            .iter()
+            .cloned()
+            .zip(nearest_height.iter().map(|&(sum, n)| mean(sum, n)))
+            .collect(),
+        class_names,
+        per_scale: per_scale
+            .iter()
+            .enumerate()
+            .map(|(scale_idx, &(sw, sh, n))| ScaleStats {
+                scale_idx,
+                distance_m: ds.grid.distances_m[scale_idx],
+                n_boxes: n,
+                mean_box_width_px: mean(sw, n),
+                mean_box_height_px: mean(sh, n),
+            })
+            .collect(),
+        per_scenario,
+        n_hidden: (n_visibility > 0).then_some(n_hidden),
+        n_truncated: (n_truncation > 0).then_some(n_truncated),
+    }
+}
+
+/// Lays out rows as a text table: a header, then rows; `right[i]` right-aligns column `i`.
+fn table(header: &[&str], rows: &[Vec<String>], right: &[bool]) -> String {
+    let mut widths: Vec<usize> = header.iter().map(|h| h.chars().count()).collect();
+    for row in rows {
+        for (w, cell) in widths.iter_mut().zip(row) {
+            *w = (*w).max(cell.chars().count());
+        }
+    }
+    let line = |cells: Vec<&str>| {
+        let mut out = String::new();
+        for (i, cell) in cells.iter().enumerate() {
+            let w = widths[i];
+            let pad = w - cell.chars().count().min(w);
+            if i > 0 {
+                out.push_str("  ");
+            }
+            if right.get(i).copied().unwrap_or(false) {
+                out.extend(std::iter::repeat_n(' ', pad));
+                out.push_str(cell);
+            } else {
+                out.push_str(cell);
+                out.extend(std::iter::repeat_n(' ', pad));
+            }
+        }
+        out.truncate(out.trim_end().len());
+        out.push('\n');
+        out
+    };
+    let mut out = line(header.to_vec());
+    for row in rows {
+        out.push_str(&line(row.iter().map(String::as_str).collect()));
+    }
+    out
+}
+
+/// `1 state`, `3 states`.
+fn count(n: usize, noun: &str) -> String {
+    if n == 1 { format!("{n} {noun}") } else { format!("{n} {noun}s") }
+}
+
+/// `12.3` or `-` when unknown.
+fn px(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".into(), |v| format!("{v:.1}"))
+}
+
+/// `12.3%`.
+fn percent(share: f64) -> String {
+    format!("{:.1}%", 100.0 * share)
+}
+
+impl DatasetStats {
+    /// The statistics as readable text tables (what `aod dataset inspect` prints).
+    pub fn tables(&self) -> String {
+        let g = &self.grid;
+        let mut out = String::new();
+        let per_scenario =
+            self.n_images.checked_div(self.n_scenarios).map_or_else(String::new, |n| format!(", {n} per scenario"));
+        out.push_str(&format!(
+            "grid       {}{} x {} x {} = {}\n",
+            count(g.n_lon(), "longitude"),
+            if g.wrap_longitude { " (full circle)" } else { "" },
+            count(g.n_lat(), "latitude"),
+            count(g.n_scale(), "distance"),
+            count(g.len(), "state")
+        ));
+        out.push_str(&format!(
+            "scenarios  {} ({} train, {} test)\n",
+            self.n_scenarios, self.n_train_scenarios, self.n_test_scenarios
+        ));
+        out.push_str(&format!(
+            "images     {} of {}x{} px{per_scenario}\n",
+            self.n_images, self.image_width, self.image_height
+        ));
+        out.push_str(&format!("instances  {} ({:.2} per image)\n", self.n_instances, self.instances_per_image_mean));
+        if let Some(n) = self.n_hidden {
+            out.push_str(&format!("hidden     {n} (visibility 0)\n"));
+        }
+        if let Some(n) = self.n_truncated {
+            out.push_str(&format!("truncated  {n} (cut by the image border)\n"));
+        }
+
+        let nearest = g.distances_m.first().map_or_else(String::new, |d| format!("mean h @ {d} m (px)"));
+        let rows: Vec<Vec<String>> = self
+            .class_names
+            .iter()
+            .map(|name| {
+                let n = self.instances_per_class.get(name).copied().unwrap_or(0);
+                let share = if self.n_instances > 0 { n as f64 / self.n_instances as f64 } else { 0.0 };
+                let h = self.nearest_scale_mean_box_height_px.get(name).copied().flatten();
+                vec![name.clone(), n.to_string(), percent(share), px(h)]
+            })
+            .collect();
+        out.push_str("\ninstances per class\n");
+        out.push_str(&table(&["class", "instances", "share", &nearest], &rows, &[false, true, true, true]));
+
+        let rows: Vec<Vec<String>> = self
+            .per_scale
+            .iter()
+            .map(|s| {
+                vec![
+                    s.scale_idx.to_string(),
+                    format!("{}", s.distance_m),
+                    s.n_boxes.to_string(),
+                    px(s.mean_box_width_px),
+                    px(s.mean_box_height_px),
+                ]
+            })
+            .collect();
+        out.push_str("\nbox size per scale\n");
+        out.push_str(&table(&["scale", "distance (m)", "boxes", "mean w (px)", "mean h (px)"], &rows, &[true; 5]));
+
+        let heavy = format!("views >= {HEAVY_VIEW_PERCENT}%");
+        let rows: Vec<Vec<String>> = self
+            .per_scenario
+            .iter()
+            .map(|s| {
+                let mut row = vec![
+                    s.name.clone(),
+                    s.split.clone(),
+                    s.n_images.to_string(),
+                    s.n_instances.to_string(),
+                    s.n_targets.to_string(),
+                ];
+                match &s.occlusion {
+                    Some(o) => row.extend([
+                        percent(o.min_share),
+                        percent(o.mean_share),
+                        percent(o.max_share),
+                        o.n_views_unoccluded.to_string(),
+                        o.n_views_heavily_occluded.to_string(),
+                    ]),
+                    None => row.extend(std::iter::repeat_n("-".to_string(), 5)),
+                }
+                row
+            })
+            .collect();
+        out.push_str(&format!(
+            "\nocclusion per scenario (share of instances with visibility < {OCCLUDED_BELOW} in each view)\n"
+        ));
+        out.push_str(&table(
+            &["scenario", "split", "images", "instances", "targets", "min", "mean", "max", "views at 0", &heavy],
+            &rows,
+            &[false, false, true, true, true, true, true, true, true, true],
+        ));
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::coco::{CocoCategory, SplitFile};
+    use crate::dataset::{GtObject, ImageEntry, Scenario};
+
+    fn obj(class: usize, h: f32, vis: Option<f32>, id: Option<u64>) -> GtObject {
+        GtObject {
+            class,
+            bbox: [0.0, 0.0, 2.0 * h, h],
+            visibility: vis,
+            truncated: vis.map(|v| v == 1.0),
+            instance_id: id,
+        }
+    }
+
+    /// 2 longitudes x 1 latitude x 2 distances; scenario `a` has visibility and ids, `b` has neither.
+    fn dataset() -> Dataset {
+        let grid = ViewGrid {
+            longitudes_deg: vec![0.0, 90.0],
+            wrap_longitude: false,
+            latitudes_deg: vec![45.0],
+            distances_m: vec![40.0, 80.0],
+        };
+        let objects_a = [
+            // (0,0,0): 1 of 2 occluded = 50 %
+            vec![obj(0, 10.0, Some(1.0), Some(1)), obj(1, 20.0, Some(0.2), Some(2))],
+            // (0,0,1): none occluded
+            vec![obj(0, 5.0, Some(0.9), Some(1))],
+            // (1,0,0): 1 of 4 occluded = 25 %, one fully hidden
+            vec![
+                obj(0, 12.0, Some(0.0), Some(1)),
+                obj(0, 12.0, Some(0.6), Some(3)),
+                obj(0, 12.0, Some(0.6), Some(4)),
+                obj(1, 12.0, Some(0.6), Some(2)),
+            ],
+            // (1,0,1): no boxes
+            vec![],
+        ];
+        let images = |objects: Vec<Vec<GtObject>>, name: &str| -> Vec<ImageEntry> {
+            objects
+                .into_iter()
+                .enumerate()
+                .map(|(i, objects)| {
+                    let camera = grid.state_at(i).unwrap();
+                    ImageEntry { id: i as u64, file_name: format!("{name}/{i}.png"), camera, objects }
+                })
+                .collect()
+        };
+        let objects_b = vec![
+            vec![obj(1, 30.0, None, None)],
+            vec![obj(1, 3.0, None, None), obj(1, 3.0, None, None)],
+            vec![],
+            vec![obj(0, 3.0, None, None)],
+        ];
+        Dataset {
+            root: "/nowhere".into(),
+            grid: grid.clone(),
+            categories: ["car", "bus"]
+                .iter()
+                .enumerate()
+                .map(|(i, n)| CocoCategory { id: i as u64 + 1, name: n.to_string(), supercategory: None })
+                .collect(),
+            split: SplitFile { train: vec!["a".into()], test: vec!["b".into()] },
+            width: 64,
+            height: 32,
+            scenarios: vec![
+                Scenario { name: "a".into(), images: images(objects_a.to_vec(), "a") },
+                Scenario { name: "b".into(), images: images(objects_b, "b") },
+            ],
+        }
+    }
+
+    #[test]
+    fn counts_per_class_scale_and_split() {
+        let s = dataset_stats(&dataset());
+        assert_eq!((s.n_scenarios, s.n_train_scenarios, s.n_test_scenarios), (2, 1, 1));
+        assert_eq!((s.n_images, s.n_instances), (8, 11));
+        assert_eq!(s.instances_per_image_mean, 11.0 / 8.0);
+        assert_eq!(s.instances_per_class["car"], 6);
+        assert_eq!(s.instances_per_class["bus"], 5);
+        assert_eq!(s.class_names, ["car", "bus"]);
+        // Scale 0 holds a's images 0 and 2 and b's images 0 and 2 (flat index = lon * 2 + scale).
+        assert_eq!(s.per_scale[0].n_boxes, 2 + 4 + 1);
+        let h0 = (10.0 + 20.0 + 4.0 * 12.0 + 30.0) / 7.0;
+        assert!((s.per_scale[0].mean_box_height_px.unwrap() - h0).abs() < 1e-9);
+        assert!((s.per_scale[0].mean_box_width_px.unwrap() - 2.0 * h0).abs() < 1e-9);
+        assert_eq!(s.per_scale[1].n_boxes, 1 + 2 + 1);
+        assert_eq!(s.per_scale[1].distance_m, 80.0);
+        assert_eq!(s.nearest_scale_mean_box_height_px["car"], Some((10.0 + 36.0) / 4.0));
+        assert_eq!(s.nearest_scale_mean_box_height_px["bus"], Some((20.0 + 12.0 + 30.0) / 3.0));
+        // Only scenario a has visibility: one hidden (visibility 0), one fully visible (truncated flag).
+        assert_eq!(s.n_hidden, Some(1));
+        assert_eq!(s.n_truncated, Some(1));
+    }
+
+    #[test]
+    fn targets_and_occlusion_per_scenario() {
+        let s = dataset_stats(&dataset());
+        let a = &s.per_scenario[0];
+        assert_eq!((a.name.as_str(), a.split.as_str()), ("a", "train"));
+        assert_eq!((a.n_images, a.n_instances, a.n_targets), (4, 7, 4));
+        assert!(a.targets_from_instance_ids);
+        let o = a.occlusion.as_ref().unwrap();
+        // Three views have boxes: 50 %, 0 %, 25 %.
+        assert_eq!(o.n_views, 3);
+        assert_eq!((o.min_share, o.max_share), (0.0, 0.5));
+        assert!((o.mean_share - 0.25).abs() < 1e-12);
+        assert_eq!((o.n_views_unoccluded, o.n_views_heavily_occluded), (1, 1));
+        let b = &s.per_scenario[1];
+        assert_eq!(b.split, "test");
+        // No instance ids: the most boxes in one image.
+        assert_eq!((b.n_targets, b.targets_from_instance_ids), (2, false));
+        assert_eq!(b.occlusion, None);
+    }
+
+    #[test]
+    fn missing_visibility_is_omitted_not_zero() {
+        let mut ds = dataset();
+        ds.scenarios.remove(0);
+        ds.split.train.clear();
+        let s = dataset_stats(&ds);
+        assert_eq!((s.n_hidden, s.n_truncated), (None, None));
+        let json = serde_json::to_value(&s).unwrap();
+        assert!(json.get("n_hidden").is_none());
+        assert!(json["per_scenario"][0].get("occlusion").is_none());
+        assert_eq!(json["instances_per_class"]["bus"], 3);
+        let tables = s.tables();
+        assert!(!tables.contains("hidden"), "{tables}");
+        let b_row = tables.lines().find(|l| l.starts_with("b ")).unwrap();
+        assert!(b_row.contains("test") && b_row.ends_with('-'), "{tables}");
+    }
+
+    #[test]
+    fn a_share_of_exactly_thirty_percent_is_heavy() {
+        let mut ds = dataset();
+        let mut objects: Vec<GtObject> = (0..7).map(|_| obj(0, 4.0, Some(0.9), None)).collect();
+        objects.extend((0..3).map(|_| obj(0, 4.0, Some(0.1), None)));
+        ds.scenarios[0].images[3].objects = objects;
+        let o = dataset_stats(&ds).per_scenario[0].occlusion.clone().unwrap();
+        assert_eq!((o.n_views, o.n_views_heavily_occluded), (4, 2));
+        // One box without an id: targets fall back to the per-image maximum.
+        assert_eq!(dataset_stats(&ds).per_scenario[0].n_targets, 10);
+    }
+
+    #[test]
+    fn tables_show_every_section() {
+        let t = dataset_stats(&dataset()).tables();
+        for needle in [
+            "scenarios  2 (1 train, 1 test)",
+            "images     8 of 64x32 px, 4 per scenario",
+            "mean h @ 40 m (px)",
+            "box size per scale",
+            "views >= 30%",
+            "hidden     1",
+        ] {
+            assert!(t.contains(needle), "{needle:?} missing in\n{t}");
+        }
+        // a: 0 %, 25 %, 50 %; 1 view at 0 and 1 view >= 30 %.
+        let a_row = t.lines().find(|l| l.starts_with("a ")).unwrap();
+        assert!(a_row.contains("0.0%  25.0%  50.0%"), "{a_row}");
+        assert!(a_row.ends_with(" 1"), "{a_row}");
+    }
+}

@@ -15,24 +15,16 @@ pub struct DatasetWriter {
 impl DatasetWriter {
     /// Starts writing a dataset that will become `target`; fails if it exists, unless `replace`.
     pub fn create(target: &std::path::Path, replace: bool) -> Result<Self> {
-        Ok(Self {
-            staging: StagingDir::new(target, replace)?,
-        })
+        Ok(Self { staging: StagingDir::new(target, replace)? })
     }
 
     /// Encodes one image as PNG at its place in the format and returns its relative file name.
     /// Safe to call from several threads at once.
-    pub fn write_image(
-        &self,
-        scenario: &str,
-        state: CameraState,
-        image: &image::RgbImage,
-    ) -> Result<String> {
+    pub fn write_image(&self, scenario: &str, state: CameraState, image: &image::RgbImage) -> Result<String> {
         let file_name = image_file_name(scenario, state);
         let path = self.staging.path().join(&file_name);
         if let Some(parent) = path.parent() {
-            std::fs::create_dir_all(parent)
-                .with_context(|| format!("creating {}", parent.display()))?;
+            std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
         }
         image
             .save_with_format(&path, image::ImageFormat::Png)

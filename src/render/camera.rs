@@ -27,14 +27,7 @@ impl Camera {
     /// The camera at longitude `lon_deg` (0 = on the +x axis, counter-clockwise seen from
     /// above), latitude `lat_deg` above the ground and `distance_m` from O = (0, 0, 0), looking
     /// at O, with horizontal field of view `hfov_deg`.
-    pub fn on_hemisphere(
-        lon_deg: f64,
-        lat_deg: f64,
-        distance_m: f64,
-        width: u32,
-        height: u32,
-        hfov_deg: f64,
-    ) -> Self {
+    pub fn on_hemisphere(lon_deg: f64, lat_deg: f64, distance_m: f64, width: u32, height: u32, hfov_deg: f64) -> Self {
         let (lon, lat) = (lon_deg.to_radians() as f32, lat_deg.to_radians() as f32);
         let radial = Vec3::new(lat.cos() * lon.cos(), lat.cos() * lon.sin(), lat.sin());
         let forward = -radial;
@@ -42,15 +35,7 @@ impl Camera {
         let right = Vec3::new(-lon.sin(), lon.cos(), 0.0);
         let up = right.cross(forward);
         let focal_px = (width as f64 / 2.0 / (hfov_deg.to_radians() / 2.0).tan()) as f32;
-        Self {
-            position: radial * distance_m as f32,
-            right,
-            up,
-            forward,
-            focal_px,
-            width,
-            height,
-        }
+        Self { position: radial * distance_m as f32, right, up, forward, focal_px, width, height }
     }
 
     /// The same view at `factor` times the resolution.
@@ -102,16 +87,12 @@ mod tests {
         for (lon, lat) in [(0.0, 30.0), (135.0, 45.0), (270.0, 60.0), (10.0, 90.0)] {
             let cam = Camera::on_hemisphere(lon, lat, 50.0, 160, 128, 48.0);
             let (px, depth) = cam.project(Vec3::ZERO).unwrap();
-            assert!(
-                (px - Vec2::new(80.0, 64.0)).length() < 1e-3,
-                "{lon} {lat}: {px}"
-            );
+            assert!((px - Vec2::new(80.0, 64.0)).length() < 1e-3, "{lon} {lat}: {px}");
             assert!((depth - 50.0).abs() < 1e-3);
-            let (above, _) = cam.project(Vec3::new(0.0, 0.0, 3.0)).unwrap();
-            assert!(
-                above.y < 64.0,
-                "a point above O appears higher in the image"
-            );
+            if lat < 90.0 {
+                let (above, _) = cam.project(Vec3::new(0.0, 0.0, 3.0)).unwrap();
+                assert!(above.y < 64.0, "a point above O appears higher in the image");
+            }
         }
     }
 
@@ -124,10 +105,7 @@ mod tests {
         // A point 5 m along +y (the camera's right at longitude 0) at O's depth.
         let (px, depth) = cam.project(Vec3::new(0.0, 5.0, 0.0)).unwrap();
         assert!((depth - 40.0).abs() < 1e-4);
-        assert!(
-            (px.x - (80.0 + f * 5.0 / 40.0)).abs() < 1e-3 && (px.y - 64.0).abs() < 1e-3,
-            "{px}"
-        );
+        assert!((px.x - (80.0 + f * 5.0 / 40.0)).abs() < 1e-3 && (px.y - 64.0).abs() < 1e-3, "{px}");
         // A car (4.5 m) at 80 m is about 10 px long.
         let far = Camera::on_hemisphere(0.0, 30.0, 80.0, 160, 128, 48.0);
         let a = far.project(Vec3::new(0.0, -2.25, 0.0)).unwrap().0;

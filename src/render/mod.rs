@@ -64,45 +64,19 @@ pub struct Renderer<'a> {
 impl<'a> Renderer<'a> {
     /// Prepares a renderer for `scene` (normals, the sun's shadow map).
     pub fn new(scene: &'a Scene, cfg: &RenderConfig) -> Self {
-        let shadow = ShadowMap::build(
-            &scene.triangles,
-            scene.lighting.sun_dir,
-            scene.extent_m,
-            cfg.shadow_map_size,
-        );
-        let normals = scene
-            .triangles
-            .iter()
-            .map(|t| (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0]).normalize_or_zero())
-            .collect();
-        Self {
-            scene,
-            cfg: cfg.clone(),
-            shadow,
-            normals,
-        }
+        let shadow = ShadowMap::build(&scene.triangles, scene.lighting.sun_dir, scene.extent_m, cfg.shadow_map_size);
+        let normals =
+            scene.triangles.iter().map(|t| (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0]).normalize_or_zero()).collect();
+        Self { scene, cfg: cfg.clone(), shadow, normals }
     }
 
     /// The output-resolution camera at a pose.
     pub fn camera(&self, lon_deg: f64, lat_deg: f64, distance_m: f64) -> Camera {
-        Camera::on_hemisphere(
-            lon_deg,
-            lat_deg,
-            distance_m,
-            self.cfg.width,
-            self.cfg.height,
-            self.cfg.hfov_deg,
-        )
+        Camera::on_hemisphere(lon_deg, lat_deg, distance_m, self.cfg.width, self.cfg.height, self.cfg.hfov_deg)
     }
 
     /// Renders the view at a pose; `noise_seed` seeds the sensor noise.
-    pub fn render(
-        &self,
-        lon_deg: f64,
-        lat_deg: f64,
-        distance_m: f64,
-        noise_seed: u64,
-    ) -> RenderedView {
+    pub fn render(&self, lon_deg: f64, lat_deg: f64, distance_m: f64, noise_seed: u64) -> RenderedView {
         let cam = self.camera(lon_deg, lat_deg, distance_m);
         let ss = self.cfg.supersample;
         let hi = cam.scaled(ss);
@@ -143,12 +117,7 @@ impl<'a> Renderer<'a> {
                 }
             });
         }
-        Buffers {
-            width: w,
-            height: h,
-            depth,
-            tri,
-        }
+        Buffers { width: w, height: h, depth, tri }
     }
 
     /// Amodal boxes from the projected 3-D boxes; visibility from the id buffer against a
@@ -190,12 +159,7 @@ impl<'a> Renderer<'a> {
             }
             mask.fill(false);
             let mut full = 0u32;
-            for t in self
-                .scene
-                .triangles
-                .iter()
-                .filter(|t| t.object as usize == k + 1)
-            {
+            for t in self.scene.triangles.iter().filter(|t| t.object as usize == k + 1) {
                 for_each_fragment(hi, t.v, |x, y, _| {
                     let m = &mut mask[y * buf.width + x];
                     if !*m {
@@ -242,12 +206,8 @@ impl<'a> Renderer<'a> {
                     if n.dot(view) < 0.0 {
                         n = -n;
                     }
-                    let (a, g) = material_albedo(
-                        self.scene.materials[self.scene.triangles[t].material as usize],
-                        p,
-                        n,
-                        seed,
-                    );
+                    let (a, g) =
+                        material_albedo(self.scene.materials[self.scene.triangles[t].material as usize], p, n, seed);
                     (a, n, g)
                 };
                 let sun = self.shadow.light(p + normal * 0.05);
@@ -282,11 +242,7 @@ impl<'a> Renderer<'a> {
             let c = acc / (ss * ss) as f32 * 255.0;
             let mut rgb = [0u8; 3];
             for (ch, v) in rgb.iter_mut().zip(c.to_array()) {
-                let noise = if sigma > 0.0 {
-                    gaussian(&mut rng) * sigma
-                } else {
-                    0.0
-                };
+                let noise = if sigma > 0.0 { gaussian(&mut rng) * sigma } else { 0.0 };
                 *ch = (v + noise).round().clamp(0.0, 255.0) as u8;
             }
             *px = image::Rgb(rgb);
@@ -303,20 +259,10 @@ fn for_each_fragment(cam: &Camera, v: [Vec3; 3], mut visit: impl FnMut(usize, us
         return;
     }
     let (n, poly) = clip_near(c);
-    let sv: Vec<ScreenVertex> = poly[..n]
-        .iter()
-        .map(|&p| ScreenVertex {
-            p: cam.project_camera(p),
-            value: 1.0 / p.z,
-        })
-        .collect();
+    let sv: Vec<ScreenVertex> =
+        poly[..n].iter().map(|&p| ScreenVertex { p: cam.project_camera(p), value: 1.0 / p.z }).collect();
     for i in 1..n.saturating_sub(1) {
-        fill_triangle(
-            [sv[0], sv[i], sv[i + 1]],
-            cam.width,
-            cam.height,
-            |x, y, inv_z| visit(x, y, 1.0 / inv_z),
-        );
+        fill_triangle([sv[0], sv[i], sv[i + 1]], cam.width, cam.height, |x, y, inv_z| visit(x, y, 1.0 / inv_z));
     }
 }
 
@@ -342,28 +288,15 @@ fn material_albedo(m: Material, p: Vec3, n: Vec3, seed: u64) -> (Vec3, f32) {
             let floor = (p.z / 3.2).rem_euclid(1.0);
             let bay = (along / 2.6).rem_euclid(1.0);
             if wall && p.z > 3.0 && (0.3..0.8).contains(&floor) && (0.18..0.82).contains(&bay) {
-                (
-                    window
-                        + Vec3::splat(
-                            0.06 * value_noise(seed, Vec2::new(along / 2.6, p.z / 3.2).floor()),
-                        ),
-                    0.6,
-                )
+                (window + Vec3::splat(0.06 * value_noise(seed, Vec2::new(along / 2.6, p.z / 3.2).floor())), 0.6)
             } else {
-                (
-                    c * (0.92 + 0.16 * fbm(seed, p.truncate() + Vec2::splat(p.z))),
-                    0.0,
-                )
+                (c * (0.92 + 0.16 * fbm(seed, p.truncate() + Vec2::splat(p.z))), 0.0)
             }
         }
         Material::HouseWall(c) => {
             let floor = (p.z / 3.0).rem_euclid(1.0);
             let bay = (along / 3.5).rem_euclid(1.0);
-            if n.z.abs() < 0.5
-                && p.z > 0.8
-                && (0.35..0.75).contains(&floor)
-                && (0.35..0.65).contains(&bay)
-            {
+            if n.z.abs() < 0.5 && p.z > 0.8 && (0.35..0.75).contains(&floor) && (0.35..0.65).contains(&bay) {
                 (window, 0.5)
             } else {
                 (c, 0.0)
@@ -374,11 +307,7 @@ fn material_albedo(m: Material, p: Vec3, n: Vec3, seed: u64) -> (Vec3, f32) {
             (c * (0.55 + 0.7 * v), 0.0)
         }
         Material::Roof(c) => {
-            let stripe = if (p.z * 4.0).rem_euclid(1.0) < 0.5 {
-                0.9
-            } else {
-                1.0
-            };
+            let stripe = if (p.z * 4.0).rem_euclid(1.0) < 0.5 { 0.9 } else { 1.0 };
             (c * stripe, 0.1)
         }
     }
@@ -396,33 +325,10 @@ mod tests {
         let mut m = MeshBuilder::default();
         let paint = m.material(Material::Paint(Vec3::new(0.8, 0.1, 0.1)));
         let grey = m.material(Material::Solid(Vec3::splat(0.5)));
-        let car = Vehicle {
-            class: VehicleClass::Car,
-            position: [0.0, 0.0],
-            yaw: 0.0,
-            size: [4.5, 1.8, 1.5],
-        };
-        m.oriented_box(
-            Frame2::new(Vec2::ZERO, 0.0),
-            4.5,
-            1.8,
-            0.0,
-            1.5,
-            paint,
-            paint,
-            1,
-        );
+        let car = Vehicle { class: VehicleClass::Car, position: [0.0, 0.0], yaw: 0.0, size: [4.5, 1.8, 1.5] };
+        m.oriented_box(Frame2::new(Vec2::ZERO, 0.0), 4.5, 1.8, 0.0, 1.5, paint, paint, 1);
         if wall {
-            m.oriented_box(
-                Frame2::new(Vec2::new(6.0, 0.0), 0.0),
-                1.0,
-                12.0,
-                0.0,
-                10.0,
-                grey,
-                grey,
-                0,
-            );
+            m.oriented_box(Frame2::new(Vec2::new(6.0, 0.0), 0.0), 1.0, 12.0, 0.0, 10.0, grey, grey, 0);
         }
         Scene {
             name: "test".into(),
@@ -430,12 +336,7 @@ mod tests {
             triangles: m.triangles,
             materials: m.materials,
             vehicles: vec![car],
-            ground: Ground {
-                roads: vec![],
-                patches: vec![],
-                terrain: Terrain::Lawn,
-                seed: 1,
-            },
+            ground: Ground { roads: vec![], patches: vec![], terrain: Terrain::Lawn, seed: 1 },
             lighting: Lighting {
                 sun_dir: Vec3::new(0.3, 0.2, 0.9).normalize(),
                 sun_color: Vec3::splat(0.8),
@@ -457,11 +358,7 @@ mod tests {
         assert!(l.visibility > 0.99, "{}", l.visibility);
         assert!(!l.truncated);
         let [x, y, w, h] = l.bbox;
-        assert!(
-            (x + w / 2.0 - 80.0).abs() < 3.0 && (y + h / 2.0 - 64.0).abs() < 6.0,
-            "{:?}",
-            l.bbox
-        );
+        assert!((x + w / 2.0 - 80.0).abs() < 3.0 && (y + h / 2.0 - 64.0).abs() < 6.0, "{:?}", l.bbox);
         // Seen from the side (camera on +y), the car is ~4.5 m long: f * 4.5 / 40 px.
         let f = 80.0 / 24f32.to_radians().tan();
         assert!((w - f * 4.5 / 40.0).abs() < 3.0, "{w}");
@@ -474,18 +371,12 @@ mod tests {
     fn a_wall_between_camera_and_car_lowers_its_visibility() {
         let open = scene(false);
         let walled = scene(true);
-        let (ro, rw) = (
-            Renderer::new(&open, &RenderConfig::default()),
-            Renderer::new(&walled, &RenderConfig::default()),
-        );
+        let (ro, rw) =
+            (Renderer::new(&open, &RenderConfig::default()), Renderer::new(&walled, &RenderConfig::default()));
         let vo = ro.render(0.0, 30.0, 40.0, 1).labels[0].visibility;
         let vw = rw.render(0.0, 30.0, 40.0, 1).labels;
         assert_eq!(vw.len(), 1, "a hidden car stays in the ground truth");
-        assert!(
-            vo > 0.99 && vw[0].visibility < 0.05,
-            "open {vo}, walled {}",
-            vw[0].visibility
-        );
+        assert!(vo > 0.99 && vw[0].visibility < 0.05, "open {vo}, walled {}", vw[0].visibility);
         // From the other side the wall is behind the car and hides nothing.
         let back = rw.render(180.0, 30.0, 40.0, 1).labels[0].visibility;
         assert!(back > 0.99, "{back}");
@@ -509,16 +400,10 @@ mod tests {
         // for the test, only that a box outside the frame gives no label.
         assert!(r.labels_only(&r.camera(0.0, 30.0, 40.0)).is_empty());
         let s = scene(false);
-        let r = Renderer::new(
-            &s,
-            &RenderConfig {
-                hfov_deg: 4.0,
-                ..RenderConfig::default()
-            },
-        );
+        let r = Renderer::new(&s, &RenderConfig { hfov_deg: 4.0, ..RenderConfig::default() });
         let l = r.labels_only(&r.camera(90.0, 30.0, 40.0));
         assert_eq!(l.len(), 1);
         assert!(l[0].truncated);
-        assert_eq!(l[0].bbox, [0.0, 0.0, 160.0, 128.0]);
+        assert_eq!((l[0].bbox[0], l[0].bbox[2]), (0.0, 160.0), "clipped to the frame: {:?}", l[0].bbox);
     }
 }

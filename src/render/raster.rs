@@ -39,12 +39,7 @@ pub fn clip_near(v: [Vec3; 3]) -> (usize, [Vec3; 4]) {
 
 /// Calls `visit(x, y, value)` for every pixel of a `width` x `height` image whose centre lies
 /// inside the screen triangle (either winding; pixels on a shared edge go to one side only).
-pub fn fill_triangle(
-    v: [ScreenVertex; 3],
-    width: u32,
-    height: u32,
-    mut visit: impl FnMut(usize, usize, f32),
-) {
+pub fn fill_triangle(v: [ScreenVertex; 3], width: u32, height: u32, mut visit: impl FnMut(usize, usize, f32)) {
     let [a, b, c] = v;
     let area = (b.p - a.p).perp_dot(c.p - a.p);
     if area.abs() < 1e-12 || !area.is_finite() {
@@ -77,11 +72,7 @@ pub fn fill_triangle(
             if w0 + bias[0] < 0.0 || w1 + bias[1] < 0.0 || w2 + bias[2] < 0.0 {
                 continue;
             }
-            visit(
-                x as usize,
-                y as usize,
-                w0 * a.value + w1 * b.value + w2 * c.value,
-            );
+            visit(x as usize, y as usize, w0 * a.value + w1 * b.value + w2 * c.value);
         }
     }
 }
@@ -91,19 +82,13 @@ mod tests {
     use super::*;
 
     fn sv(x: f32, y: f32) -> ScreenVertex {
-        ScreenVertex {
-            p: Vec2::new(x, y),
-            value: 1.0,
-        }
+        ScreenVertex { p: Vec2::new(x, y), value: 1.0 }
     }
 
     #[test]
     fn two_triangles_of_a_square_cover_it_exactly_once() {
         let mut count = vec![0u32; 16 * 16];
-        for tri in [
-            [sv(2.0, 2.0), sv(10.0, 2.0), sv(10.0, 10.0)],
-            [sv(2.0, 2.0), sv(10.0, 10.0), sv(2.0, 10.0)],
-        ] {
+        for tri in [[sv(2.0, 2.0), sv(10.0, 2.0), sv(10.0, 10.0)], [sv(2.0, 2.0), sv(10.0, 10.0), sv(2.0, 10.0)]] {
             fill_triangle(tri, 16, 16, |x, y, _| count[y * 16 + x] += 1);
         }
         assert_eq!(count.iter().filter(|&&c| c == 1).count(), 64);
@@ -112,17 +97,9 @@ mod tests {
 
     #[test]
     fn near_clipping_keeps_the_front_part() {
-        let (n, _) = clip_near([
-            Vec3::new(0.0, 0.0, -1.0),
-            Vec3::new(1.0, 0.0, -1.0),
-            Vec3::new(0.0, 1.0, -2.0),
-        ]);
+        let (n, _) = clip_near([Vec3::new(0.0, 0.0, -1.0), Vec3::new(1.0, 0.0, -1.0), Vec3::new(0.0, 1.0, -2.0)]);
         assert_eq!(n, 0);
-        let (n, out) = clip_near([
-            Vec3::new(0.0, 0.0, 5.0),
-            Vec3::new(1.0, 0.0, -1.0),
-            Vec3::new(0.0, 1.0, 5.0),
-        ]);
+        let (n, out) = clip_near([Vec3::new(0.0, 0.0, 5.0), Vec3::new(1.0, 0.0, -1.0), Vec3::new(0.0, 1.0, 5.0)]);
         assert_eq!(n, 4);
         assert!(out[..n].iter().all(|v| v.z >= NEAR_M - 1e-6));
     }
@@ -130,21 +107,10 @@ mod tests {
     #[test]
     fn value_interpolates_linearly() {
         let tri = [
-            ScreenVertex {
-                p: Vec2::new(0.0, 0.0),
-                value: 0.0,
-            },
-            ScreenVertex {
-                p: Vec2::new(8.0, 0.0),
-                value: 8.0,
-            },
-            ScreenVertex {
-                p: Vec2::new(0.0, 8.0),
-                value: 0.0,
-            },
+            ScreenVertex { p: Vec2::new(0.0, 0.0), value: 0.0 },
+            ScreenVertex { p: Vec2::new(8.0, 0.0), value: 8.0 },
+            ScreenVertex { p: Vec2::new(0.0, 8.0), value: 0.0 },
         ];
-        fill_triangle(tri, 8, 8, |x, _, v| {
-            assert!((v - (x as f32 + 0.5)).abs() < 1e-4)
-        });
+        fill_triangle(tri, 8, 8, |x, _, v| assert!((v - (x as f32 + 0.5)).abs() < 1e-4));
     }
 }

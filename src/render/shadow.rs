@@ -21,26 +21,12 @@ impl ShadowMap {
     /// `extent_m` around O, at `size` x `size` texels.
     pub fn build(triangles: &[Triangle], sun_dir: Vec3, extent_m: f32, size: u32) -> Self {
         let toward_sun = sun_dir.normalize();
-        let helper = if toward_sun.z.abs() < 0.99 {
-            Vec3::Z
-        } else {
-            Vec3::X
-        };
+        let helper = if toward_sun.z.abs() < 0.99 { Vec3::Z } else { Vec3::X };
         let u = helper.cross(toward_sun).normalize();
         let v = toward_sun.cross(u);
-        let mut map = Self {
-            u,
-            v,
-            toward_sun,
-            extent_m,
-            size,
-            depth: vec![f32::INFINITY; (size * size) as usize],
-        };
+        let mut map = Self { u, v, toward_sun, extent_m, size, depth: vec![f32::INFINITY; (size * size) as usize] };
         for t in triangles {
-            let sv = t.v.map(|p| ScreenVertex {
-                p: map.texel(p),
-                value: -p.dot(toward_sun),
-            });
+            let sv = t.v.map(|p| ScreenVertex { p: map.texel(p), value: -p.dot(toward_sun) });
             let depth = &mut map.depth;
             fill_triangle(sv, size, size, |x, y, d| {
                 let slot = &mut depth[y * size as usize + x];
@@ -54,10 +40,7 @@ impl ShadowMap {
 
     fn texel(&self, p: Vec3) -> Vec2 {
         let s = self.size as f32 / (2.0 * self.extent_m);
-        Vec2::new(
-            (p.dot(self.u) + self.extent_m) * s,
-            (p.dot(self.v) + self.extent_m) * s,
-        )
+        Vec2::new((p.dot(self.u) + self.extent_m) * s, (p.dot(self.v) + self.extent_m) * s)
     }
 
     /// Share of sunlight reaching `p` in [0, 1] (1 = fully lit).
@@ -90,34 +73,13 @@ mod tests {
     fn a_tall_box_shadows_the_ground_away_from_the_sun() {
         let mut m = MeshBuilder::default();
         let mat = m.material(Material::Solid(Vec3::ONE));
-        m.oriented_box(
-            Frame2::new(Vec2::ZERO, 0.0),
-            4.0,
-            4.0,
-            0.0,
-            10.0,
-            mat,
-            mat,
-            0,
-        );
+        m.oriented_box(Frame2::new(Vec2::ZERO, 0.0), 4.0, 4.0, 0.0, 10.0, mat, mat, 0);
         // Sun in the east (+x), 45 degrees up: the shadow falls to the west.
         let sun = Vec3::new(1.0, 0.0, 1.0).normalize();
         let map = ShadowMap::build(&m.triangles, sun, 30.0, 512);
-        assert!(
-            map.light(Vec3::new(-6.0, 0.0, 0.0)) < 0.01,
-            "west of the box is in shadow"
-        );
-        assert!(
-            map.light(Vec3::new(6.0, 0.0, 0.0)) > 0.99,
-            "east of the box is lit"
-        );
-        assert!(
-            map.light(Vec3::new(-14.0, 0.0, 0.0)) > 0.99,
-            "beyond the shadow's length is lit"
-        );
-        assert!(
-            map.light(Vec3::new(0.0, 0.0, 10.0)) > 0.99,
-            "the roof is lit"
-        );
+        assert!(map.light(Vec3::new(-6.0, 0.0, 0.0)) < 0.01, "west of the box is in shadow");
+        assert!(map.light(Vec3::new(6.0, 0.0, 0.0)) > 0.99, "east of the box is lit");
+        assert!(map.light(Vec3::new(-14.0, 0.0, 0.0)) > 0.99, "beyond the shadow's length is lit");
+        assert!(map.light(Vec3::new(0.0, 0.0, 10.0)) > 0.99, "the roof is lit");
     }
 }

@@ -17,41 +17,18 @@ pub const TARGET_RADIUS_M: f32 = 12.0;
 
 /// The names and kinds of the preset's scenarios: `urban-01`, ..., `town-01`, ..., `rural-01`, ...
 pub fn scenario_list(per_kind: usize) -> Vec<(String, ScenarioKind)> {
-    ScenarioKind::ALL
-        .iter()
-        .flat_map(|&k| (1..=per_kind).map(move |i| (format!("{}-{i:02}", k.name()), k)))
-        .collect()
+    ScenarioKind::ALL.iter().flat_map(|&k| (1..=per_kind).map(move |i| (format!("{}-{i:02}", k.name()), k))).collect()
 }
 
 /// Something that stands on the ground: the occluders.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Prop {
-    /// A flat-roofed block with a window grid.
-    Building {
-        f: Frame2,
-        length: f32,
-        width: f32,
-        height: f32,
-        wall: Vec3,
-    },
+    /// A flat-roofed block with a window grid, and a plant room 2.5 m tall on the roof if `hut`.
+    Building { f: Frame2, length: f32, width: f32, height: f32, wall: Vec3, hut: bool },
     /// Walls with a gable roof (houses, barns, sheds).
-    Gabled {
-        f: Frame2,
-        length: f32,
-        width: f32,
-        wall_h: f32,
-        rise: f32,
-        wall: Material,
-        roof: Vec3,
-    },
+    Gabled { f: Frame2, length: f32, width: f32, wall_h: f32, rise: f32, wall: Material, roof: Vec3 },
     /// A trunk and an ellipsoid canopy.
-    Tree {
-        at: Vec2,
-        trunk_h: f32,
-        canopy_r: f32,
-        canopy_h: f32,
-        leaves: Vec3,
-    },
+    Tree { at: Vec2, trunk_h: f32, canopy_r: f32, canopy_h: f32, leaves: Vec3 },
     /// A grain silo.
     Silo { at: Vec2, radius: f32, height: f32 },
 }
@@ -60,34 +37,40 @@ impl Prop {
     /// Footprint as (frame, length, width) and top height.
     fn footprint(&self) -> (Frame2, f32, f32, f32) {
         match *self {
-            Prop::Building {
-                f,
-                length,
-                width,
-                height,
-                ..
-            } => (f, length, width, height),
-            Prop::Gabled {
-                f,
-                length,
-                width,
-                wall_h,
-                rise,
-                ..
-            } => (f, length + 0.6, width + 0.6, wall_h + rise),
-            Prop::Tree {
-                at,
-                canopy_r,
-                canopy_h,
-                ..
-            } => (
-                Frame2::new(at, 0.0),
-                2.0 * canopy_r,
-                2.0 * canopy_r,
-                canopy_h + canopy_r * 0.8,
-            ),
+            Prop::Building { f, length, width, height, hut, .. } => {
+                (f, length, width, height + if hut { 2.5 } else { 0.0 })
+            }
+            Prop::Gabled { f, length, width, wall_h, rise, .. } => (f, length + 0.6, width + 0.6, wall_h + rise),
+            Prop::Tree { at, canopy_r, canopy_h, .. } => {
+                (Frame2::new(at, 0.0), 2.0 * canopy_r, 2.0 * canopy_r, canopy_h + canopy_r * 0.8)
+            }
             Prop::Silo { at, radius, height } => {
-                (Frame2::new(at, 0.0), 2.0 * radius, 2.0 * radius, height)
+                (Frame2::new(at, 0.0), 2.0 * radius, 2.0 * radius, height + 0.5 * radius)
+            }
+        }
+    }
+
+    /// The prop lowered so its top is at most `limit` metres (a building loses its plant
+    /// room first; nothing goes below 3 m for buildings or 10% of its size for the rest).
+    fn capped(self, limit: f32) -> Prop {
+        let (.., top) = self.footprint();
+        let scale = (limit / top).clamp(0.1, 1.0);
+        match self {
+            Prop::Building { f, length, width, height, wall, .. } => {
+                Prop::Building { f, length, width, height: height.min(limit).max(3.0), wall, hut: false }
+            }
+            Prop::Silo { at, radius, height } => {
+                Prop::Silo { at, radius, height: (limit - 0.5 * radius).max(height * 0.1) }
+            }
+            Prop::Tree { at, trunk_h, canopy_r, canopy_h, leaves } => Prop::Tree {
+                at,
+                trunk_h: trunk_h * scale,
+                canopy_r: canopy_r * scale,
+                canopy_h: canopy_h * scale,
+                leaves,
+            },
+            Prop::Gabled { f, length, width, wall_h, rise, wall, roof } => {
+                Prop::Gabled { f, length, width, wall_h: wall_h * scale, rise: rise * scale, wall, roof }
             }
         }
     }
@@ -96,135 +79,48 @@ impl Prop {
         let t = |f: Frame2| Frame2::new(Vec2::from_angle(rot).rotate(f.origin), f.yaw + rot);
         let p = |v: Vec2| Vec2::from_angle(rot).rotate(v);
         match self {
-            Prop::Building {
-                f,
-                length,
-                width,
-                height,
-                wall,
-            } => Prop::Building {
-                f: t(f),
-                length,
-                width,
-                height,
-                wall,
-            },
-            Prop::Gabled {
-                f,
-                length,
-                width,
-                wall_h,
-                rise,
-                wall,
-                roof,
-            } => Prop::Gabled {
-                f: t(f),
-                length,
-                width,
-                wall_h,
-                rise,
-                wall,
-                roof,
-            },
-            Prop::Tree {
-                at,
-                trunk_h,
-                canopy_r,
-                canopy_h,
-                leaves,
-            } => Prop::Tree {
-                at: p(at),
-                trunk_h,
-                canopy_r,
-                canopy_h,
-                leaves,
-            },
-            Prop::Silo { at, radius, height } => Prop::Silo {
-                at: p(at),
-                radius,
-                height,
-            },
+            Prop::Building { f, length, width, height, wall, hut } => {
+                Prop::Building { f: t(f), length, width, height, wall, hut }
+            }
+            Prop::Gabled { f, length, width, wall_h, rise, wall, roof } => {
+                Prop::Gabled { f: t(f), length, width, wall_h, rise, wall, roof }
+            }
+            Prop::Tree { at, trunk_h, canopy_r, canopy_h, leaves } => {
+                Prop::Tree { at: p(at), trunk_h, canopy_r, canopy_h, leaves }
+            }
+            Prop::Silo { at, radius, height } => Prop::Silo { at: p(at), radius, height },
         }
     }
 
     fn build(&self, m: &mut MeshBuilder) {
         match *self {
-            Prop::Building {
-                f,
-                length,
-                width,
-                height,
-                wall,
-            } => {
+            Prop::Building { f, length, width, height, wall, hut } => {
                 let roof = m.material(Material::Solid(Vec3::new(0.32, 0.31, 0.30)));
                 let facade = m.material(Material::Facade(wall));
                 m.oriented_box(f, length, width, 0.0, height, roof, facade, 0);
-                // A rooftop plant room breaks the silhouette.
-                let hut = m.material(Material::Solid(wall * 0.8));
-                m.oriented_box(
-                    f.offset(length * 0.15, -width * 0.1),
-                    length * 0.3,
-                    width * 0.3,
-                    height,
-                    height + 2.5,
-                    roof,
-                    hut,
-                    0,
-                );
+                if hut {
+                    // A rooftop plant room breaks the silhouette.
+                    let hut_wall = m.material(Material::Solid(wall * 0.8));
+                    let at = f.offset(length * 0.15, -width * 0.1);
+                    m.oriented_box(at, length * 0.3, width * 0.3, height, height + 2.5, roof, hut_wall, 0);
+                }
             }
-            Prop::Gabled {
-                f,
-                length,
-                width,
-                wall_h,
-                rise,
-                wall,
-                roof,
-            } => {
+            Prop::Gabled { f, length, width, wall_h, rise, wall, roof } => {
                 let w = m.material(wall);
                 let r = m.material(Material::Roof(roof));
                 m.oriented_box(f, length, width, 0.0, wall_h, w, w, 0);
                 m.gable_roof(f, length, width, wall_h, rise, 0.3, r, w, 0);
             }
-            Prop::Tree {
-                at,
-                trunk_h,
-                canopy_r,
-                canopy_h,
-                leaves,
-            } => {
+            Prop::Tree { at, trunk_h, canopy_r, canopy_h, leaves } => {
                 let bark = m.material(Material::Solid(Vec3::new(0.28, 0.2, 0.13)));
                 let leaf = m.material(Material::Foliage(leaves));
-                m.oriented_box(
-                    Frame2::new(at, 0.4),
-                    0.45,
-                    0.45,
-                    0.0,
-                    trunk_h + 0.5,
-                    bark,
-                    bark,
-                    0,
-                );
-                m.ellipsoid(
-                    at.extend(canopy_h),
-                    Vec3::new(canopy_r, canopy_r, canopy_r * 0.8),
-                    6,
-                    10,
-                    leaf,
-                    0,
-                );
+                m.oriented_box(Frame2::new(at, 0.4), 0.45, 0.45, 0.0, trunk_h + 0.5, bark, bark, 0);
+                m.ellipsoid(at.extend(canopy_h), Vec3::new(canopy_r, canopy_r, canopy_r * 0.8), 6, 10, leaf, 0);
             }
             Prop::Silo { at, radius, height } => {
                 let metal = m.material(Material::Roof(Vec3::new(0.62, 0.63, 0.66)));
                 m.cylinder(at, radius, 0.0, height, 14, metal, metal, 0);
-                m.ellipsoid(
-                    at.extend(height),
-                    Vec3::new(radius, radius, radius * 0.5),
-                    3,
-                    14,
-                    metal,
-                    0,
-                );
+                m.ellipsoid(at.extend(height), Vec3::new(radius, radius, radius * 0.5), 3, 14, metal, 0);
             }
         }
     }
@@ -239,10 +135,7 @@ struct Rect {
 
 impl Rect {
     fn new(f: Frame2, length: f32, width: f32) -> Self {
-        Self {
-            f,
-            half: Vec2::new(length / 2.0, width / 2.0),
-        }
+        Self { f, half: Vec2::new(length / 2.0, width / 2.0) }
     }
 
     fn axes(&self) -> [Vec2; 2] {
@@ -289,23 +182,11 @@ struct Slot {
 impl Slot {
     fn lane(from: Vec2, to: Vec2, weight: f32) -> Self {
         let yaw = (to - from).to_angle();
-        Self {
-            from,
-            to,
-            yaw,
-            weight,
-            max_len: 13.0,
-        }
+        Self { from, to, yaw, weight, max_len: 13.0 }
     }
 
     fn spot(at: Vec2, yaw: f32, weight: f32, max_len: f32) -> Self {
-        Self {
-            from: at,
-            to: at,
-            yaw,
-            weight,
-            max_len,
-        }
+        Self { from: at, to: at, yaw, weight, max_len }
     }
 }
 
@@ -320,41 +201,16 @@ struct Layout {
 
 impl Layout {
     fn new(terrain: Terrain) -> Self {
-        Self {
-            roads: vec![],
-            patches: vec![],
-            props: vec![],
-            slots: vec![],
-            terrain,
-        }
+        Self { roads: vec![], patches: vec![], props: vec![], slots: vec![], terrain }
     }
 
     fn ground(&self, rot: f32, seed: u64) -> Ground {
         let r = |v: Vec2| Vec2::from_angle(rot).rotate(v);
         Ground {
-            roads: self
-                .roads
-                .iter()
-                .map(|x| Road {
-                    a: r(x.a),
-                    b: r(x.b),
-                    ..*x
-                })
-                .collect(),
-            patches: self
-                .patches
-                .iter()
-                .map(|x| Patch {
-                    centre: r(x.centre),
-                    yaw: x.yaw + rot,
-                    ..*x
-                })
-                .collect(),
+            roads: self.roads.iter().map(|x| Road { a: r(x.a), b: r(x.b), ..*x }).collect(),
+            patches: self.patches.iter().map(|x| Patch { centre: r(x.centre), yaw: x.yaw + rot, ..*x }).collect(),
             terrain: match self.terrain {
-                Terrain::Fields { cell_m, yaw } => Terrain::Fields {
-                    cell_m,
-                    yaw: yaw + rot,
-                },
+                Terrain::Fields { cell_m, yaw } => Terrain::Fields { cell_m, yaw: yaw + rot },
                 t => t,
             },
             seed,
@@ -365,24 +221,18 @@ impl Layout {
     fn try_prop(&mut self, p: Prop, keep_off_slots: bool) -> bool {
         let (f, l, w, _) = p.footprint();
         let r = Rect::new(f, l, w);
-        let g = Ground {
-            roads: self.roads.clone(),
-            patches: self.patches.clone(),
-            terrain: Terrain::Lawn,
-            seed: 0,
-        };
-        let corners = [
-            (-1.0, -1.0),
-            (1.0, -1.0),
-            (1.0, 1.0),
-            (-1.0, 1.0),
-            (0.0, 0.0),
-        ]
-        .map(|(a, b)| f.to_world(Vec2::new(a * l / 2.0, b * w / 2.0)));
+        let g = Ground { roads: self.roads.clone(), patches: self.patches.clone(), terrain: Terrain::Lawn, seed: 0 };
+        let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0), (0.0, 0.0)]
+            .map(|(a, b)| f.to_world(Vec2::new(a * l / 2.0, b * w / 2.0)));
         if corners.iter().any(|&c| g.is_paved(c, 0.3)) {
             return false;
         }
-        if keep_off_slots && self.slots.iter().any(|s| slot_rect(s).overlaps(&r, 0.5)) {
+        // A canopy may overhang a lane (vehicles are later kept from under it); its trunk may not.
+        let base = match p {
+            Prop::Tree { at, .. } => Rect::new(Frame2::new(at, 0.0), 1.5, 1.5),
+            _ => r,
+        };
+        if keep_off_slots && self.slots.iter().any(|s| slot_rect(s).overlaps(&base, 0.5)) {
             return false;
         }
         if self.props.iter().any(|q| {
@@ -457,38 +307,14 @@ fn urban(rng: &mut StdRng) -> Layout {
     // Lanes: right-hand traffic; vehicles keep out of the intersection box.
     for k in 0..main_lanes {
         let y = (k as f32 + 0.5) * 3.5;
-        lay.slots.push(Slot::lane(
-            Vec2::new(-TARGET_RADIUS_M, -y),
-            Vec2::new(TARGET_RADIUS_M, -y),
-            1.0,
-        ));
-        lay.slots.push(Slot::lane(
-            Vec2::new(TARGET_RADIUS_M, y),
-            Vec2::new(-TARGET_RADIUS_M, y),
-            1.0,
-        ));
+        lay.slots.push(Slot::lane(Vec2::new(-TARGET_RADIUS_M, -y), Vec2::new(TARGET_RADIUS_M, -y), 1.0));
+        lay.slots.push(Slot::lane(Vec2::new(TARGET_RADIUS_M, y), Vec2::new(-TARGET_RADIUS_M, y), 1.0));
     }
     let off = mh + 1.5;
-    lay.slots.push(Slot::lane(
-        Vec2::new(cross_x + 1.75, off),
-        Vec2::new(cross_x + 1.75, TARGET_RADIUS_M),
-        0.5,
-    ));
-    lay.slots.push(Slot::lane(
-        Vec2::new(cross_x - 1.75, -off),
-        Vec2::new(cross_x - 1.75, -TARGET_RADIUS_M),
-        0.5,
-    ));
-    lay.slots.push(Slot::lane(
-        Vec2::new(cross_x - 1.75, TARGET_RADIUS_M),
-        Vec2::new(cross_x - 1.75, off),
-        0.5,
-    ));
-    lay.slots.push(Slot::lane(
-        Vec2::new(cross_x + 1.75, -TARGET_RADIUS_M),
-        Vec2::new(cross_x + 1.75, -off),
-        0.5,
-    ));
+    lay.slots.push(Slot::lane(Vec2::new(cross_x + 1.75, off), Vec2::new(cross_x + 1.75, TARGET_RADIUS_M), 0.5));
+    lay.slots.push(Slot::lane(Vec2::new(cross_x - 1.75, -off), Vec2::new(cross_x - 1.75, -TARGET_RADIUS_M), 0.5));
+    lay.slots.push(Slot::lane(Vec2::new(cross_x - 1.75, TARGET_RADIUS_M), Vec2::new(cross_x - 1.75, off), 0.5));
+    lay.slots.push(Slot::lane(Vec2::new(cross_x + 1.75, -TARGET_RADIUS_M), Vec2::new(cross_x + 1.75, -off), 0.5));
     // Blocks: a row of buildings on each street front, or an open parking lot.
     let wall_colours = [
         Vec3::new(0.62, 0.58, 0.52),
@@ -503,20 +329,10 @@ fn urban(rng: &mut StdRng) -> Layout {
         if rng.random_bool(0.25) {
             // A parking lot with a couple of spots near the street.
             let size = Vec2::new(16.0, 14.0);
-            let centre = Vec2::new(
-                x_edge + sx * (size.x / 2.0 + 0.5),
-                y_edge + sy * (size.y / 2.0 + 0.5),
-            );
-            lay.patches.push(Patch {
-                centre,
-                yaw: 0.0,
-                size,
-                surface: Surface::Asphalt,
-                bay_m: 2.6,
-            });
+            let centre = Vec2::new(x_edge + sx * (size.x / 2.0 + 0.5), y_edge + sy * (size.y / 2.0 + 0.5));
+            lay.patches.push(Patch { centre, yaw: 0.0, size, surface: Surface::Asphalt, bay_m: 2.6 });
             let near = Vec2::new(centre.x - sx * 3.0, y_edge + sy * 3.0);
-            lay.slots
-                .push(Slot::spot(near, std::f32::consts::FRAC_PI_2, 0.6, 5.5));
+            lay.slots.push(Slot::spot(near, std::f32::consts::FRAC_PI_2, 0.6, 5.5));
             continue;
         }
         // Buildings along the main street, from the corner outwards.
@@ -526,16 +342,14 @@ fn urban(rng: &mut StdRng) -> Layout {
             let depth = rng.random_range(10.0..20.0f32);
             let height = rng.random_range(9.0..38.0f32);
             let setback = rng.random_range(0.0..1.5f32);
-            let centre = Vec2::new(
-                x + sx * frontage / 2.0,
-                y_edge + sy * (setback + depth / 2.0),
-            );
+            let centre = Vec2::new(x + sx * frontage / 2.0, y_edge + sy * (setback + depth / 2.0));
             let p = Prop::Building {
                 f: Frame2::new(centre, 0.0),
                 length: frontage,
                 width: depth,
                 height,
                 wall: pick_jitter(rng, &wall_colours, 0.1),
+                hut: height > 14.0,
             };
             lay.try_prop(p, true);
             x += sx * (frontage + rng.random_range(0.0..4.0f32));
@@ -553,6 +367,7 @@ fn urban(rng: &mut StdRng) -> Layout {
                 width: frontage,
                 height,
                 wall: pick_jitter(rng, &wall_colours, 0.1),
+                hut: height > 14.0,
             };
             lay.try_prop(p, true);
             y += sy * (frontage + rng.random_range(0.0..4.0f32));
@@ -560,10 +375,7 @@ fn urban(rng: &mut StdRng) -> Layout {
     }
     // A few street trees on the sidewalks' outer edge.
     for _ in 0..rng.random_range(0..5) {
-        let at = Vec2::new(
-            rng.random_range(-30.0..30.0f32),
-            pick(rng, &[-1.0f32, 1.0]) * (mh + 2.8),
-        );
+        let at = Vec2::new(rng.random_range(-30.0..30.0f32), pick(rng, &[-1.0f32, 1.0]) * (mh + 2.8));
         let tree = Prop::Tree {
             at,
             trunk_h: 3.0,
@@ -590,16 +402,8 @@ fn town(rng: &mut StdRng) -> Layout {
     };
     lay.roads.push(main);
     let hw = main.half_width();
-    lay.slots.push(Slot::lane(
-        Vec2::new(-TARGET_RADIUS_M, -1.6),
-        Vec2::new(TARGET_RADIUS_M, -1.6),
-        1.0,
-    ));
-    lay.slots.push(Slot::lane(
-        Vec2::new(TARGET_RADIUS_M, 1.6),
-        Vec2::new(-TARGET_RADIUS_M, 1.6),
-        1.0,
-    ));
+    lay.slots.push(Slot::lane(Vec2::new(-TARGET_RADIUS_M, -1.6), Vec2::new(TARGET_RADIUS_M, -1.6), 1.0));
+    lay.slots.push(Slot::lane(Vec2::new(TARGET_RADIUS_M, 1.6), Vec2::new(-TARGET_RADIUS_M, 1.6), 1.0));
     if rng.random_bool(0.5) {
         let x = rng.random_range(-8.0..8.0f32);
         let side = pick(rng, &[-1.0f32, 1.0]);
@@ -636,18 +440,15 @@ fn town(rng: &mut StdRng) -> Layout {
     for side in [-1.0f32, 1.0] {
         let mut x = rng.random_range(-44.0..-36.0f32);
         while x < 44.0 {
-            let (length, width) = (
-                rng.random_range(8.0..12.0f32),
-                rng.random_range(7.0..10.0f32),
-            );
-            let setback = rng.random_range(2.5..6.0f32);
+            let (length, width) = (rng.random_range(8.0..12.0f32), rng.random_range(7.0..10.0f32));
+            let setback = rng.random_range(2.0..4.5f32);
             let y = side * (hw + 2.0 + setback + width / 2.0);
             let f = Frame2::new(Vec2::new(x + length / 2.0, y), 0.0);
             let house = Prop::Gabled {
                 f,
                 length,
                 width,
-                wall_h: pick(rng, &[3.2f32, 5.8, 6.2]),
+                wall_h: pick(rng, &[3.4f32, 5.8, 6.2, 6.6]),
                 rise: rng.random_range(2.0..3.5),
                 wall: pick(rng, &walls),
                 roof: pick(rng, &roofs),
@@ -665,28 +466,31 @@ fn town(rng: &mut StdRng) -> Layout {
                     bay_m: 0.0,
                 });
                 if dx.abs() < TARGET_RADIUS_M {
-                    let yaw = if side > 0.0 {
-                        std::f32::consts::FRAC_PI_2
-                    } else {
-                        -std::f32::consts::FRAC_PI_2
-                    };
-                    lay.slots.push(Slot::spot(
-                        Vec2::new(dx, side * (hw + 2.0 + setback + 2.5)),
-                        yaw,
-                        1.2,
-                        5.5,
-                    ));
+                    let yaw = if side > 0.0 { std::f32::consts::FRAC_PI_2 } else { -std::f32::consts::FRAC_PI_2 };
+                    lay.slots.push(Slot::spot(Vec2::new(dx, side * (hw + 2.0 + setback + 2.5)), yaw, 2.0, 5.5));
                 }
             }
             x += length + rng.random_range(5.0..9.0f32);
         }
     }
-    // Garden and street trees.
-    for _ in 0..rng.random_range(8..16) {
-        let at = Vec2::new(
-            rng.random_range(-40.0..40.0f32),
-            pick(rng, &[-1.0f32, 1.0]) * rng.random_range(hw + 1.5..30.0),
-        );
+    // Street trees on the verges, their canopies over the sidewalk and the kerb.
+    for side in [-1.0f32, 1.0] {
+        let mut x = rng.random_range(-40.0..-34.0f32);
+        while x < 40.0 {
+            if rng.random_bool(0.6) {
+                let canopy_r = rng.random_range(2.4..3.6f32);
+                let at = Vec2::new(x, side * (hw + 2.3));
+                let leaves = jitter(rng, Vec3::new(0.18, 0.34, 0.12), 0.2);
+                let (trunk_h, canopy_h) = (rng.random_range(2.5..3.5), rng.random_range(5.0..7.0));
+                lay.try_prop(Prop::Tree { at, trunk_h, canopy_r, canopy_h, leaves }, true);
+            }
+            x += rng.random_range(7.0..12.0f32);
+        }
+    }
+    // Garden trees.
+    for _ in 0..rng.random_range(6..12) {
+        let at =
+            Vec2::new(rng.random_range(-40.0..40.0f32), pick(rng, &[-1.0f32, 1.0]) * rng.random_range(hw + 1.5..30.0));
         let canopy_r = rng.random_range(2.0..3.8f32);
         let tree = Prop::Tree {
             at,
@@ -701,10 +505,8 @@ fn town(rng: &mut StdRng) -> Layout {
 }
 
 fn rural(rng: &mut StdRng) -> Layout {
-    let mut lay = Layout::new(Terrain::Fields {
-        cell_m: rng.random_range(18.0..30.0),
-        yaw: rng.random_range(-0.3..0.3),
-    });
+    let mut lay =
+        Layout::new(Terrain::Fields { cell_m: rng.random_range(18.0..30.0), yaw: rng.random_range(-0.3..0.3) });
     let dirt = rng.random_bool(0.35);
     let road = Road {
         a: Vec2::new(-80.0, -3.0),
@@ -712,29 +514,13 @@ fn rural(rng: &mut StdRng) -> Layout {
         lanes_each_way: 1,
         lane_m: 3.0,
         sidewalk_m: 0.0,
-        surface: if dirt {
-            Surface::Dirt
-        } else {
-            Surface::Asphalt
-        },
-        centre_line: if dirt {
-            CentreLine::None
-        } else {
-            CentreLine::Dashed
-        },
+        surface: if dirt { Surface::Dirt } else { Surface::Asphalt },
+        centre_line: if dirt { CentreLine::None } else { CentreLine::Dashed },
         crosswalks: false,
     };
     lay.roads.push(road);
-    lay.slots.push(Slot::lane(
-        Vec2::new(-TARGET_RADIUS_M, -4.5),
-        Vec2::new(TARGET_RADIUS_M, -4.5),
-        0.8,
-    ));
-    lay.slots.push(Slot::lane(
-        Vec2::new(TARGET_RADIUS_M, -1.5),
-        Vec2::new(-TARGET_RADIUS_M, -1.5),
-        0.8,
-    ));
+    lay.slots.push(Slot::lane(Vec2::new(-TARGET_RADIUS_M, -4.5), Vec2::new(TARGET_RADIUS_M, -4.5), 0.8));
+    lay.slots.push(Slot::lane(Vec2::new(TARGET_RADIUS_M, -1.5), Vec2::new(-TARGET_RADIUS_M, -1.5), 0.8));
     // The farmyard north of the road with a barn at its back and sheds at its sides.
     let yard = Patch {
         centre: Vec2::new(rng.random_range(-3.0..3.0), 9.5),
@@ -745,49 +531,29 @@ fn rural(rng: &mut StdRng) -> Layout {
     };
     lay.patches.push(yard);
     for k in 0..3 {
-        let at = Vec2::new(
-            yard.centre.x - 8.0 + 8.0 * k as f32 + rng.random_range(-1.0..1.0),
-            rng.random_range(6.5..11.0),
-        );
-        lay.slots.push(Slot::spot(
-            at,
-            rng.random_range(0.0..std::f32::consts::TAU),
-            1.0,
-            9.0,
-        ));
+        let at =
+            Vec2::new(yard.centre.x - 8.0 + 8.0 * k as f32 + rng.random_range(-1.0..1.0), rng.random_range(8.5..12.5));
+        lay.slots.push(Slot::spot(at, rng.random_range(0.0..std::f32::consts::TAU), 1.0, 9.0));
     }
     let barn_len = rng.random_range(14.0..20.0f32);
     let barn = Prop::Gabled {
-        f: Frame2::new(
-            Vec2::new(yard.centre.x + rng.random_range(-4.0..4.0), 16.0 + 5.5),
-            0.0,
-        ),
+        f: Frame2::new(Vec2::new(yard.centre.x + rng.random_range(-4.0..4.0), 16.0 + 5.5), 0.0),
         length: barn_len,
         width: rng.random_range(9.0..11.0),
         wall_h: rng.random_range(5.0..7.0),
         rise: rng.random_range(3.0..4.5),
         wall: Material::Solid(pick(
             rng,
-            &[
-                Vec3::new(0.55, 0.14, 0.10),
-                Vec3::new(0.45, 0.32, 0.22),
-                Vec3::new(0.55, 0.55, 0.52),
-            ],
+            &[Vec3::new(0.55, 0.14, 0.10), Vec3::new(0.45, 0.32, 0.22), Vec3::new(0.55, 0.55, 0.52)],
         )),
-        roof: pick(
-            rng,
-            &[Vec3::new(0.35, 0.35, 0.37), Vec3::new(0.45, 0.18, 0.12)],
-        ),
+        roof: pick(rng, &[Vec3::new(0.35, 0.35, 0.37), Vec3::new(0.45, 0.18, 0.12)]),
     };
     lay.props.push(barn);
     for side in [-1.0f32, 1.0] {
         if rng.random_bool(0.8) {
             let shed = Prop::Gabled {
                 f: Frame2::new(
-                    Vec2::new(
-                        yard.centre.x + side * rng.random_range(14.0..17.0),
-                        rng.random_range(7.0..12.0),
-                    ),
+                    Vec2::new(yard.centre.x + side * rng.random_range(14.0..17.0), rng.random_range(7.0..12.0)),
                     std::f32::consts::FRAC_PI_2,
                 ),
                 length: rng.random_range(5.0..8.0),
@@ -796,11 +562,7 @@ fn rural(rng: &mut StdRng) -> Layout {
                 rise: rng.random_range(1.0..1.8),
                 wall: Material::Solid(pick(
                     rng,
-                    &[
-                        Vec3::new(0.50, 0.38, 0.25),
-                        Vec3::new(0.6, 0.6, 0.58),
-                        Vec3::new(0.3, 0.35, 0.3),
-                    ],
+                    &[Vec3::new(0.50, 0.38, 0.25), Vec3::new(0.6, 0.6, 0.58), Vec3::new(0.3, 0.35, 0.3)],
                 )),
                 roof: Vec3::new(0.5, 0.5, 0.52),
             };
@@ -809,10 +571,7 @@ fn rural(rng: &mut StdRng) -> Layout {
     }
     if rng.random_bool(0.6) {
         let silo = Prop::Silo {
-            at: Vec2::new(
-                yard.centre.x + pick(rng, &[-1.0f32, 1.0]) * (barn_len / 2.0 + 3.5),
-                21.0,
-            ),
+            at: Vec2::new(yard.centre.x + pick(rng, &[-1.0f32, 1.0]) * (barn_len / 2.0 + 3.5), 21.0),
             radius: rng.random_range(2.0..3.0),
             height: rng.random_range(10.0..14.0),
         };
@@ -835,10 +594,7 @@ fn rural(rng: &mut StdRng) -> Layout {
         x += rng.random_range(5.0..9.0f32);
     }
     for _ in 0..rng.random_range(4..10) {
-        let at = Vec2::new(
-            rng.random_range(-40.0..40.0f32),
-            rng.random_range(-35.0..35.0f32),
-        );
+        let at = Vec2::new(rng.random_range(-40.0..40.0f32), rng.random_range(-35.0..35.0f32));
         let canopy_r = rng.random_range(2.5..5.0f32);
         let tree = Prop::Tree {
             at,
@@ -891,11 +647,8 @@ fn place_vehicles(rng: &mut StdRng, kind: ScenarioKind, lay: &Layout) -> Vec<Veh
         }
         let class = pick_class(rng, class_weights(kind));
         let (l, w, h) = class.nominal_size();
-        let size = [
-            l * rng.random_range(0.94..1.06),
-            w * rng.random_range(0.97..1.03),
-            h * rng.random_range(0.94..1.05),
-        ];
+        let size =
+            [l * rng.random_range(0.94..1.06), w * rng.random_range(0.97..1.03), h * rng.random_range(0.94..1.05)];
         let mut r = rng.random_range(0.0..total);
         let Some(slot) = lay.slots.iter().find(|s| {
             r -= s.weight;
@@ -913,21 +666,12 @@ fn place_vehicles(rng: &mut StdRng, kind: ScenarioKind, lay: &Layout) -> Vec<Veh
         }
         let yaw = slot.yaw + rng.random_range(-0.04..0.04);
         let rect = Rect::new(Frame2::new(pos, yaw), size[0], size[1]);
-        let clear = out.iter().all(|v| {
-            !Rect::new(
-                Frame2::new(Vec2::from(v.position), v.yaw),
-                v.size[0],
-                v.size[1],
-            )
-            .overlaps(&rect, 1.0)
-        }) && obstacles.iter().all(|o| !o.overlaps(&rect, 0.4));
+        let clear = out
+            .iter()
+            .all(|v| !Rect::new(Frame2::new(Vec2::from(v.position), v.yaw), v.size[0], v.size[1]).overlaps(&rect, 1.0))
+            && obstacles.iter().all(|o| !o.overlaps(&rect, 0.4));
         if clear {
-            out.push(Vehicle {
-                class,
-                position: pos.to_array(),
-                yaw,
-                size,
-            });
+            out.push(Vehicle { class, position: pos.to_array(), yaw, size });
         }
     }
     out
@@ -942,16 +686,7 @@ fn build_vehicle(m: &mut MeshBuilder, v: &Vehicle, object: u16, rng: &mut StdRng
     let wheels = |m: &mut MeshBuilder, xs: &[f32], r: f32| {
         for &x in xs {
             for s in [-1.0f32, 1.0] {
-                m.oriented_box(
-                    f.offset(x, s * (w / 2.0 - 0.14)),
-                    r * 2.0,
-                    0.28,
-                    0.0,
-                    r * 2.0,
-                    rubber,
-                    rubber,
-                    object,
-                );
+                m.oriented_box(f.offset(x, s * (w / 2.0 - 0.14)), r * 2.0, 0.28, 0.0, r * 2.0, rubber, rubber, object);
             }
         }
     };
@@ -967,58 +702,16 @@ fn build_vehicle(m: &mut MeshBuilder, v: &Vehicle, object: u16, rng: &mut StdRng
         VehicleClass::Van => {
             let paint = m.material(Material::Paint(pick_jitter(
                 rng,
-                &[
-                    CAR_COLOURS[0],
-                    CAR_COLOURS[1],
-                    CAR_COLOURS[5],
-                    CAR_COLOURS[4],
-                    CAR_COLOURS[3],
-                ],
+                &[CAR_COLOURS[0], CAR_COLOURS[1], CAR_COLOURS[5], CAR_COLOURS[4], CAR_COLOURS[3]],
                 0.06,
             )));
             wheels(m, &[-(l / 2.0 - 0.9), l / 2.0 - 0.9], 0.34);
             let hood = 0.85;
-            m.oriented_box(
-                f.offset(-hood / 2.0, 0.0),
-                l - hood,
-                w,
-                0.3,
-                h,
-                paint,
-                paint,
-                object,
-            );
-            m.oriented_box(
-                f.offset(l / 2.0 - hood / 2.0, 0.0),
-                hood,
-                w,
-                0.3,
-                1.05,
-                paint,
-                paint,
-                object,
-            );
+            m.oriented_box(f.offset(-hood / 2.0, 0.0), l - hood, w, 0.3, h, paint, paint, object);
+            m.oriented_box(f.offset(l / 2.0 - hood / 2.0, 0.0), hood, w, 0.3, 1.05, paint, paint, object);
             // Windscreen and front side windows as thin glass slabs on the body.
-            m.oriented_box(
-                f.offset(l / 2.0 - hood + 0.02, 0.0),
-                0.06,
-                w * 0.9,
-                1.15,
-                h - 0.15,
-                glass,
-                glass,
-                object,
-            );
-            m.oriented_box(
-                f.offset(l / 2.0 - hood - 0.6, 0.0),
-                1.0,
-                w + 0.04,
-                1.2,
-                h - 0.25,
-                glass,
-                glass,
-                object,
-            );
+            m.oriented_box(f.offset(l / 2.0 - hood + 0.02, 0.0), 0.06, w * 0.9, 1.15, h - 0.15, glass, glass, object);
+            m.oriented_box(f.offset(l / 2.0 - hood - 0.6, 0.0), 1.0, w + 0.04, 1.2, h - 0.25, glass, glass, object);
         }
         VehicleClass::Truck => {
             let cab_paint = m.material(Material::Paint(pick_jitter(rng, &CAR_COLOURS, 0.08)));
@@ -1034,11 +727,7 @@ fn build_vehicle(m: &mut MeshBuilder, v: &Vehicle, object: u16, rng: &mut StdRng
             );
             let cargo = m.material(Material::Paint(jitter(rng, cargo_colour, 0.05)));
             let chassis = m.material(Material::Solid(Vec3::splat(0.12)));
-            wheels(
-                m,
-                &[l / 2.0 - 1.1, -(l / 2.0 - 1.3), -(l / 2.0 - 2.5)],
-                0.45,
-            );
+            wheels(m, &[l / 2.0 - 1.1, -(l / 2.0 - 1.3), -(l / 2.0 - 2.5)], 0.45);
             m.oriented_box(f, l, w - 0.3, 0.45, 1.0, chassis, chassis, object);
             let cab_len = 2.1;
             m.oriented_box(
@@ -1051,37 +740,10 @@ fn build_vehicle(m: &mut MeshBuilder, v: &Vehicle, object: u16, rng: &mut StdRng
                 cab_paint,
                 object,
             );
-            m.oriented_box(
-                f.offset(l / 2.0 - 0.04, 0.0),
-                0.1,
-                w * 0.88,
-                1.6,
-                h - 0.6,
-                glass,
-                glass,
-                object,
-            );
-            m.oriented_box(
-                f.offset(l / 2.0 - 0.8, 0.0),
-                0.9,
-                w + 0.04,
-                1.7,
-                h - 0.7,
-                glass,
-                glass,
-                object,
-            );
+            m.oriented_box(f.offset(l / 2.0 - 0.04, 0.0), 0.1, w * 0.88, 1.6, h - 0.6, glass, glass, object);
+            m.oriented_box(f.offset(l / 2.0 - 0.8, 0.0), 0.9, w + 0.04, 1.7, h - 0.7, glass, glass, object);
             let cargo_len = l - cab_len - 0.3;
-            m.oriented_box(
-                f.offset(-l / 2.0 + cargo_len / 2.0, 0.0),
-                cargo_len,
-                w,
-                1.0,
-                h,
-                cargo,
-                cargo,
-                object,
-            );
+            m.oriented_box(f.offset(-l / 2.0 + cargo_len / 2.0, 0.0), cargo_len, w, 1.0, h, cargo, cargo, object);
         }
         VehicleClass::Bus => {
             let colour = pick(
@@ -1098,26 +760,8 @@ fn build_vehicle(m: &mut MeshBuilder, v: &Vehicle, object: u16, rng: &mut StdRng
             let roof = m.material(Material::Solid(Vec3::splat(0.82)));
             wheels(m, &[l / 2.0 - 2.4, -(l / 2.0 - 3.0)], 0.5);
             m.oriented_box(f, l, w, 0.35, h, roof, paint, object);
-            m.oriented_box(
-                f.offset(-0.3, 0.0),
-                l - 1.6,
-                w + 0.04,
-                1.45,
-                2.6,
-                glass,
-                glass,
-                object,
-            );
-            m.oriented_box(
-                f.offset(l / 2.0 - 0.02, 0.0),
-                0.08,
-                w * 0.92,
-                1.0,
-                2.75,
-                glass,
-                glass,
-                object,
-            );
+            m.oriented_box(f.offset(-0.3, 0.0), l - 1.6, w + 0.04, 1.45, 2.6, glass, glass, object);
+            m.oriented_box(f.offset(l / 2.0 - 0.02, 0.0), 0.08, w * 0.92, 1.0, 2.75, glass, glass, object);
         }
     }
 }
@@ -1134,10 +778,7 @@ fn height_limit(r: &Rect, cameras: &[Vec3]) -> Option<f32> {
             lower(c.z - 3.0);
         }
         // The sight line rises from O to the camera: its first point over the footprint is its lowest.
-        if let Some(t) = (0..=200)
-            .map(|i| i as f32 / 200.0)
-            .find(|&t| r.contains(centre.lerp(*c, t).truncate(), 0.5))
-        {
+        if let Some(t) = (0..=200).map(|i| i as f32 / 200.0).find(|&t| r.contains(centre.lerp(*c, t).truncate(), 0.5)) {
             lower(centre.lerp(*c, t).z - 0.5);
         }
     }
@@ -1147,16 +788,8 @@ fn height_limit(r: &Rect, cameras: &[Vec3]) -> Option<f32> {
 /// Builds one scenario's world. `attempt` re-draws the layout when a screened layout
 /// does not pose an active problem; `cameras` are the grid's camera positions: props are
 /// kept below them and below their lines of sight to O (see [`height_limit`]).
-pub fn build_scene(
-    seed: u64,
-    name: &str,
-    kind: ScenarioKind,
-    index: usize,
-    attempt: u32,
-    cameras: &[Vec3],
-) -> Scene {
-    let mut rng =
-        StdRng::seed_from_u64(mix_seed(&[seed, kind as u64, index as u64, attempt as u64]));
+pub fn build_scene(seed: u64, name: &str, kind: ScenarioKind, index: usize, attempt: u32, cameras: &[Vec3]) -> Scene {
+    let mut rng = StdRng::seed_from_u64(mix_seed(&[seed, kind as u64, index as u64, attempt as u64]));
     let mut lay = match kind {
         ScenarioKind::Urban => urban(&mut rng),
         ScenarioKind::Town => town(&mut rng),
@@ -1168,11 +801,7 @@ pub fn build_scene(
     let mut m = MeshBuilder::default();
     let vehicles: Vec<Vehicle> = vehicles_local
         .iter()
-        .map(|v| Vehicle {
-            position: turn(Vec2::from(v.position)).to_array(),
-            yaw: v.yaw + rot,
-            ..v.clone()
-        })
+        .map(|v| Vehicle { position: turn(Vec2::from(v.position)).to_array(), yaw: v.yaw + rot, ..v.clone() })
         .collect();
     for (k, v) in vehicles.iter().enumerate() {
         build_vehicle(&mut m, v, k as u16 + 1, &mut rng);
@@ -1183,57 +812,7 @@ pub fn build_scene(
         let (f, l, w, top) = p.footprint();
         if let Some(limit) = height_limit(&Rect::new(f, l, w), cameras) {
             if top > limit {
-                let scale = (limit / top).max(0.1);
-                *p = match *p {
-                    Prop::Building {
-                        f,
-                        length,
-                        width,
-                        height,
-                        wall,
-                    } => Prop::Building {
-                        f,
-                        length,
-                        width,
-                        height: (height * scale).max(3.0),
-                        wall,
-                    },
-                    Prop::Silo { at, radius, height } => Prop::Silo {
-                        at,
-                        radius,
-                        height: height * scale,
-                    },
-                    Prop::Tree {
-                        at,
-                        trunk_h,
-                        canopy_r,
-                        canopy_h,
-                        leaves,
-                    } => Prop::Tree {
-                        at,
-                        trunk_h: trunk_h * scale,
-                        canopy_r: canopy_r * scale,
-                        canopy_h: canopy_h * scale,
-                        leaves,
-                    },
-                    Prop::Gabled {
-                        f,
-                        length,
-                        width,
-                        wall_h,
-                        rise,
-                        wall,
-                        roof,
-                    } => Prop::Gabled {
-                        f,
-                        length,
-                        width,
-                        wall_h: wall_h * scale,
-                        rise: rise * scale,
-                        wall,
-                        roof,
-                    },
-                };
+                *p = p.capped(limit);
             }
         }
         let (f, l, w, top) = p.footprint();
@@ -1244,13 +823,8 @@ pub fn build_scene(
     let sun_el = rng.random_range(35f32..70.0).to_radians();
     let warmth = rng.random_range(0.0..1.0f32);
     let lighting = Lighting {
-        sun_dir: Vec3::new(
-            sun_el.cos() * sun_az.cos(),
-            sun_el.cos() * sun_az.sin(),
-            sun_el.sin(),
-        ),
-        sun_color: Vec3::new(1.0, 0.96 - 0.06 * warmth, 0.90 - 0.12 * warmth)
-            * rng.random_range(0.72..0.9),
+        sun_dir: Vec3::new(sun_el.cos() * sun_az.cos(), sun_el.cos() * sun_az.sin(), sun_el.sin()),
+        sun_color: Vec3::new(1.0, 0.96 - 0.06 * warmth, 0.90 - 0.12 * warmth) * rng.random_range(0.72..0.9),
         ambient: Vec3::new(0.36, 0.39, 0.46) * rng.random_range(0.85..1.1),
         sky: Vec3::new(0.74, 0.81, 0.90),
     };
@@ -1288,24 +862,12 @@ mod tests {
         let cams = cameras();
         for (i, (name, kind)) in scenario_list(2).into_iter().enumerate() {
             let s = build_scene(11, &name, kind, i, 0, &cams);
-            assert!(
-                (3..=8).contains(&s.vehicles.len()),
-                "{name}: {}",
-                s.vehicles.len()
-            );
+            assert!((3..=8).contains(&s.vehicles.len()), "{name}: {}", s.vehicles.len());
             for (a, va) in s.vehicles.iter().enumerate() {
                 assert!(Vec2::from(va.position).length() <= TARGET_RADIUS_M + 1e-3);
-                let ra = Rect::new(
-                    Frame2::new(Vec2::from(va.position), va.yaw),
-                    va.size[0],
-                    va.size[1],
-                );
+                let ra = Rect::new(Frame2::new(Vec2::from(va.position), va.yaw), va.size[0], va.size[1]);
                 for vb in &s.vehicles[a + 1..] {
-                    let rb = Rect::new(
-                        Frame2::new(Vec2::from(vb.position), vb.yaw),
-                        vb.size[0],
-                        vb.size[1],
-                    );
+                    let rb = Rect::new(Frame2::new(Vec2::from(vb.position), vb.yaw), vb.size[0], vb.size[1]);
                     assert!(!ra.overlaps(&rb, 0.0), "{name}: vehicles overlap");
                 }
             }
@@ -1323,14 +885,9 @@ mod tests {
             let s = build_scene(5, &name, kind, i, 0, &cams);
             for c in &cams {
                 for t in &s.triangles {
-                    let near_xy =
-                        t.v.iter()
-                            .any(|v| (v.truncate() - c.truncate()).length() < 1.0);
+                    let near_xy = t.v.iter().any(|v| (v.truncate() - c.truncate()).length() < 1.0);
                     if near_xy {
-                        assert!(
-                            t.v.iter().all(|v| v.z < c.z - 1.0),
-                            "{name}: a prop reaches the camera at {c}"
-                        );
+                        assert!(t.v.iter().all(|v| v.z < c.z - 1.0), "{name}: a prop reaches the camera at {c}");
                     }
                 }
             }
@@ -1351,19 +908,10 @@ mod tests {
     #[test]
     fn rectangles_overlap_by_separating_axes() {
         let a = Rect::new(Frame2::new(Vec2::ZERO, 0.0), 4.0, 2.0);
-        assert!(a.overlaps(
-            &Rect::new(Frame2::new(Vec2::new(3.9, 0.0), 0.0), 4.0, 2.0),
-            0.0
-        ));
-        assert!(!a.overlaps(
-            &Rect::new(Frame2::new(Vec2::new(4.1, 0.0), 0.0), 4.0, 2.0),
-            0.0
-        ));
+        assert!(a.overlaps(&Rect::new(Frame2::new(Vec2::new(3.9, 0.0), 0.0), 4.0, 2.0), 0.0));
+        assert!(!a.overlaps(&Rect::new(Frame2::new(Vec2::new(4.1, 0.0), 0.0), 4.0, 2.0), 0.0));
         // Rotated 45 degrees: corners reach further.
-        assert!(a.overlaps(
-            &Rect::new(Frame2::new(Vec2::new(3.3, 0.0), 0.785), 2.0, 2.0),
-            0.0
-        ));
+        assert!(a.overlaps(&Rect::new(Frame2::new(Vec2::new(3.3, 0.0), 0.785), 2.0, 2.0), 0.0));
         assert!(a.contains(Vec2::new(1.9, 0.9), 0.0) && !a.contains(Vec2::new(2.1, 0.0), 0.0));
     }
 }

@@ -73,9 +73,7 @@ impl Road {
     /// Whether `p` lies on the paved road (sidewalks excluded), with `margin` metres extra.
     pub fn contains(&self, p: Vec2, margin: f32) -> bool {
         let (along, across) = self.local(p);
-        along >= -margin
-            && along <= self.length() + margin
-            && across.abs() <= self.half_width() + margin
+        along >= -margin && along <= self.length() + margin && across.abs() <= self.half_width() + margin
     }
 }
 
@@ -141,8 +139,7 @@ const YELLOW: Vec3 = Vec3::new(0.82, 0.66, 0.16);
 impl Ground {
     /// Whether `p` is on any road or patch (with `margin` metres extra).
     pub fn is_paved(&self, p: Vec2, margin: f32) -> bool {
-        self.roads.iter().any(|r| r.contains(p, margin))
-            || self.patches.iter().any(|q| q.contains(p, margin))
+        self.roads.iter().any(|r| r.contains(p, margin)) || self.patches.iter().any(|q| q.contains(p, margin))
     }
 
     /// The ground colour (albedo in [0, 1]) at world point `p`.
@@ -192,8 +189,8 @@ impl Ground {
                     if across.abs() - hw < 0.2 {
                         return Vec3::splat(0.62);
                     }
-                    let joint = (along / 1.5).rem_euclid(1.0) < 0.04
-                        || ((across.abs() - hw) / 1.5).rem_euclid(1.0) < 0.04;
+                    let joint =
+                        (along / 1.5).rem_euclid(1.0) < 0.04 || ((across.abs() - hw) / 1.5).rem_euclid(1.0) < 0.04;
                     let v = if joint { 0.38 } else { 0.50 + 0.06 * (n - 0.5) };
                     return Vec3::splat(v);
                 }
@@ -203,9 +200,7 @@ impl Ground {
     }
 
     fn near_other_road(&self, road: &Road, p: Vec2) -> bool {
-        self.roads
-            .iter()
-            .any(|r| !std::ptr::eq(r, road) && r.contains(p, 0.0))
+        self.roads.iter().any(|r| !std::ptr::eq(r, road) && r.contains(p, 0.0))
     }
 
     fn road_marking(&self, road: &Road, along: f32, across: f32) -> Option<Vec3> {
@@ -221,8 +216,7 @@ impl Ground {
                 let (o_along, o_across) = other.local(p);
                 let edge = o_across.abs() - other.half_width();
                 if (0.8..3.8).contains(&edge) && o_along >= 0.0 && o_along <= other.length() {
-                    return ((across / 0.6).rem_euclid(2.0) < 1.0 && across.abs() < hw - 0.3)
-                        .then_some(WHITE);
+                    return ((across / 0.6).rem_euclid(2.0) < 1.0 && across.abs() < hw - 0.3).then_some(WHITE);
                 }
             }
         }
@@ -254,13 +248,8 @@ impl Ground {
     fn terrain_colour(&self, p: Vec2, n: f32, fine: f32) -> Vec3 {
         match self.terrain {
             Terrain::Plaza => {
-                let joint =
-                    (p.x / 2.0).rem_euclid(1.0) < 0.03 || (p.y / 2.0).rem_euclid(1.0) < 0.03;
-                let tile = hash2(
-                    self.seed,
-                    (p.x / 2.0).floor() as i64,
-                    (p.y / 2.0).floor() as i64,
-                );
+                let joint = (p.x / 2.0).rem_euclid(1.0) < 0.03 || (p.y / 2.0).rem_euclid(1.0) < 0.03;
+                let tile = hash2(self.seed, (p.x / 2.0).floor() as i64, (p.y / 2.0).floor() as i64);
                 if joint {
                     Vec3::splat(0.36)
                 } else {
@@ -273,10 +262,7 @@ impl Ground {
                 let (cx, cy) = ((l.x / cell_m).floor() as i64, (l.y / cell_m).floor() as i64);
                 let crop = hash2(self.seed ^ 0xF1E1D, cx, cy);
                 // A grass strip between fields.
-                let (fx, fy) = (
-                    (l.x / cell_m).rem_euclid(1.0),
-                    (l.y / cell_m).rem_euclid(1.0),
-                );
+                let (fx, fy) = ((l.x / cell_m).rem_euclid(1.0), (l.y / cell_m).rem_euclid(1.0));
                 if fx < 0.04 || fy < 0.04 {
                     return grass(n, fine) * 0.9;
                 }
@@ -288,8 +274,7 @@ impl Ground {
                     2 => Vec3::new(0.42, 0.32, 0.22), // ploughed soil
                     _ => Vec3::new(0.36, 0.46, 0.18), // pasture
                 };
-                colour * (0.78 + 0.22 * stripe) * (0.92 + 0.16 * n)
-                    + Vec3::splat(0.03 * (fine - 0.5))
+                colour * (0.78 + 0.22 * stripe) * (0.92 + 0.16 * n) + Vec3::splat(0.03 * (fine - 0.5))
             }
         }
     }
@@ -302,12 +287,8 @@ fn grass(n: f32, fine: f32) -> Vec3 {
 fn surface_colour(s: Surface, n: f32, fine: f32) -> Vec3 {
     match s {
         Surface::Asphalt => Vec3::splat(0.20 + 0.05 * (n - 0.5) + 0.04 * (fine - 0.5)),
-        Surface::Concrete => {
-            Vec3::new(0.56, 0.55, 0.52) * (0.94 + 0.1 * n) + Vec3::splat(0.03 * (fine - 0.5))
-        }
-        Surface::Dirt => {
-            Vec3::new(0.45, 0.37, 0.26) * (0.85 + 0.3 * n) + Vec3::splat(0.05 * (fine - 0.5))
-        }
+        Surface::Concrete => Vec3::new(0.56, 0.55, 0.52) * (0.94 + 0.1 * n) + Vec3::splat(0.03 * (fine - 0.5)),
+        Surface::Dirt => Vec3::new(0.45, 0.37, 0.26) * (0.85 + 0.3 * n) + Vec3::splat(0.05 * (fine - 0.5)),
     }
 }
 
@@ -334,10 +315,7 @@ pub fn value_noise(seed: u64, p: Vec2) -> f32 {
 
 /// Three octaves of value noise, in [0, 1).
 pub fn fbm(seed: u64, p: Vec2) -> f32 {
-    (value_noise(seed, p) * 4.0
-        + value_noise(seed ^ 1, p * 2.1) * 2.0
-        + value_noise(seed ^ 2, p * 4.3))
-        / 7.0
+    (value_noise(seed, p) * 4.0 + value_noise(seed ^ 1, p * 2.1) * 2.0 + value_noise(seed ^ 2, p * 4.3)) / 7.0
 }
 
 #[cfg(test)]
@@ -368,17 +346,10 @@ mod tests {
         let road = g.albedo(Vec2::new(1.3, 2.0));
         let walk = g.albedo(Vec2::new(1.3, 8.5));
         let lawn = g.albedo(Vec2::new(1.3, 20.0));
-        assert!(
-            road.x < 0.3 && (road.x - road.y).abs() < 1e-6,
-            "asphalt is dark grey: {road}"
-        );
+        assert!(road.x < 0.3 && (road.x - road.y).abs() < 1e-6, "asphalt is dark grey: {road}");
         assert!(walk.x > 0.3, "sidewalk is light: {walk}");
         assert!(lawn.y > lawn.x && lawn.y > lawn.z, "grass is green: {lawn}");
-        assert_eq!(
-            g.albedo(Vec2::new(0.0, 0.15)),
-            YELLOW,
-            "double yellow centre line"
-        );
+        assert_eq!(g.albedo(Vec2::new(0.0, 0.15)), YELLOW, "double yellow centre line");
         assert!(g.is_paved(Vec2::new(0.0, 6.9), 0.0) && !g.is_paved(Vec2::new(0.0, 7.1), 0.0));
     }
 

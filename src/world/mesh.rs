@@ -50,11 +50,7 @@ impl MeshBuilder {
     }
 
     fn tri(&mut self, v: [Vec3; 3], material: u16, object: u16) {
-        self.triangles.push(Triangle {
-            v,
-            material,
-            object,
-        });
+        self.triangles.push(Triangle { v, material, object });
     }
 
     /// A planar quad a-b-c-d (in order around its edge).
@@ -78,8 +74,7 @@ impl MeshBuilder {
         object: u16,
     ) {
         let (hl, hw) = (length / 2.0, width / 2.0);
-        let c =
-            [(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)].map(|(a, b)| f.to_world(Vec2::new(a, b)));
+        let c = [(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)].map(|(a, b)| f.to_world(Vec2::new(a, b)));
         let lo = c.map(|p| p.extend(z0));
         let hi = c.map(|p| p.extend(z1));
         self.quad(hi[0], hi[1], hi[2], hi[3], top, object);
@@ -107,56 +102,29 @@ impl MeshBuilder {
         let (hl, hw) = (length / 2.0 + overhang, width / 2.0 + overhang);
         let p = |a: f32, b: f32, z: f32| f.to_world(Vec2::new(a, b)).extend(z);
         let (r0, r1) = (p(-hl, 0.0, z0 + rise), p(hl, 0.0, z0 + rise));
-        let (a0, a1, b0, b1) = (
-            p(-hl, -hw, z0),
-            p(hl, -hw, z0),
-            p(-hl, hw, z0),
-            p(hl, hw, z0),
-        );
+        let (a0, a1, b0, b1) = (p(-hl, -hw, z0), p(hl, -hw, z0), p(-hl, hw, z0), p(hl, hw, z0));
         self.quad(a0, a1, r1, r0, roof, object);
         self.quad(b1, b0, r0, r1, roof, object);
         // Gable ends sit on the walls, not on the overhang.
         let (wl, ww) = (length / 2.0, width / 2.0);
         self.tri(
-            [
-                p(-wl, -ww, z0),
-                p(-wl, ww, z0),
-                p(-wl, 0.0, z0 + rise * (1.0 - overhang / hw).max(0.0)),
-            ],
+            [p(-wl, -ww, z0), p(-wl, ww, z0), p(-wl, 0.0, z0 + rise * (1.0 - overhang / hw).max(0.0))],
             gable,
             object,
         );
         self.tri(
-            [
-                p(wl, ww, z0),
-                p(wl, -ww, z0),
-                p(wl, 0.0, z0 + rise * (1.0 - overhang / hw).max(0.0)),
-            ],
+            [p(wl, ww, z0), p(wl, -ww, z0), p(wl, 0.0, z0 + rise * (1.0 - overhang / hw).max(0.0))],
             gable,
             object,
         );
     }
 
     /// A lat-long ellipsoid with `rings` x `segments` facets.
-    pub fn ellipsoid(
-        &mut self,
-        centre: Vec3,
-        radii: Vec3,
-        rings: usize,
-        segments: usize,
-        material: u16,
-        object: u16,
-    ) {
+    pub fn ellipsoid(&mut self, centre: Vec3, radii: Vec3, rings: usize, segments: usize, material: u16, object: u16) {
         let point = |ring: usize, seg: usize| {
             let theta = std::f32::consts::PI * ring as f32 / rings as f32; // 0 = top
             let phi = std::f32::consts::TAU * seg as f32 / segments as f32;
-            centre
-                + radii
-                    * Vec3::new(
-                        theta.sin() * phi.cos(),
-                        theta.sin() * phi.sin(),
-                        theta.cos(),
-                    )
+            centre + radii * Vec3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos())
         };
         for ring in 0..rings {
             for seg in 0..segments {
@@ -187,21 +155,11 @@ impl MeshBuilder {
         object: u16,
     ) {
         let ring: Vec<Vec2> = (0..segments)
-            .map(|i| {
-                centre
-                    + radius * Vec2::from_angle(std::f32::consts::TAU * i as f32 / segments as f32)
-            })
+            .map(|i| centre + radius * Vec2::from_angle(std::f32::consts::TAU * i as f32 / segments as f32))
             .collect();
         for i in 0..segments {
             let (a, b) = (ring[i], ring[(i + 1) % segments]);
-            self.quad(
-                a.extend(z0),
-                b.extend(z0),
-                b.extend(z1),
-                a.extend(z1),
-                sides,
-                object,
-            );
+            self.quad(a.extend(z0), b.extend(z0), b.extend(z1), a.extend(z1), sides, object);
             self.tri([centre.extend(z1), a.extend(z1), b.extend(z1)], top, object);
         }
     }
@@ -215,25 +173,13 @@ mod tests {
     fn box_has_five_faces_within_its_bounds() {
         let mut m = MeshBuilder::default();
         let mat = m.material(Material::Glass);
-        m.oriented_box(
-            Frame2::new(Vec2::new(1.0, 2.0), 0.3),
-            4.0,
-            2.0,
-            0.5,
-            1.5,
-            mat,
-            mat,
-            3,
-        );
+        m.oriented_box(Frame2::new(Vec2::new(1.0, 2.0), 0.3), 4.0, 2.0, 0.5, 1.5, mat, mat, 3);
         assert_eq!(m.triangles.len(), 10);
         for t in &m.triangles {
             assert_eq!(t.object, 3);
             for v in t.v {
                 assert!(v.z >= 0.5 && v.z <= 1.5);
-                assert!(
-                    (v.truncate() - Vec2::new(1.0, 2.0)).length()
-                        <= (4.0f32.hypot(2.0) / 2.0) + 1e-4
-                );
+                assert!((v.truncate() - Vec2::new(1.0, 2.0)).length() <= (4.0f32.hypot(2.0) / 2.0) + 1e-4);
             }
         }
         assert_eq!(m.material(Material::Glass), mat, "materials are shared");

@@ -25,8 +25,7 @@ pub enum ScenarioKind {
 
 impl ScenarioKind {
     /// All kinds, in the order scenarios are numbered.
-    pub const ALL: [ScenarioKind; 3] =
-        [ScenarioKind::Urban, ScenarioKind::Town, ScenarioKind::Rural];
+    pub const ALL: [ScenarioKind; 3] = [ScenarioKind::Urban, ScenarioKind::Town, ScenarioKind::Rural];
 
     /// Lowercase name, the prefix of scenario names (`urban-01`).
     pub fn name(self) -> &'static str {
@@ -54,12 +53,7 @@ pub enum VehicleClass {
 
 impl VehicleClass {
     /// All classes, in category-id order (ids 1 to 4).
-    pub const ALL: [VehicleClass; 4] = [
-        VehicleClass::Car,
-        VehicleClass::Van,
-        VehicleClass::Truck,
-        VehicleClass::Bus,
-    ];
+    pub const ALL: [VehicleClass; 4] = [VehicleClass::Car, VehicleClass::Van, VehicleClass::Truck, VehicleClass::Bus];
 
     /// The class name as written in `categories`.
     pub fn name(self) -> &'static str {
@@ -142,11 +136,7 @@ impl Vehicle {
             let lx = if i & 1 == 0 { -l / 2.0 } else { l / 2.0 };
             let ly = if i & 2 == 0 { -w / 2.0 } else { w / 2.0 };
             let z = if i & 4 == 0 { 0.0 } else { h };
-            *corner = Vec3::new(
-                self.position[0] + c * lx - s * ly,
-                self.position[1] + s * lx + c * ly,
-                z,
-            );
+            *corner = Vec3::new(self.position[0] + c * lx - s * ly, self.position[1] + s * lx + c * ly, z);
         }
         out
     }
@@ -192,10 +182,7 @@ pub struct Scene {
 pub fn mix_seed(parts: &[u64]) -> u64 {
     let mut h: u64 = 0x9E37_79B9_7F4A_7C15;
     for &p in parts {
-        h ^= p
-            .wrapping_add(0x9E37_79B9_7F4A_7C15)
-            .wrapping_add(h << 6)
-            .wrapping_add(h >> 2);
+        h ^= p.wrapping_add(0x9E37_79B9_7F4A_7C15).wrapping_add(h << 6).wrapping_add(h >> 2);
         h = splitmix(h);
     }
     h
@@ -221,10 +208,8 @@ mod tests {
             size: [4.5, 1.8, 1.5],
         };
         let c = v.corners();
-        let (min, max) = c.iter().fold(
-            (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
-            |(a, b), &p| (a.min(p), b.max(p)),
-        );
+        let (min, max) =
+            c.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(a, b), &p| (a.min(p), b.max(p)));
         // Rotated by 90 degrees, its length lies along y.
         assert!((max.y - min.y - 4.5).abs() < 1e-4 && (max.x - min.x - 1.8).abs() < 1e-4);
         assert!((max.z - 1.5).abs() < 1e-6 && min.z == 0.0);
