@@ -58,30 +58,24 @@ pub fn camera_positions(grid: &ViewGrid, render: &RenderConfig) -> Vec<Vec3> {
         .collect()
 }
 
-/// Whether a scene poses the active problem, judged on cheap half-resolution label renders:
-/// some view has >= 30% of its vehicles at visibility < 0.45, and some view shows every
-/// vehicle at visibility >= 0.6 (margins over the visibility 0.5 the benchmark promises).
+/// Whether a scene poses the active problem, judged on exactly the labels its images will
+/// carry: some view has >= 30% of its vehicles at visibility < 0.5, and some view shows every
+/// vehicle, none of them at visibility < 0.5.
 pub fn poses_active_problem(scene: &Scene, grid: &ViewGrid, render: &RenderConfig) -> bool {
-    let cheap = RenderConfig {
-        width: render.width / 2,
-        height: render.height / 2,
-        supersample: 1,
-        shadow_map_size: 64,
-        ..render.clone()
-    };
-    let r = Renderer::new(scene, &cheap);
+    // Labels do not depend on shading: a small shadow map keeps the screen cheap.
+    let r = Renderer::new(scene, &RenderConfig { shadow_map_size: 64, ..render.clone() });
     let (mut hard, mut clean) = (false, false);
     for s in grid.states() {
         let Some((lon, lat, d)) = grid.pose(s) else {
             continue;
         };
-        let labels = r.labels_only(&r.camera(lon, lat, d));
+        let labels = r.labels_at(lon, lat, d);
         if labels.is_empty() {
             continue;
         }
-        let hidden = labels.iter().filter(|l| l.visibility < 0.45).count();
+        let hidden = labels.iter().filter(|l| l.visibility < 0.5).count();
         hard |= hidden as f32 >= 0.3 * labels.len() as f32;
-        clean |= labels.len() == scene.vehicles.len() && labels.iter().all(|l| l.visibility >= 0.6);
+        clean |= labels.len() == scene.vehicles.len() && hidden == 0;
         if hard && clean {
             return true;
         }

@@ -87,10 +87,11 @@ impl<'a> Renderer<'a> {
         RenderedView { image, labels }
     }
 
-    /// Labels only (no shading), for a camera of any resolution: cheap enough to screen layouts.
-    pub fn labels_only(&self, cam: &Camera) -> Vec<ObjectLabel> {
-        let buf = self.rasterise(cam);
-        self.labels(cam, cam, &buf)
+    /// The labels `render` would give at a pose, without shading: cheap enough to screen layouts.
+    pub fn labels_at(&self, lon_deg: f64, lat_deg: f64, distance_m: f64) -> Vec<ObjectLabel> {
+        let cam = self.camera(lon_deg, lat_deg, distance_m);
+        let hi = cam.scaled(self.cfg.supersample);
+        self.labels(&cam, &hi, &self.rasterise(&hi))
     }
 
     /// Ground depth per pixel, then every triangle with a z-test.
@@ -398,10 +399,10 @@ mod tests {
         let r = Renderer::new(&s, &RenderConfig::default());
         // The triangles stay at O, the box moved away: no silhouette inside its box is needed
         // for the test, only that a box outside the frame gives no label.
-        assert!(r.labels_only(&r.camera(0.0, 30.0, 40.0)).is_empty());
+        assert!(r.labels_at(0.0, 30.0, 40.0).is_empty());
         let s = scene(false);
         let r = Renderer::new(&s, &RenderConfig { hfov_deg: 4.0, ..RenderConfig::default() });
-        let l = r.labels_only(&r.camera(90.0, 30.0, 40.0));
+        let l = r.labels_at(90.0, 30.0, 40.0);
         assert_eq!(l.len(), 1);
         assert!(l[0].truncated);
         assert_eq!((l[0].bbox[0], l[0].bbox[2]), (0.0, 160.0), "clipped to the frame: {:?}", l[0].bbox);

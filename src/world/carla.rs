@@ -810,10 +810,10 @@ pub fn build_scene(seed: u64, name: &str, kind: ScenarioKind, index: usize, atte
     for p in lay.props.iter_mut() {
         *p = p.turned(rot);
         let (f, l, w, top) = p.footprint();
-        if let Some(limit) = height_limit(&Rect::new(f, l, w), cameras) {
-            if top > limit {
-                *p = p.capped(limit);
-            }
+        if let Some(limit) = height_limit(&Rect::new(f, l, w), cameras)
+            && top > limit
+        {
+            *p = p.capped(limit);
         }
         let (f, l, w, top) = p.footprint();
         extent = extent.max(f.origin.length() + l.hypot(w) / 2.0 + top * 0.6);

@@ -1,6 +1,7 @@
 //! End-to-end tests of the `aod` binary (ripgrep's shape: one binary, a temp folder per test).
-//! They use hand-made datasets only, never `aod dataset generate`.
+//! Bad-input cases use hand-made datasets; `generate.rs` runs the built-in benchmark.
 
+mod generate;
 mod util;
 
 use serde_json::json;

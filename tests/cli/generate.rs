@@ -1,0 +1,93 @@
+//! `aod dataset generate` end to end on `configs/smoke.json`: determinism, the dataset
+//! format round trip, the active problem the benchmark must pose, atomic output.
+
+use crate::util::TestDir;
+use serde_json::Value;
+use std::path::Path;
+
+const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
+
+fn generate(td: &TestDir, out: &str, extra: &[&str]) -> String {
+    let mut args = vec!["--config", SMOKE, "--quiet", "dataset", "generate", "--out", out];
+    args.extend_from_slice(extra);
+    td.aod(&args).success().to_string()
+}
+
+/// Every file under `dir`, relative path -> bytes, sorted.
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().to_string_lossy().into_owned();
+                out.push((rel, std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn smoke_benchmark_is_deterministic_valid_and_poses_an_active_problem() {
+    let td = TestDir::new();
+    let summary = generate(&td, "a", &[]);
+    assert!(summary.contains("3 scenarios, 360 images"), "{summary}");
+    generate(&td, "b", &[]);
+    let (a, b) = (files(&td.join("a")), files(&td.join("b")));
+    assert_eq!(a.len(), 360 + 3, "360 PNGs + annotations, grid, split");
+    assert!(a == b, "the same config and seed must give identical files");
+    // Nothing but the two datasets is left in the folder (no staging leftovers).
+    let mut names: Vec<_> = std::fs::read_dir(td.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    names.sort();
+    assert_eq!(names, ["a", "b"]);
+
+    // The written dataset loads and validates; its statistics show the active problem.
+    let stats: Value = serde_json::from_str(td.aod(&["dataset", "inspect", "a", "--json"]).success()).unwrap();
+    assert_eq!(stats["n_images"], 360);
+    for s in stats["per_scenario"].as_array().unwrap() {
+        let occ = &s["occlusion"];
+        assert!(occ["n_views_heavily_occluded"].as_u64().unwrap() >= 1, "{}: no view hides >= 30%: {occ}", s["name"]);
+        assert!(occ["n_views_unoccluded"].as_u64().unwrap() >= 1, "{}: every view hides something: {occ}", s["name"]);
+    }
+    let scale = stats["per_scale"].as_array().unwrap();
+    let (near, far) =
+        (scale[0]["mean_box_height_px"].as_f64().unwrap(), scale[4]["mean_box_height_px"].as_f64().unwrap());
+    assert!(near >= 1.8 * far, "mean box height at 40 m {near} vs 80 m {far}");
+    assert!(far >= 6.0, "vehicles at 80 m must stay visible: {far} px");
+
+    // A contact sheet of a generated scenario.
+    td.aod(&["dataset", "preview", "a", "--scenario", "urban-01", "--out", "sheet.png"]).success();
+    let sheet = image::open(td.join("sheet.png")).unwrap();
+    assert!(sheet.width() >= 8 * 160 && sheet.height() >= 15 * 128);
+}
+
+#[test]
+fn another_seed_gives_another_world_and_existing_output_needs_force() {
+    let td = TestDir::new();
+    generate(&td, "a", &[]);
+    let before = std::fs::read(td.join("a/annotations.json")).unwrap();
+    let run = td.aod(&["--config", SMOKE, "--quiet", "dataset", "generate", "--out", "a"]);
+    run.fails_with(&["already exists", "--force"]);
+    assert_eq!(std::fs::read(td.join("a/annotations.json")).unwrap(), before, "a refused run changes nothing");
+    generate(&td, "a", &["--force", "--seed", "1"]);
+    let after = std::fs::read(td.join("a/annotations.json")).unwrap();
+    assert_ne!(after, before);
+    let coco: Value = serde_json::from_slice(&after).unwrap();
+    assert_eq!(coco["info"]["seed"], 1);
+    assert_eq!(coco["categories"].as_array().unwrap().len(), 4);
+}
+
+#[test]
+fn a_config_with_an_unknown_key_is_refused_with_its_path() {
+    let td = TestDir::new();
+    let text = std::fs::read_to_string(SMOKE).unwrap().replace("\"supersample\"", "\"supersampel\"");
+    td.write("bad.json", text);
+    let run = td.aod(&["--config", "bad.json", "dataset", "generate", "--out", "x"]);
+    run.fails_with(&["bad.json", "dataset.render", "supersampel"]);
+    assert!(!td.join("x").exists());
+}
