@@ -3,10 +3,11 @@
 use clap::{ArgAction, Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
-/// Active object detection from a UAV: render or load a view-grid dataset, and (in later
-/// stages) train a detector and a camera policy that moves to where the detector does well.
+/// Active object detection (AOD) from a UAV: a camera on a grid of views around a target
+/// area learns where to look so that a detector finds every vehicle. This version has the
+/// dataset stage: generate, validate and preview view-grid datasets.
 #[derive(Debug, Parser)]
-#[command(name = "aod", version, about, long_about = None)]
+#[command(name = "aod", version)]
 pub struct Cli {
     /// The command to run.
     #[command(subcommand)]

@@ -456,6 +456,16 @@ mod tests {
     }
 
     #[test]
+    fn shipped_grid_files_match_the_built_in_grids() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/grids");
+        let read = |name: &str| -> ViewGrid {
+            serde_json::from_str(&std::fs::read_to_string(root.join(name)).unwrap()).unwrap()
+        };
+        assert_eq!(read("carla-aod.json"), paper());
+        assert_eq!(read("quarter-hemisphere.json"), ViewGrid::quarter_hemisphere());
+    }
+
+    #[test]
     fn bad_grids_are_rejected_with_the_field() {
         let mut g = paper();
         g.latitudes_deg = vec![30.0, 30.0];

@@ -553,7 +553,7 @@ fn rural(rng: &mut StdRng) -> Layout {
         if rng.random_bool(0.8) {
             let shed = Prop::Gabled {
                 f: Frame2::new(
-                    Vec2::new(yard.centre.x + side * rng.random_range(14.0..17.0), rng.random_range(7.0..12.0)),
+                    Vec2::new(yard.centre.x + side * rng.random_range(12.5..14.5), rng.random_range(7.0..12.0)),
                     std::f32::consts::FRAC_PI_2,
                 ),
                 length: rng.random_range(5.0..8.0),
@@ -566,8 +566,19 @@ fn rural(rng: &mut StdRng) -> Layout {
                 )),
                 roof: Vec3::new(0.5, 0.5, 0.52),
             };
-            lay.try_prop(shed, true);
+            if lay.try_prop(shed, true)
+                && let Prop::Gabled { f, width, .. } = shed
+            {
+                // A vehicle parked along the shed's yard side, hidden from beyond the shed.
+                let at = f.origin - Vec2::new(side * (width / 2.0 + 1.6), 0.0);
+                lay.slots.push(Slot::spot(at, std::f32::consts::FRAC_PI_2, 1.5, 6.0));
+            }
         }
+    }
+    // Lay-bys on the verge south of the road, between the trees of the row planted next.
+    for _ in 0..2 {
+        let at = Vec2::new(rng.random_range(-10.0..10.0f32), -7.4);
+        lay.slots.push(Slot::spot(at, 0.0, 0.6, 9.0));
     }
     if rng.random_bool(0.6) {
         let silo = Prop::Silo {
@@ -611,9 +622,9 @@ fn rural(rng: &mut StdRng) -> Layout {
 /// Class frequencies per kind (car, van, truck, bus).
 fn class_weights(kind: ScenarioKind) -> [f32; 4] {
     match kind {
-        ScenarioKind::Urban => [0.40, 0.20, 0.17, 0.23],
-        ScenarioKind::Town => [0.48, 0.24, 0.14, 0.14],
-        ScenarioKind::Rural => [0.36, 0.22, 0.30, 0.12],
+        ScenarioKind::Urban => [0.36, 0.20, 0.16, 0.28],
+        ScenarioKind::Town => [0.44, 0.24, 0.14, 0.18],
+        ScenarioKind::Rural => [0.34, 0.22, 0.28, 0.16],
     }
 }
 

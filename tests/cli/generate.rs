@@ -91,3 +91,24 @@ fn a_config_with_an_unknown_key_is_refused_with_its_path() {
     run.fails_with(&["bad.json", "dataset.render", "supersampel"]);
     assert!(!td.join("x").exists());
 }
+
+#[test]
+fn a_quarter_hemisphere_grid_generates_loads_and_previews() {
+    let td = TestDir::new();
+    let mut cfg: Value = serde_json::from_str(&std::fs::read_to_string(SMOKE).unwrap()).unwrap();
+    let grid = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/grids/quarter-hemisphere.json"))
+        .unwrap();
+    cfg["dataset"]["grid"] = serde_json::from_str(&grid).unwrap();
+    cfg["dataset"]["render"]["width"] = 96.into();
+    cfg["dataset"]["render"]["height"] = 64.into();
+    td.write("quarter.json", serde_json::to_string(&cfg).unwrap());
+    let out = td.aod(&["--config", "quarter.json", "-q", "dataset", "generate", "--out", "q"]).success().to_string();
+    assert!(out.contains("3 scenarios, 150 images"), "{out}");
+    let grid_back: Value = serde_json::from_slice(&std::fs::read(td.join("q/grid.json")).unwrap()).unwrap();
+    assert_eq!(grid_back["wrap_longitude"], false);
+    let stats: Value = serde_json::from_str(td.aod(&["dataset", "inspect", "q", "--json"]).success()).unwrap();
+    assert_eq!(stats["n_images"], 150);
+    td.aod(&["dataset", "preview", "q", "--scenario", "town-01", "--out", "q.png"]).success();
+    let sheet = image::open(td.join("q.png")).unwrap();
+    assert!(sheet.width() >= 5 * 96 && sheet.width() < 6 * 96, "five longitudes side by side: {}", sheet.width());
+}
