@@ -34,6 +34,11 @@ enum Prop {
 }
 
 impl Prop {
+    /// An axis-aligned building (x extent `length`, y extent `width`); blocks over 14 m get a plant room.
+    fn building(centre: Vec2, length: f32, width: f32, height: f32, wall: Vec3) -> Prop {
+        Prop::Building { f: Frame2::new(centre, 0.0), length, width, height, wall, hut: height > 14.0 }
+    }
+
     /// Footprint as (frame, length, width) and top height.
     fn footprint(&self) -> (Frame2, f32, f32, f32) {
         match *self {
@@ -278,6 +283,26 @@ const CAR_COLOURS: [Vec3; 10] = [
     Vec3::new(0.85, 0.38, 0.08),
 ];
 
+const URBAN_LEAVES: Vec3 = Vec3::new(0.16, 0.32, 0.12);
+const TOWN_LEAVES: Vec3 = Vec3::new(0.18, 0.34, 0.12);
+const RURAL_LEAVES: Vec3 = Vec3::new(0.17, 0.31, 0.10);
+
+/// A tree of random size: canopy radius, trunk height and canopy-centre height drawn from the
+/// ranges (metres), leaves jittered around `leaves`; `at` places it given its canopy radius.
+fn random_tree(
+    rng: &mut StdRng,
+    canopy_r: std::ops::Range<f32>,
+    trunk_h: std::ops::Range<f32>,
+    canopy_h: std::ops::Range<f32>,
+    leaves: Vec3,
+    at: impl FnOnce(&mut StdRng, f32) -> Vec2,
+) -> Prop {
+    let canopy_r = rng.random_range(canopy_r);
+    let at = at(rng, canopy_r);
+    let (trunk_h, canopy_h) = (rng.random_range(trunk_h), rng.random_range(canopy_h));
+    Prop::Tree { at, trunk_h, canopy_r, canopy_h, leaves: jitter(rng, leaves, 0.2) }
+}
+
 fn urban(rng: &mut StdRng) -> Layout {
     let mut lay = Layout::new(Terrain::Plaza);
     let cross_x = rng.random_range(-4.0..4.0f32);
@@ -343,15 +368,8 @@ fn urban(rng: &mut StdRng) -> Layout {
             let height = rng.random_range(9.0..38.0f32);
             let setback = rng.random_range(0.0..1.5f32);
             let centre = Vec2::new(x + sx * frontage / 2.0, y_edge + sy * (setback + depth / 2.0));
-            let p = Prop::Building {
-                f: Frame2::new(centre, 0.0),
-                length: frontage,
-                width: depth,
-                height,
-                wall: pick_jitter(rng, &wall_colours, 0.1),
-                hut: height > 14.0,
-            };
-            lay.try_prop(p, true);
+            let wall = pick_jitter(rng, &wall_colours, 0.1);
+            lay.try_prop(Prop::building(centre, frontage, depth, height, wall), true);
             x += sx * (frontage + rng.random_range(0.0..4.0f32));
         }
         // And along the cross street.
@@ -361,29 +379,17 @@ fn urban(rng: &mut StdRng) -> Layout {
             let depth = rng.random_range(9.0..16.0f32);
             let height = rng.random_range(9.0..30.0f32);
             let centre = Vec2::new(x_edge + sx * depth / 2.0, y + sy * frontage / 2.0);
-            let p = Prop::Building {
-                f: Frame2::new(centre, 0.0),
-                length: depth,
-                width: frontage,
-                height,
-                wall: pick_jitter(rng, &wall_colours, 0.1),
-                hut: height > 14.0,
-            };
-            lay.try_prop(p, true);
+            let wall = pick_jitter(rng, &wall_colours, 0.1);
+            lay.try_prop(Prop::building(centre, depth, frontage, height, wall), true);
             y += sy * (frontage + rng.random_range(0.0..4.0f32));
         }
     }
     // A few street trees on the sidewalks' outer edge.
     for _ in 0..rng.random_range(0..5) {
-        let at = Vec2::new(rng.random_range(-30.0..30.0f32), pick(rng, &[-1.0f32, 1.0]) * (mh + 2.8));
-        let tree = Prop::Tree {
-            at,
-            trunk_h: 3.0,
-            canopy_r: rng.random_range(1.6..2.4),
-            canopy_h: rng.random_range(4.5..6.0),
-            leaves: Vec3::new(0.16, 0.32, 0.12),
-        };
-        lay.props.push(tree);
+        let tree = random_tree(rng, 1.6..2.4, 2.8..3.2, 4.5..6.0, URBAN_LEAVES, |rng, _| {
+            Vec2::new(rng.random_range(-30.0..30.0f32), pick(rng, &[-1.0f32, 1.0]) * (mh + 2.8))
+        });
+        lay.try_prop(tree, true);
     }
     lay
 }
@@ -478,27 +484,19 @@ fn town(rng: &mut StdRng) -> Layout {
         let mut x = rng.random_range(-40.0..-34.0f32);
         while x < 40.0 {
             if rng.random_bool(0.6) {
-                let canopy_r = rng.random_range(2.4..3.6f32);
-                let at = Vec2::new(x, side * (hw + 2.3));
-                let leaves = jitter(rng, Vec3::new(0.18, 0.34, 0.12), 0.2);
-                let (trunk_h, canopy_h) = (rng.random_range(2.5..3.5), rng.random_range(5.0..7.0));
-                lay.try_prop(Prop::Tree { at, trunk_h, canopy_r, canopy_h, leaves }, true);
+                let tree =
+                    random_tree(rng, 2.4..3.6, 2.5..3.5, 5.0..7.0, TOWN_LEAVES, |_, _| Vec2::new(x, side * (hw + 2.3)));
+                lay.try_prop(tree, true);
             }
             x += rng.random_range(7.0..12.0f32);
         }
     }
     // Garden trees.
     for _ in 0..rng.random_range(6..12) {
-        let at =
-            Vec2::new(rng.random_range(-40.0..40.0f32), pick(rng, &[-1.0f32, 1.0]) * rng.random_range(hw + 1.5..30.0));
-        let canopy_r = rng.random_range(2.0..3.8f32);
-        let tree = Prop::Tree {
-            at,
-            trunk_h: rng.random_range(2.0..3.5),
-            canopy_r,
-            canopy_h: rng.random_range(4.5..7.5),
-            leaves: jitter(rng, Vec3::new(0.18, 0.34, 0.12), 0.2),
-        };
+        let tree = random_tree(rng, 2.0..3.8, 2.0..3.5, 4.5..7.5, TOWN_LEAVES, |rng, _| {
+            let side = pick(rng, &[-1.0f32, 1.0]);
+            Vec2::new(rng.random_range(-40.0..40.0f32), side * rng.random_range(hw + 1.5..30.0))
+        });
         lay.try_prop(tree, true);
     }
     lay
@@ -592,28 +590,16 @@ fn rural(rng: &mut StdRng) -> Layout {
     let mut x = rng.random_range(-40.0..-30.0f32);
     while x < 40.0 {
         if rng.random_bool(0.7) {
-            let canopy_r = rng.random_range(2.5..4.5f32);
-            let tree = Prop::Tree {
-                at: Vec2::new(x, -7.5 - canopy_r * 0.6),
-                trunk_h: rng.random_range(2.5..4.0),
-                canopy_r,
-                canopy_h: rng.random_range(5.5..9.0),
-                leaves: jitter(rng, Vec3::new(0.17, 0.31, 0.10), 0.2),
-            };
+            let tree =
+                random_tree(rng, 2.5..4.5, 2.5..4.0, 5.5..9.0, RURAL_LEAVES, |_, r| Vec2::new(x, -7.5 - r * 0.6));
             lay.try_prop(tree, true);
         }
         x += rng.random_range(5.0..9.0f32);
     }
     for _ in 0..rng.random_range(4..10) {
-        let at = Vec2::new(rng.random_range(-40.0..40.0f32), rng.random_range(-35.0..35.0f32));
-        let canopy_r = rng.random_range(2.5..5.0f32);
-        let tree = Prop::Tree {
-            at,
-            trunk_h: rng.random_range(2.5..4.0),
-            canopy_r,
-            canopy_h: rng.random_range(5.5..9.5),
-            leaves: jitter(rng, Vec3::new(0.17, 0.31, 0.10), 0.2),
-        };
+        let tree = random_tree(rng, 2.5..5.0, 2.5..4.0, 5.5..9.5, RURAL_LEAVES, |rng, _| {
+            Vec2::new(rng.random_range(-40.0..40.0f32), rng.random_range(-35.0..35.0f32))
+        });
         lay.try_prop(tree, true);
     }
     lay

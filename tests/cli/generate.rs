@@ -37,10 +37,12 @@ fn smoke_benchmark_is_deterministic_valid_and_poses_an_active_problem() {
     let td = TestDir::new();
     let summary = generate(&td, "a", &[]);
     assert!(summary.contains("3 scenarios, 360 images"), "{summary}");
-    generate(&td, "b", &[]);
+    // The second run on one thread: the bytes must not depend on how work is scheduled.
+    td.aod_env(&[("RAYON_NUM_THREADS", "1")], &["--config", SMOKE, "-q", "dataset", "generate", "--out", "b"])
+        .success();
     let (a, b) = (files(&td.join("a")), files(&td.join("b")));
     assert_eq!(a.len(), 360 + 3, "360 PNGs + annotations, grid, split");
-    assert!(a == b, "the same config and seed must give identical files");
+    assert!(a == b, "the same config and seed must give identical files, on any number of threads");
     // Nothing but the two datasets is left in the folder (no staging leftovers).
     let mut names: Vec<_> = std::fs::read_dir(td.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
     names.sort();

@@ -47,10 +47,16 @@ impl TestDir {
 
     /// Runs `aod` with `args` in this folder.
     pub fn aod(&self, args: &[&str]) -> Run {
+        self.aod_env(&[], args)
+    }
+
+    /// Runs `aod` with `args` and extra environment variables in this folder.
+    pub fn aod_env(&self, env: &[(&str, &str)], args: &[&str]) -> Run {
         let out = Command::new(env!("CARGO_BIN_EXE_aod"))
             .args(args)
             .current_dir(self.path())
             .env_remove("RUST_LOG")
+            .envs(env.iter().copied())
             .output()
             .expect("running aod");
         Run {
