@@ -7,6 +7,9 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// Largest image the renderer makes, in rendered (supersampled) pixels: ~330 MB of buffers.
+pub const MAX_RENDERED_PIXELS: u64 = 1 << 24;
+
 /// A config value outside what the code accepts.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("config field `{field}` = {value}: expected {expected}")]
@@ -156,6 +159,14 @@ impl ExperimentConfig {
                 return Err(ConfigError::new(field, v, "a positive multiple of 32 up to 4096 pixels"));
             }
         }
+        let rendered = r.width as u64 * r.height as u64 * (r.supersample as u64).pow(2);
+        if rendered > MAX_RENDERED_PIXELS {
+            return Err(ConfigError::new(
+                "dataset.render",
+                format!("{} x {} at supersample {}", r.width, r.height, r.supersample),
+                "at most 16,777,216 rendered pixels per image (width x height x supersample^2)",
+            ));
+        }
         if !(r.hfov_deg > 1.0 && r.hfov_deg < 170.0) {
             return Err(ConfigError::new("dataset.render.hfov_deg", r.hfov_deg, "degrees in (1, 170)"));
         }
@@ -207,6 +218,9 @@ mod tests {
     fn bad_values_name_the_field() {
         let err = ExperimentConfig::from_json(r#"{"dataset": {"render": {"width": 150}}}"#).unwrap_err();
         assert!(format!("{err:#}").contains("dataset.render.width"), "{err:#}");
+        let err =
+            ExperimentConfig::from_json(r#"{"dataset": {"render": {"width": 4096, "height": 4096}}}"#).unwrap_err();
+        assert!(format!("{err:#}").contains("rendered pixels"), "{err:#}");
         let err = ExperimentConfig::from_json(r#"{"dataset": {"train_fraction": 1.5}}"#).unwrap_err();
         assert!(format!("{err:#}").contains("dataset.train_fraction"), "{err:#}");
         let err = ExperimentConfig::from_json(

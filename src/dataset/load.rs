@@ -736,41 +736,76 @@ fn check_split(split: &SplitFile, scenarios: &[&str]) -> Result<(), DatasetError
 
 /// Decodes one image fully and checks its size against the declared one.
 fn check_image_file(root: &Path, img: &CocoImage) -> Result<(), DatasetError> {
-    let file = || img.file_name.clone();
-    let bytes = match std::fs::read(root.join(&img.file_name)) {
+    let shape = ImageShape {
+        image_id: img.id,
+        scenario: &img.scenario,
+        camera: img.camera,
+        width: img.width,
+        height: img.height,
+    };
+    decode_image_file(root, &img.file_name, &shape).map(|_| ())
+}
+
+/// What an image file must be, for decoding and error messages.
+struct ImageShape<'a> {
+    image_id: u64,
+    scenario: &'a str,
+    camera: CameraState,
+    width: u32,
+    height: u32,
+}
+
+/// Reads and fully decodes an image file, checking it has its declared size.
+fn decode_image_file(root: &Path, file_name: &str, shape: &ImageShape) -> Result<image::DynamicImage, DatasetError> {
+    let file = || file_name.to_string();
+    let bytes = match std::fs::read(root.join(file_name)) {
         Ok(bytes) => bytes,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             return Err(DatasetError::MissingImage {
                 file: file(),
-                image_id: img.id,
-                scenario: img.scenario.clone(),
-                camera: img.camera,
+                image_id: shape.image_id,
+                scenario: shape.scenario.to_string(),
+                camera: shape.camera,
             });
         }
         Err(error) => {
             return Err(DatasetError::Read { file: file(), error });
         }
     };
-    let corrupt = |message: String| DatasetError::CorruptImage { file: file(), image_id: img.id, message };
+    let corrupt = |message: String| DatasetError::CorruptImage { file: file(), image_id: shape.image_id, message };
     let decoded = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| corrupt(e.to_string()))?
         .decode()
         .map_err(|e| corrupt(e.to_string()))?;
-    if (decoded.width(), decoded.height()) != (img.width, img.height) {
+    if (decoded.width(), decoded.height()) != (shape.width, shape.height) {
         return Err(DatasetError::ImageSizeMismatch {
             file: file(),
-            image_id: img.id,
+            image_id: shape.image_id,
             width: decoded.width(),
             height: decoded.height(),
-            declared_width: img.width,
-            declared_height: img.height,
+            declared_width: shape.width,
+            declared_height: shape.height,
         });
     }
-    Ok(())
+    Ok(decoded)
 }
 
 impl Dataset {
+    /// Reads the RGB image of `scenario` at camera state `state` (decoded and size-checked;
+    /// `None` when the state is outside the grid).
+    pub fn read_image(&self, scenario: &Scenario, state: CameraState) -> Option<Result<image::RgbImage, DatasetError>> {
+        let entry = scenario.image_at(&self.grid, state)?;
+        let shape = ImageShape {
+            image_id: entry.id,
+            scenario: &scenario.name,
+            camera: state,
+            width: self.width,
+            height: self.height,
+        };
+        Some(decode_image_file(&self.root, &entry.file_name, &shape).map(|img| img.into_rgb8()))
+    }
+
     /// Loads and validates the dataset in `root` (see the module docs for every check).
     pub fn load(root: &Path) -> Result<Dataset, DatasetError> {
         Self::load_with_progress(root, &ProgressBar::hidden())

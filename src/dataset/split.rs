@@ -6,12 +6,15 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 
-/// Splits `scenarios` (name, kind) so that `round(n * train_fraction)` of them train.
+/// Splits `scenarios` (name, kind) so that `round(n * train_fraction)` of them train (but at
+/// least one on each side when there are two or more).
 /// Within each kind the order is shuffled by `seed`; kinds take turns giving a scenario
 /// to the test split, so no kind ends up only on one side when it has two or more.
 pub fn split_scenarios(scenarios: &[(String, String)], train_fraction: f64, seed: u64) -> SplitFile {
     let n = scenarios.len();
-    let n_test = n - ((n as f64 * train_fraction).round() as usize).clamp(1.min(n), n);
+    // Both splits keep at least one scenario whenever there are two or more.
+    let n_train = ((n as f64 * train_fraction).round() as usize).clamp(1.min(n), n.saturating_sub(1).max(1));
+    let n_test = n - n_train;
     let mut kinds: Vec<&str> = Vec::new();
     for (_, k) in scenarios {
         if !kinds.contains(&k.as_str()) {
@@ -75,6 +78,16 @@ mod tests {
         assert_eq!(a, split_scenarios(&scenes(6), 0.6, 1));
         let differs = (2..20).any(|seed| split_scenarios(&scenes(6), 0.6, seed) != a);
         assert!(differs);
+    }
+
+    #[test]
+    fn both_splits_keep_a_scenario_at_extreme_fractions() {
+        for f in [0.01, 0.99] {
+            let s = split_scenarios(&scenes(1), f, 0);
+            assert!(!s.train.is_empty() && !s.test.is_empty(), "{f}: {s:?}");
+        }
+        let one = split_scenarios(&[("a".into(), "urban".into())], 0.6, 0);
+        assert_eq!((one.train.len(), one.test.len()), (1, 0));
     }
 
     #[test]

@@ -43,3 +43,69 @@ impl DatasetWriter {
         self.staging.commit()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::Dataset;
+    use crate::dataset::coco::{CocoAnnotation, CocoCategory, CocoImage};
+
+    #[test]
+    fn written_dataset_loads_back_with_its_boxes_and_pixels() {
+        let grid = ViewGrid::quarter_hemisphere();
+        let root = tempfile::tempdir().unwrap();
+        let target = root.path().join("ds");
+        let writer = DatasetWriter::create(&target, false).unwrap();
+        let (mut images, mut annotations) = (Vec::new(), Vec::new());
+        for (i, s) in grid.states().enumerate() {
+            let shade = (i * 5) as u8;
+            let img = image::RgbImage::from_pixel(32, 32, image::Rgb([shade, 255 - shade, 7]));
+            let file_name = writer.write_image("park-01", s, &img).unwrap();
+            let id = i as u64 + 1;
+            images.push(CocoImage {
+                id,
+                file_name,
+                width: 32,
+                height: 32,
+                scenario: "park-01".into(),
+                camera: s,
+                license: None,
+                date_captured: None,
+            });
+            annotations.push(CocoAnnotation {
+                id,
+                image_id: id,
+                category_id: 2,
+                bbox: [1.5, 2.0, 10.25, 30.0],
+                area: 307.5,
+                iscrowd: 0,
+                visibility: Some(0.25),
+                truncated: Some(true),
+                instance_id: Some(3),
+                segmentation: None,
+            });
+        }
+        let categories = vec![CocoCategory { id: 2, name: "plane".into(), supercategory: None }];
+        let coco = CocoFile { info: None, licenses: None, images, annotations, categories };
+        let split = SplitFile { train: vec![], test: vec!["park-01".into()] };
+        assert!(!target.exists(), "nothing appears before finish");
+        writer.finish(&coco, &grid, &split).unwrap();
+
+        let ds = Dataset::load(&target).unwrap();
+        assert_eq!(ds.grid, grid);
+        assert_eq!((ds.width, ds.height, ds.n_images()), (32, 32, 50));
+        let park = ds.scenario("park-01").unwrap();
+        for (i, s) in grid.states().enumerate() {
+            let entry = park.image_at(&ds.grid, s).unwrap();
+            assert_eq!(entry.camera, s);
+            let o = &entry.objects[0];
+            assert_eq!(
+                (o.class, o.bbox, o.visibility, o.truncated, o.instance_id),
+                (0, [1.5, 2.0, 10.25, 30.0], Some(0.25), Some(true), Some(3))
+            );
+            let px = ds.read_image(park, s).unwrap().unwrap();
+            assert_eq!(px.get_pixel(31, 31).0, [(i * 5) as u8, 255 - (i * 5) as u8, 7]);
+        }
+        assert!(ds.read_image(park, crate::grid::CameraState::new(9, 0, 0)).is_none());
+    }
+}
