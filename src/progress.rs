@@ -9,7 +9,7 @@ pub fn bar(len: u64, message: &str, quiet: bool) -> ProgressBar {
         if quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() },
     );
     pb.set_style(
-        ProgressStyle::with_template("{msg:>10} [{bar:32}] {pos}/{len} {per_sec} eta {eta}")
+        ProgressStyle::with_template("{msg:>10} [{bar:32}] {pos}/{len} {elapsed} eta {eta}")
             .expect("valid template")
             .progress_chars("=> "),
     );

@@ -891,6 +891,40 @@ mod tests {
         }
     }
 
+    /// Whether the segment p -> q crosses triangle `t` (Moller-Trumbore).
+    fn segment_hits(p: Vec3, q: Vec3, t: &[Vec3; 3]) -> bool {
+        let d = q - p;
+        let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
+        let h = d.cross(e2);
+        let a = e1.dot(h);
+        if a.abs() < 1e-9 {
+            return false;
+        }
+        let f = 1.0 / a;
+        let s = p - t[0];
+        let u = f * s.dot(h);
+        let qv = s.cross(e1);
+        let v = f * d.dot(qv);
+        let along = f * e2.dot(qv);
+        (0.0..=1.0).contains(&u) && v >= 0.0 && u + v <= 1.0 && (0.0..=1.0).contains(&along)
+    }
+
+    #[test]
+    fn every_camera_sees_the_centre_past_the_scenery() {
+        let tri = [Vec3::new(1.0, -1.0, -1.0), Vec3::new(1.0, 1.0, -1.0), Vec3::new(1.0, 0.0, 1.0)];
+        assert!(segment_hits(Vec3::ZERO, Vec3::new(2.0, 0.0, 0.0), &tri));
+        assert!(!segment_hits(Vec3::ZERO, Vec3::new(0.9, 0.0, 0.0), &tri), "the segment stops short");
+        let cams = cameras();
+        let centre = Vec3::new(0.0, 0.0, 0.5);
+        for (i, (name, kind)) in scenario_list(2).into_iter().enumerate() {
+            let s = build_scene(9, &name, kind, i, 0, &cams);
+            for c in &cams {
+                let blocked = s.triangles.iter().filter(|t| t.object == 0).any(|t| segment_hits(centre, *c, &t.v));
+                assert!(!blocked, "{name}: scenery blocks the line of sight from {c} to O");
+            }
+        }
+    }
+
     #[test]
     fn same_seed_same_scene() {
         let cams = cameras();
