@@ -31,6 +31,10 @@ enum Prop {
     Tree { at: Vec2, trunk_h: f32, canopy_r: f32, canopy_h: f32, leaves: Vec3 },
     /// A grain silo.
     Silo { at: Vec2, radius: f32, height: f32 },
+    /// A plain box: a bin, a bench, a hedge, a hay bale, a shipping container.
+    Block { f: Frame2, length: f32, width: f32, height: f32, material: Material },
+    /// A street lamp: a pole with an arm reaching along the heading.
+    Lamp { f: Frame2, height: f32 },
 }
 
 impl Prop {
@@ -52,6 +56,8 @@ impl Prop {
             Prop::Silo { at, radius, height } => {
                 (Frame2::new(at, 0.0), 2.0 * radius, 2.0 * radius, height + 0.5 * radius)
             }
+            Prop::Block { f, length, width, height, .. } => (f, length, width, height),
+            Prop::Lamp { f, height } => (f.offset(LAMP_ARM_M / 2.0, 0.0), LAMP_ARM_M + 0.4, 0.4, height + 0.3),
         }
     }
 
@@ -77,6 +83,10 @@ impl Prop {
             Prop::Gabled { f, length, width, wall_h, rise, wall, roof } => {
                 Prop::Gabled { f, length, width, wall_h: wall_h * scale, rise: rise * scale, wall, roof }
             }
+            Prop::Block { f, length, width, height, material } => {
+                Prop::Block { f, length, width, height: height.min(limit).max(0.3), material }
+            }
+            Prop::Lamp { f, height } => Prop::Lamp { f, height: (limit - 0.3).max(2.0).min(height) },
         }
     }
 
@@ -94,6 +104,10 @@ impl Prop {
                 Prop::Tree { at: p(at), trunk_h, canopy_r, canopy_h, leaves }
             }
             Prop::Silo { at, radius, height } => Prop::Silo { at: p(at), radius, height },
+            Prop::Block { f, length, width, height, material } => {
+                Prop::Block { f: t(f), length, width, height, material }
+            }
+            Prop::Lamp { f, height } => Prop::Lamp { f: t(f), height },
         }
     }
 
@@ -127,9 +141,32 @@ impl Prop {
                 m.cylinder(at, radius, 0.0, height, 14, metal, metal, 0);
                 m.ellipsoid(at.extend(height), Vec3::new(radius, radius, radius * 0.5), 3, 14, metal, 0);
             }
+            Prop::Block { f, length, width, height, material } => {
+                let mat = m.material(material);
+                m.oriented_box(f, length, width, 0.0, height, mat, mat, 0);
+            }
+            Prop::Lamp { f, height } => {
+                let steel = m.material(Material::Solid(Vec3::splat(0.35)));
+                let glow = m.material(Material::Solid(Vec3::new(0.9, 0.88, 0.75)));
+                m.oriented_box(f, 0.2, 0.2, 0.0, height, steel, steel, 0);
+                m.oriented_box(
+                    f.offset(LAMP_ARM_M / 2.0, 0.0),
+                    LAMP_ARM_M,
+                    0.12,
+                    height - 0.12,
+                    height,
+                    steel,
+                    steel,
+                    0,
+                );
+                m.oriented_box(f.offset(LAMP_ARM_M - 0.2, 0.0), 0.5, 0.3, height - 0.3, height - 0.12, steel, glow, 0);
+            }
         }
     }
 }
+
+/// Reach of a street lamp's arm in metres.
+const LAMP_ARM_M: f32 = 1.8;
 
 /// An oriented rectangle for overlap tests.
 #[derive(Debug, Clone, Copy)]
@@ -197,24 +234,25 @@ impl Slot {
 
 /// Layout under construction, in the local frame.
 struct Layout {
-    roads: Vec<Road>,
-    patches: Vec<Patch>,
+    /// Roads, patches and terrain in the local frame (seed set when the scene is made).
+    ground: Ground,
     props: Vec<Prop>,
     slots: Vec<Slot>,
-    terrain: Terrain,
 }
 
 impl Layout {
     fn new(terrain: Terrain) -> Self {
-        Self { roads: vec![], patches: vec![], props: vec![], slots: vec![], terrain }
+        Self { ground: Ground { roads: vec![], patches: vec![], terrain, seed: 0 }, props: vec![], slots: vec![] }
     }
 
+    /// The ground turned by `rot` about O, with its texture seed.
     fn ground(&self, rot: f32, seed: u64) -> Ground {
         let r = |v: Vec2| Vec2::from_angle(rot).rotate(v);
+        let g = &self.ground;
         Ground {
-            roads: self.roads.iter().map(|x| Road { a: r(x.a), b: r(x.b), ..*x }).collect(),
-            patches: self.patches.iter().map(|x| Patch { centre: r(x.centre), yaw: x.yaw + rot, ..*x }).collect(),
-            terrain: match self.terrain {
+            roads: g.roads.iter().map(|x| Road { a: r(x.a), b: r(x.b), ..*x }).collect(),
+            patches: g.patches.iter().map(|x| Patch { centre: r(x.centre), yaw: x.yaw + rot, ..*x }).collect(),
+            terrain: match g.terrain {
                 Terrain::Fields { cell_m, yaw } => Terrain::Fields { cell_m, yaw: yaw + rot },
                 t => t,
             },
@@ -222,21 +260,23 @@ impl Layout {
         }
     }
 
-    /// Adds `p` unless it overlaps a road, a slot or another prop.
+    /// Adds `p` unless its base stands on a road or patch or in a slot, or it overlaps
+    /// another prop.
     fn try_prop(&mut self, p: Prop, keep_off_slots: bool) -> bool {
         let (f, l, w, _) = p.footprint();
         let r = Rect::new(f, l, w);
-        let g = Ground { roads: self.roads.clone(), patches: self.patches.clone(), terrain: Terrain::Lawn, seed: 0 };
-        let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0), (0.0, 0.0)]
-            .map(|(a, b)| f.to_world(Vec2::new(a * l / 2.0, b * w / 2.0)));
-        if corners.iter().any(|&c| g.is_paved(c, 0.3)) {
-            return false;
-        }
-        // A canopy may overhang a lane (vehicles are later kept from under it); its trunk may not.
+        // A canopy or a lamp's arm may overhang a lane (vehicles are later kept from under
+        // it); its trunk or pole may not stand there.
         let base = match p {
             Prop::Tree { at, .. } => Rect::new(Frame2::new(at, 0.0), 1.5, 1.5),
+            Prop::Lamp { f, .. } => Rect::new(f, 0.6, 0.6),
             _ => r,
         };
+        let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0), (0.0, 0.0)]
+            .map(|(a, b)| base.f.to_world(Vec2::new(a * base.half.x, b * base.half.y)));
+        if corners.iter().any(|&c| self.ground.is_paved(c, 0.3)) {
+            return false;
+        }
         if keep_off_slots && self.slots.iter().any(|s| slot_rect(s).overlaps(&base, 0.5)) {
             return false;
         }
@@ -328,7 +368,7 @@ fn urban(rng: &mut StdRng) -> Layout {
         crosswalks: true,
     };
     let (mh, ch) = (main.half_width(), cross.half_width());
-    lay.roads = vec![main, cross];
+    lay.ground.roads = vec![main, cross];
     // Lanes: right-hand traffic; vehicles keep out of the intersection box.
     for k in 0..main_lanes {
         let y = (k as f32 + 0.5) * 3.5;
@@ -355,7 +395,7 @@ fn urban(rng: &mut StdRng) -> Layout {
             // A parking lot with a couple of spots near the street.
             let size = Vec2::new(16.0, 14.0);
             let centre = Vec2::new(x_edge + sx * (size.x / 2.0 + 0.5), y_edge + sy * (size.y / 2.0 + 0.5));
-            lay.patches.push(Patch { centre, yaw: 0.0, size, surface: Surface::Asphalt, bay_m: 2.6 });
+            lay.ground.patches.push(Patch { centre, yaw: 0.0, size, surface: Surface::Asphalt, bay_m: 2.6 });
             let near = Vec2::new(centre.x - sx * 3.0, y_edge + sy * 3.0);
             lay.slots.push(Slot::spot(near, std::f32::consts::FRAC_PI_2, 0.6, 5.5));
             continue;
@@ -384,6 +424,35 @@ fn urban(rng: &mut StdRng) -> Layout {
             y += sy * (frontage + rng.random_range(0.0..4.0f32));
         }
     }
+    // Street lamps at the kerb, their arms over the road, and bins and benches on the sidewalks.
+    for side in [-1.0f32, 1.0] {
+        let mut x = rng.random_range(-44.0..-36.0f32);
+        while x < 44.0 {
+            let yaw = if side > 0.0 { -std::f32::consts::FRAC_PI_2 } else { std::f32::consts::FRAC_PI_2 };
+            let lamp =
+                Prop::Lamp { f: Frame2::new(Vec2::new(x, side * (mh + 1.0)), yaw), height: rng.random_range(6.5..8.0) };
+            lay.try_prop(lamp, true);
+            x += rng.random_range(16.0..24.0f32);
+        }
+    }
+    for _ in 0..rng.random_range(3..8) {
+        let at =
+            Vec2::new(rng.random_range(-35.0..35.0f32), pick(rng, &[-1.0f32, 1.0]) * (mh + rng.random_range(1.2..3.0)));
+        let item = if rng.random_bool(0.5) {
+            let colour = pick(rng, &[Vec3::new(0.15, 0.3, 0.18), Vec3::splat(0.25), Vec3::new(0.45, 0.3, 0.2)]);
+            Prop::Block {
+                f: Frame2::new(at, 0.0),
+                length: 0.7,
+                width: 0.7,
+                height: 1.1,
+                material: Material::Solid(colour),
+            }
+        } else {
+            let wood = Material::Solid(Vec3::new(0.42, 0.28, 0.16));
+            Prop::Block { f: Frame2::new(at, 0.0), length: 1.9, width: 0.6, height: 0.55, material: wood }
+        };
+        lay.try_prop(item, true);
+    }
     // A few street trees on the sidewalks' outer edge.
     for _ in 0..rng.random_range(0..5) {
         let tree = random_tree(rng, 1.6..2.4, 2.8..3.2, 4.5..6.0, URBAN_LEAVES, |rng, _| {
@@ -406,7 +475,7 @@ fn town(rng: &mut StdRng) -> Layout {
         centre_line: CentreLine::Dashed,
         crosswalks: false,
     };
-    lay.roads.push(main);
+    lay.ground.roads.push(main);
     let hw = main.half_width();
     lay.slots.push(Slot::lane(Vec2::new(-TARGET_RADIUS_M, -1.6), Vec2::new(TARGET_RADIUS_M, -1.6), 1.0));
     lay.slots.push(Slot::lane(Vec2::new(TARGET_RADIUS_M, 1.6), Vec2::new(-TARGET_RADIUS_M, 1.6), 1.0));
@@ -423,7 +492,7 @@ fn town(rng: &mut StdRng) -> Layout {
             centre_line: CentreLine::None,
             crosswalks: false,
         };
-        lay.roads.push(r);
+        lay.ground.roads.push(r);
         lay.slots.push(Slot::lane(
             Vec2::new(x + 1.5 * side, side * (hw + 3.0)),
             Vec2::new(x + 1.5 * side, side * TARGET_RADIUS_M),
@@ -464,7 +533,7 @@ fn town(rng: &mut StdRng) -> Layout {
                 let dx = x + length + 2.0;
                 let depth = setback + width * 0.8;
                 let centre = Vec2::new(dx, side * (hw + 2.0 + depth / 2.0));
-                lay.patches.push(Patch {
+                lay.ground.patches.push(Patch {
                     centre,
                     yaw: std::f32::consts::FRAC_PI_2,
                     size: Vec2::new(depth, 3.2),
@@ -485,10 +554,29 @@ fn town(rng: &mut StdRng) -> Layout {
         while x < 40.0 {
             if rng.random_bool(0.6) {
                 let tree =
-                    random_tree(rng, 2.4..3.6, 2.5..3.5, 5.0..7.0, TOWN_LEAVES, |_, _| Vec2::new(x, side * (hw + 2.3)));
+                    random_tree(rng, 1.8..2.6, 2.5..3.5, 4.5..6.0, TOWN_LEAVES, |_, _| Vec2::new(x, side * (hw + 1.4)));
                 lay.try_prop(tree, true);
             }
             x += rng.random_range(7.0..12.0f32);
+        }
+    }
+    // Hedges between the sidewalk and the gardens, broken by the driveways.
+    for side in [-1.0f32, 1.0] {
+        let mut x = rng.random_range(-42.0..-36.0f32);
+        while x < 42.0 {
+            let length = rng.random_range(4.0..9.0f32);
+            if rng.random_bool(0.6) {
+                let leaves = jitter(rng, Vec3::new(0.14, 0.30, 0.10), 0.15);
+                let hedge = Prop::Block {
+                    f: Frame2::new(Vec2::new(x + length / 2.0, side * (hw + 2.0 + 0.7)), 0.0),
+                    length,
+                    width: 0.9,
+                    height: rng.random_range(1.1..1.8),
+                    material: Material::Foliage(leaves),
+                };
+                lay.try_prop(hedge, true);
+            }
+            x += length + rng.random_range(0.5..3.0f32);
         }
     }
     // Garden trees.
@@ -516,7 +604,7 @@ fn rural(rng: &mut StdRng) -> Layout {
         centre_line: if dirt { CentreLine::None } else { CentreLine::Dashed },
         crosswalks: false,
     };
-    lay.roads.push(road);
+    lay.ground.roads.push(road);
     lay.slots.push(Slot::lane(Vec2::new(-TARGET_RADIUS_M, -4.5), Vec2::new(TARGET_RADIUS_M, -4.5), 0.8));
     lay.slots.push(Slot::lane(Vec2::new(TARGET_RADIUS_M, -1.5), Vec2::new(-TARGET_RADIUS_M, -1.5), 0.8));
     // The farmyard north of the road with a barn at its back and sheds at its sides.
@@ -527,7 +615,7 @@ fn rural(rng: &mut StdRng) -> Layout {
         surface: Surface::Dirt,
         bay_m: 0.0,
     };
-    lay.patches.push(yard);
+    lay.ground.patches.push(yard);
     for k in 0..3 {
         let at =
             Vec2::new(yard.centre.x - 8.0 + 8.0 * k as f32 + rng.random_range(-1.0..1.0), rng.random_range(8.5..12.5));
@@ -586,6 +674,29 @@ fn rural(rng: &mut StdRng) -> Layout {
         };
         lay.try_prop(silo, true);
     }
+    // Hay bales stacked in the fields, and a shipping container at the yard's edge (a box
+    // the size of a truck's cargo: a hard negative for the detector).
+    for _ in 0..rng.random_range(1..4) {
+        let centre = Vec2::new(rng.random_range(-35.0..35.0f32), rng.random_range(-30.0..30.0f32));
+        let yaw = rng.random_range(0.0..std::f32::consts::PI);
+        for k in 0..rng.random_range(2..6) {
+            let f = Frame2::new(centre, yaw).offset(k as f32 * 1.8, 0.0);
+            let straw = Material::Solid(jitter(rng, Vec3::new(0.72, 0.62, 0.35), 0.08));
+            lay.try_prop(Prop::Block { f, length: 1.6, width: 1.6, height: 1.3, material: straw }, true);
+        }
+    }
+    if rng.random_bool(0.6) {
+        let colour = pick(rng, &[Vec3::new(0.2, 0.35, 0.6), Vec3::new(0.65, 0.2, 0.12), Vec3::new(0.3, 0.45, 0.3)]);
+        let at = Vec2::new(yard.centre.x + pick(rng, &[-1.0f32, 1.0]) * rng.random_range(8.0..11.0), 20.0);
+        let container = Prop::Block {
+            f: Frame2::new(at, 0.0),
+            length: 6.1,
+            width: 2.45,
+            height: 2.6,
+            material: Material::Roof(colour),
+        };
+        lay.try_prop(container, true);
+    }
     // Tree rows along the road's south side and clumps in the fields.
     let mut x = rng.random_range(-40.0..-30.0f32);
     while x < 40.0 {
@@ -625,8 +736,10 @@ fn pick_class(rng: &mut StdRng, w: [f32; 4]) -> VehicleClass {
     VehicleClass::Car
 }
 
-/// Places 3 to 8 vehicles in the layout's slots without overlaps.
-fn place_vehicles(rng: &mut StdRng, kind: ScenarioKind, lay: &Layout) -> Vec<Vehicle> {
+/// Places 3 to 8 vehicles in the layout's slots without overlaps. The first is of class
+/// `first` when it fits (so every class appears in scenarios of every kind), the rest are
+/// drawn with the kind's class frequencies.
+fn place_vehicles(rng: &mut StdRng, kind: ScenarioKind, first: VehicleClass, lay: &Layout) -> Vec<Vehicle> {
     let n = rng.random_range(3..=8);
     let mut out: Vec<Vehicle> = Vec::with_capacity(n);
     let total: f32 = lay.slots.iter().map(|s| s.weight).sum();
@@ -638,11 +751,11 @@ fn place_vehicles(rng: &mut StdRng, kind: ScenarioKind, lay: &Layout) -> Vec<Veh
             Rect::new(f, l, w)
         })
         .collect();
-    for _ in 0..400 {
+    for attempt in 0..400 {
         if out.len() == n {
             break;
         }
-        let class = pick_class(rng, class_weights(kind));
+        let class = if out.is_empty() && attempt < 200 { first } else { pick_class(rng, class_weights(kind)) };
         let (l, w, h) = class.nominal_size();
         let size =
             [l * rng.random_range(0.94..1.06), w * rng.random_range(0.97..1.03), h * rng.random_range(0.94..1.05)];
@@ -792,7 +905,9 @@ pub fn build_scene(seed: u64, name: &str, kind: ScenarioKind, index: usize, atte
         ScenarioKind::Town => town(&mut rng),
         ScenarioKind::Rural => rural(&mut rng),
     };
-    let vehicles_local = place_vehicles(&mut rng, kind, &lay);
+    // Classes take turns as each scenario's first vehicle, shifted per kind.
+    let first = VehicleClass::ALL[(index + 2 * kind as usize) % VehicleClass::ALL.len()];
+    let vehicles_local = place_vehicles(&mut rng, kind, first, &lay);
     let rot = rng.random_range(0.0..std::f32::consts::TAU);
     let turn = |p: Vec2| Vec2::from_angle(rot).rotate(p);
     let mut m = MeshBuilder::default();
