@@ -40,6 +40,10 @@ pub struct DatasetStats {
     pub class_names: Vec<String>,
     /// Instances per class name.
     pub instances_per_class: BTreeMap<String, usize>,
+    /// Distinct objects (scenario, `instance_id`) per class name and split; `None` unless
+    /// every box has an `instance_id`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub objects_per_class: Option<BTreeMap<String, SplitCounts>>,
     /// Mean box height in pixels per class at the nearest scale (`None` for a class without boxes there).
     pub nearest_scale_mean_box_height_px: BTreeMap<String, Option<f64>>,
     /// Box sizes per scale, nearest first.
@@ -52,6 +56,15 @@ pub struct DatasetStats {
     /// Instances cut by the image border; `None` when no truncation flag is known.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub n_truncated: Option<usize>,
+}
+
+/// A count in each split.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct SplitCounts {
+    /// In the training scenarios.
+    pub train: usize,
+    /// In the test scenarios.
+    pub test: usize,
 }
 
 /// Box sizes at one distance.
@@ -155,8 +168,11 @@ pub fn dataset_stats(ds: &Dataset) -> DatasetStats {
     let (mut n_visibility, mut n_hidden) = (0usize, 0usize);
     let (mut n_truncation, mut n_truncated) = (0usize, 0usize);
     let mut per_scenario = Vec::with_capacity(ds.scenarios.len());
+    let mut objects = vec![SplitCounts::default(); n_classes];
+    let mut every_box_has_id = true;
     for sc in &ds.scenarios {
         let mut ids = HashSet::new();
+        let mut class_of_id = HashSet::new();
         let mut all_have_ids = true;
         let mut max_per_image = 0;
         let mut n_instances = 0;
@@ -192,13 +208,20 @@ pub fn dataset_stats(ds: &Dataset) -> DatasetStats {
                 match o.instance_id {
                     Some(id) => {
                         ids.insert(id);
+                        class_of_id.insert((o.class, id));
                     }
                     None => all_have_ids = false,
                 }
             }
         }
         let from_ids = all_have_ids && n_instances > 0;
+        every_box_has_id &= all_have_ids;
         let split = if ds.split.train.contains(&sc.name) { "train" } else { "test" };
+        for &(class, _) in &class_of_id {
+            if let Some(c) = objects.get_mut(class) {
+                *if split == "train" { &mut c.train } else { &mut c.test } += 1;
+            }
+        }
         per_scenario.push(ScenarioStats {
             name: sc.name.clone(),
             split: split.into(),
@@ -223,6 +246,8 @@ pub fn dataset_stats(ds: &Dataset) -> DatasetStats {
         n_instances,
         instances_per_image_mean: mean(n_instances as f64, n_images).unwrap_or(0.0),
         instances_per_class: class_names.iter().cloned().zip(per_class).collect(),
+        objects_per_class: (every_box_has_id && n_instances > 0)
+            .then(|| class_names.iter().cloned().zip(objects).collect()),
         nearest_scale_mean_box_height_px: class_names
             .iter()
             .cloned()
@@ -335,11 +360,16 @@ impl DatasetStats {
                 let n = self.instances_per_class.get(name).copied().unwrap_or(0);
                 let share = if self.n_instances > 0 { n as f64 / self.n_instances as f64 } else { 0.0 };
                 let h = self.nearest_scale_mean_box_height_px.get(name).copied().flatten();
-                vec![name.clone(), n.to_string(), percent(share), px(h)]
+                let objects = match self.objects_per_class.as_ref().and_then(|m| m.get(name)) {
+                    Some(c) => format!("{} / {}", c.train, c.test),
+                    None => "-".into(),
+                };
+                vec![name.clone(), n.to_string(), percent(share), px(h), objects]
             })
             .collect();
         out.push_str("\ninstances per class\n");
-        out.push_str(&table(&["class", "instances", "share", &nearest], &rows, &[false, true, true, true]));
+        let header = ["class", "instances", "share", &nearest, "objects train / test"];
+        out.push_str(&table(&header, &rows, &[false, true, true, true, true]));
 
         let rows: Vec<Vec<String>> = self
             .per_scale
@@ -508,6 +538,19 @@ mod tests {
         // No instance ids: the most boxes in one image.
         assert_eq!((b.n_targets, b.targets_from_instance_ids), (2, false));
         assert_eq!(b.occlusion, None);
+    }
+
+    #[test]
+    fn objects_per_class_count_distinct_ids_per_split() {
+        // Scenario b has no instance ids: the per-class object counts are unknown.
+        assert_eq!(dataset_stats(&dataset()).objects_per_class, None);
+        let mut ds = dataset();
+        ds.scenarios.remove(1);
+        ds.split = SplitFile { train: vec!["a".into()], test: vec![] };
+        let objects = dataset_stats(&ds).objects_per_class.unwrap();
+        // Scenario a: cars 1, 3, 4 and bus 2, every one in training.
+        assert_eq!(objects["car"], SplitCounts { train: 3, test: 0 });
+        assert_eq!(objects["bus"], SplitCounts { train: 1, test: 0 });
     }
 
     #[test]

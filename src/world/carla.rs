@@ -369,7 +369,8 @@ fn urban(rng: &mut StdRng) -> Layout {
     };
     let (mh, ch) = (main.half_width(), cross.half_width());
     lay.ground.roads = vec![main, cross];
-    // Lanes: right-hand traffic; vehicles keep out of the intersection box.
+    // Lanes, right-hand traffic: the main road's run through the intersection, the cross
+    // street's stop short of it.
     for k in 0..main_lanes {
         let y = (k as f32 + 0.5) * 3.5;
         lay.slots.push(Slot::lane(Vec2::new(-TARGET_RADIUS_M, -y), Vec2::new(TARGET_RADIUS_M, -y), 1.0));
