@@ -39,6 +39,28 @@ pub struct GlobalArgs {
 pub enum Command {
     /// Generate, inspect or preview a view-grid dataset.
     Dataset(DatasetArgs),
+    /// Evaluate COCO-format detections against COCO-style ground truth (mAP@0.5, COCO mAP, per-class AP).
+    Map(MapArgs),
+}
+
+/// `aod map`
+#[derive(Debug, Args)]
+pub struct MapArgs {
+    /// Ground truth: a COCO-style annotations file (a dataset's `annotations.json` works).
+    #[arg(long)]
+    pub gt: PathBuf,
+    /// Detections in the COCO results format: a list of {image_id, category_id, bbox, score}.
+    #[arg(long)]
+    pub detections: PathBuf,
+    /// Also report mAP@0.5 of every image alone (an entry of the mAP matrix).
+    #[arg(long)]
+    pub per_image: bool,
+    /// Print the figures as JSON instead of tables.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write the figures as JSON to this file.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
 }
 
 /// `aod dataset ...`

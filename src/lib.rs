@@ -10,6 +10,7 @@ pub mod dataset;
 pub mod fsutil;
 pub mod grid;
 pub mod logging;
+pub mod metrics;
 pub mod progress;
 pub mod render;
 pub mod world;
@@ -25,5 +26,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             DatasetCommand::Inspect(args) => commands::inspect::run(global, args),
             DatasetCommand::Preview(args) => commands::preview::run(global, args),
         },
+        Command::Map(args) => commands::map::run(global, args),
     }
 }

@@ -2,4 +2,5 @@
 
 pub mod generate;
 pub mod inspect;
+pub mod map;
 pub mod preview;

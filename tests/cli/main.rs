@@ -2,6 +2,7 @@
 //! Bad-input cases use hand-made datasets; `generate.rs` runs the built-in benchmark.
 
 mod generate;
+mod map;
 mod util;
 
 use serde_json::json;
