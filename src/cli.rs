@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 /// Active object detection (AOD) from a UAV: a camera on a grid of views around a target
 /// area learns where to look so that a detector finds every vehicle. This version has the
-/// dataset stage: generate, validate and preview view-grid datasets.
+/// dataset stage (generate, validate and preview view-grid datasets) and the mAP metrics.
 #[derive(Debug, Parser)]
 #[command(name = "aod", version)]
 pub struct Cli {
