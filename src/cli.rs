@@ -41,6 +41,51 @@ pub enum Command {
     Dataset(DatasetArgs),
     /// Evaluate COCO-format detections against COCO-style ground truth (mAP@0.5, COCO mAP, per-class AP).
     Map(MapArgs),
+    /// Train one stage on the dataset (the detector now) and evaluate it on the test split.
+    Train(TrainArgs),
+    /// Detect vehicles in one image with the trained detector: boxes as JSON, and drawn.
+    Detect(DetectArgs),
+}
+
+/// The trainable stages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Stage {
+    /// The FCOS-style detector, on the training scenarios.
+    Detector,
+}
+
+/// `aod train`
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Which stage to train.
+    #[arg(long, value_enum)]
+    pub stage: Stage,
+    /// Continue from the last checkpoint in the stage's folder.
+    #[arg(long)]
+    pub resume: bool,
+    /// The stage's folder; defaults to `runs/<experiment>/<stage>`.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// burn backend; overrides the config's `detector.backend`.
+    #[arg(long, value_enum)]
+    pub backend: Option<crate::backend::BackendKind>,
+    /// Stop after this many optimizer steps (for quick checks; the epoch in progress is not checkpointed).
+    #[arg(long)]
+    pub max_steps: Option<usize>,
+}
+
+/// `aod detect`
+#[derive(Debug, Args)]
+pub struct DetectArgs {
+    /// The image (PNG or any format the image crate reads), of the size the detector was trained on.
+    #[arg(long)]
+    pub image: PathBuf,
+    /// Also draw the boxes on the image into this PNG.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// The detector folder; defaults to `runs/<experiment>/detector`.
+    #[arg(long)]
+    pub detector: Option<PathBuf>,
 }
 
 /// `aod map`

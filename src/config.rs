@@ -40,11 +40,19 @@ pub struct ExperimentConfig {
     pub runs_dir: PathBuf,
     /// The dataset: where it lives and, for the built-in benchmark, how it is made.
     pub dataset: DatasetConfig,
+    /// The FCOS-style detector and its training.
+    pub detector: DetectorConfig,
 }
 
 impl Default for ExperimentConfig {
     fn default() -> Self {
-        Self { name: "default".into(), seed: 0, runs_dir: PathBuf::from("runs"), dataset: DatasetConfig::default() }
+        Self {
+            name: "default".into(),
+            seed: 0,
+            runs_dir: PathBuf::from("runs"),
+            dataset: DatasetConfig::default(),
+            detector: DetectorConfig::default(),
+        }
     }
 }
 
@@ -100,6 +108,89 @@ pub struct RenderConfig {
 impl Default for RenderConfig {
     fn default() -> Self {
         Self { width: 160, height: 128, hfov_deg: 48.0, supersample: 2, noise_sigma: 2.0, shadow_map_size: 1024 }
+    }
+}
+
+/// The detector (Section III-A: the frozen base model) and its training.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectorConfig {
+    /// Backbone channels: [stem (stride 2), stride 4, stride 8, stride 16, stride 32].
+    pub backbone_channels: [usize; 5],
+    /// Channels of every FPN level (P3 to P7) and of the head.
+    pub fpn_channels: usize,
+    /// 3x3 conv + GroupNorm + ReLU layers in each head tower.
+    pub head_convs: usize,
+    /// GroupNorm groups in the head (must divide `fpn_channels`).
+    pub group_norm_groups: usize,
+    /// Training epochs over the training scenarios' images.
+    pub epochs: usize,
+    /// Images per training step.
+    pub batch_size: usize,
+    /// Adam learning rate at the end of the warm-up.
+    pub learning_rate: f64,
+    /// Optimizer steps of linear learning-rate warm-up.
+    pub warmup_steps: usize,
+    /// The learning rate decays along a cosine to this fraction of `learning_rate` at the last step.
+    pub final_lr_fraction: f64,
+    /// Adam weight decay (L2 added to the gradient, as PyTorch's Adam).
+    pub weight_decay: f64,
+    /// Gradient clipping by global norm (0 = off).
+    pub grad_clip_norm: f64,
+    /// Probability of a horizontal flip per training image.
+    pub hflip_probability: f64,
+    /// Amplitude of the photometric jitter (brightness, contrast, saturation), as a fraction.
+    pub photometric_jitter: f64,
+    /// Probability of permuting a training image's colour channels (vehicle colour is no class cue).
+    pub channel_shuffle_probability: f64,
+    /// Random zoom: each training image is scaled by a factor in [1 / (1 + j), 1 + j] and
+    /// cropped or padded back to its size (0 = off).
+    pub scale_jitter: f64,
+    /// Focal loss alpha.
+    pub focal_alpha: f64,
+    /// Focal loss gamma.
+    pub focal_gamma: f64,
+    /// Centre-sampling radius in strides.
+    pub center_sampling_radius: f64,
+    /// Score threshold at inference (FCOS and MMDetection's 0.05).
+    pub score_threshold: f64,
+    /// Candidates kept per level before NMS.
+    pub top_k_per_level: usize,
+    /// IoU of class-wise NMS.
+    pub nms_iou: f64,
+    /// Detections kept per image.
+    pub max_detections: usize,
+    /// burn backend.
+    pub backend: crate::backend::BackendKind,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        Self {
+            backbone_channels: [16, 32, 64, 96, 128],
+            fpn_channels: 64,
+            head_convs: 2,
+            group_norm_groups: 8,
+            epochs: 20,
+            batch_size: 8,
+            learning_rate: 1e-3,
+            warmup_steps: 100,
+            final_lr_fraction: 0.05,
+            weight_decay: 1e-4,
+            grad_clip_norm: 10.0,
+            hflip_probability: 0.5,
+            photometric_jitter: 0.2,
+            scale_jitter: 0.25,
+            channel_shuffle_probability: 0.5,
+            focal_alpha: 0.25,
+            focal_gamma: 2.0,
+            center_sampling_radius: 1.5,
+            score_threshold: 0.05,
+            top_k_per_level: 1000,
+            nms_iou: 0.6,
+            max_detections: 100,
+            backend: crate::backend::BackendKind::Flex,
+        }
     }
 }
 
@@ -175,6 +266,41 @@ impl ExperimentConfig {
         }
         if !(r.noise_sigma >= 0.0 && r.noise_sigma <= 64.0) {
             return Err(ConfigError::new("dataset.render.noise_sigma", r.noise_sigma, "grey levels in [0, 64]"));
+        }
+        let det = &self.detector;
+        if det.backbone_channels.contains(&0) || det.fpn_channels == 0 || det.group_norm_groups == 0 {
+            return Err(ConfigError::new("detector", "a zero width", "positive channel and group counts"));
+        }
+        if !det.fpn_channels.is_multiple_of(det.group_norm_groups) {
+            return Err(ConfigError::new(
+                "detector.group_norm_groups",
+                det.group_norm_groups,
+                "a divisor of detector.fpn_channels",
+            ));
+        }
+        if det.batch_size == 0 {
+            return Err(ConfigError::new("detector.batch_size", det.batch_size, "at least 1"));
+        }
+        for (field, v) in [
+            ("detector.learning_rate", det.learning_rate),
+            ("detector.score_threshold", det.score_threshold),
+            ("detector.nms_iou", det.nms_iou),
+            ("detector.center_sampling_radius", det.center_sampling_radius),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ConfigError::new(field, v, "a positive number"));
+            }
+        }
+        for (field, v) in [
+            ("detector.hflip_probability", det.hflip_probability),
+            ("detector.focal_alpha", det.focal_alpha),
+            ("detector.final_lr_fraction", det.final_lr_fraction),
+            ("detector.scale_jitter", det.scale_jitter),
+            ("detector.channel_shuffle_probability", det.channel_shuffle_probability),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(ConfigError::new(field, v, "a share in [0, 1]"));
+            }
         }
         if !(64..=8192).contains(&r.shadow_map_size) {
             return Err(ConfigError::new("dataset.render.shadow_map_size", r.shadow_map_size, "64 to 8192 texels"));

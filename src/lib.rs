@@ -3,10 +3,12 @@
 //!
 //! The library holds every stage; the `aod` binary is a thin shell over [`run`].
 
+pub mod backend;
 pub mod cli;
 pub mod commands;
 pub mod config;
 pub mod dataset;
+pub mod detector;
 pub mod fsutil;
 pub mod grid;
 pub mod logging;
@@ -27,5 +29,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             DatasetCommand::Preview(args) => commands::preview::run(global, args),
         },
         Command::Map(args) => commands::map::run(global, args),
+        Command::Train(args) => commands::train::run(global, args),
+        Command::Detect(args) => commands::detect::run(global, args),
     }
 }

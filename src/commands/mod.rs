@@ -1,6 +1,8 @@
 //! One file per subcommand: load the config and inputs, call a stage, write its outputs.
 
+pub mod detect;
 pub mod generate;
 pub mod inspect;
 pub mod map;
 pub mod preview;
+pub mod train;

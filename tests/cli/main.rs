@@ -3,6 +3,7 @@
 
 mod generate;
 mod map;
+mod train;
 mod util;
 
 use serde_json::json;

@@ -1,0 +1,96 @@
+//! The FCOS head, shared across levels: a classification tower and a box tower of 3x3 conv,
+//! GroupNorm and ReLU; class logits from the first, box distances and centerness from the
+//! second (torchvision's layout). Box distances are `softplus(x) * stride` pixels: normalised
+//! by the stride as MMDetection's `norm_on_bbox`, but softplus rather than ReLU, so a branch
+//! that starts negative still gets a gradient (with ReLU a dead branch kept the GIoU loss at 1).
+//! The class bias starts at -log((1 - 0.01) / 0.01) (FCOS's prior).
+
+use burn::module::{Module, Param};
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::{GroupNorm, GroupNormConfig, PaddingConfig2d};
+use burn::tensor::activation::{relu, softplus};
+use burn::tensor::{Device, Tensor};
+
+/// 3x3 conv, GroupNorm, ReLU.
+#[derive(Module, Debug)]
+pub struct ConvGnRelu {
+    conv: Conv2d,
+    norm: GroupNorm,
+}
+
+fn conv3(c_in: usize, c_out: usize, device: &Device) -> Conv2d {
+    Conv2dConfig::new([c_in, c_out], [3, 3]).with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1)).init(device)
+}
+
+impl ConvGnRelu {
+    fn new(channels: usize, groups: usize, device: &Device) -> Self {
+        Self { conv: conv3(channels, channels, device), norm: GroupNormConfig::new(groups, channels).init(device) }
+    }
+
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        relu(self.norm.forward(self.conv.forward(x)))
+    }
+}
+
+/// The shared head.
+#[derive(Module, Debug)]
+pub struct FcosHead {
+    cls_tower: Vec<ConvGnRelu>,
+    box_tower: Vec<ConvGnRelu>,
+    cls_logits: Conv2d,
+    bbox_reg: Conv2d,
+    centerness: Conv2d,
+}
+
+/// The head's outputs for all levels, locations concatenated (level 0 first, row-major).
+#[derive(Debug, Clone)]
+pub struct HeadOutput {
+    /// Class logits `[b, n, classes]`.
+    pub cls_logits: Tensor<3>,
+    /// Distances (left, top, right, bottom) in pixels `[b, n, 4]`.
+    pub ltrb: Tensor<3>,
+    /// Centerness logits `[b, n]`.
+    pub centerness: Tensor<2>,
+}
+
+impl FcosHead {
+    /// A head for `channels`-wide levels with `convs` tower layers and `n_classes` classes.
+    pub fn new(channels: usize, convs: usize, groups: usize, n_classes: usize, device: &Device) -> Self {
+        let mut cls_logits = conv3(channels, n_classes, device);
+        let prior = -((1.0f32 - 0.01) / 0.01).ln();
+        cls_logits.bias = cls_logits.bias.map(|b| Param::from_tensor(b.val().zeros_like() + prior));
+        Self {
+            cls_tower: (0..convs).map(|_| ConvGnRelu::new(channels, groups, device)).collect(),
+            box_tower: (0..convs).map(|_| ConvGnRelu::new(channels, groups, device)).collect(),
+            cls_logits,
+            bbox_reg: conv3(channels, 4, device),
+            centerness: conv3(channels, 1, device),
+        }
+    }
+
+    /// # Shapes
+    /// levels `[b, c, h_l, w_l]` with `strides` -> logits `[b, n, k]`, ltrb `[b, n, 4]`, centerness `[b, n]`
+    pub fn forward(&self, levels: &[Tensor<4>], strides: &[usize]) -> HeadOutput {
+        let (mut cls, mut reg, mut ctr) = (Vec::new(), Vec::new(), Vec::new());
+        let flat = |x: Tensor<4>| {
+            let [b, c, h, w] = x.dims();
+            x.reshape([b, c, h * w]).swap_dims(1, 2) // [b, hw, c]
+        };
+        for (x, &stride) in levels.iter().zip(strides) {
+            let mut c = x.clone();
+            for layer in &self.cls_tower {
+                c = layer.forward(c);
+            }
+            let mut r = x.clone();
+            for layer in &self.box_tower {
+                r = layer.forward(r);
+            }
+            cls.push(flat(self.cls_logits.forward(c)));
+            reg.push(flat(softplus(self.bbox_reg.forward(r.clone()), 1.0) * stride as f32));
+            let ct = flat(self.centerness.forward(r)); // [b, hw, 1]
+            let [b, n, _] = ct.dims();
+            ctr.push(ct.reshape([b, n]));
+        }
+        HeadOutput { cls_logits: Tensor::cat(cls, 1), ltrb: Tensor::cat(reg, 1), centerness: Tensor::cat(ctr, 1) }
+    }
+}

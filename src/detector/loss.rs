@@ -1,0 +1,141 @@
+//! FCOS losses, normalised by the number of foreground locations as torchvision does:
+//! sigmoid focal loss (alpha 0.25, gamma 2) over every location and class, GIoU loss on the
+//! boxes of foreground locations, and binary cross-entropy on their centerness.
+
+use super::head::HeadOutput;
+use super::targets::FcosTargets;
+use burn::tensor::activation::{sigmoid, softplus};
+use burn::tensor::{Device, Int, Tensor, TensorData};
+
+/// The three losses of a batch and their sum (to back-propagate).
+#[derive(Debug, Clone)]
+pub struct FcosLoss {
+    /// cls + box + centerness.
+    pub total: Tensor<1>,
+    /// Focal loss.
+    pub cls: Tensor<1>,
+    /// GIoU loss.
+    pub bbox: Tensor<1>,
+    /// Centerness BCE.
+    pub centerness: Tensor<1>,
+}
+
+/// Sigmoid focal loss summed over all elements: `alpha_t (1 - p_t)^gamma BCE(x, t)`.
+pub fn focal_loss_sum(logits: Tensor<3>, targets: Tensor<3>, alpha: f32, gamma: f32) -> Tensor<1> {
+    let p = sigmoid(logits.clone());
+    let bce = softplus(logits.clone(), 1.0) - logits * targets.clone(); // log(1 + e^x) - x t
+    let p_t = p.clone() * targets.clone() + (p.neg() + 1.0) * (targets.clone().neg() + 1.0);
+    let alpha_t = targets.clone() * alpha + (targets.neg() + 1.0) * (1.0 - alpha);
+    (alpha_t * bce * (p_t.neg() + 1.0).powf_scalar(gamma)).sum()
+}
+
+/// GIoU loss summed over boxes given as (left, top, right, bottom) distances from the same
+/// location: `1 - GIoU`.
+pub fn giou_loss_sum(pred: Tensor<2>, target: Tensor<2>) -> Tensor<1> {
+    let col = |t: &Tensor<2>, i: usize| t.clone().narrow(1, i, 1);
+    let (pl, pt, pr, pb) = (col(&pred, 0), col(&pred, 1), col(&pred, 2), col(&pred, 3));
+    let (tl, tt, tr, tb) = (col(&target, 0), col(&target, 1), col(&target, 2), col(&target, 3));
+    let area_p = (pl.clone() + pr.clone()) * (pt.clone() + pb.clone());
+    let area_t = (tl.clone() + tr.clone()) * (tt.clone() + tb.clone());
+    let w_i = pl.clone().min_pair(tl.clone()) + pr.clone().min_pair(tr.clone());
+    let h_i = pt.clone().min_pair(tt.clone()) + pb.clone().min_pair(tb.clone());
+    let inter = w_i * h_i;
+    let union = area_p + area_t - inter.clone() + 1e-7;
+    let iou = inter / union.clone();
+    let w_c = pl.max_pair(tl) + pr.max_pair(tr);
+    let h_c = pt.max_pair(tt) + pb.max_pair(tb);
+    let enclosing = w_c * h_c + 1e-7;
+    let giou = iou - (enclosing.clone() - union) / enclosing;
+    (giou.neg() + 1.0).sum()
+}
+
+/// BCE with logits summed: `log(1 + e^x) - x t`.
+pub fn bce_with_logits_sum(logits: Tensor<1>, targets: Tensor<1>) -> Tensor<1> {
+    (softplus(logits.clone(), 1.0) - logits * targets).sum()
+}
+
+/// The FCOS loss of a batch against per-image targets.
+pub fn fcos_loss(out: &HeadOutput, targets: &[FcosTargets], alpha: f32, gamma: f32, device: &Device) -> FcosLoss {
+    let [b, n, k] = out.cls_logits.dims();
+    assert_eq!(targets.len(), b, "one target set per image");
+    let mut one_hot = vec![0.0f32; b * n * k];
+    let (mut pos, mut ltrb, mut ctr) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, t) in targets.iter().enumerate() {
+        assert_eq!(t.labels.len(), n, "targets cover every location");
+        for (j, label) in t.labels.iter().enumerate() {
+            if let Some(c) = *label {
+                one_hot[(i * n + j) * k + c] = 1.0;
+                pos.push((i * n + j) as i64);
+                ltrb.extend_from_slice(&t.ltrb[j]);
+                ctr.push(t.centerness[j]);
+            }
+        }
+    }
+    let n_pos = pos.len().max(1) as f32;
+    let one_hot = Tensor::<3>::from_data(TensorData::new(one_hot, [b, n, k]), device);
+    let cls = focal_loss_sum(out.cls_logits.clone(), one_hot, alpha, gamma) / n_pos;
+    let (bbox, centerness) = if pos.is_empty() {
+        let zero = Tensor::<1>::zeros([1], device);
+        (zero.clone(), zero)
+    } else {
+        let p = pos.len();
+        let idx = Tensor::<1, Int>::from_data(TensorData::new(pos, [p]), device);
+        let pred = out.ltrb.clone().reshape([b * n, 4]).select(0, idx.clone());
+        let target = Tensor::<2>::from_data(TensorData::new(ltrb, [p, 4]), device);
+        let ctr_pred = out.centerness.clone().reshape([b * n]).select(0, idx);
+        let ctr_target = Tensor::<1>::from_data(TensorData::new(ctr, [p]), device);
+        (giou_loss_sum(pred, target) / n_pos, bce_with_logits_sum(ctr_pred, ctr_target) / n_pos)
+    };
+    FcosLoss { total: cls.clone() + bbox.clone() + centerness.clone(), cls, bbox, centerness }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::{BackendKind, device};
+
+    fn t1(v: &[f32]) -> Tensor<1> {
+        Tensor::from_data(TensorData::new(v.to_vec(), [v.len()]), &device(BackendKind::Flex, 0))
+    }
+
+    fn t2(v: &[[f32; 4]]) -> Tensor<2> {
+        let flat: Vec<f32> = v.iter().flatten().copied().collect();
+        Tensor::from_data(TensorData::new(flat, [v.len(), 4]), &device(BackendKind::Flex, 0))
+    }
+
+    #[test]
+    fn focal_loss_is_near_zero_when_confidently_right_and_large_when_wrong() {
+        let dev = device(BackendKind::Flex, 0);
+        let logits = Tensor::<3>::from_data(TensorData::new(vec![12.0f32, -12.0], [1, 1, 2]), &dev);
+        let targets = Tensor::<3>::from_data(TensorData::new(vec![1.0f32, 0.0], [1, 1, 2]), &dev);
+        let right: f32 = focal_loss_sum(logits.clone(), targets.clone(), 0.25, 2.0).into_scalar();
+        let wrong: f32 = focal_loss_sum(logits.neg(), targets, 0.25, 2.0).into_scalar();
+        assert!(right < 1e-6, "{right}");
+        assert!(wrong > 5.0, "{wrong}");
+        // At p = 0.5 on a positive: 0.25 * 0.5^2 * ln 2.
+        let half = Tensor::<3>::from_data(TensorData::new(vec![0.0f32], [1, 1, 1]), &dev);
+        let one = Tensor::<3>::from_data(TensorData::new(vec![1.0f32], [1, 1, 1]), &dev);
+        let v: f32 = focal_loss_sum(half, one, 0.25, 2.0).into_scalar();
+        assert!((v - 0.25 * 0.25 * 2f32.ln()).abs() < 1e-5, "{v}");
+    }
+
+    #[test]
+    fn giou_loss_is_zero_for_the_same_box_and_above_one_for_disjoint_ones() {
+        let same: f32 = giou_loss_sum(t2(&[[2.0, 3.0, 4.0, 5.0]]), t2(&[[2.0, 3.0, 4.0, 5.0]])).into_scalar();
+        assert!(same.abs() < 1e-5, "{same}");
+        // Half the width on the left: IoU 3/4 (areas 8x8 vs 6x8, the union is the larger).
+        let partial: f32 = giou_loss_sum(t2(&[[2.0, 4.0, 4.0, 4.0]]), t2(&[[4.0, 4.0, 4.0, 4.0]])).into_scalar();
+        assert!((partial - 0.25).abs() < 1e-5, "{partial}");
+        // Boxes of zero overlap around the same location cannot exist; shrink one to a sliver.
+        let far: f32 = giou_loss_sum(t2(&[[0.0, 0.0, 1e-3, 1e-3]]), t2(&[[10.0, 10.0, 10.0, 10.0]])).into_scalar();
+        assert!(far > 0.99, "{far}");
+    }
+
+    #[test]
+    fn centerness_bce_is_minimal_at_the_target() {
+        let at = |x: f32| -> f32 { bce_with_logits_sum(t1(&[x]), t1(&[0.7])).into_scalar() };
+        let best = (0.7f32 / 0.3).ln();
+        assert!(at(best) < at(best + 0.5) && at(best) < at(best - 0.5));
+        assert!(at(20.0) - 20.0 * 0.3 < 1e-3);
+    }
+}

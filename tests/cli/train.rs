@@ -1,0 +1,66 @@
+//! `aod train --stage detector` and `aod detect` end to end on `configs/smoke.json`: a few
+//! steps lower the loss, the run folder holds what it promises, `--resume` continues, and the
+//! trained weights detect on an image.
+
+use crate::util::TestDir;
+use serde_json::Value;
+
+const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
+
+fn losses(td: &TestDir) -> Vec<f64> {
+    let csv = std::fs::read_to_string(td.join("runs/smoke/detector/train_log.csv")).unwrap();
+    csv.lines().skip(1).map(|l| l.split(',').nth(2).unwrap().parse().unwrap()).collect()
+}
+
+#[test]
+fn detector_trains_on_smoke_checkpoints_resumes_and_detects() {
+    let td = TestDir::new();
+    td.aod(&["--config", SMOKE, "-q", "dataset", "generate"]).success();
+    let out = td.aod(&["--config", SMOKE, "-q", "train", "--stage", "detector"]).success().to_string();
+    assert!(out.contains("test mAP@0.5"), "{out}");
+    let dir = td.join("runs/smoke/detector");
+    for f in
+        ["model.bpk", "optimizer.bpk", "state.json", "train_log.csv", "config.json", "classes.json", "metrics.json"]
+    {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    // One epoch of the smoke split's 240 images at batch 8: the loss falls.
+    let l = losses(&td);
+    assert_eq!(l.len(), 30);
+    let head: f64 = l[..5].iter().sum::<f64>() / 5.0;
+    let tail: f64 = l[l.len() - 5..].iter().sum::<f64>() / 5.0;
+    assert!(tail < head, "loss should fall: first {head}, last {tail}");
+    let metrics: Value = serde_json::from_slice(&std::fs::read(dir.join("metrics.json")).unwrap()).unwrap();
+    let map = metrics["test"]["map50"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&map));
+    assert_eq!(metrics["test"]["map50_per_distance"].as_array().unwrap().len(), 5);
+
+    // Resume with one more epoch: training continues from the checkpoint.
+    let cfg = std::fs::read_to_string(SMOKE).unwrap().replace("\"epochs\": 1", "\"epochs\": 2");
+    td.write("smoke2.json", cfg);
+    td.aod(&[
+        "--config",
+        "smoke2.json",
+        "-q",
+        "train",
+        "--stage",
+        "detector",
+        "--resume",
+        "--out",
+        "runs/smoke/detector",
+    ])
+    .success();
+    assert_eq!(losses(&td).len(), 60, "the resumed run appends one epoch to the log");
+    let state: Value = serde_json::from_slice(&std::fs::read(dir.join("state.json")).unwrap()).unwrap();
+    assert_eq!(state["epochs_done"], 2);
+
+    // Detect on one image of the dataset.
+    let img = "datasets/smoke/images/urban-01/0_0_0.png";
+    let run = td.aod(&["--config", SMOKE, "detect", "--image", img, "--out", "boxes.png"]);
+    let boxes: Value = serde_json::from_str(run.success()).unwrap();
+    assert!(boxes.as_array().unwrap().len() <= 100);
+    assert_eq!(image::open(td.join("boxes.png")).unwrap().width(), 160);
+    // A wrong-size image is refused.
+    image::RgbImage::new(64, 64).save(td.join("small.png")).unwrap();
+    td.aod(&["--config", SMOKE, "detect", "--image", "small.png"]).fails_with(&["64x64", "160x128"]);
+}
