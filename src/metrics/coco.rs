@@ -171,33 +171,27 @@ impl EvalSet {
             gt_areas: vec![Vec::new(); n],
             dets: vec![Vec::new(); n],
         };
-        for (index, a) in gt.annotations.iter().enumerate() {
-            let what = "annotation";
-            let &r = row.get(&a.image_id).ok_or(MapInputError::UnknownImage { what, index, id: a.image_id })?;
-            let &c = class.get(&a.category_id).ok_or_else(|| MapInputError::UnknownCategory {
+        // The image row and class index of a box, or the error naming it.
+        let place = |what: &'static str, index: usize, image_id: u64, category_id: u64, bbox: [f64; 4]| {
+            let &r = row.get(&image_id).ok_or(MapInputError::UnknownImage { what, index, id: image_id })?;
+            let &c = class.get(&category_id).ok_or_else(|| MapInputError::UnknownCategory {
                 what,
                 index,
-                id: a.category_id,
+                id: category_id,
                 known: known(),
             })?;
-            if !finite_box(a.bbox) {
-                return Err(MapInputError::BadBox { what, index, bbox: a.bbox });
+            if !finite_box(bbox) {
+                return Err(MapInputError::BadBox { what, index, bbox });
             }
+            Ok((r, c))
+        };
+        for (index, a) in gt.annotations.iter().enumerate() {
+            let (r, c) = place("annotation", index, a.image_id, a.category_id, a.bbox)?;
             set.gt[r].push(GtBox { class: c, bbox: a.bbox, crowd: a.iscrowd != 0 });
             set.gt_areas[r].push(a.area.unwrap_or(a.bbox[2] * a.bbox[3]));
         }
         for (index, d) in dets.iter().enumerate() {
-            let what = "detection";
-            let &r = row.get(&d.image_id).ok_or(MapInputError::UnknownImage { what, index, id: d.image_id })?;
-            let &c = class.get(&d.category_id).ok_or_else(|| MapInputError::UnknownCategory {
-                what,
-                index,
-                id: d.category_id,
-                known: known(),
-            })?;
-            if !finite_box(d.bbox) {
-                return Err(MapInputError::BadBox { what, index, bbox: d.bbox });
-            }
+            let (r, c) = place("detection", index, d.image_id, d.category_id, d.bbox)?;
             if !d.score.is_finite() {
                 return Err(MapInputError::BadScore { index, score: d.score });
             }
