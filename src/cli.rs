@@ -5,7 +5,8 @@ use std::path::PathBuf;
 
 /// Active object detection (AOD) from a UAV: a camera on a grid of views around a target
 /// area learns where to look so that a detector finds every vehicle. This version has the
-/// dataset stage (generate, validate and preview view-grid datasets) and the mAP metrics.
+/// dataset stage (generate, validate and preview view-grid datasets), the mAP metrics and the
+/// FCOS-style detector.
 #[derive(Debug, Parser)]
 #[command(name = "aod", version)]
 pub struct Cli {
