@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 /// Active object detection (AOD) from a UAV: a camera on a grid of views around a target
 /// area learns where to look so that a detector finds every vehicle. This version has the
-/// dataset stage (generate, validate and preview view-grid datasets), the mAP metrics and the
-/// FCOS-style detector.
+/// dataset stage (generate, validate and preview view-grid datasets), the mAP metrics, the
+/// FCOS-style detector, the feature cache with the mAP matrix, and the A-star experts.
 #[derive(Debug, Parser)]
 #[command(name = "aod", version)]
 pub struct Cli {
@@ -46,6 +46,44 @@ pub enum Command {
     Train(TrainArgs),
     /// Detect vehicles in one image with the trained detector: boxes as JSON, and drawn.
     Detect(DetectArgs),
+    /// Run the trained detector once over the dataset: FPN features, detections, D_t and the mAP matrix.
+    Cache(CacheArgs),
+    /// Plan the A-star expert path (Algorithm 1) from every start state over the mAP matrix.
+    AstarExperts(AstarArgs),
+}
+
+/// `aod cache`
+#[derive(Debug, Args)]
+pub struct CacheArgs {
+    /// FPN levels to keep per image, shallowest first (1 = P3 only; up to 5); overrides `cache.levels`.
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=5))]
+    pub levels: Option<u8>,
+    /// The dataset folder; defaults to the config's `dataset.dir`.
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
+    /// The detector folder; defaults to `runs/<experiment>/detector`.
+    #[arg(long)]
+    pub detector: Option<PathBuf>,
+    /// The cache folder; defaults to `runs/<experiment>/cache`.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Rebuild even if the cache is current (same detector, dataset and levels).
+    #[arg(long)]
+    pub force: bool,
+    /// Print this scenario's mAP matrix as a table (longitude x latitude, one block per distance).
+    #[arg(long, value_name = "SCENARIO")]
+    pub show_matrix: Option<String>,
+}
+
+/// `aod astar-experts`
+#[derive(Debug, Args)]
+pub struct AstarArgs {
+    /// The mAP matrix; defaults to `runs/<experiment>/cache/map_matrix.json`.
+    #[arg(long)]
+    pub matrix: Option<PathBuf>,
+    /// Output file; defaults to `runs/<experiment>/experts.json`.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
 }
 
 /// The trainable stages.

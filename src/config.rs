@@ -42,6 +42,24 @@ pub struct ExperimentConfig {
     pub dataset: DatasetConfig,
     /// The FCOS-style detector and its training.
     pub detector: DetectorConfig,
+    /// The feature cache and mAP matrix (`aod cache`).
+    pub cache: CacheConfig,
+}
+
+/// What `aod cache` stores.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CacheConfig {
+    /// FPN levels kept per image, shallowest first: 1 = P3 only (the paper's choice), up to 5 (P3 to P7).
+    pub levels: usize,
+    /// Images per detector forward pass.
+    pub batch_size: usize,
+}
+
+impl Default for CacheConfig {
+    fn default() -> Self {
+        Self { levels: 1, batch_size: 8 }
+    }
 }
 
 impl Default for ExperimentConfig {
@@ -52,6 +70,7 @@ impl Default for ExperimentConfig {
             runs_dir: PathBuf::from("runs"),
             dataset: DatasetConfig::default(),
             detector: DetectorConfig::default(),
+            cache: CacheConfig::default(),
         }
     }
 }
@@ -266,6 +285,12 @@ impl ExperimentConfig {
         }
         if !(r.noise_sigma >= 0.0 && r.noise_sigma <= 64.0) {
             return Err(ConfigError::new("dataset.render.noise_sigma", r.noise_sigma, "grey levels in [0, 64]"));
+        }
+        if !(1..=crate::detector::levels::N_LEVELS).contains(&self.cache.levels) {
+            return Err(ConfigError::new("cache.levels", self.cache.levels, "1 to 5 FPN levels"));
+        }
+        if self.cache.batch_size == 0 {
+            return Err(ConfigError::new("cache.batch_size", self.cache.batch_size, "at least 1"));
         }
         let det = &self.detector;
         if det.backbone_channels.contains(&0) || det.fpn_channels == 0 || det.group_norm_groups == 0 {

@@ -35,6 +35,30 @@ pub fn write_json_atomic<T: serde::Serialize + ?Sized>(path: &Path, value: &T) -
     write_atomic(path, &bytes)
 }
 
+/// Reads and parses the JSON file `path`; errors name the file and the offending key.
+pub fn read_json_file<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let de = &mut serde_json::Deserializer::from_slice(&bytes);
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        let at = e.path().to_string();
+        anyhow::anyhow!("parsing {}: at `{at}`: {}", path.display(), e.into_inner())
+    })
+}
+
+/// FNV-1a (64 bit) over the bytes of `paths` in order, as 16 hex digits: a fingerprint that
+/// tells two detectors or datasets apart (not a cryptographic hash).
+pub fn checksum_files(paths: &[PathBuf]) -> Result<String> {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for p in paths {
+        let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+        for &b in &bytes {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    Ok(format!("{h:016x}"))
+}
+
 /// A folder being built under a temporary name beside `target`; [`StagingDir::commit`]
 /// renames it into place. Dropped without commit, it is removed.
 pub struct StagingDir {
@@ -103,6 +127,19 @@ mod tests {
         drop(StagingDir::new(&root.path().join("other"), false).unwrap());
         let names: Vec<_> = std::fs::read_dir(root.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(names, vec![std::ffi::OsString::from("data")]);
+    }
+
+    #[test]
+    fn checksums_tell_contents_apart() {
+        let root = tempfile::tempdir().unwrap();
+        let (a, b) = (root.path().join("a"), root.path().join("b"));
+        std::fs::write(&a, "").unwrap();
+        // FNV-1a 64 of no bytes is its offset basis.
+        assert_eq!(checksum_files(std::slice::from_ref(&a)).unwrap(), "cbf29ce484222325");
+        std::fs::write(&a, "a").unwrap();
+        assert_eq!(checksum_files(std::slice::from_ref(&a)).unwrap(), "af63dc4c8601ec8c");
+        std::fs::write(&b, "b").unwrap();
+        assert_ne!(checksum_files(&[a.clone(), b.clone()]).unwrap(), checksum_files(&[b, a]).unwrap());
     }
 
     #[test]

@@ -4,6 +4,7 @@
 //! The library holds every stage; the `aod` binary is a thin shell over [`run`].
 
 pub mod backend;
+pub mod cache;
 pub mod cli;
 pub mod commands;
 pub mod config;
@@ -13,6 +14,7 @@ pub mod fsutil;
 pub mod grid;
 pub mod logging;
 pub mod metrics;
+pub mod planning;
 pub mod progress;
 pub mod render;
 pub mod world;
@@ -31,5 +33,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Map(args) => commands::map::run(global, args),
         Command::Train(args) => commands::train::run(global, args),
         Command::Detect(args) => commands::detect::run(global, args),
+        Command::Cache(args) => commands::cache::run(global, args),
+        Command::AstarExperts(args) => commands::astar::run(global, args),
     }
 }

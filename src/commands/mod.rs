@@ -1,5 +1,7 @@
 //! One file per subcommand: load the config and inputs, call a stage, write its outputs.
 
+pub mod astar;
+pub mod cache;
 pub mod detect;
 pub mod generate;
 pub mod inspect;

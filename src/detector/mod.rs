@@ -12,6 +12,7 @@ pub mod model;
 pub mod nms;
 pub mod targets;
 pub mod train;
+pub mod trained;
 
 use crate::config::DetectorConfig;
 use crate::metrics::Detection;

@@ -1,6 +1,7 @@
 //! End-to-end tests of the `aod` binary (ripgrep's shape: one binary, a temp folder per test).
 //! Bad-input cases use hand-made datasets; `generate.rs` runs the built-in benchmark.
 
+mod cache;
 mod generate;
 mod map;
 mod train;

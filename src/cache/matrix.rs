@@ -1,0 +1,178 @@
+//! The mAP matrix of Section III-D: `M[scenario][lon][lat][scale]` = mAP@0.5 of the frozen
+//! detector on that one image (the metric of `metrics::image_map50`; an image without ground
+//! truth scores 0). Saved as `map_matrix.json`, which A-star, the environment and the oracle read.
+
+use crate::dataset::coco::SplitFile;
+use crate::grid::{CameraState, ViewGrid};
+use anyhow::{Result, bail};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::path::Path;
+
+/// File name of the matrix inside a cache folder.
+pub const MAP_MATRIX_FILE: &str = "map_matrix.json";
+
+/// `map_matrix.json` (field names are a stable interface).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapMatrix {
+    /// The view grid, as `grid.json` holds it.
+    pub grid: ViewGrid,
+    /// Per scenario, `[[[m per scale] per lat] per lon]`.
+    pub scenarios: BTreeMap<String, Vec<Vec<Vec<f64>>>>,
+    /// The dataset's train/test split, when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub split: Option<SplitFile>,
+    /// Checksum of the detector weights the matrix was computed with.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detector_checksum: Option<String>,
+    /// Checksum of the dataset's annotations, grid and split.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset_checksum: Option<String>,
+}
+
+impl MapMatrix {
+    /// A matrix from flat per-scenario values (in [`ViewGrid::index_of`] order).
+    pub fn from_flat(grid: ViewGrid, flat: BTreeMap<String, Vec<f64>>) -> Self {
+        let scenarios = flat
+            .into_iter()
+            .map(|(name, m)| {
+                let nested = (0..grid.n_lon())
+                    .map(|lon| {
+                        (0..grid.n_lat())
+                            .map(|lat| {
+                                (0..grid.n_scale())
+                                    .map(|k| m[grid.index_of(CameraState::new(lon, lat, k)).expect("on the grid")])
+                                    .collect()
+                            })
+                            .collect()
+                    })
+                    .collect();
+                (name, nested)
+            })
+            .collect();
+        Self { grid, scenarios, split: None, detector_checksum: None, dataset_checksum: None }
+    }
+
+    /// Loads and checks `path`: the grid is valid and every scenario has one finite value in
+    /// [0, 1] per state.
+    pub fn load(path: &Path) -> Result<Self> {
+        let m: MapMatrix = crate::fsutil::read_json_file(path)?;
+        m.check().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        Ok(m)
+    }
+
+    /// Checks the shapes and values against the grid.
+    pub fn check(&self) -> Result<()> {
+        let g = &self.grid;
+        if let Err(problem) = g.validate() {
+            bail!("`grid`: {problem}");
+        }
+        if self.scenarios.is_empty() {
+            bail!("`scenarios` is empty: expected at least one scenario");
+        }
+        for (name, lons) in &self.scenarios {
+            if lons.len() != g.n_lon() {
+                bail!("`scenarios.{name}` has {} longitudes; the grid has {}", lons.len(), g.n_lon());
+            }
+            for (i, lats) in lons.iter().enumerate() {
+                if lats.len() != g.n_lat() {
+                    bail!("`scenarios.{name}[{i}]` has {} latitudes; the grid has {}", lats.len(), g.n_lat());
+                }
+                for (j, scales) in lats.iter().enumerate() {
+                    if scales.len() != g.n_scale() {
+                        bail!("`scenarios.{name}[{i}][{j}]` has {} distances; the grid has {}", scales.len(), g.n_scale());
+                    }
+                    if let Some(k) = scales.iter().position(|v| !(0.0..=1.0).contains(v)) {
+                        bail!("`scenarios.{name}[{i}][{j}][{k}]` is {}: expected an mAP in [0, 1]", scales[k]);
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// One scenario's values, flat in [`ViewGrid::index_of`] order.
+    pub fn flat(&self, scenario: &str) -> Result<Vec<f64>> {
+        let Some(lons) = self.scenarios.get(scenario) else {
+            bail!("the mAP matrix has no scenario `{scenario}`");
+        };
+        let g = &self.grid;
+        let mut out = vec![f64::NAN; g.len()];
+        for s in g.states() {
+            let v = lons
+                .get(s.lon_idx)
+                .and_then(|l| l.get(s.lat_idx))
+                .and_then(|l| l.get(s.scale_idx))
+                .ok_or_else(|| anyhow::anyhow!("the mAP matrix of `{scenario}` has no entry for state {s}"))?;
+            out[g.index_of(s).expect("on the grid")] = *v;
+        }
+        Ok(out)
+    }
+
+    /// `train`, `test`, or `unknown` when the matrix has no split or the name is in neither.
+    pub fn split_of(&self, scenario: &str) -> &'static str {
+        match &self.split {
+            Some(s) if s.train.iter().any(|n| n == scenario) => "train",
+            Some(s) if s.test.iter().any(|n| n == scenario) => "test",
+            _ => "unknown",
+        }
+    }
+
+    /// One scenario's matrix as text: a longitude x latitude table per distance.
+    pub fn table(&self, scenario: &str) -> Result<String> {
+        let m = self.flat(scenario)?;
+        let g = &self.grid;
+        let mut out = String::new();
+        let best = crate::planning::astar::endpoints(&m, crate::planning::astar::N_ENDPOINTS);
+        let _ = writeln!(
+            out,
+            "{scenario} ({}): per-image mAP@0.5, rows latitude, columns longitude; * = one of the {} endpoints",
+            self.split_of(scenario),
+            best.len()
+        );
+        for k in 0..g.n_scale() {
+            let _ = writeln!(out, "\ndistance {} m", g.distances_m[k]);
+            let _ = write!(out, "{:>8}", "lat\\lon");
+            for lon in &g.longitudes_deg {
+                let _ = write!(out, "{:>8}", format!("{lon}"));
+            }
+            let _ = writeln!(out);
+            for lat in (0..g.n_lat()).rev() {
+                let _ = write!(out, "{:>8}", format!("{}", g.latitudes_deg[lat]));
+                for lon in 0..g.n_lon() {
+                    let i = g.index_of(CameraState::new(lon, lat, k)).expect("on the grid");
+                    let mark = if best.contains(&i) { "*" } else { " " };
+                    let _ = write!(out, "{:>7.3}{mark}", m[i]);
+                }
+                let _ = writeln!(out);
+            }
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flat_and_nested_agree_and_bad_shapes_are_named() {
+        let grid = ViewGrid::quarter_hemisphere();
+        let flat: Vec<f64> = (0..grid.len()).map(|i| i as f64 / grid.len() as f64).collect();
+        let m = MapMatrix::from_flat(grid.clone(), BTreeMap::from([("a".to_string(), flat.clone())]));
+        assert_eq!(m.flat("a").unwrap(), flat);
+        let s = CameraState::new(3, 1, 2);
+        assert_eq!(m.scenarios["a"][3][1][2], flat[grid.index_of(s).unwrap()]);
+        m.check().unwrap();
+        assert!(m.table("a").unwrap().contains("distance 80 m"));
+        assert!(m.flat("b").is_err());
+
+        let mut bad = m.clone();
+        bad.scenarios.get_mut("a").unwrap()[1].pop();
+        assert!(bad.check().unwrap_err().to_string().contains("`scenarios.a[1]` has 1 latitudes"));
+        let mut bad = m.clone();
+        bad.scenarios.get_mut("a").unwrap()[0][0][4] = f64::NAN;
+        assert!(bad.check().unwrap_err().to_string().contains("expected an mAP in [0, 1]"));
+    }
+}

@@ -1,0 +1,425 @@
+//! The feature store: per image, D_t (the top boxes, Section III-C) and the N shallowest FPN
+//! feature maps, as little-endian f32 records of one fixed size in `features.bin`, described by
+//! a small JSON header `cache.json`. A record is read by its offset, so nothing needs the whole
+//! file in memory.
+//!
+//! Record `r` belongs to scenario `header.scenarios[r / n_states]` at the state of flat index
+//! `r % n_states` ([`ViewGrid::index_of`]). Inside a record: D_t (`box_values` floats), then
+//! each level's `[channels, height, width]` map in row-major order.
+
+use crate::grid::{CameraState, ViewGrid};
+use serde::{Deserialize, Serialize};
+use std::fs::File;
+use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// File name of the header inside a cache folder.
+pub const HEADER_FILE: &str = "cache.json";
+/// File name of the records inside a cache folder.
+pub const FEATURES_FILE: &str = "features.bin";
+/// The `format` field of every header.
+pub const FORMAT: &str = "aod-feature-cache";
+/// The header version this code reads and writes.
+pub const VERSION: u32 = 1;
+/// The only element type: IEEE f32, little-endian.
+pub const DTYPE: &str = "f32-le";
+/// Boxes in D_t.
+pub const TOP_BOXES: usize = 20;
+/// Values per box in D_t: centre x, centre y, width, height (over the image size), score.
+pub const VALUES_PER_BOX: usize = 5;
+/// Length of D_t.
+pub const BOX_VALUES: usize = TOP_BOXES * VALUES_PER_BOX;
+
+/// Why a cache cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum CacheError {
+    /// No cache in the folder.
+    #[error("no feature cache in {dir} (build it with `aod cache`)")]
+    Missing {
+        /// The folder.
+        dir: PathBuf,
+    },
+    /// The cache was built from something else than what it is used with.
+    #[error(
+        "the feature cache in {dir} was built with {what} {cached}, but the current one is {current}; rebuild it with `aod cache --force`"
+    )]
+    Mismatch {
+        /// The folder.
+        dir: PathBuf,
+        /// What differs: `detector`, `dataset`, `levels`.
+        what: &'static str,
+        /// The cache's value.
+        cached: String,
+        /// The value in use.
+        current: String,
+    },
+    /// The files are unreadable or inconsistent.
+    #[error("{file}: {message}")]
+    Corrupt {
+        /// The file.
+        file: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Shape of one cached FPN level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LevelShape {
+    /// Pixels per feature cell (8 for P3).
+    pub stride: usize,
+    /// Feature channels.
+    pub channels: usize,
+    /// Height in cells.
+    pub height: usize,
+    /// Width in cells.
+    pub width: usize,
+}
+
+impl LevelShape {
+    /// Floats in one map of this level.
+    pub fn len(&self) -> usize {
+        self.channels * self.height * self.width
+    }
+
+    /// Whether the map is empty.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// `cache.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CacheHeader {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// Always [`VERSION`].
+    pub version: u32,
+    /// Always [`DTYPE`].
+    pub dtype: String,
+    /// Checksum of the detector weights the features come from.
+    pub detector_checksum: String,
+    /// Checksum of the dataset's annotations, grid and split.
+    pub dataset_checksum: String,
+    /// The dataset folder the cache was built from (informative).
+    pub dataset_dir: PathBuf,
+    /// The view grid.
+    pub grid: ViewGrid,
+    /// Class names, in class-index order.
+    pub classes: Vec<String>,
+    /// Image width in pixels.
+    pub image_width: u32,
+    /// Image height in pixels.
+    pub image_height: u32,
+    /// Scenario names in record order.
+    pub scenarios: Vec<String>,
+    /// The cached FPN levels, shallowest (P3) first.
+    pub levels: Vec<LevelShape>,
+    /// Floats of D_t at the start of every record.
+    pub box_values: usize,
+}
+
+impl CacheHeader {
+    /// Floats in one record.
+    pub fn record_floats(&self) -> usize {
+        self.box_values + self.levels.iter().map(LevelShape::len).sum::<usize>()
+    }
+
+    /// Bytes in one record.
+    pub fn record_bytes(&self) -> u64 {
+        self.record_floats() as u64 * 4
+    }
+
+    /// Number of records (scenarios x states).
+    pub fn n_records(&self) -> usize {
+        self.scenarios.len() * self.grid.len()
+    }
+
+    /// The record of `scenario` (its position in `scenarios`) at `state`.
+    pub fn record_index(&self, scenario: usize, state: CameraState) -> Option<usize> {
+        (scenario < self.scenarios.len()).then_some(())?;
+        Some(scenario * self.grid.len() + self.grid.index_of(state)?)
+    }
+
+    /// Float offset of level `l` inside a record.
+    fn level_offset(&self, l: usize) -> usize {
+        self.box_values + self.levels[..l].iter().map(LevelShape::len).sum::<usize>()
+    }
+}
+
+/// One image's cached values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CacheRecord {
+    /// D_t, [`BOX_VALUES`] floats.
+    pub boxes: Vec<f32>,
+    /// One `[channels, height, width]` map per cached level.
+    pub levels: Vec<Vec<f32>>,
+}
+
+/// Streams records into a new cache folder; [`CacheWriter::finish`] writes the header last,
+/// so a folder without a header is never taken for a cache.
+pub struct CacheWriter {
+    dir: PathBuf,
+    header: CacheHeader,
+    file: BufWriter<File>,
+    written: usize,
+}
+
+impl CacheWriter {
+    /// Starts writing `features.bin` in `dir` for `header`.
+    pub fn create(dir: &Path, header: CacheHeader) -> anyhow::Result<Self> {
+        let path = dir.join(FEATURES_FILE);
+        let file = File::create(&path).map_err(|e| anyhow::anyhow!("creating {}: {e}", path.display()))?;
+        Ok(Self { dir: dir.to_path_buf(), header, file: BufWriter::with_capacity(1 << 20, file), written: 0 })
+    }
+
+    /// Appends the next record (in record order).
+    ///
+    /// # Panics
+    /// If the record's sizes do not match the header: a programming error, not bad input.
+    pub fn push(&mut self, record: &CacheRecord) -> anyhow::Result<()> {
+        assert_eq!(record.boxes.len(), self.header.box_values, "D_t length");
+        assert_eq!(record.levels.len(), self.header.levels.len(), "number of levels");
+        let mut bytes = Vec::with_capacity(self.header.record_bytes() as usize);
+        for (l, map) in record.levels.iter().enumerate() {
+            assert_eq!(map.len(), self.header.levels[l].len(), "level {l} size");
+        }
+        for v in record.boxes.iter().chain(record.levels.iter().flatten()) {
+            bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        self.file.write_all(&bytes).map_err(|e| anyhow::anyhow!("writing {}: {e}", FEATURES_FILE))?;
+        self.written += 1;
+        Ok(())
+    }
+
+    /// Flushes the records and writes the header; checks that every record was written.
+    pub fn finish(mut self) -> anyhow::Result<CacheHeader> {
+        anyhow::ensure!(
+            self.written == self.header.n_records(),
+            "wrote {} cache records, expected {}",
+            self.written,
+            self.header.n_records()
+        );
+        self.file.flush().map_err(|e| anyhow::anyhow!("writing {}: {e}", FEATURES_FILE))?;
+        crate::fsutil::write_json_atomic(&self.dir.join(HEADER_FILE), &self.header)?;
+        Ok(self.header)
+    }
+}
+
+/// An open cache: the header in memory, the records read by offset on demand.
+#[derive(Debug)]
+pub struct FeatureCache {
+    /// The cache folder.
+    pub dir: PathBuf,
+    /// Its header.
+    pub header: CacheHeader,
+    file: File,
+}
+
+impl FeatureCache {
+    /// Opens the cache in `dir`, checking the header and the size of the records file.
+    pub fn open(dir: &Path) -> Result<Self, CacheError> {
+        let header_path = dir.join(HEADER_FILE);
+        if !header_path.exists() {
+            return Err(CacheError::Missing { dir: dir.to_path_buf() });
+        }
+        let corrupt = |file: &Path, message: String| CacheError::Corrupt { file: file.to_path_buf(), message };
+        let header: CacheHeader =
+            crate::fsutil::read_json_file(&header_path).map_err(|e| corrupt(&header_path, format!("{e:#}")))?;
+        if header.format != FORMAT || header.version != VERSION || header.dtype != DTYPE {
+            return Err(corrupt(
+                &header_path,
+                format!(
+                    "format {} version {} dtype {}: expected {FORMAT} version {VERSION} dtype {DTYPE}",
+                    header.format, header.version, header.dtype
+                ),
+            ));
+        }
+        if header.box_values != BOX_VALUES || header.levels.is_empty() {
+            return Err(corrupt(&header_path, format!("expected {BOX_VALUES} box values and at least one level")));
+        }
+        let path = dir.join(FEATURES_FILE);
+        let file = File::open(&path).map_err(|e| corrupt(&path, e.to_string()))?;
+        let len = file.metadata().map_err(|e| corrupt(&path, e.to_string()))?.len();
+        let expected = header.n_records() as u64 * header.record_bytes();
+        if len != expected {
+            return Err(corrupt(
+                &path,
+                format!("{len} bytes, expected {expected} ({} records of {} bytes)", header.n_records(), header.record_bytes()),
+            ));
+        }
+        Ok(Self { dir: dir.to_path_buf(), header, file })
+    }
+
+    /// Refuses a cache built by another detector, from another dataset, or with other levels.
+    pub fn verify(&self, detector_checksum: &str, dataset_checksum: &str, levels: usize) -> Result<(), CacheError> {
+        let h = &self.header;
+        let mismatch = |what, cached: String, current: String| CacheError::Mismatch {
+            dir: self.dir.clone(),
+            what,
+            cached,
+            current,
+        };
+        if h.detector_checksum != detector_checksum {
+            return Err(mismatch("detector", h.detector_checksum.clone(), detector_checksum.into()));
+        }
+        if h.dataset_checksum != dataset_checksum {
+            return Err(mismatch("dataset", h.dataset_checksum.clone(), dataset_checksum.into()));
+        }
+        if h.levels.len() != levels {
+            return Err(mismatch("levels", h.levels.len().to_string(), levels.to_string()));
+        }
+        Ok(())
+    }
+
+    /// Reads `n` floats at float offset `offset` of record `r`.
+    fn read_floats(&self, r: usize, offset: usize, n: usize) -> Result<Vec<f32>, CacheError> {
+        let path = self.dir.join(FEATURES_FILE);
+        if r >= self.header.n_records() {
+            return Err(CacheError::Corrupt {
+                file: path,
+                message: format!("record {r} out of range ({} records)", self.header.n_records()),
+            });
+        }
+        let at = r as u64 * self.header.record_bytes() + offset as u64 * 4;
+        let mut bytes = vec![0u8; n * 4];
+        // NOTE: `&File` implements Read + Seek; one cache is read from one thread at a time.
+        let mut f = &self.file;
+        f.seek(SeekFrom::Start(at))
+            .and_then(|_| f.read_exact(&mut bytes))
+            .map_err(|e| CacheError::Corrupt { file: path, message: format!("reading record {r}: {e}") })?;
+        Ok(bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
+    }
+
+    /// D_t of record `r`.
+    pub fn read_boxes(&self, r: usize) -> Result<Vec<f32>, CacheError> {
+        self.read_floats(r, 0, self.header.box_values)
+    }
+
+    /// Level `l`'s map of record `r`, `[channels, height, width]`.
+    pub fn read_level(&self, r: usize, l: usize) -> Result<Vec<f32>, CacheError> {
+        let h = &self.header;
+        assert!(l < h.levels.len(), "level {l} of {}", h.levels.len());
+        self.read_floats(r, h.level_offset(l), h.levels[l].len())
+    }
+
+    /// The whole record `r`.
+    pub fn read_record(&self, r: usize) -> Result<CacheRecord, CacheError> {
+        let h = &self.header;
+        let all = self.read_floats(r, 0, h.record_floats())?;
+        let levels = (0..h.levels.len()).map(|l| all[h.level_offset(l)..h.level_offset(l) + h.levels[l].len()].to_vec());
+        Ok(CacheRecord { boxes: all[..h.box_values].to_vec(), levels: levels.collect() })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn header(levels: usize) -> CacheHeader {
+        let shapes = [(8, 4, 3, 5), (16, 4, 2, 3)];
+        CacheHeader {
+            format: FORMAT.into(),
+            version: VERSION,
+            dtype: DTYPE.into(),
+            detector_checksum: "d1".into(),
+            dataset_checksum: "s1".into(),
+            dataset_dir: PathBuf::from("data"),
+            grid: ViewGrid {
+                longitudes_deg: vec![0.0, 90.0],
+                wrap_longitude: false,
+                latitudes_deg: vec![30.0],
+                distances_m: vec![40.0, 80.0],
+            },
+            classes: vec!["car".into()],
+            image_width: 40,
+            image_height: 24,
+            scenarios: vec!["a".into(), "b".into()],
+            levels: shapes[..levels]
+                .iter()
+                .map(|&(stride, channels, height, width)| LevelShape { stride, channels, height, width })
+                .collect(),
+            box_values: BOX_VALUES,
+        }
+    }
+
+    fn record(h: &CacheHeader, r: usize) -> CacheRecord {
+        // Values that exercise every bit pattern class: negative, tiny, huge, subnormal.
+        let v = |i: usize| {
+            let x = ((r * 7919 + i * 104_729) % 1000) as f32 - 500.0;
+            match i % 4 {
+                0 => x * 1e-3,
+                1 => x * 1e30,
+                2 => f32::from_bits(1 + i as u32),
+                _ => x / 3.0,
+            }
+        };
+        CacheRecord {
+            boxes: (0..h.box_values).map(v).collect(),
+            levels: h.levels.iter().enumerate().map(|(l, s)| (0..s.len()).map(|i| v(i + 1000 * l)).collect()).collect(),
+        }
+    }
+
+    #[test]
+    fn records_round_trip_bit_exactly() {
+        let dir = tempfile::tempdir().unwrap();
+        let h = header(2);
+        let mut w = CacheWriter::create(dir.path(), h.clone()).unwrap();
+        let records: Vec<CacheRecord> = (0..h.n_records()).map(|r| record(&h, r)).collect();
+        for r in &records {
+            w.push(r).unwrap();
+        }
+        w.finish().unwrap();
+        let c = FeatureCache::open(dir.path()).unwrap();
+        assert_eq!(c.header, h);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for (r, want) in records.iter().enumerate().rev() {
+            let got = c.read_record(r).unwrap();
+            assert_eq!(bits(&got.boxes), bits(&want.boxes));
+            for l in 0..2 {
+                assert_eq!(bits(&got.levels[l]), bits(&want.levels[l]));
+                assert_eq!(bits(&c.read_level(r, l).unwrap()), bits(&want.levels[l]));
+            }
+            assert_eq!(bits(&c.read_boxes(r).unwrap()), bits(&want.boxes));
+        }
+        assert_eq!(h.record_index(1, CameraState::new(1, 0, 1)), Some(7));
+        assert!(c.read_record(h.n_records()).is_err());
+    }
+
+    #[test]
+    fn a_mismatched_or_damaged_cache_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        assert!(matches!(FeatureCache::open(dir.path()), Err(CacheError::Missing { .. })));
+        let h = header(1);
+        let mut w = CacheWriter::create(dir.path(), h.clone()).unwrap();
+        // A writer that stops early leaves no header: the folder is not a cache.
+        w.push(&record(&h, 0)).unwrap();
+        assert!(w.finish().is_err());
+        assert!(matches!(FeatureCache::open(dir.path()), Err(CacheError::Missing { .. })));
+
+        let mut w = CacheWriter::create(dir.path(), h.clone()).unwrap();
+        for r in 0..h.n_records() {
+            w.push(&record(&h, r)).unwrap();
+        }
+        w.finish().unwrap();
+        let c = FeatureCache::open(dir.path()).unwrap();
+        c.verify("d1", "s1", 1).unwrap();
+        let e = c.verify("d2", "s1", 1).unwrap_err();
+        assert!(matches!(e, CacheError::Mismatch { what: "detector", .. }), "{e}");
+        assert!(e.to_string().contains("aod cache --force"));
+        assert!(matches!(c.verify("d1", "s2", 1), Err(CacheError::Mismatch { what: "dataset", .. })));
+        assert!(matches!(c.verify("d1", "s1", 5), Err(CacheError::Mismatch { what: "levels", .. })));
+
+        // A truncated records file and a header of another version are named.
+        let f = std::fs::OpenOptions::new().write(true).open(dir.path().join(FEATURES_FILE)).unwrap();
+        f.set_len(h.record_bytes() * 3).unwrap();
+        let e = FeatureCache::open(dir.path()).unwrap_err();
+        assert!(e.to_string().contains("features.bin") && e.to_string().contains("expected"), "{e}");
+        let mut h2 = h.clone();
+        h2.version = 99;
+        crate::fsutil::write_json_atomic(&dir.path().join(HEADER_FILE), &h2).unwrap();
+        assert!(FeatureCache::open(dir.path()).unwrap_err().to_string().contains("version 99"));
+    }
+}

@@ -1,0 +1,52 @@
+//! A trained detector as later stages use it: its weights, the config it was trained with,
+//! its class names and a checksum of its weights (what a cache records it was built by).
+
+use super::model::Fcos;
+use super::train::DetectorFiles;
+use crate::config::ExperimentConfig;
+use anyhow::{Context, Result, bail};
+use burn::module::Module;
+use burn::tensor::Device;
+use std::path::Path;
+
+/// A trained detector, loaded for inference.
+pub struct TrainedDetector {
+    /// The model, on [`TrainedDetector::device`].
+    pub model: Fcos,
+    /// The resolved config the weights were trained with (architecture, decoding, image size).
+    pub config: ExperimentConfig,
+    /// Class names, in class-index order.
+    pub classes: Vec<String>,
+    /// The inference device.
+    pub device: Device,
+    /// Checksum of the weights file.
+    pub checksum: String,
+}
+
+impl TrainedDetector {
+    /// Loads the detector of folder `dir` (`runs/<exp>/detector`).
+    pub fn load(dir: &Path) -> Result<Self> {
+        let files = DetectorFiles::new(dir);
+        if !files.weights().exists() {
+            bail!("no trained detector in {} (train one with `aod train --stage detector`)", dir.display());
+        }
+        // The architecture the weights were trained with, not the current config's.
+        let config = ExperimentConfig::load(&files.config())?;
+        let classes_file = dir.join("classes.json");
+        let classes: Vec<String> = serde_json::from_str(
+            &std::fs::read_to_string(&classes_file).with_context(|| format!("reading {}", classes_file.display()))?,
+        )
+        .with_context(|| format!("parsing {}: expected a list of class names", classes_file.display()))?;
+        let device = crate::backend::device(config.detector.backend, config.seed);
+        let model = Fcos::new(&config.detector, classes.len(), &device)
+            .try_load_file(files.weights())
+            .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.weights().display()))?;
+        let checksum = crate::fsutil::checksum_files(&[files.weights()])?;
+        Ok(Self { model, config, classes, device, checksum })
+    }
+
+    /// The image size the detector was trained on, (width, height).
+    pub fn image_size(&self) -> (u32, u32) {
+        (self.config.dataset.render.width, self.config.dataset.render.height)
+    }
+}

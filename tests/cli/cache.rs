@@ -1,0 +1,67 @@
+//! `aod cache` and `aod astar-experts` end to end, on the smoke detector that `train.rs`
+//! trains (one training serves both files, to keep CI short).
+
+use crate::util::TestDir;
+use aod::cache::{FeatureCache, MapMatrix};
+use aod::grid::CameraState;
+use aod::planning::ExpertPath;
+use serde_json::Value;
+
+/// Runs the cache and the experts in `td`, whose `runs/smoke/detector` holds a trained detector.
+pub fn cache_and_experts(td: &TestDir, config: &str) {
+    let out = td.aod(&["--config", config, "-q", "cache"]).success().to_string();
+    assert!(out.contains("cache: 360 images of 3 scenarios, 1 level(s) (64x16x20)"), "{out}");
+    let dir = td.join("runs/smoke/cache");
+    for f in ["cache.json", "features.bin", "detections.json", "map_matrix.json", "stats.json"] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    let cache = FeatureCache::open(&dir).unwrap();
+    assert_eq!(cache.header.n_records(), 360);
+    assert_eq!(std::fs::metadata(dir.join("features.bin")).unwrap().len(), 360 * (100 + 64 * 16 * 20) * 4);
+    let boxes = cache.read_boxes(5).unwrap();
+    assert!(boxes.iter().all(|v| (0.0..=1.0).contains(v)));
+
+    // The matrix has every state of every scenario, and the table prints one block per distance.
+    let matrix = MapMatrix::load(&dir.join("map_matrix.json")).unwrap();
+    assert_eq!(matrix.scenarios.len(), 3);
+    let run = td.aod(&["--config", config, "cache", "--show-matrix", "urban-01"]);
+    let table = run.success();
+    assert!(run.stderr.contains("is current"), "an unchanged cache is reused: {}", run.stderr);
+    assert_eq!(table.matches("distance ").count(), 5, "{table}");
+    td.aod(&["--config", config, "cache", "--show-matrix", "nowhere-01"]).fails_with(&["no scenario `nowhere-01`"]);
+
+    // Detections are valid COCO results that `aod map` reads.
+    let gt = "datasets/smoke/annotations.json";
+    let det = "runs/smoke/cache/detections.json";
+    let map: Value = serde_json::from_str(td.aod(&["map", "--gt", gt, "--detections", det, "--json"]).success()).unwrap();
+    assert!((0.0..=1.0).contains(&map["map50"].as_f64().unwrap()), "{map}");
+
+    // Five levels on request: P3 to P7 of a 160 x 128 image.
+    td.aod(&["--config", config, "-q", "cache", "--levels", "5", "--out", "runs/smoke/cache5"]).success();
+    let c5 = FeatureCache::open(&td.join("runs/smoke/cache5")).unwrap();
+    let cells: Vec<(usize, usize)> = c5.header.levels.iter().map(|l| (l.height, l.width)).collect();
+    assert_eq!(cells, [(16, 20), (8, 10), (4, 5), (2, 3), (1, 2)]);
+    assert_eq!(c5.read_level(7, 0).unwrap(), cache.read_level(7, 0).unwrap(), "P3 is the same in both");
+
+    // Experts from every start state; each replays to its endpoint and ends with stop.
+    let out = td.aod(&["--config", config, "astar-experts"]).success().to_string();
+    assert!(out.contains("experts: 360 paths over 3 scenarios"), "{out}");
+    let paths: Vec<ExpertPath> = serde_json::from_slice(&std::fs::read(td.join("runs/smoke/experts.json")).unwrap()).unwrap();
+    assert_eq!(paths.len(), 360);
+    let g = &matrix.grid;
+    for p in &paths {
+        let mut s = CameraState::new(p.start[0], p.start[1], p.start[2]);
+        for a in &p.actions {
+            s = g.step(s, *a).unwrap();
+        }
+        assert_eq!([s.lon_idx, s.lat_idx, s.scale_idx], p.endpoint);
+        assert_eq!(p.map.len(), p.states.len());
+        assert!(p.map.last().unwrap() >= p.map.first().unwrap(), "an endpoint is among the best states");
+        assert!(p.split == "train" || p.split == "test");
+    }
+    let raw: Vec<Value> = serde_json::from_slice(&std::fs::read(td.join("runs/smoke/experts.json")).unwrap()).unwrap();
+    for key in ["scenario", "start", "endpoint", "states", "actions", "map"] {
+        assert!(raw[0].get(key).is_some(), "experts.json lacks {key}");
+    }
+    td.aod(&["--config", config, "astar-experts", "--matrix", "missing.json"]).fails_with(&["aod cache"]);
+}
