@@ -42,7 +42,7 @@ pub enum Command {
     Dataset(DatasetArgs),
     /// Evaluate COCO-format detections against COCO-style ground truth (mAP@0.5, COCO mAP, per-class AP).
     Map(MapArgs),
-    /// Train one stage on the dataset (the detector now) and evaluate it on the test split.
+    /// Train one stage (the detector, or the policy by behaviour cloning) and evaluate it on the test split.
     Train(TrainArgs),
     /// Detect vehicles in one image with the trained detector: boxes as JSON, and drawn.
     Detect(DetectArgs),
@@ -91,6 +91,8 @@ pub struct AstarArgs {
 pub enum Stage {
     /// The FCOS-style detector, on the training scenarios.
     Detector,
+    /// Behaviour cloning of the A-star experts (needs `aod cache` and `aod astar-experts`).
+    Bc,
 }
 
 /// `aod train`

@@ -44,6 +44,45 @@ pub struct ExperimentConfig {
     pub detector: DetectorConfig,
     /// The feature cache and mAP matrix (`aod cache`).
     pub cache: CacheConfig,
+    /// The policy network.
+    pub policy: PolicyConfig,
+    /// Behaviour cloning on the A-star experts (`aod train --stage bc`).
+    pub bc: BcConfig,
+}
+
+/// The policy network (Section III-C).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PolicyConfig {
+    /// FPN levels the encoder reads, shallowest first: 1 = P3 (the paper's choice), up to 5;
+    /// deeper levels are resized to P3's size and concatenated. The cache must hold at least as many.
+    pub feature_levels: usize,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self { feature_levels: 1 }
+    }
+}
+
+/// Behaviour cloning (Section III-D, Eqs. 1 to 3): L1 = L_BC + L_P.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BcConfig {
+    /// Passes over the training scenarios' expert steps.
+    pub epochs: usize,
+    /// Expert steps per optimizer step.
+    pub batch_size: usize,
+    /// Adam learning rate.
+    pub learning_rate: f64,
+    /// Adam weight decay (L2 added to the gradient).
+    pub weight_decay: f64,
+}
+
+impl Default for BcConfig {
+    fn default() -> Self {
+        Self { epochs: 6, batch_size: 16, learning_rate: 1e-3, weight_decay: 0.01 }
+    }
 }
 
 /// What `aod cache` stores.
@@ -71,6 +110,8 @@ impl Default for ExperimentConfig {
             dataset: DatasetConfig::default(),
             detector: DetectorConfig::default(),
             cache: CacheConfig::default(),
+            policy: PolicyConfig::default(),
+            bc: BcConfig::default(),
         }
     }
 }
@@ -171,6 +212,9 @@ pub struct DetectorConfig {
     pub focal_gamma: f64,
     /// Centre-sampling radius in strides.
     pub center_sampling_radius: f64,
+    /// Multiplies the per-level regression ranges (FCOS's, scaled to the image's shorter side):
+    /// 2 sends boxes twice as large to each level, so more small objects land on the finer levels.
+    pub regression_range_scale: f64,
     /// Score threshold at inference (FCOS and MMDetection's 0.05).
     pub score_threshold: f64,
     /// Candidates kept per level before NMS.
@@ -204,6 +248,7 @@ impl Default for DetectorConfig {
             focal_alpha: 0.25,
             focal_gamma: 2.0,
             center_sampling_radius: 1.5,
+            regression_range_scale: 1.0,
             score_threshold: 0.05,
             top_k_per_level: 1000,
             nms_iou: 0.6,
@@ -292,6 +337,18 @@ impl ExperimentConfig {
         if self.cache.batch_size == 0 {
             return Err(ConfigError::new("cache.batch_size", self.cache.batch_size, "at least 1"));
         }
+        if !(1..=crate::detector::levels::N_LEVELS).contains(&self.policy.feature_levels) {
+            return Err(ConfigError::new("policy.feature_levels", self.policy.feature_levels, "1 to 5 FPN levels"));
+        }
+        if self.bc.batch_size == 0 {
+            return Err(ConfigError::new("bc.batch_size", self.bc.batch_size, "at least 1"));
+        }
+        if !(self.bc.learning_rate.is_finite() && self.bc.learning_rate > 0.0) {
+            return Err(ConfigError::new("bc.learning_rate", self.bc.learning_rate, "a positive number"));
+        }
+        if !(self.bc.weight_decay.is_finite() && self.bc.weight_decay >= 0.0) {
+            return Err(ConfigError::new("bc.weight_decay", self.bc.weight_decay, "a non-negative number"));
+        }
         let det = &self.detector;
         if det.backbone_channels.contains(&0) || det.fpn_channels == 0 || det.group_norm_groups == 0 {
             return Err(ConfigError::new("detector", "a zero width", "positive channel and group counts"));
@@ -311,6 +368,7 @@ impl ExperimentConfig {
             ("detector.score_threshold", det.score_threshold),
             ("detector.nms_iou", det.nms_iou),
             ("detector.center_sampling_radius", det.center_sampling_radius),
+            ("detector.regression_range_scale", det.regression_range_scale),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(ConfigError::new(field, v, "a positive number"));

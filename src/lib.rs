@@ -15,8 +15,10 @@ pub mod grid;
 pub mod logging;
 pub mod metrics;
 pub mod planning;
+pub mod policy;
 pub mod progress;
 pub mod render;
+pub mod train;
 pub mod world;
 
 use cli::{Cli, Command, DatasetCommand};

@@ -8,8 +8,8 @@ use super::{DETECTIONS_FILE, STATS_FILE};
 use crate::dataset::Dataset;
 use crate::dataset::coco::{ANNOTATIONS_FILE, GRID_FILE, SPLIT_FILE};
 use crate::detector::levels::level_specs;
-use crate::detector::trained::TrainedDetector;
 use crate::detector::train::gt_boxes;
+use crate::detector::trained::TrainedDetector;
 use crate::detector::{decode_config, detect};
 use crate::metrics::coco::CocoResult;
 use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, image_map50, voc_map};
@@ -91,7 +91,12 @@ pub fn build_cache(
     }
     if (ds.width, ds.height) != det.image_size() {
         let (w, h) = det.image_size();
-        bail!("the dataset {} has {}x{} images; the detector was trained on {w}x{h}", ds.root.display(), ds.width, ds.height);
+        bail!(
+            "the dataset {} has {}x{} images; the detector was trained on {w}x{h}",
+            ds.root.display(),
+            ds.width,
+            ds.height
+        );
     }
     let specs = level_specs(ds.width as usize, ds.height as usize);
     let grid = &ds.grid;
@@ -185,9 +190,8 @@ pub fn build_cache(
         })
         .collect();
     let path = dir.join(DETECTIONS_FILE);
-    let mut f = std::io::BufWriter::new(
-        std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?,
-    );
+    let mut f =
+        std::io::BufWriter::new(std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?);
     serde_json::to_writer(&mut f, &results).with_context(|| format!("writing {}", path.display()))?;
     f.flush().with_context(|| format!("writing {}", path.display()))?;
 
@@ -203,7 +207,9 @@ pub fn build_cache(
             .iter()
             .enumerate()
             .filter(|(_, s)| names.contains(&s.name))
-            .flat_map(|(k, _)| (k * grid.len()..(k + 1) * grid.len()).map(|r| ImageBoxes { gt: &all_gts[r], dets: &all_dets[r] }))
+            .flat_map(|(k, _)| {
+                (k * grid.len()..(k + 1) * grid.len()).map(|r| ImageBoxes { gt: &all_gts[r], dets: &all_dets[r] })
+            })
             .collect();
         voc_map(&views, n_classes, IOU_50).map
     };

@@ -81,7 +81,11 @@ impl MapMatrix {
                 }
                 for (j, scales) in lats.iter().enumerate() {
                     if scales.len() != g.n_scale() {
-                        bail!("`scenarios.{name}[{i}][{j}]` has {} distances; the grid has {}", scales.len(), g.n_scale());
+                        bail!(
+                            "`scenarios.{name}[{i}][{j}]` has {} distances; the grid has {}",
+                            scales.len(),
+                            g.n_scale()
+                        );
                     }
                     if let Some(k) = scales.iter().position(|v| !(0.0..=1.0).contains(v)) {
                         bail!("`scenarios.{name}[{i}][{j}][{k}]` is {}: expected an mAP in [0, 1]", scales[k]);

@@ -247,13 +247,18 @@ impl FeatureCache {
         if len != expected {
             return Err(corrupt(
                 &path,
-                format!("{len} bytes, expected {expected} ({} records of {} bytes)", header.n_records(), header.record_bytes()),
+                format!(
+                    "{len} bytes, expected {expected} ({} records of {} bytes)",
+                    header.n_records(),
+                    header.record_bytes()
+                ),
             ));
         }
         Ok(Self { dir: dir.to_path_buf(), header, file })
     }
 
-    /// Refuses a cache built by another detector, from another dataset, or with other levels.
+    /// Refuses a cache built by another detector, from another dataset, or with fewer than
+    /// `levels` levels.
     pub fn verify(&self, detector_checksum: &str, dataset_checksum: &str, levels: usize) -> Result<(), CacheError> {
         let h = &self.header;
         let mismatch = |what, cached: String, current: String| CacheError::Mismatch {
@@ -268,8 +273,8 @@ impl FeatureCache {
         if h.dataset_checksum != dataset_checksum {
             return Err(mismatch("dataset", h.dataset_checksum.clone(), dataset_checksum.into()));
         }
-        if h.levels.len() != levels {
-            return Err(mismatch("levels", h.levels.len().to_string(), levels.to_string()));
+        if h.levels.len() < levels {
+            return Err(mismatch("levels", h.levels.len().to_string(), format!("{levels} needed")));
         }
         Ok(())
     }
@@ -309,7 +314,8 @@ impl FeatureCache {
     pub fn read_record(&self, r: usize) -> Result<CacheRecord, CacheError> {
         let h = &self.header;
         let all = self.read_floats(r, 0, h.record_floats())?;
-        let levels = (0..h.levels.len()).map(|l| all[h.level_offset(l)..h.level_offset(l) + h.levels[l].len()].to_vec());
+        let levels =
+            (0..h.levels.len()).map(|l| all[h.level_offset(l)..h.level_offset(l) + h.levels[l].len()].to_vec());
         Ok(CacheRecord { boxes: all[..h.box_values].to_vec(), levels: levels.collect() })
     }
 }
@@ -411,6 +417,7 @@ mod tests {
         assert!(e.to_string().contains("aod cache --force"));
         assert!(matches!(c.verify("d1", "s2", 1), Err(CacheError::Mismatch { what: "dataset", .. })));
         assert!(matches!(c.verify("d1", "s1", 5), Err(CacheError::Mismatch { what: "levels", .. })));
+        c.verify("d1", "s1", 0).unwrap();
 
         // A truncated records file and a header of another version are named.
         let f = std::fs::OpenOptions::new().write(true).open(dir.path().join(FEATURES_FILE)).unwrap();

@@ -21,7 +21,8 @@ pub fn run(global: &GlobalArgs, args: &CacheArgs) -> Result<()> {
 
     // A cache made by this detector from this dataset with these levels is reused.
     let current = !args.force
-        && FeatureCache::open(&out).is_ok_and(|c| c.verify(&det.checksum, &ds_sum, levels).is_ok())
+        && FeatureCache::open(&out)
+            .is_ok_and(|c| c.header.levels.len() == levels && c.verify(&det.checksum, &ds_sum, levels).is_ok())
         && out.join(MAP_MATRIX_FILE).exists();
     let matrix = if current {
         eprintln!("{} is current (same detector, dataset and levels); --force rebuilds it", out.display());
@@ -40,7 +41,12 @@ pub fn run(global: &GlobalArgs, args: &CacheArgs) -> Result<()> {
             stats.n_images,
             stats.n_scenarios,
             levels,
-            header.levels.iter().map(|l| format!("{}x{}x{}", l.channels, l.height, l.width)).collect::<Vec<_>>().join(", "),
+            header
+                .levels
+                .iter()
+                .map(|l| format!("{}x{}x{}", l.channels, l.height, l.width))
+                .collect::<Vec<_>>()
+                .join(", "),
             stats.feature_bytes as f64 / 1e6,
             stats.seconds,
             stats.images_per_s,

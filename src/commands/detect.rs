@@ -22,7 +22,8 @@ pub fn run(global: &GlobalArgs, args: &DetectArgs) -> Result<()> {
     }
     let classes = &det.classes;
     let levels = level_specs(w as usize, h as usize);
-    let found = detect(&det.model, &[&image], &levels, classes.len(), &decode_config(&det.config.detector), &det.device);
+    let found =
+        detect(&det.model, &[&image], &levels, classes.len(), &decode_config(&det.config.detector), &det.device);
     let boxes = &found.boxes[0];
     let json: Vec<serde_json::Value> = boxes
         .iter()

@@ -1,10 +1,14 @@
-//! `aod train --stage detector`: train on the training scenarios, evaluate on the test ones.
+//! `aod train --stage detector|bc`: train a stage on the training scenarios, evaluate it on the test ones.
 
+use crate::cache::FeatureCache;
 use crate::cli::{GlobalArgs, Stage, TrainArgs};
 use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
 use crate::detector::train::{DetectorFiles, evaluate_detector, train_detector};
-use anyhow::{Context, Result};
+use crate::planning::ExpertPath;
+use crate::policy::input::FeatureTable;
+use crate::train::bc::{PolicyFiles, expert_samples, train_bc};
+use anyhow::{Context, Result, bail};
 
 /// Runs `aod train`.
 pub fn run(global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
@@ -43,5 +47,49 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
             );
             Ok(())
         }
+        Stage::Bc => train_bc_stage(&cfg, global, args),
     }
+}
+
+/// `aod train --stage bc`: the cache (checked against the detector and dataset), the experts,
+/// behaviour cloning, and the figures in `runs/<exp>/policy-bc/metrics.json`.
+fn train_bc_stage(cfg: &ExperimentConfig, global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
+    let run = cfg.run_dir();
+    let det = DetectorFiles::new(&run.join("detector"));
+    if !det.weights().exists() {
+        bail!("no trained detector in {} (train one with `aod train --stage detector`)", det.dir.display());
+    }
+    let cache = FeatureCache::open(&run.join("cache"))?;
+    let det_sum = crate::fsutil::checksum_files(&[det.weights()])?;
+    let ds_sum = crate::cache::dataset_checksum(&cfg.dataset.dir).with_context(|| {
+        format!("invalid dataset {} (make it with `aod dataset generate`)", cfg.dataset.dir.display())
+    })?;
+    let levels = cfg.policy.feature_levels;
+    cache.verify(&det_sum, &ds_sum, levels)?;
+    let experts_path = run.join("experts.json");
+    if !experts_path.exists() {
+        bail!("no expert paths at {} (plan them with `aod astar-experts`)", experts_path.display());
+    }
+    let experts: Vec<ExpertPath> = crate::fsutil::read_json_file(&experts_path)?;
+    let table = FeatureTable::load(&cache, levels)?;
+    let grid = &cache.header.grid;
+    let pos = |name: &str| cache.header.scenarios.iter().position(|s| s == name);
+    let train = expert_samples(&experts, "train", grid, &pos)?;
+    let test = expert_samples(&experts, "test", grid, &pos)?;
+    let dir = args.out.clone().unwrap_or_else(|| run.join("policy-bc"));
+    let files = PolicyFiles::new(&dir);
+    let (_, report) = train_bc(cfg, &table, grid, &train, &test, &files, args.resume, args.max_steps, global.quiet)?;
+    crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
+    let last = report.epochs.last().copied();
+    println!(
+        "bc: {} epochs on {} expert steps ({} test), {:.1} samples/s, {:.1} s; test expert-action accuracy {}; {}",
+        report.epochs_trained,
+        report.n_train_samples,
+        report.n_test_samples,
+        report.samples_per_s,
+        report.seconds,
+        last.map_or("n/a".into(), |e| format!("{:.3} (train {:.3})", e.test_accuracy, e.train_accuracy)),
+        files.metrics().display()
+    );
+    Ok(())
 }

@@ -73,6 +73,12 @@ pub fn level_specs(width: usize, height: usize) -> Vec<LevelSpec> {
         .collect()
 }
 
+/// `levels` with every regression-range edge multiplied by `scale` (the first level still
+/// opens at 0 and the last is still open to infinity).
+pub fn with_range_scale(levels: Vec<LevelSpec>, scale: f32) -> Vec<LevelSpec> {
+    levels.into_iter().map(|l| LevelSpec { range: (l.range.0 * scale, l.range.1 * scale), ..l }).collect()
+}
+
 /// Total number of locations over `levels`.
 pub fn n_locations(levels: &[LevelSpec]) -> usize {
     levels.iter().map(LevelSpec::len).sum()
@@ -94,5 +100,9 @@ mod tests {
         assert_eq!(l[4].range.1, f32::INFINITY);
         assert_eq!(l[0].location(0, 0), (4.0, 4.0));
         assert_eq!(l[1].location(2, 3), (56.0, 40.0));
+        let doubled = with_range_scale(l, 2.0);
+        assert_eq!(doubled[0].range, (0.0, 128.0 * 0.16));
+        assert_eq!(doubled[1].range, (128.0 * 0.16, 256.0 * 0.16));
+        assert_eq!(doubled[4].range.1, f32::INFINITY);
     }
 }

@@ -6,7 +6,7 @@
 //! run draws the same batches), augment (horizontal flip, photometric jitter), assign FCOS
 //! targets, forward, loss, backward, Adam step; checkpoint and log after every epoch.
 
-use super::levels::{LevelSpec, level_specs};
+use super::levels::{LevelSpec, level_specs, with_range_scale};
 use super::loss::fcos_loss;
 use super::model::{Fcos, images_to_tensor};
 use super::targets::assign_targets;
@@ -222,7 +222,7 @@ pub fn train_detector(
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
     let device = crate::backend::training_device(d.backend, cfg.seed);
     let n_classes = ds.categories.len();
-    let levels = level_specs(ds.width as usize, ds.height as usize);
+    let levels = with_range_scale(level_specs(ds.width as usize, ds.height as usize), d.regression_range_scale as f32);
 
     let mut model = Fcos::new(d, n_classes, &device);
     let mut adam = AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(d.weight_decay as f32)));

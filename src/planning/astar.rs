@@ -168,7 +168,8 @@ pub fn plan_expert(grid: &ViewGrid, m: &[f64], start: CameraState) -> ExpertPlan
     let goal = nearest_endpoint(grid, start, &ends).expect("a grid has at least one state");
     // Every state of a connected grid reaches every other; the grid's axes are all connected.
     let (path, cost) = astar(grid, m, s, goal).expect("the grid is connected");
-    let states: Vec<CameraState> = path.iter().map(|&i| grid.state_at(i).expect("path states lie on the grid")).collect();
+    let states: Vec<CameraState> =
+        path.iter().map(|&i| grid.state_at(i).expect("path states lie on the grid")).collect();
     let actions = path_actions(grid, &states);
     ExpertPlan { endpoint: grid.state_at(goal).expect("the goal lies on the grid"), states, actions, cost }
 }

@@ -64,7 +64,11 @@ pub fn plan_all(matrix: &MapMatrix) -> Result<Vec<ExpertPath>> {
                     start: state_triple(start),
                     endpoint: state_triple(plan.endpoint),
                     states: plan.states.iter().copied().map(state_triple).collect(),
-                    map: plan.states.iter().map(|&s| m[grid.index_of(s).expect("path states lie on the grid")]).collect(),
+                    map: plan
+                        .states
+                        .iter()
+                        .map(|&s| m[grid.index_of(s).expect("path states lie on the grid")])
+                        .collect(),
                     actions: plan.actions,
                     cost: plan.cost,
                 }

@@ -33,7 +33,8 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
     // Detections are valid COCO results that `aod map` reads.
     let gt = "datasets/smoke/annotations.json";
     let det = "runs/smoke/cache/detections.json";
-    let map: Value = serde_json::from_str(td.aod(&["map", "--gt", gt, "--detections", det, "--json"]).success()).unwrap();
+    let map: Value =
+        serde_json::from_str(td.aod(&["map", "--gt", gt, "--detections", det, "--json"]).success()).unwrap();
     assert!((0.0..=1.0).contains(&map["map50"].as_f64().unwrap()), "{map}");
 
     // Five levels on request: P3 to P7 of a 160 x 128 image.
@@ -46,7 +47,8 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
     // Experts from every start state; each replays to its endpoint and ends with stop.
     let out = td.aod(&["--config", config, "astar-experts"]).success().to_string();
     assert!(out.contains("experts: 360 paths over 3 scenarios"), "{out}");
-    let paths: Vec<ExpertPath> = serde_json::from_slice(&std::fs::read(td.join("runs/smoke/experts.json")).unwrap()).unwrap();
+    let paths: Vec<ExpertPath> =
+        serde_json::from_slice(&std::fs::read(td.join("runs/smoke/experts.json")).unwrap()).unwrap();
     assert_eq!(paths.len(), 360);
     let g = &matrix.grid;
     for p in &paths {

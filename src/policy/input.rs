@@ -1,0 +1,239 @@
+//! The policy's inputs in plain Rust (Section III-C): F_t from the cache (the N shallowest
+//! levels, each resized to the shallowest level's size by nearest neighbour and concatenated
+//! along channels), D_t, C_t as one-hot view and scale, HA_t as the last three actions
+//! one-hot, and the mask of moves that stay on the grid.
+
+use super::net::{HISTORY, PolicyInput};
+use crate::cache::FeatureCache;
+use crate::grid::{Action, CameraState, ViewGrid};
+use anyhow::{Result, ensure};
+use burn::tensor::{Device, Tensor, TensorData};
+
+/// What an invalid action's value is pushed down by before an argmax or a softmax.
+pub const MASK_PENALTY: f32 = -1.0e9;
+
+/// C_t: one-hot over the grid's views (`lon * n_lat + lat`) then one-hot over its scales.
+pub fn camera_one_hot(grid: &ViewGrid, s: CameraState) -> Vec<f32> {
+    let mut v = vec![0.0; grid.n_views() + grid.n_scale()];
+    v[s.lon_idx * grid.n_lat() + s.lat_idx] = 1.0;
+    v[grid.n_views() + s.scale_idx] = 1.0;
+    v
+}
+
+/// HA_t: the last [`HISTORY`] actions, oldest first, one-hot each; `None` (before the
+/// episode's first move) is all zeros.
+pub fn history_one_hot(history: &[Option<Action>; HISTORY]) -> Vec<f32> {
+    let mut v = vec![0.0; HISTORY * Action::COUNT];
+    for (i, a) in history.iter().enumerate() {
+        if let Some(a) = a {
+            v[i * Action::COUNT + a.index()] = 1.0;
+        }
+    }
+    v
+}
+
+/// The history after taking `action`: drop the oldest, append `action`.
+pub fn push_history(history: &[Option<Action>; HISTORY], action: Action) -> [Option<Action>; HISTORY] {
+    let mut h = [None; HISTORY];
+    h[..HISTORY - 1].copy_from_slice(&history[1..]);
+    h[HISTORY - 1] = Some(action);
+    h
+}
+
+/// 0 for an action that keeps the camera on the grid, [`MASK_PENALTY`] for one that leaves it.
+pub fn action_mask(grid: &ViewGrid, s: CameraState) -> [f32; Action::COUNT] {
+    grid.valid_actions(s).map(|ok| if ok { 0.0 } else { MASK_PENALTY })
+}
+
+/// The valid action with the highest value (ties to the lower action index). `Stop` is always
+/// valid, so there is always one.
+pub fn masked_argmax(values: &[f32], valid: [bool; Action::COUNT]) -> Action {
+    let mut best = Action::Stop;
+    let mut best_v = f32::NEG_INFINITY;
+    for (i, a) in Action::ALL.into_iter().enumerate() {
+        if valid[i] && values[i] > best_v {
+            best = a;
+            best_v = values[i];
+        }
+    }
+    best
+}
+
+/// Every record's F_t and D_t, in memory, ready to batch.
+pub struct FeatureTable {
+    /// Channels of F_t after concatenating the levels.
+    pub channels: usize,
+    /// Height of F_t (the shallowest level's).
+    pub height: usize,
+    /// Width of F_t (the shallowest level's).
+    pub width: usize,
+    /// Values of D_t.
+    pub box_values: usize,
+    features: Vec<f32>,
+    boxes: Vec<f32>,
+}
+
+impl FeatureTable {
+    /// Reads the first `levels` levels of every record of `cache`.
+    pub fn load(cache: &FeatureCache, levels: usize) -> Result<Self> {
+        let h = &cache.header;
+        ensure!(
+            levels >= 1 && levels <= h.levels.len(),
+            "the cache in {} has {} level(s); {levels} requested (rebuild it with `aod cache --levels {levels}`)",
+            cache.dir.display(),
+            h.levels.len()
+        );
+        let top = h.levels[0];
+        let (height, width) = (top.height, top.width);
+        let channels: usize = h.levels[..levels].iter().map(|l| l.channels).sum();
+        let per = channels * height * width;
+        let n = h.n_records();
+        let mut features = vec![0.0f32; n * per];
+        let mut boxes = Vec::with_capacity(n * h.box_values);
+        for r in 0..n {
+            let rec = cache.read_record(r)?;
+            boxes.extend_from_slice(&rec.boxes);
+            let out = &mut features[r * per..(r + 1) * per];
+            let mut c0 = 0;
+            for (l, shape) in h.levels[..levels].iter().enumerate() {
+                let map = &rec.levels[l];
+                for c in 0..shape.channels {
+                    for y in 0..height {
+                        let sy = y * shape.height / height;
+                        for x in 0..width {
+                            let sx = x * shape.width / width;
+                            out[((c0 + c) * height + y) * width + x] = map[(c * shape.height + sy) * shape.width + sx];
+                        }
+                    }
+                }
+                c0 += shape.channels;
+            }
+        }
+        Ok(Self { channels, height, width, box_values: h.box_values, features, boxes })
+    }
+
+    /// A table from its parts: `features` holds `[channels, height, width]` per record, `boxes`
+    /// `box_values` per record.
+    ///
+    /// # Panics
+    /// If the lengths do not agree.
+    pub fn from_parts(
+        (channels, height, width): (usize, usize, usize),
+        box_values: usize,
+        features: Vec<f32>,
+        boxes: Vec<f32>,
+    ) -> Self {
+        let per = channels * height * width;
+        assert!(per > 0 && features.len() % per == 0, "features of whole records");
+        assert_eq!(features.len() / per * box_values, boxes.len(), "one D_t per record");
+        Self { channels, height, width, box_values, features, boxes }
+    }
+
+    /// Number of records.
+    pub fn len(&self) -> usize {
+        self.features.len() / (self.channels * self.height * self.width)
+    }
+
+    /// Whether the table has no record.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// F_t of record `r`, `[channels, height, width]`.
+    pub fn features(&self, r: usize) -> &[f32] {
+        let per = self.channels * self.height * self.width;
+        &self.features[r * per..(r + 1) * per]
+    }
+
+    /// D_t of record `r`.
+    pub fn boxes(&self, r: usize) -> &[f32] {
+        &self.boxes[r * self.box_values..(r + 1) * self.box_values]
+    }
+
+    /// A `[b, channels, height, width]` tensor of the records `rs`.
+    pub fn features_tensor(&self, rs: &[usize], device: &Device) -> Tensor<4> {
+        let mut data = Vec::with_capacity(rs.len() * self.channels * self.height * self.width);
+        for &r in rs {
+            data.extend_from_slice(self.features(r));
+        }
+        Tensor::from_data(TensorData::new(data, [rs.len(), self.channels, self.height, self.width]), device)
+    }
+}
+
+/// One observation, by reference into a [`FeatureTable`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    /// The cache record of the current image.
+    pub record: usize,
+    /// The camera state.
+    pub state: CameraState,
+    /// The last three actions, oldest first.
+    pub history: [Option<Action>; HISTORY],
+}
+
+/// A `[b, ...]` rows tensor from row vectors.
+pub fn rows_tensor(rows: &[Vec<f32>], width: usize, device: &Device) -> Tensor<2> {
+    let data: Vec<f32> = rows.iter().flatten().copied().collect();
+    Tensor::from_data(TensorData::new(data, [rows.len(), width]), device)
+}
+
+/// The policy input of a batch of observations.
+pub fn batch_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], device: &Device) -> PolicyInput {
+    let rs: Vec<usize> = obs.iter().map(|o| o.record).collect();
+    let boxes: Vec<Vec<f32>> = obs.iter().map(|o| table.boxes(o.record).to_vec()).collect();
+    let camera: Vec<Vec<f32>> = obs.iter().map(|o| camera_one_hot(grid, o.state)).collect();
+    let history: Vec<Vec<f32>> = obs.iter().map(|o| history_one_hot(&o.history)).collect();
+    PolicyInput {
+        features: table.features_tensor(&rs, device),
+        boxes: rows_tensor(&boxes, table.box_values, device),
+        camera: rows_tensor(&camera, grid.n_views() + grid.n_scale(), device),
+        history: rows_tensor(&history, HISTORY * Action::COUNT, device),
+    }
+}
+
+/// The `[b, 7]` mask tensor of a batch of observations.
+pub fn mask_tensor(grid: &ViewGrid, obs: &[Observation], device: &Device) -> Tensor<2> {
+    let rows: Vec<Vec<f32>> = obs.iter().map(|o| action_mask(grid, o.state).to_vec()).collect();
+    rows_tensor(&rows, Action::COUNT, device)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_hots_and_history() {
+        let g = ViewGrid::carla_aod();
+        let c = camera_one_hot(&g, CameraState::new(2, 1, 4));
+        assert_eq!(c.len(), 29);
+        assert_eq!(c.iter().sum::<f32>(), 2.0);
+        assert_eq!((c[2 * 3 + 1], c[24 + 4]), (1.0, 1.0));
+        let h = push_history(&[None, None, Some(Action::Up)], Action::Left);
+        assert_eq!(h, [None, Some(Action::Up), Some(Action::Left)]);
+        let v = history_one_hot(&h);
+        assert_eq!(v.iter().sum::<f32>(), 2.0);
+        assert_eq!((v[7 + Action::Up.index()], v[14 + Action::Left.index()]), (1.0, 1.0));
+    }
+
+    #[test]
+    fn masking_never_lets_an_invalid_move_through() {
+        let g = ViewGrid::quarter_hemisphere();
+        for s in g.states() {
+            let valid = g.valid_actions(s);
+            let mask = action_mask(&g, s);
+            // Whatever the values, even with an invalid move far ahead, the choice is valid.
+            for favoured in 0..Action::COUNT {
+                let mut values = [0.0f32; Action::COUNT];
+                values[favoured] = 1.0e6;
+                let a = masked_argmax(&values, valid);
+                assert!(g.step(s, a).is_some(), "{s}: {a:?}");
+                let masked: Vec<f32> = values.iter().zip(&mask).map(|(v, m)| v + m).collect();
+                let best = (0..Action::COUNT).max_by(|&i, &j| masked[i].total_cmp(&masked[j])).unwrap();
+                assert!(valid[best]);
+            }
+        }
+        // At the grid's corner (0, 0, 0) without wrap: no down, no left, no forward.
+        let valid = g.valid_actions(CameraState::new(0, 0, 0));
+        assert_eq!(valid, [true, false, false, true, false, true, true]);
+    }
+}

@@ -1,0 +1,95 @@
+//! The policy network of Section III-C (Fig. 3): encoder(F_t) -> 256, D_t -> 32, C_t -> 32,
+//! HA_t -> 32, concatenated 352 -> 128 -> 7 (one value per action: logits for behaviour
+//! cloning, Q-values for DQN); and the action predictor, encoder(F_t) and encoder(F_{t+1})
+//! concatenated 512 -> 128 -> 7 (L_P of Eq. 1, training only).
+
+use super::encoder::{ENCODER_CHANNELS, Encoder};
+use crate::grid::Action;
+use burn::module::Module;
+use burn::nn::{Linear, LinearConfig};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor};
+
+/// Width of the D_t, C_t and HA_t embeddings.
+pub const EMBED: usize = 32;
+/// Width of the hidden layer of both heads.
+pub const HIDDEN: usize = 128;
+/// Actions in the history HA_t.
+pub const HISTORY: usize = 3;
+
+/// The inputs of a batch, as tensors on one device.
+#[derive(Debug, Clone)]
+pub struct PolicyInput {
+    /// F_t, `[b, channels, h, w]`.
+    pub features: Tensor<4>,
+    /// D_t, `[b, 100]`.
+    pub boxes: Tensor<2>,
+    /// C_t, one-hot view then one-hot scale, `[b, n_views + n_scales]`.
+    pub camera: Tensor<2>,
+    /// HA_t, three one-hot actions (zeros before the episode's first move), `[b, 21]`.
+    pub history: Tensor<2>,
+}
+
+/// The policy with its action predictor.
+#[derive(Module, Debug)]
+pub struct Policy {
+    encoder: Encoder,
+    fc_boxes: Linear,
+    fc_camera: Linear,
+    fc_history: Linear,
+    fc_hidden: Linear,
+    fc_out: Linear,
+    pred_hidden: Linear,
+    pred_out: Linear,
+}
+
+impl Policy {
+    /// A fresh policy for `in_channels`-channel features, `box_values` values of D_t and a
+    /// camera one-hot of `camera_values`.
+    pub fn new(in_channels: usize, box_values: usize, camera_values: usize, device: &Device) -> Self {
+        let emb = ENCODER_CHANNELS[ENCODER_CHANNELS.len() - 1];
+        let n = Action::COUNT;
+        Self {
+            encoder: Encoder::new(in_channels, device),
+            fc_boxes: LinearConfig::new(box_values, EMBED).init(device),
+            fc_camera: LinearConfig::new(camera_values, EMBED).init(device),
+            fc_history: LinearConfig::new(HISTORY * n, EMBED).init(device),
+            fc_hidden: LinearConfig::new(emb + 3 * EMBED, HIDDEN).init(device),
+            fc_out: LinearConfig::new(HIDDEN, n).init(device),
+            pred_hidden: LinearConfig::new(2 * emb, HIDDEN).init(device),
+            pred_out: LinearConfig::new(HIDDEN, n).init(device),
+        }
+    }
+
+    /// # Shapes
+    /// `[b, c, h, w]` -> `[b, 256]`
+    pub fn encode(&self, features: Tensor<4>) -> Tensor<2> {
+        self.encoder.forward(features)
+    }
+
+    /// The head on an already encoded F_t.
+    ///
+    /// # Shapes
+    /// encoded `[b, 256]` + the other inputs -> `[b, 7]`
+    pub fn head(&self, encoded: Tensor<2>, input: &PolicyInput) -> Tensor<2> {
+        let d = relu(self.fc_boxes.forward(input.boxes.clone()));
+        let c = relu(self.fc_camera.forward(input.camera.clone()));
+        let h = relu(self.fc_history.forward(input.history.clone()));
+        let x = Tensor::cat(vec![encoded, d, c, h], 1); // [b, 352]
+        self.fc_out.forward(relu(self.fc_hidden.forward(x)))
+    }
+
+    /// # Shapes
+    /// `input` of batch b -> `[b, 7]`
+    pub fn forward(&self, input: &PolicyInput) -> Tensor<2> {
+        self.head(self.encode(input.features.clone()), input)
+    }
+
+    /// The action predictor on encoded F_t and F_{t+1}.
+    ///
+    /// # Shapes
+    /// `[b, 256]`, `[b, 256]` -> `[b, 7]`
+    pub fn predict_action(&self, now: Tensor<2>, next: Tensor<2>) -> Tensor<2> {
+        self.pred_out.forward(relu(self.pred_hidden.forward(Tensor::cat(vec![now, next], 1))))
+    }
+}

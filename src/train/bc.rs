@@ -1,0 +1,450 @@
+//! Behaviour cloning (Section III-D, Eqs. 1 to 3) on the A-star experts of the training
+//! scenarios: every step of every expert path is a sample (F_t, D_t, C_t, HA_t) with the
+//! expert's action, and (F_t, F_{t+1}) with the same action for the action predictor.
+//! L1 = L_BC + L_P, both cross-entropies; invalid moves are masked out of the policy's
+//! logits, in training as at selection.
+//!
+//! The loop reads top to bottom: shuffle (seeded per epoch, so `--resume` repeats the
+//! batches), encode F_t and F_{t+1} in one pass, the two losses, Adam step; after each epoch the
+//! expert-action accuracy on the test scenarios' experts, a checkpoint and a log line.
+
+use crate::config::ExperimentConfig;
+use crate::grid::{Action, ViewGrid};
+use crate::planning::{ExpertPath, triple_state};
+use crate::policy::input::{FeatureTable, Observation, batch_input, mask_tensor, rows_tensor};
+use crate::policy::net::{HISTORY, Policy};
+use crate::world::mix_seed;
+use anyhow::{Context, Result, bail};
+use burn::module::Module;
+use burn::optim::decay::WeightDecayConfig;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::activation::log_softmax;
+use burn::tensor::{Device, Tensor};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// One behaviour-cloning sample: an expert step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BcSample {
+    /// The observation at t.
+    pub obs: Observation,
+    /// The cache record of the image at t + 1 (the same as at t for `stop`).
+    pub next_record: usize,
+    /// The expert's action at t.
+    pub action: Action,
+}
+
+/// The samples of every path in `paths` whose split is `split`. `record_of` gives a
+/// scenario's position in the cache; paths of scenarios not in the cache are an error.
+pub fn expert_samples(
+    paths: &[ExpertPath],
+    split: &str,
+    grid: &ViewGrid,
+    scenario_pos: &dyn Fn(&str) -> Option<usize>,
+) -> Result<Vec<BcSample>> {
+    let mut out = Vec::new();
+    for p in paths.iter().filter(|p| p.split == split) {
+        let Some(k) = scenario_pos(&p.scenario) else {
+            bail!(
+                "experts.json: scenario {} is not in the feature cache (rebuild the experts with `aod astar-experts`)",
+                p.scenario
+            );
+        };
+        if p.actions.len() != p.states.len() || p.actions.last() != Some(&Action::Stop) {
+            bail!(
+                "experts.json: the path of {} from {:?} does not have one action per state ending with stop",
+                p.scenario,
+                p.start
+            );
+        }
+        let record = |t: usize| -> Result<usize> {
+            let s = triple_state(p.states[t]);
+            let i = grid
+                .index_of(s)
+                .with_context(|| format!("experts.json: state {s} of {} is off the grid", p.scenario))?;
+            Ok(k * grid.len() + i)
+        };
+        let mut history = [None; HISTORY];
+        for (t, &action) in p.actions.iter().enumerate() {
+            let state = triple_state(p.states[t]);
+            let next_record = if t + 1 < p.states.len() { record(t + 1)? } else { record(t)? };
+            if action != Action::Stop
+                && grid.step(state, action).map(|n| grid.index_of(n))
+                    != Some(grid.index_of(triple_state(p.states[t + 1])))
+            {
+                bail!(
+                    "experts.json: in the path of {} from {:?}, {action:?} does not lead from step {t} to the next",
+                    p.scenario,
+                    p.start
+                );
+            }
+            out.push(BcSample { obs: Observation { record: record(t)?, state, history }, next_record, action });
+            history = crate::policy::input::push_history(&history, action);
+        }
+    }
+    Ok(out)
+}
+
+/// Files of a policy run folder (`runs/<exp>/policy-bc/`).
+pub struct PolicyFiles {
+    /// The folder.
+    pub dir: PathBuf,
+}
+
+impl PolicyFiles {
+    /// The files under `dir`.
+    pub fn new(dir: &Path) -> Self {
+        Self { dir: dir.to_path_buf() }
+    }
+    /// The weights (burnpack).
+    pub fn weights(&self) -> PathBuf {
+        self.dir.join("policy.bpk")
+    }
+    /// Adam's state, for `--resume`.
+    pub fn optimizer(&self) -> PathBuf {
+        self.dir.join("optimizer.bpk")
+    }
+    /// Progress, for `--resume`.
+    pub fn state(&self) -> PathBuf {
+        self.dir.join("state.json")
+    }
+    /// The per-step log.
+    pub fn log(&self) -> PathBuf {
+        self.dir.join("train_log.csv")
+    }
+    /// The resolved config.
+    pub fn config(&self) -> PathBuf {
+        self.dir.join("config.json")
+    }
+    /// Per-epoch figures and the final report.
+    pub fn metrics(&self) -> PathBuf {
+        self.dir.join("metrics.json")
+    }
+}
+
+/// Progress saved with every checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BcState {
+    /// Epochs finished.
+    pub epochs_done: usize,
+    /// Optimizer steps taken.
+    pub steps: usize,
+    /// Per finished epoch: (train loss, train accuracy, test accuracy).
+    pub epochs: Vec<BcEpoch>,
+}
+
+/// One epoch's figures.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BcEpoch {
+    /// Mean L1 over the epoch's batches.
+    pub loss: f64,
+    /// Mean L_BC.
+    pub bc_loss: f64,
+    /// Mean L_P.
+    pub prediction_loss: f64,
+    /// Share of training samples whose masked argmax was the expert's action (during the epoch).
+    pub train_accuracy: f64,
+    /// The same on the test scenarios' experts, after the epoch (eval mode).
+    pub test_accuracy: f64,
+    /// The action predictor's accuracy on the test experts.
+    pub test_prediction_accuracy: f64,
+}
+
+/// Cross-entropy of `logits` `[b, 7]` against one-hot `targets` `[b, 7]`, mean over the batch.
+fn cross_entropy(logits: Tensor<2>, targets: Tensor<2>) -> Tensor<1> {
+    (log_softmax(logits, 1) * targets).sum_dim(1).mean().neg().reshape([1])
+}
+
+fn one_hot_rows(samples: &[&BcSample], device: &Device) -> Tensor<2> {
+    let rows: Vec<Vec<f32>> = samples
+        .iter()
+        .map(|s| {
+            let mut v = vec![0.0; Action::COUNT];
+            v[s.action.index()] = 1.0;
+            v
+        })
+        .collect();
+    rows_tensor(&rows, Action::COUNT, device)
+}
+
+/// Index of the highest value in each row of `[b, 7]` values.
+fn row_argmax(values: Tensor<2>) -> Vec<usize> {
+    let v: Vec<f32> = values.into_data().try_to_vec::<f32>().expect("float values");
+    v.chunks(Action::COUNT)
+        .map(|r| (0..r.len()).max_by(|&i, &j| r[i].total_cmp(&r[j]).then(j.cmp(&i))).expect("7 values"))
+        .collect()
+}
+
+/// Expert-action accuracy of `policy` (eval mode) on `samples`, and its action predictor's.
+pub fn bc_accuracy(
+    policy: &Policy,
+    table: &FeatureTable,
+    grid: &ViewGrid,
+    samples: &[BcSample],
+    device: &Device,
+) -> (f64, f64) {
+    let (mut hits, mut pred_hits) = (0usize, 0usize);
+    for chunk in samples.chunks(64) {
+        let obs: Vec<Observation> = chunk.iter().map(|s| s.obs).collect();
+        let input = batch_input(table, grid, &obs, device);
+        let enc = policy.encode(input.features.clone());
+        let next: Vec<usize> = chunk.iter().map(|s| s.next_record).collect();
+        let enc_next = policy.encode(table.features_tensor(&next, device));
+        let logits = policy.head(enc.clone(), &input) + mask_tensor(grid, &obs, device);
+        for (s, a) in chunk.iter().zip(row_argmax(logits)) {
+            hits += usize::from(a == s.action.index());
+        }
+        for (s, a) in chunk.iter().zip(row_argmax(policy.predict_action(enc, enc_next))) {
+            pred_hits += usize::from(a == s.action.index());
+        }
+    }
+    let n = samples.len().max(1) as f64;
+    (hits as f64 / n, pred_hits as f64 / n)
+}
+
+/// What training reports at the end.
+#[derive(Debug, Clone, Serialize)]
+pub struct BcReport {
+    /// Epochs done in total.
+    pub epochs_trained: usize,
+    /// Training samples (expert steps of the training scenarios).
+    pub n_train_samples: usize,
+    /// Test samples (expert steps of the test scenarios).
+    pub n_test_samples: usize,
+    /// Wall time of this call in seconds.
+    pub seconds: f64,
+    /// Samples per second of training.
+    pub samples_per_s: f64,
+    /// Every finished epoch's figures.
+    pub epochs: Vec<BcEpoch>,
+}
+
+/// Trains the policy by behaviour cloning; returns it (plain device) and the report.
+#[allow(clippy::too_many_arguments)]
+pub fn train_bc(
+    cfg: &ExperimentConfig,
+    table: &FeatureTable,
+    grid: &ViewGrid,
+    train: &[BcSample],
+    test: &[BcSample],
+    files: &PolicyFiles,
+    resume: bool,
+    max_steps: Option<usize>,
+    quiet: bool,
+) -> Result<(Policy, BcReport)> {
+    let b = &cfg.bc;
+    if train.is_empty() {
+        bail!("no expert steps in the training split: nothing to clone");
+    }
+    std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
+    let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, 0xBC]));
+    let plain = crate::backend::device(cfg.detector.backend, cfg.seed);
+    let camera_values = grid.n_views() + grid.n_scale();
+    let mut policy = Policy::new(table.channels, table.box_values, camera_values, &device);
+    let mut optim = AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(b.weight_decay as f32))).init();
+    let mut state = BcState { epochs_done: 0, steps: 0, epochs: Vec::new() };
+    if resume && files.state().exists() {
+        state = crate::fsutil::read_json_file(&files.state())?;
+        policy = policy
+            .try_load_file(files.weights())
+            .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.weights().display()))?;
+        optim = optim
+            .load(files.optimizer())
+            .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.optimizer().display()))?;
+    } else {
+        std::fs::write(files.log(), "epoch,step,loss,bc_loss,prediction_loss,accuracy,seconds\n")
+            .with_context(|| format!("writing {}", files.log().display()))?;
+    }
+    crate::fsutil::write_json_atomic(&files.config(), cfg)?;
+
+    let steps_per_epoch = train.len().div_ceil(b.batch_size);
+    let total = (b.epochs.saturating_sub(state.epochs_done) * steps_per_epoch).min(max_steps.unwrap_or(usize::MAX));
+    let pb = crate::progress::bar(total as u64, "bc", quiet);
+    let start = std::time::Instant::now();
+    let mut log = std::fs::OpenOptions::new().append(true).open(files.log()).context("opening the training log")?;
+    let (mut taken, mut seen) = (0usize, 0usize);
+    'epochs: for epoch in state.epochs_done..b.epochs {
+        let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, 0xBC, epoch as u64]));
+        let mut order: Vec<usize> = (0..train.len()).collect();
+        order.shuffle(&mut rng);
+        let (mut sums, mut hits, mut count, mut n) = ([0.0f64; 3], 0usize, 0usize, 0usize);
+        for batch in order.chunks(b.batch_size) {
+            if taken >= total {
+                break 'epochs;
+            }
+            let samples: Vec<&BcSample> = batch.iter().map(|&i| &train[i]).collect();
+            let obs: Vec<Observation> = samples.iter().map(|s| s.obs).collect();
+            let nb = samples.len();
+            let input = batch_input(table, grid, &obs, &device);
+            let next: Vec<usize> = samples.iter().map(|s| s.next_record).collect();
+            // F_t and F_{t+1} through the encoder in one pass, then split.
+            let both = Tensor::cat(vec![input.features.clone(), table.features_tensor(&next, &device)], 0);
+            let enc = policy.encode(both); // [2b, 256]
+            let enc_now = enc.clone().narrow(0, 0, nb);
+            let enc_next = enc.narrow(0, nb, nb);
+            let logits = policy.head(enc_now.clone(), &input) + mask_tensor(grid, &obs, &device);
+            let targets = one_hot_rows(&samples, &device);
+            let l_bc = cross_entropy(logits.clone(), targets.clone());
+            let l_p = cross_entropy(policy.predict_action(enc_now, enc_next), targets);
+            let loss = l_bc.clone() + l_p.clone();
+            let parts: [f32; 3] = [loss.clone().into_scalar(), l_bc.into_scalar(), l_p.into_scalar()];
+            if !parts[0].is_finite() {
+                bail!(
+                    "the BC loss became {} at epoch {epoch}; the last good checkpoint (after {} epochs) is kept in {}",
+                    parts[0],
+                    state.epochs_done,
+                    files.dir.display()
+                );
+            }
+            let grads = GradientsParams::from_grads(loss.backward(), &policy);
+            policy = optim.step(b.learning_rate, policy, grads);
+            for (s, a) in samples.iter().zip(row_argmax(logits.inner())) {
+                hits += usize::from(a == s.action.index());
+            }
+            for (sum, p) in sums.iter_mut().zip(parts) {
+                *sum += p as f64;
+            }
+            count += 1;
+            n += nb;
+            taken += 1;
+            seen += nb;
+            let step = state.steps + count;
+            writeln!(
+                log,
+                "{epoch},{step},{},{},{},{:.4},{:.1}",
+                parts[0],
+                parts[1],
+                parts[2],
+                hits as f64 / n as f64,
+                start.elapsed().as_secs_f64()
+            )
+            .context("writing the training log")?;
+            pb.set_message(format!("loss {:.3} acc {:.2}", sums[0] / count as f64, hits as f64 / n as f64));
+            pb.inc(1);
+        }
+        let eval = policy.valid();
+        let (test_accuracy, test_prediction_accuracy) = bc_accuracy(&eval, table, grid, test, &plain);
+        let c = count.max(1) as f64;
+        let figures = BcEpoch {
+            loss: sums[0] / c,
+            bc_loss: sums[1] / c,
+            prediction_loss: sums[2] / c,
+            train_accuracy: hits as f64 / n.max(1) as f64,
+            test_accuracy,
+            test_prediction_accuracy,
+        };
+        // Checkpoint: weights, optimizer, then the state that says they are complete.
+        let tmp_w = files.dir.join(".policy.bpk.tmp");
+        policy.clone().save_file(&tmp_w).map_err(|e| anyhow::anyhow!("saving the policy: {e:?}"))?;
+        std::fs::rename(&tmp_w, files.weights()).context("renaming the policy into place")?;
+        let tmp_o = files.dir.join(".optimizer.bpk.tmp");
+        optim.save(&tmp_o).map_err(|e| anyhow::anyhow!("saving the optimizer: {e:?}"))?;
+        std::fs::rename(&tmp_o, files.optimizer()).context("renaming the optimizer state into place")?;
+        state.epochs_done = epoch + 1;
+        state.steps += count;
+        state.epochs.push(figures);
+        crate::fsutil::write_json_atomic(&files.state(), &state)?;
+        let line = format!(
+            "epoch {}/{}: loss {:.4} (bc {:.4}, prediction {:.4}), accuracy train {:.3} test {:.3}, predictor test {:.3}",
+            epoch + 1,
+            b.epochs,
+            figures.loss,
+            figures.bc_loss,
+            figures.prediction_loss,
+            figures.train_accuracy,
+            figures.test_accuracy,
+            figures.test_prediction_accuracy
+        );
+        if pb.is_hidden() { log::info!("{line}") } else { pb.println(line) }
+    }
+    pb.finish_and_clear();
+    let seconds = start.elapsed().as_secs_f64();
+    let report = BcReport {
+        epochs_trained: state.epochs_done,
+        n_train_samples: train.len(),
+        n_test_samples: test.len(),
+        seconds,
+        samples_per_s: seen as f64 / seconds.max(1e-9),
+        epochs: state.epochs.clone(),
+    };
+    Ok((policy.valid(), report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::CameraState;
+    use crate::planning::ExpertPath;
+
+    /// A 1 x 2 x 2 grid (no wrap) whose 4 records each show their state's best move as a
+    /// constant feature value, and expert samples from every state.
+    fn toy() -> (ViewGrid, FeatureTable, Vec<BcSample>) {
+        let grid = ViewGrid {
+            longitudes_deg: vec![0.0],
+            wrap_longitude: false,
+            latitudes_deg: vec![30.0, 60.0],
+            distances_m: vec![40.0, 80.0],
+        };
+        // Endpoints: the three best, (0,1,0), (0,1,1), (0,0,0); only (0,0,1) moves: up to (0,1,1),
+        // the better of its two nearest endpoints.
+        let m = [0.1, 0.0, 0.9, 0.2];
+        let flat = std::collections::BTreeMap::from([("s".to_string(), m.to_vec())]);
+        let mut matrix = crate::cache::MapMatrix::from_flat(grid.clone(), flat);
+        matrix.split = Some(crate::dataset::coco::SplitFile { train: vec!["s".into()], test: vec![] });
+        let paths: Vec<ExpertPath> = crate::planning::plan_all(&matrix).unwrap();
+        let samples = expert_samples(&paths, "train", &grid, &|n| (n == "s").then_some(0)).unwrap();
+        let (c, h, w) = (2, 8, 8);
+        let mut features = Vec::new();
+        for s in grid.states() {
+            let code = grid.index_of(s).unwrap() as f32;
+            features.extend((0..c * h * w).map(|i| if i < h * w { code } else { -code }));
+        }
+        let table = FeatureTable::from_parts((c, h, w), 100, features, vec![0.0; 400]);
+        (grid, table, samples)
+    }
+
+    #[test]
+    fn expert_samples_follow_the_paths() {
+        let (grid, _, samples) = toy();
+        // Paths: [stop] from the three endpoints, [up, stop] from (0,0,1).
+        assert_eq!(samples.len(), 5);
+        assert_eq!(samples.iter().filter(|s| s.action == Action::Stop).count(), 4);
+        for s in &samples {
+            let next = grid.state_at(s.next_record).unwrap();
+            assert_eq!(grid.step(s.obs.state, s.action), Some(next));
+        }
+        let first = samples.iter().find(|s| s.obs.state == CameraState::new(0, 0, 1)).unwrap();
+        assert_eq!((first.action, first.obs.history), (Action::Up, [None; 3]));
+        let after = samples.iter().find(|s| s.obs.history == [None, None, Some(Action::Up)]).unwrap();
+        assert_eq!((after.obs.state, after.action), (CameraState::new(0, 1, 1), Action::Stop));
+    }
+
+    #[test]
+    fn behaviour_cloning_lowers_its_loss_beats_chance_and_repeats_with_the_seed() {
+        let (grid, table, samples) = toy();
+        let train: Vec<BcSample> = samples.iter().cycle().take(64).copied().collect();
+        let mut cfg = ExperimentConfig::default();
+        cfg.bc.epochs = 8;
+        let run = |name: &str| {
+            let dir = tempfile::tempdir().unwrap();
+            let files = PolicyFiles::new(&dir.path().join(name));
+            let (_, report) = train_bc(&cfg, &table, &grid, &train, &samples, &files, false, None, true).unwrap();
+            assert!(files.weights().exists() && files.state().exists() && files.log().exists());
+            report
+        };
+        let report = run("a");
+        let (first, last) = (report.epochs[0], *report.epochs.last().unwrap());
+        assert!(last.loss < first.loss, "loss should fall: {} -> {}", first.loss, last.loss);
+        assert!(last.test_accuracy > 1.0 / 7.0 + 0.2, "accuracy {}", last.test_accuracy);
+        let again = run("b");
+        assert_eq!(
+            report.epochs.iter().map(|e| e.loss.to_bits()).collect::<Vec<_>>(),
+            again.epochs.iter().map(|e| e.loss.to_bits()).collect::<Vec<_>>(),
+            "the same seed gives the same losses"
+        );
+    }
+}

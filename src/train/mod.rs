@@ -1,0 +1,3 @@
+//! Training the policy: behaviour cloning on the A-star experts.
+
+pub mod bc;
