@@ -124,7 +124,7 @@ impl FeatureTable {
         boxes: Vec<f32>,
     ) -> Self {
         let per = channels * height * width;
-        assert!(per > 0 && features.len() % per == 0, "features of whole records");
+        assert!(per > 0 && features.len().is_multiple_of(per), "features of whole records");
         assert_eq!(features.len() / per * box_values, boxes.len(), "one D_t per record");
         Self { channels, height, width, box_values, features, boxes }
     }
