@@ -6,7 +6,8 @@ use std::path::PathBuf;
 /// Active object detection (AOD) from a UAV: a camera on a grid of views around a target
 /// area learns where to look so that a detector finds every vehicle. This version has the
 /// dataset stage (generate, validate and preview view-grid datasets), the mAP metrics, the
-/// FCOS-style detector, the feature cache with the mAP matrix, and the A-star experts.
+/// FCOS-style detector, the feature cache with the mAP matrix, the A-star experts, behaviour
+/// cloning of the policy, and the evaluation against the baselines.
 #[derive(Debug, Parser)]
 #[command(name = "aod", version)]
 pub struct Cli {
@@ -50,6 +51,30 @@ pub enum Command {
     Cache(CacheArgs),
     /// Plan the A-star expert path (Algorithm 1) from every start state over the mAP matrix.
     AstarExperts(AstarArgs),
+    /// Roll out every policy from every test image and report mAP per step, side by side.
+    Eval(EvalArgs),
+}
+
+/// `aod eval`
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Moves an episode may take before it is stopped.
+    #[arg(long, default_value_t = 10)]
+    pub max_steps: usize,
+    /// Policies to evaluate, comma-separated (original, random, oracle, bc); default: the
+    /// baselines and every trained policy.
+    #[arg(long, value_delimiter = ',')]
+    pub policy: Option<Vec<String>>,
+    /// Evaluate on another dataset of the same grid and classes (all its scenarios count as
+    /// test); its cache and mAP matrix are built on the way, under the eval folder.
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
+    /// The eval folder; defaults to `runs/<experiment>/eval`.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Episodes of the deployed loop (detector on the live image + policy) to time, per thread count (0 = skip).
+    #[arg(long, default_value_t = 16)]
+    pub speed_episodes: usize,
 }
 
 /// `aod cache`

@@ -10,6 +10,7 @@ pub mod commands;
 pub mod config;
 pub mod dataset;
 pub mod detector;
+pub mod eval;
 pub mod fsutil;
 pub mod grid;
 pub mod logging;
@@ -37,5 +38,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Detect(args) => commands::detect::run(global, args),
         Command::Cache(args) => commands::cache::run(global, args),
         Command::AstarExperts(args) => commands::astar::run(global, args),
+        Command::Eval(args) => commands::eval::run(global, args),
     }
 }

@@ -3,6 +3,7 @@
 pub mod astar;
 pub mod cache;
 pub mod detect;
+pub mod eval;
 pub mod generate;
 pub mod inspect;
 pub mod map;

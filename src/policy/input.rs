@@ -5,6 +5,7 @@
 
 use super::net::{HISTORY, PolicyInput};
 use crate::cache::FeatureCache;
+use crate::cache::store::LevelShape;
 use crate::grid::{Action, CameraState, ViewGrid};
 use anyhow::{Result, ensure};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -59,6 +60,29 @@ pub fn masked_argmax(values: &[f32], valid: [bool; Action::COUNT]) -> Action {
     best
 }
 
+/// F_t from several FPN levels: each `[channels, h_l, w_l]` map resized by nearest neighbour
+/// to the first level's size and concatenated along channels into `out`.
+///
+/// # Panics
+/// If `out` does not hold exactly the concatenated size.
+pub fn concat_levels(maps: &[&[f32]], shapes: &[LevelShape], out: &mut [f32]) {
+    let (height, width) = (shapes[0].height, shapes[0].width);
+    assert_eq!(out.len(), shapes.iter().map(|s| s.channels).sum::<usize>() * height * width, "F_t size");
+    let mut c0 = 0;
+    for (map, shape) in maps.iter().zip(shapes) {
+        for c in 0..shape.channels {
+            for y in 0..height {
+                let sy = y * shape.height / height;
+                for x in 0..width {
+                    let sx = x * shape.width / width;
+                    out[((c0 + c) * height + y) * width + x] = map[(c * shape.height + sy) * shape.width + sx];
+                }
+            }
+        }
+        c0 += shape.channels;
+    }
+}
+
 /// Every record's F_t and D_t, in memory, ready to batch.
 pub struct FeatureTable {
     /// Channels of F_t after concatenating the levels.
@@ -83,8 +107,7 @@ impl FeatureTable {
             cache.dir.display(),
             h.levels.len()
         );
-        let top = h.levels[0];
-        let (height, width) = (top.height, top.width);
+        let (height, width) = (h.levels[0].height, h.levels[0].width);
         let channels: usize = h.levels[..levels].iter().map(|l| l.channels).sum();
         let per = channels * height * width;
         let n = h.n_records();
@@ -93,21 +116,8 @@ impl FeatureTable {
         for r in 0..n {
             let rec = cache.read_record(r)?;
             boxes.extend_from_slice(&rec.boxes);
-            let out = &mut features[r * per..(r + 1) * per];
-            let mut c0 = 0;
-            for (l, shape) in h.levels[..levels].iter().enumerate() {
-                let map = &rec.levels[l];
-                for c in 0..shape.channels {
-                    for y in 0..height {
-                        let sy = y * shape.height / height;
-                        for x in 0..width {
-                            let sx = x * shape.width / width;
-                            out[((c0 + c) * height + y) * width + x] = map[(c * shape.height + sy) * shape.width + sx];
-                        }
-                    }
-                }
-                c0 += shape.channels;
-            }
+            let maps: Vec<&[f32]> = rec.levels[..levels].iter().map(Vec::as_slice).collect();
+            concat_levels(&maps, &h.levels[..levels], &mut features[r * per..(r + 1) * per]);
         }
         Ok(Self { channels, height, width, box_values: h.box_values, features, boxes })
     }
@@ -213,6 +223,21 @@ mod tests {
         let v = history_one_hot(&h);
         assert_eq!(v.iter().sum::<f32>(), 2.0);
         assert_eq!((v[7 + Action::Up.index()], v[14 + Action::Left.index()]), (1.0, 1.0));
+    }
+
+    #[test]
+    fn levels_are_resized_to_the_first_and_concatenated() {
+        let shapes = [
+            LevelShape { stride: 8, channels: 1, height: 2, width: 4 },
+            LevelShape { stride: 16, channels: 2, height: 1, width: 2 },
+        ];
+        let p3: Vec<f32> = (0..8).map(|i| i as f32).collect();
+        let p4 = [10.0, 11.0, 20.0, 21.0];
+        let mut out = vec![0.0; 3 * 8];
+        concat_levels(&[&p3, &p4], &shapes, &mut out);
+        assert_eq!(&out[..8], &p3[..]);
+        assert_eq!(&out[8..16], &[10.0, 10.0, 11.0, 11.0, 10.0, 10.0, 11.0, 11.0]);
+        assert_eq!(&out[16..], &[20.0, 20.0, 21.0, 21.0, 20.0, 20.0, 21.0, 21.0]);
     }
 
     #[test]

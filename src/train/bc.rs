@@ -126,6 +126,22 @@ impl PolicyFiles {
     }
 }
 
+/// Loads the trained policy of folder `dir` for inputs shaped as `table` on `grid`, with the
+/// config it was trained with.
+pub fn load_policy(
+    dir: &Path,
+    table: &FeatureTable,
+    grid: &ViewGrid,
+    device: &Device,
+) -> Result<(Policy, ExperimentConfig)> {
+    let files = PolicyFiles::new(dir);
+    let cfg = ExperimentConfig::load(&files.config())?;
+    let policy = Policy::new(table.channels, table.box_values, grid.n_views() + grid.n_scale(), device)
+        .try_load_file(files.weights())
+        .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.weights().display()))?;
+    Ok((policy, cfg))
+}
+
 /// Progress saved with every checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BcState {

@@ -1,6 +1,7 @@
 //! `aod train --stage detector` and `aod detect` end to end on `configs/smoke.json`: a few
 //! steps lower the loss, the run folder holds what it promises, `--resume` continues, and the
-//! trained weights detect on an image; then the cache and the experts run on that detector.
+//! trained weights detect on an image; then the cache, the experts, behaviour cloning and the
+//! evaluation run on that detector.
 
 use crate::util::TestDir;
 use serde_json::Value;
@@ -65,4 +66,5 @@ fn detector_trains_on_smoke_checkpoints_resumes_and_detects() {
     td.aod(&["--config", SMOKE, "detect", "--image", "small.png"]).fails_with(&["64x64", "160x128"]);
 
     crate::cache::cache_and_experts(&td, SMOKE);
+    crate::policy::bc_and_eval(&td, SMOKE);
 }

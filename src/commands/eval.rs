@@ -1,0 +1,292 @@
+//! `aod eval`: the evaluation protocol over the cache, every policy side by side, into
+//! `runs/<exp>/eval/results.json`; and the speed of the deployed loop.
+
+use super::cache::ensure_cache;
+use crate::cache::{DETECTIONS_FILE, FeatureCache, MAP_MATRIX_FILE, MapMatrix, dataset_checksum};
+use crate::cli::{EvalArgs, GlobalArgs};
+use crate::config::ExperimentConfig;
+use crate::dataset::Dataset;
+use crate::detector::train::gt_boxes;
+use crate::detector::trained::TrainedDetector;
+use crate::eval::speed::{SpeedReport, deployed_speed};
+use crate::eval::{Chooser, EvalWorld, PolicyResult, fill_gap_closed, random_chooser, rollout, score};
+use crate::metrics::Detection;
+use crate::metrics::coco::CocoResult;
+use crate::policy::input::FeatureTable;
+use crate::train::bc::{PolicyFiles, load_policy};
+use crate::world::mix_seed;
+use anyhow::{Context, Result, bail};
+use serde::Serialize;
+use std::collections::{BTreeMap, HashMap};
+use std::path::PathBuf;
+
+/// The baselines, always available.
+const BASELINES: [&str; 3] = ["original", "random", "oracle"];
+/// The trained policies and their run folders.
+const TRAINED: [(&str, &str); 1] = [("bc", "policy-bc")];
+
+/// `results.json` (field names are a stable interface).
+#[derive(Debug, Serialize)]
+struct Results {
+    max_steps: usize,
+    /// `test` (the dataset's test split) or `all` (every scenario of a `--dataset`).
+    split: String,
+    dataset: PathBuf,
+    episodes: usize,
+    policies: BTreeMap<String, PolicyResult>,
+    /// Order the table prints the policies in.
+    order: Vec<String>,
+    /// The deployed loop's speed, per thread count, for the named policy.
+    speed: Option<Speed>,
+}
+
+#[derive(Debug, Serialize)]
+struct Speed {
+    policy: String,
+    runs: Vec<SpeedReport>,
+}
+
+/// Runs `aod eval`.
+pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
+    let cfg = ExperimentConfig::from_args(global)?;
+    let run = cfg.run_dir();
+    let out = args.out.clone().unwrap_or_else(|| run.join("eval"));
+    let det = TrainedDetector::load(&run.join("detector"))?;
+
+    // Which policies: the baselines and every trained one, or the named ones.
+    let trained: Vec<(&str, PathBuf)> = TRAINED
+        .iter()
+        .map(|&(n, d)| (n, run.join(d)))
+        .filter(|(_, d)| PolicyFiles::new(d).weights().exists())
+        .collect();
+    let names: Vec<String> = match &args.policy {
+        Some(list) => list.iter().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect(),
+        None => BASELINES.iter().map(|s| s.to_string()).chain(trained.iter().map(|(n, _)| n.to_string())).collect(),
+    };
+    for n in &names {
+        if BASELINES.contains(&n.as_str()) || trained.iter().any(|(t, _)| t == n) {
+            continue;
+        }
+        match TRAINED.iter().find(|(t, _)| t == n) {
+            Some((t, d)) => {
+                bail!(
+                    "policy `{t}` is not trained ({} has no weights; train it with `aod train --stage {t}`)",
+                    run.join(d).display()
+                )
+            }
+            None => bail!(
+                "unknown policy `{n}`: expected one of {}",
+                BASELINES.iter().chain(TRAINED.iter().map(|(t, _)| t)).copied().collect::<Vec<_>>().join(", ")
+            ),
+        }
+    }
+    // The levels the trained policies read.
+    let mut policy_levels: HashMap<String, usize> = HashMap::new();
+    for (n, d) in &trained {
+        if names.iter().any(|m| m == n) {
+            let c = ExperimentConfig::load(&PolicyFiles::new(d).config())?;
+            policy_levels.insert(n.to_string(), c.policy.feature_levels);
+        }
+    }
+    let levels_needed = policy_levels.values().copied().max().unwrap_or(1);
+
+    // The dataset and its cache: the run's own, or one built for `--dataset`.
+    let (ds_dir, cache_dir, split) = match &args.dataset {
+        Some(d) => {
+            let name = d.file_name().map_or("dataset".into(), |n| n.to_string_lossy().to_string());
+            let cache_dir = out.join(format!("cache-{name}"));
+            ensure_cache(
+                d,
+                &det,
+                levels_needed.max(cfg.cache.levels),
+                cfg.cache.batch_size,
+                &cache_dir,
+                false,
+                global.quiet,
+            )?;
+            (d.clone(), cache_dir, "all")
+        }
+        None => (cfg.dataset.dir.clone(), run.join("cache"), "test"),
+    };
+    let cache = FeatureCache::open(&cache_dir)?;
+    let ds_sum = dataset_checksum(&ds_dir)
+        .with_context(|| format!("invalid dataset {} (make it with `aod dataset generate`)", ds_dir.display()))?;
+    cache.verify(&det.checksum, &ds_sum, levels_needed)?;
+    let matrix = MapMatrix::load(&cache_dir.join(MAP_MATRIX_FILE))?;
+    let pb = crate::progress::bar(0, "validate", global.quiet);
+    let ds = Dataset::load_with_progress(&ds_dir, &pb)
+        .with_context(|| format!("invalid dataset {} (make it with `aod dataset generate`)", ds_dir.display()))?;
+    pb.finish_and_clear();
+    let header = &cache.header;
+    let names_in_ds: Vec<&str> = ds.scenarios.iter().map(|s| s.name.as_str()).collect();
+    if names_in_ds != header.scenarios.iter().map(String::as_str).collect::<Vec<_>>() {
+        bail!(
+            "the cache in {} lists other scenarios than {}; rebuild it with `aod cache --force`",
+            cache_dir.display(),
+            ds_dir.display()
+        );
+    }
+    let grid = &ds.grid;
+    if !policy_levels.is_empty() {
+        let own = FeatureCache::open(&run.join("cache"))?;
+        if own.header.grid != *grid || own.header.classes != header.classes {
+            bail!(
+                "{} has another grid or other classes than the data the policies were trained on ({}); the policies cannot act on it",
+                ds_dir.display(),
+                cfg.dataset.dir.display()
+            );
+        }
+    }
+
+    // Per record: ground truth, detections, M.
+    let n = grid.len();
+    let mut gts = Vec::with_capacity(header.n_records());
+    let mut record_of_image: HashMap<u64, usize> = HashMap::new();
+    for (k, sc) in ds.scenarios.iter().enumerate() {
+        for (i, s) in grid.states().enumerate() {
+            let e = sc.image_at(grid, s).expect("the loader checks every state is present");
+            record_of_image.insert(e.id, k * n + i);
+            gts.push(gt_boxes(e));
+        }
+    }
+    let class_of: HashMap<u64, usize> = ds.categories.iter().enumerate().map(|(i, c)| (c.id, i)).collect();
+    let det_path = cache_dir.join(DETECTIONS_FILE);
+    let results: Vec<CocoResult> = crate::fsutil::read_json_file(&det_path)?;
+    let mut dets: Vec<Vec<Detection>> = vec![Vec::new(); header.n_records()];
+    for r in results {
+        let (Some(&rec), Some(&class)) = (record_of_image.get(&r.image_id), class_of.get(&r.category_id)) else {
+            bail!(
+                "{}: image {} or category {} is not in {}",
+                det_path.display(),
+                r.image_id,
+                r.category_id,
+                ds_dir.display()
+            );
+        };
+        dets[rec].push(Detection { class, bbox: r.bbox, score: r.score });
+    }
+    let mut m = Vec::with_capacity(header.n_records());
+    for name in &header.scenarios {
+        m.extend(matrix.flat(name)?);
+    }
+    let scenarios: Vec<usize> =
+        (0..ds.scenarios.len()).filter(|&k| split == "all" || ds.split.test.contains(&ds.scenarios[k].name)).collect();
+    if scenarios.is_empty() {
+        bail!("{} has no {split} scenarios to evaluate on", ds_dir.display());
+    }
+    let world = EvalWorld { grid, gts: &gts, dets: &dets, matrix: &m, n_classes: ds.categories.len() };
+
+    // Roll out every policy.
+    let mut tables: HashMap<usize, FeatureTable> = HashMap::new();
+    for &l in policy_levels.values() {
+        if let std::collections::hash_map::Entry::Vacant(v) = tables.entry(l) {
+            v.insert(FeatureTable::load(&cache, l)?);
+        }
+    }
+    let device = crate::backend::device(cfg.detector.backend, cfg.seed);
+    let mut loaded = HashMap::new();
+    for (name, dir) in &trained {
+        if let Some(&l) = policy_levels.get(*name) {
+            loaded.insert(name.to_string(), load_policy(dir, &tables[&l], grid, &device)?.0);
+        }
+    }
+    let mut rows: Vec<(String, PolicyResult)> = Vec::new();
+    for name in &names {
+        let mut chooser = match name.as_str() {
+            "original" => Chooser::Original,
+            "random" => random_chooser(mix_seed(&[cfg.seed, 0xE7A1])),
+            "oracle" => Chooser::Oracle,
+            other => {
+                Chooser::Network { policy: &loaded[other], table: &tables[&policy_levels[other]], device: &device }
+            }
+        };
+        let start = std::time::Instant::now();
+        let episodes = rollout(&world, &scenarios, &mut chooser, args.max_steps);
+        rows.push((name.clone(), score(&world, &episodes, args.max_steps, start.elapsed().as_secs_f64())));
+    }
+    fill_gap_closed(&mut rows);
+
+    // The deployed loop's speed for the first trained policy evaluated.
+    let mut speed = None;
+    if args.speed_episodes > 0
+        && let Some(name) = names.iter().find(|n| loaded.contains_key(*n))
+    {
+        let starts: Vec<_> = (0..args.speed_episodes)
+            .map(|i| (scenarios[i % scenarios.len()], grid.state_at((i * 37 + 11) % n).expect("on the grid")))
+            .collect();
+        let mut runs = Vec::new();
+        for threads in [1, 2] {
+            runs.push(deployed_speed(&ds, &det, &loaded[name], policy_levels[name], &starts, args.max_steps, threads)?);
+        }
+        speed = Some(Speed { policy: name.clone(), runs });
+    }
+
+    let n_episodes = rows.first().map_or(0, |(_, r)| r.episodes);
+    let order: Vec<String> = rows.iter().map(|(n, _)| n.clone()).collect();
+    print!("{}", table(&rows, args.max_steps));
+    if let Some(s) = &speed {
+        for r in &s.runs {
+            println!(
+                "deployed loop ({}, {} thread{}): {:.1} steps/s (detector {:.1} ms + policy {:.1} ms a step, {} steps)",
+                s.policy,
+                r.threads,
+                if r.threads == 1 { "" } else { "s" },
+                r.steps_per_s,
+                r.detector_ms_per_step,
+                r.policy_ms_per_step,
+                r.steps
+            );
+        }
+    }
+    let results = Results {
+        max_steps: args.max_steps,
+        split: split.into(),
+        dataset: ds_dir.clone(),
+        episodes: n_episodes,
+        policies: rows.into_iter().collect(),
+        order,
+        speed,
+    };
+    let path = out.join("results.json");
+    crate::fsutil::write_json_atomic(&path, &results)?;
+    println!(
+        "eval: {} policies, {} episodes each ({} split of {}), max {} steps; {}",
+        results.policies.len(),
+        n_episodes,
+        split,
+        ds_dir.display(),
+        args.max_steps,
+        path.display()
+    );
+    Ok(())
+}
+
+/// The results as a text table, in `rows` order.
+fn table(rows: &[(String, PolicyResult)], max_steps: usize) -> String {
+    let mut s = format!(
+        "{:<10} {:>8} {:>7} {:>6} {:>10} {:>20} {:>10}",
+        "policy", "mAP@0.5", "t=0", "steps", "gap closed", "better/same/worse", "steps/s"
+    );
+    let shown: Vec<usize> = (1..=max_steps).filter(|t| *t <= 3 || *t == max_steps).collect();
+    for t in &shown {
+        s.push_str(&format!(" {:>7}", format!("t={t}")));
+    }
+    s.push('\n');
+    for (name, r) in rows {
+        s.push_str(&format!(
+            "{:<10} {:>8.4} {:>7.4} {:>6.2} {:>10} {:>20} {:>10.0}",
+            name,
+            r.map,
+            r.map_per_step[0],
+            r.mean_steps,
+            r.gap_closed.map_or("-".into(), |g| format!("{g:.3}")),
+            format!("{:.2}/{:.2}/{:.2}", r.improved, r.same, r.worse),
+            r.steps_per_s
+        ));
+        for &t in &shown {
+            s.push_str(&format!(" {:>7.4}", r.map_per_step[t]));
+        }
+        s.push('\n');
+    }
+    s
+}

@@ -1,0 +1,330 @@
+//! The evaluation protocol of Section IV-B5: start once from every test image, step the
+//! policy until it stops or takes `max_steps` moves, and score the set of final images with
+//! mAP@0.5. Also the set's mAP at every step t = 0..max (a stopped episode keeps its last
+//! image), the mean episode length, and how many episodes ended better, the same or worse
+//! than they started (by the per-image mAP of the matrix).
+//!
+//! Everything runs over the cache: a move is a table look-up, never a detector run. The
+//! baselines: `original` (stop at once), `random` (uniform over the valid moves and stop,
+//! seeded), `oracle` (walk a shortest path to the best state within `max_steps` moves, by M:
+//! the upper bound), and the trained policies.
+
+pub mod speed;
+
+use crate::grid::{Action, CameraState, ViewGrid};
+use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, voc_map};
+use crate::policy::Policy;
+use crate::policy::input::{FeatureTable, Observation, batch_input, masked_argmax, push_history};
+use crate::policy::net::HISTORY;
+use burn::tensor::Device;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::Serialize;
+
+/// What the protocol needs of every cache record.
+pub struct EvalWorld<'a> {
+    /// The grid.
+    pub grid: &'a ViewGrid,
+    /// Per record, the ground truth.
+    pub gts: &'a [Vec<GtBox>],
+    /// Per record, the detections.
+    pub dets: &'a [Vec<Detection>],
+    /// Per record, the mAP matrix entry.
+    pub matrix: &'a [f64],
+    /// Number of classes.
+    pub n_classes: usize,
+}
+
+/// How a policy picks actions.
+pub enum Chooser<'a> {
+    /// Stop at once.
+    Original,
+    /// Uniform over the valid moves and stop.
+    Random(StdRng),
+    /// A shortest walk to the best state within the step budget.
+    Oracle,
+    /// A trained network, greedy over the valid actions, batched.
+    Network {
+        /// The policy (eval mode).
+        policy: &'a Policy,
+        /// Its inputs.
+        table: &'a FeatureTable,
+        /// Its device.
+        device: &'a Device,
+    },
+}
+
+/// One episode's course.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Episode {
+    /// The cache record of the start image (its scenario's first record + the state index).
+    pub start_record: usize,
+    /// Records visited, from the start; one per step taken plus the start.
+    pub records: Vec<usize>,
+    /// Actions taken, ending with `stop` unless the step cap ended the episode.
+    pub actions: Vec<Action>,
+}
+
+impl Episode {
+    /// Moves taken (actions other than `stop`).
+    pub fn moves(&self) -> usize {
+        self.actions.iter().filter(|&&a| a != Action::Stop).count()
+    }
+
+    /// The record at step `t` (the last one once the episode has ended).
+    pub fn record_at(&self, t: usize) -> usize {
+        self.records[t.min(self.records.len() - 1)]
+    }
+}
+
+/// A policy's figures (`results.json`'s `policies.<name>`; field names are a stable interface).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PolicyResult {
+    /// mAP@0.5 of the set of final images.
+    pub map: f64,
+    /// mAP@0.5 of the set at step t = 0..max_steps.
+    pub map_per_step: Vec<f64>,
+    /// Mean moves per episode.
+    pub mean_steps: f64,
+    /// (policy - original) / (oracle - original), by `map`; `null` when oracle = original.
+    pub gap_closed: Option<f64>,
+    /// Share of episodes whose final image has a higher per-image mAP than their start.
+    pub improved: f64,
+    /// Share with the same per-image mAP.
+    pub same: f64,
+    /// Share with a lower one.
+    pub worse: f64,
+    /// Decisions per second of the evaluation loop over the cache.
+    pub steps_per_s: f64,
+    /// Episodes.
+    pub episodes: usize,
+}
+
+/// The state `max_steps` or fewer moves from `start` with the highest M (ties: fewer moves,
+/// then the lower flat index), as a flat index.
+pub fn oracle_target(grid: &ViewGrid, m: &[f64], start: CameraState, max_steps: usize) -> usize {
+    let mut best = (f64::NEG_INFINITY, usize::MAX, usize::MAX);
+    for s in grid.states() {
+        let d = grid.distance(start, s);
+        let i = grid.index_of(s).expect("on the grid");
+        if d <= max_steps && (m[i] > best.0 || (m[i] == best.0 && (d, i) < (best.1, best.2))) {
+            best = (m[i], d, i);
+        }
+    }
+    best.2
+}
+
+/// The first action (in [`Action::ALL`] order) that brings `s` one move closer to `target`,
+/// or `Stop` at the target.
+pub fn toward(grid: &ViewGrid, s: CameraState, target: CameraState) -> Action {
+    let d = grid.distance(s, target);
+    if d == 0 {
+        return Action::Stop;
+    }
+    grid.neighbours(s).into_iter().find(|&(_, n)| grid.distance(n, target) < d).map_or(Action::Stop, |(a, _)| a)
+}
+
+/// Runs one policy from every state of every scenario in `scenarios` (positions in the cache).
+pub fn rollout(world: &EvalWorld, scenarios: &[usize], chooser: &mut Chooser, max_steps: usize) -> Vec<Episode> {
+    let g = world.grid;
+    let n = g.len();
+    let mut episodes: Vec<Episode> = scenarios
+        .iter()
+        .flat_map(|&k| (0..n).map(move |i| k * n + i))
+        .map(|r| Episode { start_record: r, records: vec![r], actions: Vec::new() })
+        .collect();
+    let mut histories: Vec<[Option<Action>; HISTORY]> = vec![[None; HISTORY]; episodes.len()];
+    let mut targets: Vec<usize> = Vec::new();
+    if matches!(chooser, Chooser::Oracle) {
+        targets = episodes
+            .iter()
+            .map(|e| {
+                let k = e.start_record / n;
+                let start = g.state_at(e.start_record % n).expect("on the grid");
+                k * n + oracle_target(g, &world.matrix[k * n..(k + 1) * n], start, max_steps)
+            })
+            .collect();
+    }
+    for _ in 0..max_steps {
+        let active: Vec<usize> =
+            (0..episodes.len()).filter(|&e| episodes[e].actions.last() != Some(&Action::Stop)).collect();
+        if active.is_empty() {
+            break;
+        }
+        let state_of = |e: &Episode| g.state_at(*e.records.last().expect("a start") % n).expect("on the grid");
+        let actions: Vec<Action> = match chooser {
+            Chooser::Original => vec![Action::Stop; active.len()],
+            Chooser::Random(rng) => active
+                .iter()
+                .map(|&e| {
+                    let valid: Vec<Action> =
+                        Action::ALL.into_iter().filter(|&a| g.step(state_of(&episodes[e]), a).is_some()).collect();
+                    valid[rng.random_range(0..valid.len())]
+                })
+                .collect(),
+            Chooser::Oracle => active
+                .iter()
+                .map(|&e| toward(g, state_of(&episodes[e]), g.state_at(targets[e] % n).expect("on the grid")))
+                .collect(),
+            Chooser::Network { policy, table, device } => {
+                let mut out = Vec::with_capacity(active.len());
+                for chunk in active.chunks(256) {
+                    let obs: Vec<Observation> = chunk
+                        .iter()
+                        .map(|&e| Observation {
+                            record: *episodes[e].records.last().expect("a start"),
+                            state: state_of(&episodes[e]),
+                            history: histories[e],
+                        })
+                        .collect();
+                    let values = policy.forward(&batch_input(table, g, &obs, device));
+                    let v: Vec<f32> = values.into_data().try_to_vec::<f32>().expect("float values");
+                    for (o, row) in obs.iter().zip(v.chunks(Action::COUNT)) {
+                        out.push(masked_argmax(row, g.valid_actions(o.state)));
+                    }
+                }
+                out
+            }
+        };
+        for (&e, a) in active.iter().zip(actions) {
+            let ep = &mut episodes[e];
+            let s = state_of(ep);
+            let next = g.step(s, a).expect("chosen actions are valid");
+            ep.actions.push(a);
+            histories[e] = push_history(&histories[e], a);
+            if a != Action::Stop {
+                let k = ep.start_record / n;
+                ep.records.push(k * n + g.index_of(next).expect("on the grid"));
+            }
+        }
+    }
+    episodes
+}
+
+/// Scores a set of episodes.
+pub fn score(world: &EvalWorld, episodes: &[Episode], max_steps: usize, seconds: f64) -> PolicyResult {
+    let set_map = |t: usize| {
+        let views: Vec<ImageBoxes> = episodes
+            .iter()
+            .map(|e| {
+                let r = e.record_at(t);
+                ImageBoxes { gt: &world.gts[r], dets: &world.dets[r] }
+            })
+            .collect();
+        voc_map(&views, world.n_classes, IOU_50).map
+    };
+    let map_per_step: Vec<f64> = (0..=max_steps).map(set_map).collect();
+    let n = episodes.len().max(1) as f64;
+    let (mut improved, mut same, mut worse) = (0usize, 0usize, 0usize);
+    for e in episodes {
+        let (a, b) = (world.matrix[e.start_record], world.matrix[*e.records.last().expect("a start")]);
+        match b.total_cmp(&a) {
+            std::cmp::Ordering::Greater => improved += 1,
+            std::cmp::Ordering::Equal => same += 1,
+            std::cmp::Ordering::Less => worse += 1,
+        }
+    }
+    let decisions: usize = episodes.iter().map(|e| e.actions.len()).sum();
+    PolicyResult {
+        map: *map_per_step.last().expect("max_steps + 1 entries"),
+        map_per_step,
+        mean_steps: episodes.iter().map(Episode::moves).sum::<usize>() as f64 / n,
+        gap_closed: None,
+        improved: improved as f64 / n,
+        same: same as f64 / n,
+        worse: worse as f64 / n,
+        steps_per_s: decisions as f64 / seconds.max(1e-9),
+        episodes: episodes.len(),
+    }
+}
+
+/// Fills in every result's `gap_closed` from the `original` and `oracle` rows.
+pub fn fill_gap_closed(results: &mut [(String, PolicyResult)]) {
+    let get = |name: &str| results.iter().find(|(n, _)| n == name).map(|(_, r)| r.map);
+    let (Some(original), Some(oracle)) = (get("original"), get("oracle")) else {
+        return;
+    };
+    for (_, r) in results.iter_mut() {
+        r.gap_closed = ((oracle - original).abs() > 1e-12).then(|| (r.map - original) / (oracle - original));
+    }
+}
+
+/// The seeded random baseline's chooser.
+pub fn random_chooser(seed: u64) -> Chooser<'static> {
+    Chooser::Random(StdRng::seed_from_u64(seed))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 2-longitude (no wrap) x 1 x 2 grid, one scenario, one class. Record i holds one
+    /// car; the detector finds it only where `found[i]`.
+    fn world(found: [bool; 4]) -> (ViewGrid, Vec<Vec<GtBox>>, Vec<Vec<Detection>>, Vec<f64>) {
+        let grid = ViewGrid {
+            longitudes_deg: vec![0.0, 90.0],
+            wrap_longitude: false,
+            latitudes_deg: vec![30.0],
+            distances_m: vec![40.0, 80.0],
+        };
+        let gt = GtBox { class: 0, bbox: [10.0, 10.0, 20.0, 20.0], crowd: false };
+        let gts = vec![vec![gt]; 4];
+        let dets: Vec<Vec<Detection>> = found
+            .iter()
+            .map(|&f| {
+                let bbox = if f { gt.bbox } else { [60.0, 60.0, 20.0, 20.0] };
+                vec![Detection { class: 0, bbox, score: 0.9 }]
+            })
+            .collect();
+        let m = found.iter().map(|&f| if f { 1.0 } else { 0.0 }).collect();
+        (grid, gts, dets, m)
+    }
+
+    #[test]
+    fn original_and_oracle_give_the_hand_computed_map() {
+        // Flat order (lon, lat, scale): (0,0,0) (0,0,1) (1,0,0) (1,0,1); found only at (1,0,1).
+        let (grid, gts, dets, m) = world([false, false, false, true]);
+        let w = EvalWorld { grid: &grid, gts: &gts, dets: &dets, matrix: &m, n_classes: 1 };
+        let orig = rollout(&w, &[0], &mut Chooser::Original, 2);
+        let r = score(&w, &orig, 2, 1.0);
+        // Original: one of four images finds its car at rank... each image has one detection at
+        // score 0.9; the set has 4 ground truths, 1 true positive: AP = 1/4 (precision 1 up to
+        // recall 1/4 when the TP ranks first among ties) or less. Ties are broken by image order
+        // as pycocotools does: the TP is the 4th of 4 detections at 0.9, so precision 1/4 at
+        // recall 1/4: AP = 1/16.
+        assert!((r.map - 1.0 / 16.0).abs() < 1e-12, "{}", r.map);
+        assert_eq!((r.mean_steps, r.same), (0.0, 1.0));
+        // Oracle with 2 moves: every start reaches (1,0,1) (at most 2 moves away): all found.
+        let ora = rollout(&w, &[0], &mut Chooser::Oracle, 2);
+        let r = score(&w, &ora, 2, 1.0);
+        assert_eq!(r.map, 1.0);
+        assert_eq!(r.map_per_step[0], 1.0 / 16.0);
+        // After one move, (0,0,1) and (1,0,0) have reached it, (0,0,0) has not: 3 of 4 found.
+        assert!(r.map_per_step[1] > r.map_per_step[0] && r.map_per_step[1] < 1.0);
+        assert_eq!(r.mean_steps, (2.0 + 1.0 + 1.0 + 0.0) / 4.0);
+        assert_eq!((r.improved, r.same), (0.75, 0.25));
+        // With one move the far corner (0,0,0) cannot reach it.
+        let ora1 = rollout(&w, &[0], &mut Chooser::Oracle, 1);
+        assert!(score(&w, &ora1, 1, 1.0).map < 1.0);
+        let mut rows = vec![("original".to_string(), score(&w, &orig, 2, 1.0)), ("oracle".to_string(), r)];
+        fill_gap_closed(&mut rows);
+        assert_eq!((rows[0].1.gap_closed, rows[1].1.gap_closed), (Some(0.0), Some(1.0)));
+    }
+
+    #[test]
+    fn random_moves_stay_on_the_grid_and_repeat_with_the_seed() {
+        let (grid, gts, dets, m) = world([true, false, false, true]);
+        let w = EvalWorld { grid: &grid, gts: &gts, dets: &dets, matrix: &m, n_classes: 1 };
+        let a = rollout(&w, &[0], &mut random_chooser(5), 10);
+        let b = rollout(&w, &[0], &mut random_chooser(5), 10);
+        assert_eq!(a, b);
+        for e in &a {
+            assert!(e.records.len() <= 11);
+            let mut s = grid.state_at(e.start_record).unwrap();
+            for &act in &e.actions {
+                s = grid.step(s, act).expect("a valid move");
+            }
+            assert_eq!(grid.index_of(s), Some(*e.records.last().unwrap()));
+        }
+    }
+}

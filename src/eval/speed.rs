@@ -1,0 +1,134 @@
+//! Speed of the decision loop as deployed (the paper's Table III): per step, the detector on
+//! the live image (batch 1), F_t and D_t from its output, the policy, the masked choice. The
+//! images are decoded before timing (a camera hands over pixels, not PNG files). Run inside a
+//! rayon pool of a chosen size, for one thread and two.
+
+use crate::cache::build::boxes_vector;
+use crate::cache::store::LevelShape;
+use crate::dataset::Dataset;
+use crate::detector::levels::level_specs;
+use crate::detector::trained::TrainedDetector;
+use crate::detector::{decode_config, detect};
+use crate::grid::{Action, CameraState};
+use crate::policy::Policy;
+use crate::policy::input::{camera_one_hot, concat_levels, history_one_hot, masked_argmax, push_history, rows_tensor};
+use crate::policy::net::{HISTORY, PolicyInput};
+use anyhow::{Context, Result};
+use burn::tensor::{Tensor, TensorData};
+use serde::Serialize;
+use std::time::{Duration, Instant};
+
+/// The speed figures of one thread count.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SpeedReport {
+    /// Threads of the rayon pool the loop ran in.
+    pub threads: usize,
+    /// Decisions timed.
+    pub steps: usize,
+    /// Decisions per second of the whole loop (detector + policy).
+    pub steps_per_s: f64,
+    /// Milliseconds per step in the detector (forward and box decoding).
+    pub detector_ms_per_step: f64,
+    /// Milliseconds per step in the policy (inputs, forward, choice).
+    pub policy_ms_per_step: f64,
+}
+
+/// Runs the deployed loop from each of `starts` (scenario position in `ds`, start state) for up
+/// to `max_steps` moves, in a rayon pool of `threads` threads, after one warm-up episode.
+pub fn deployed_speed(
+    ds: &Dataset,
+    det: &TrainedDetector,
+    policy: &Policy,
+    levels: usize,
+    starts: &[(usize, CameraState)],
+    max_steps: usize,
+    threads: usize,
+) -> Result<SpeedReport> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building a thread pool")?;
+    let grid = &ds.grid;
+    let specs = level_specs(ds.width as usize, ds.height as usize);
+    let shapes: Vec<LevelShape> = specs[..levels]
+        .iter()
+        .map(|s| LevelShape {
+            stride: s.stride,
+            channels: det.config.detector.fpn_channels,
+            height: s.height,
+            width: s.width,
+        })
+        .collect();
+    let channels: usize = shapes.iter().map(|s| s.channels).sum();
+    let (h, w) = (shapes[0].height, shapes[0].width);
+    let dc = decode_config(&det.config.detector);
+    let n_classes = det.classes.len();
+    let device = &det.device;
+    // Decode every image an episode may see (its scenario's) before timing.
+    let mut images: std::collections::HashMap<usize, Vec<image::RgbImage>> = std::collections::HashMap::new();
+    for &(k, _) in starts {
+        if let std::collections::hash_map::Entry::Vacant(v) = images.entry(k) {
+            let sc = &ds.scenarios[k];
+            let imgs = grid
+                .states()
+                .map(|s| {
+                    ds.read_image(sc, s)
+                        .expect("states lie on the grid")
+                        .with_context(|| format!("reading {}", sc.name))
+                })
+                .collect::<Result<Vec<_>>>()?;
+            v.insert(imgs);
+        }
+    }
+    pool.install(|| {
+        let (mut det_t, mut pol_t, mut steps) = (Duration::ZERO, Duration::ZERO, 0usize);
+        for (e, &(k, start)) in std::iter::once(&starts[0]).chain(starts).enumerate() {
+            let warm_up = e == 0;
+            let (mut s, mut history) = (start, [None; HISTORY]);
+            let (t_det, t_pol, n) = (det_t, pol_t, steps);
+            for _ in 0..max_steps {
+                let t0 = Instant::now();
+                let img = &images[&k][grid.index_of(s).expect("on the grid")];
+                let found = detect(&det.model, &[img], &specs, n_classes, &dc, device);
+                let maps: Vec<Vec<f32>> = found.features[..levels]
+                    .iter()
+                    .map(|t| t.clone().into_data().try_to_vec::<f32>().expect("float features"))
+                    .collect();
+                let t1 = Instant::now();
+                let mut f = vec![0.0f32; channels * h * w];
+                let refs: Vec<&[f32]> = maps.iter().map(Vec::as_slice).collect();
+                concat_levels(&refs, &shapes, &mut f);
+                let input = PolicyInput {
+                    features: Tensor::from_data(TensorData::new(f, [1, channels, h, w]), device),
+                    boxes: rows_tensor(
+                        &[boxes_vector(&found.boxes[0], ds.width as f32, ds.height as f32)],
+                        100,
+                        device,
+                    ),
+                    camera: rows_tensor(&[camera_one_hot(grid, s)], grid.n_views() + grid.n_scale(), device),
+                    history: rows_tensor(&[history_one_hot(&history)], HISTORY * Action::COUNT, device),
+                };
+                let v: Vec<f32> = policy.forward(&input).into_data().try_to_vec::<f32>().expect("float values");
+                let a = masked_argmax(&v, grid.valid_actions(s));
+                let t2 = Instant::now();
+                det_t += t1 - t0;
+                pol_t += t2 - t1;
+                steps += 1;
+                if a == Action::Stop {
+                    break;
+                }
+                s = grid.step(s, a).expect("masked choices are valid");
+                history = push_history(&history, a);
+            }
+            if warm_up {
+                (det_t, pol_t, steps) = (t_det, t_pol, n);
+            }
+        }
+        let total = det_t + pol_t;
+        let n = steps.max(1) as f64;
+        Ok(SpeedReport {
+            threads,
+            steps,
+            steps_per_s: steps as f64 / total.as_secs_f64().max(1e-9),
+            detector_ms_per_step: det_t.as_secs_f64() * 1e3 / n,
+            policy_ms_per_step: pol_t.as_secs_f64() * 1e3 / n,
+        })
+    })
+}
