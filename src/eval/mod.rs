@@ -40,7 +40,7 @@ pub enum Chooser<'a> {
     /// Stop at once.
     Original,
     /// Uniform over the valid moves and stop.
-    Random(StdRng),
+    Random(Box<StdRng>),
     /// A shortest walk to the best state within the step budget.
     Oracle,
     /// A trained network, greedy over the valid actions, batched.
@@ -251,16 +251,19 @@ pub fn fill_gap_closed(results: &mut [(String, PolicyResult)]) {
 
 /// The seeded random baseline's chooser.
 pub fn random_chooser(seed: u64) -> Chooser<'static> {
-    Chooser::Random(StdRng::seed_from_u64(seed))
+    Chooser::Random(Box::new(StdRng::seed_from_u64(seed)))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// Grid, ground truth, detections and M of a toy world.
+    type World = (ViewGrid, Vec<Vec<GtBox>>, Vec<Vec<Detection>>, Vec<f64>);
+
     /// A 2-longitude (no wrap) x 1 x 2 grid, one scenario, one class. Record i holds one
     /// car; the detector finds it only where `found[i]`.
-    fn world(found: [bool; 4]) -> (ViewGrid, Vec<Vec<GtBox>>, Vec<Vec<Detection>>, Vec<f64>) {
+    fn world(found: [bool; 4]) -> World {
         let grid = ViewGrid {
             longitudes_deg: vec![0.0, 90.0],
             wrap_longitude: false,

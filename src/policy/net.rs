@@ -93,3 +93,35 @@ impl Policy {
         self.pred_out.forward(relu(self.pred_hidden.forward(Tensor::cat(vec![now, next], 1))))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::{BackendKind, device};
+    use burn::tensor::Distribution;
+
+    #[test]
+    fn shapes_of_the_encoder_the_head_and_the_predictor() {
+        let dev = device(BackendKind::Flex, 1);
+        let p = Policy::new(64, 100, 29, &dev);
+        let b = 3;
+        let input = PolicyInput {
+            features: Tensor::random([b, 64, 16, 20], Distribution::Normal(0.0, 1.0), &dev),
+            boxes: Tensor::zeros([b, 100], &dev),
+            camera: Tensor::zeros([b, 29], &dev),
+            history: Tensor::zeros([b, HISTORY * Action::COUNT], &dev),
+        };
+        let enc = p.encode(input.features.clone());
+        assert_eq!(enc.dims(), [b, 256]);
+        assert_eq!(p.forward(&input).dims(), [b, Action::COUNT]);
+        assert_eq!(p.predict_action(enc.clone(), enc).dims(), [b, Action::COUNT]);
+        // The head: 256 + 3 x 32 = 352 -> 128 -> 7; the predictor 512 -> 128 -> 7.
+        assert_eq!(p.fc_hidden.weight.val().dims(), [352, HIDDEN]);
+        assert_eq!(p.fc_out.weight.val().dims(), [HIDDEN, 7]);
+        assert_eq!(p.pred_hidden.weight.val().dims(), [512, HIDDEN]);
+        // Five concatenated levels (320 channels) and the quarter-hemisphere camera (10 + 5).
+        let p5 = Policy::new(320, 100, 15, &dev);
+        let f = Tensor::random([2, 320, 16, 20], Distribution::Normal(0.0, 1.0), &dev);
+        assert_eq!(p5.encode(f).dims(), [2, 256]);
+    }
+}
