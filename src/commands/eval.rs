@@ -2,16 +2,13 @@
 //! `runs/<exp>/eval/results.json`; and the speed of the deployed loop.
 
 use super::cache::ensure_cache;
-use crate::cache::{DETECTIONS_FILE, FeatureCache, MAP_MATRIX_FILE, MapMatrix, dataset_checksum};
+use crate::cache::{FeatureCache, MAP_MATRIX_FILE, MapMatrix, dataset_checksum};
 use crate::cli::{EvalArgs, GlobalArgs};
 use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
-use crate::detector::train::gt_boxes;
 use crate::detector::trained::TrainedDetector;
 use crate::eval::speed::{SpeedReport, deployed_speed};
-use crate::eval::{Chooser, EvalWorld, PolicyResult, fill_gap_closed, random_chooser, rollout, score};
-use crate::metrics::Detection;
-use crate::metrics::coco::CocoResult;
+use crate::eval::{Chooser, PolicyResult, WorldData, fill_gap_closed, random_chooser, rollout, score};
 use crate::policy::input::FeatureTable;
 use crate::train::bc::{PolicyFiles, load_policy};
 use crate::world::mix_seed;
@@ -138,43 +135,14 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
         }
     }
 
-    // Per record: ground truth, detections, M.
+    let data = WorldData::load(&ds, &cache, &matrix)?;
     let n = grid.len();
-    let mut gts = Vec::with_capacity(header.n_records());
-    let mut record_of_image: HashMap<u64, usize> = HashMap::new();
-    for (k, sc) in ds.scenarios.iter().enumerate() {
-        for (i, s) in grid.states().enumerate() {
-            let e = sc.image_at(grid, s).expect("the loader checks every state is present");
-            record_of_image.insert(e.id, k * n + i);
-            gts.push(gt_boxes(e));
-        }
-    }
-    let class_of: HashMap<u64, usize> = ds.categories.iter().enumerate().map(|(i, c)| (c.id, i)).collect();
-    let det_path = cache_dir.join(DETECTIONS_FILE);
-    let results: Vec<CocoResult> = crate::fsutil::read_json_file(&det_path)?;
-    let mut dets: Vec<Vec<Detection>> = vec![Vec::new(); header.n_records()];
-    for r in results {
-        let (Some(&rec), Some(&class)) = (record_of_image.get(&r.image_id), class_of.get(&r.category_id)) else {
-            bail!(
-                "{}: image {} or category {} is not in {}",
-                det_path.display(),
-                r.image_id,
-                r.category_id,
-                ds_dir.display()
-            );
-        };
-        dets[rec].push(Detection { class, bbox: r.bbox, score: r.score });
-    }
-    let mut m = Vec::with_capacity(header.n_records());
-    for name in &header.scenarios {
-        m.extend(matrix.flat(name)?);
-    }
     let scenarios: Vec<usize> =
         (0..ds.scenarios.len()).filter(|&k| split == "all" || ds.split.test.contains(&ds.scenarios[k].name)).collect();
     if scenarios.is_empty() {
         bail!("{} has no {split} scenarios to evaluate on", ds_dir.display());
     }
-    let world = EvalWorld { grid, gts: &gts, dets: &dets, matrix: &m, n_classes: ds.categories.len() };
+    let world = data.world(grid, ds.categories.len());
 
     // Roll out every policy.
     let mut tables: HashMap<usize, FeatureTable> = HashMap::new();
@@ -191,7 +159,9 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
         }
     }
     let mut rows: Vec<(String, PolicyResult)> = Vec::new();
+    let pb = crate::progress::bar(names.len() as u64, "eval", global.quiet);
     for name in &names {
+        pb.set_message(name.clone());
         let mut chooser = match name.as_str() {
             "original" => Chooser::Original,
             "random" => random_chooser(mix_seed(&[cfg.seed, 0xE7A1])),
@@ -203,7 +173,9 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
         let start = std::time::Instant::now();
         let episodes = rollout(&world, &scenarios, &mut chooser, args.max_steps);
         rows.push((name.clone(), score(&world, &episodes, args.max_steps, start.elapsed().as_secs_f64())));
+        pb.inc(1);
     }
+    pb.finish_and_clear();
     fill_gap_closed(&mut rows);
 
     // The deployed loop's speed for the first trained policy evaluated.

@@ -11,15 +11,21 @@
 
 pub mod speed;
 
+use crate::cache::{DETECTIONS_FILE, FeatureCache, MapMatrix};
+use crate::dataset::Dataset;
+use crate::detector::train::gt_boxes;
 use crate::grid::{Action, CameraState, ViewGrid};
+use crate::metrics::coco::CocoResult;
 use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, voc_map};
 use crate::policy::Policy;
 use crate::policy::input::{FeatureTable, Observation, batch_input, masked_argmax, push_history};
 use crate::policy::net::HISTORY;
+use anyhow::{Result, bail};
 use burn::tensor::Device;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
+use std::collections::HashMap;
 
 /// What the protocol needs of every cache record.
 pub struct EvalWorld<'a> {
@@ -33,6 +39,60 @@ pub struct EvalWorld<'a> {
     pub matrix: &'a [f64],
     /// Number of classes.
     pub n_classes: usize,
+}
+
+/// The per-record ground truth, detections and M of a dataset's cache, owned.
+pub struct WorldData {
+    /// Per record, the ground truth.
+    pub gts: Vec<Vec<GtBox>>,
+    /// Per record, the detections (from the cache's `detections.json`).
+    pub dets: Vec<Vec<Detection>>,
+    /// Per record, the mAP matrix entry.
+    pub matrix: Vec<f64>,
+}
+
+impl WorldData {
+    /// Reads them for the records of `cache`, which was built from `ds`.
+    pub fn load(ds: &Dataset, cache: &FeatureCache, matrix: &MapMatrix) -> Result<Self> {
+        let header = &cache.header;
+        let grid = &ds.grid;
+        let n = grid.len();
+        let mut gts = Vec::with_capacity(header.n_records());
+        let mut record_of_image: HashMap<u64, usize> = HashMap::new();
+        for (k, sc) in ds.scenarios.iter().enumerate() {
+            for (i, s) in grid.states().enumerate() {
+                let e = sc.image_at(grid, s).expect("the loader checks every state is present");
+                record_of_image.insert(e.id, k * n + i);
+                gts.push(gt_boxes(e));
+            }
+        }
+        let class_of: HashMap<u64, usize> = ds.categories.iter().enumerate().map(|(i, c)| (c.id, i)).collect();
+        let det_path = cache.dir.join(DETECTIONS_FILE);
+        let results: Vec<CocoResult> = crate::fsutil::read_json_file(&det_path)?;
+        let mut dets: Vec<Vec<Detection>> = vec![Vec::new(); header.n_records()];
+        for r in results {
+            let (Some(&rec), Some(&class)) = (record_of_image.get(&r.image_id), class_of.get(&r.category_id)) else {
+                bail!(
+                    "{}: image {} or category {} is not in {}",
+                    det_path.display(),
+                    r.image_id,
+                    r.category_id,
+                    ds.root.display()
+                );
+            };
+            dets[rec].push(Detection { class, bbox: r.bbox, score: r.score });
+        }
+        let mut m = Vec::with_capacity(header.n_records());
+        for name in &header.scenarios {
+            m.extend(matrix.flat(name)?);
+        }
+        Ok(Self { gts, dets, matrix: m })
+    }
+
+    /// The protocol's view of this data.
+    pub fn world<'a>(&'a self, grid: &'a ViewGrid, n_classes: usize) -> EvalWorld<'a> {
+        EvalWorld { grid, gts: &self.gts, dets: &self.dets, matrix: &self.matrix, n_classes }
+    }
 }
 
 /// How a policy picks actions.
