@@ -43,7 +43,7 @@ pub enum Command {
     Dataset(DatasetArgs),
     /// Evaluate COCO-format detections against COCO-style ground truth (mAP@0.5, COCO mAP, per-class AP).
     Map(MapArgs),
-    /// Train one stage (the detector, or the policy by behaviour cloning) and evaluate it on the test split.
+    /// Train one stage (the detector; the policy by behaviour cloning, then Double DQN) and evaluate it.
     Train(TrainArgs),
     /// Detect vehicles in one image with the trained detector: boxes as JSON, and drawn.
     Detect(DetectArgs),
@@ -61,7 +61,7 @@ pub struct EvalArgs {
     /// Moves an episode may take before it is stopped.
     #[arg(long, default_value_t = 10)]
     pub max_steps: usize,
-    /// Policies to evaluate, comma-separated (original, random, oracle, bc); default: the
+    /// Policies to evaluate, comma-separated (original, random, oracle, bc, dqn); default: the
     /// baselines and every trained policy.
     #[arg(long, value_delimiter = ',')]
     pub policy: Option<Vec<String>>,
@@ -118,6 +118,8 @@ pub enum Stage {
     Detector,
     /// Behaviour cloning of the A-star experts (needs `aod cache` and `aod astar-experts`).
     Bc,
+    /// Double DQN fine-tuning of the behaviour-cloning policy over the cache.
+    Dqn,
 }
 
 /// `aod train`
@@ -135,7 +137,7 @@ pub struct TrainArgs {
     /// burn backend; overrides the config's `detector.backend`.
     #[arg(long, value_enum)]
     pub backend: Option<crate::backend::BackendKind>,
-    /// Stop after this many optimizer steps (for quick checks; the epoch in progress is not checkpointed).
+    /// Stop after this many optimizer steps (for quick checks; the detector's and bc's epoch in progress is not checkpointed).
     #[arg(long)]
     pub max_steps: Option<usize>,
 }

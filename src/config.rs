@@ -48,6 +48,73 @@ pub struct ExperimentConfig {
     pub policy: PolicyConfig,
     /// Behaviour cloning on the A-star experts (`aod train --stage bc`).
     pub bc: BcConfig,
+    /// Double DQN fine-tuning (`aod train --stage dqn`).
+    pub dqn: DqnConfig,
+}
+
+/// Double DQN (Section III-E, Eqs. 4 to 6): L2 = L_RL + L_P, starting from behaviour cloning.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DqnConfig {
+    /// Gradient updates (the paper's "training steps": 150,000).
+    pub updates: usize,
+    /// Train the encoder too (the paper's L2 through the encoder), or only the heads on
+    /// embeddings computed once with the BC encoder (far cheaper per update).
+    pub finetune_encoder: bool,
+    /// Episodes stepped together; one update follows each joint step.
+    pub n_envs: usize,
+    /// Transitions per update.
+    pub batch_size: usize,
+    /// Discount factor gamma.
+    pub gamma: f64,
+    /// Adam learning rate.
+    pub learning_rate: f64,
+    /// Adam weight decay (L2 added to the gradient).
+    pub weight_decay: f64,
+    /// Updates between target-network refreshes.
+    pub target_every_steps: usize,
+    /// Transitions the replay buffer holds.
+    pub replay_capacity: usize,
+    /// Transitions collected before the first update.
+    pub learning_starts: usize,
+    /// Exploration rate at the start.
+    pub epsilon_start: f64,
+    /// Exploration rate at the end of the decay.
+    pub epsilon_end: f64,
+    /// Share of the updates over which epsilon decays linearly.
+    pub epsilon_decay_fraction: f64,
+    /// Penalty alpha of Eq. 5 for an action opposite to the previous one.
+    pub alpha: f64,
+    /// The step cap T of an episode (the evaluation's max steps).
+    pub max_steps: usize,
+    /// Updates between validation evaluations (the best one is kept).
+    pub eval_every_steps: usize,
+    /// Share of the training scenarios held out as the validation slice (at least one scenario).
+    pub validation_fraction: f64,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        Self {
+            updates: 20_000,
+            finetune_encoder: false,
+            n_envs: 16,
+            batch_size: 16,
+            gamma: 0.98,
+            learning_rate: 1e-3,
+            weight_decay: 0.01,
+            target_every_steps: 1000,
+            replay_capacity: 100_000,
+            learning_starts: 1000,
+            epsilon_start: 0.1,
+            epsilon_end: 0.01,
+            epsilon_decay_fraction: 0.5,
+            alpha: 0.5,
+            max_steps: 10,
+            eval_every_steps: 2000,
+            validation_fraction: 0.2,
+        }
+    }
 }
 
 /// The policy network (Section III-C).
@@ -112,6 +179,7 @@ impl Default for ExperimentConfig {
             cache: CacheConfig::default(),
             policy: PolicyConfig::default(),
             bc: BcConfig::default(),
+            dqn: DqnConfig::default(),
         }
     }
 }
@@ -348,6 +416,38 @@ impl ExperimentConfig {
         }
         if !(self.bc.weight_decay.is_finite() && self.bc.weight_decay >= 0.0) {
             return Err(ConfigError::new("bc.weight_decay", self.bc.weight_decay, "a non-negative number"));
+        }
+        let q = &self.dqn;
+        for (field, v) in [
+            ("dqn.n_envs", q.n_envs),
+            ("dqn.batch_size", q.batch_size),
+            ("dqn.target_every_steps", q.target_every_steps),
+            ("dqn.replay_capacity", q.replay_capacity),
+            ("dqn.max_steps", q.max_steps),
+            ("dqn.eval_every_steps", q.eval_every_steps),
+        ] {
+            if v == 0 {
+                return Err(ConfigError::new(field, v, "at least 1"));
+            }
+        }
+        if !(q.gamma >= 0.0 && q.gamma <= 1.0) {
+            return Err(ConfigError::new("dqn.gamma", q.gamma, "a discount in [0, 1]"));
+        }
+        if !(q.learning_rate.is_finite() && q.learning_rate > 0.0) {
+            return Err(ConfigError::new("dqn.learning_rate", q.learning_rate, "a positive number"));
+        }
+        for (field, v) in [
+            ("dqn.epsilon_start", q.epsilon_start),
+            ("dqn.epsilon_end", q.epsilon_end),
+            ("dqn.epsilon_decay_fraction", q.epsilon_decay_fraction),
+            ("dqn.validation_fraction", q.validation_fraction),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(ConfigError::new(field, v, "a share in [0, 1]"));
+            }
+        }
+        if !(q.alpha.is_finite() && q.alpha >= 0.0 && q.weight_decay.is_finite() && q.weight_decay >= 0.0) {
+            return Err(ConfigError::new("dqn.alpha / dqn.weight_decay", q.alpha, "non-negative numbers"));
         }
         let det = &self.detector;
         if det.backbone_channels.contains(&0) || det.fpn_channels == 0 || det.group_norm_groups == 0 {

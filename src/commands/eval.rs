@@ -20,7 +20,7 @@ use std::path::PathBuf;
 /// The baselines, always available.
 const BASELINES: [&str; 3] = ["original", "random", "oracle"];
 /// The trained policies and their run folders.
-const TRAINED: [(&str, &str); 1] = [("bc", "policy-bc")];
+const TRAINED: [(&str, &str); 2] = [("bc", "policy-bc"), ("dqn", "policy-dqn")];
 
 /// `results.json` (field names are a stable interface).
 #[derive(Debug, Serialize)]
@@ -166,9 +166,12 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
             "original" => Chooser::Original,
             "random" => random_chooser(mix_seed(&[cfg.seed, 0xE7A1])),
             "oracle" => Chooser::Oracle,
-            other => {
-                Chooser::Network { policy: &loaded[other], table: &tables[&policy_levels[other]], device: &device }
-            }
+            other => Chooser::Network {
+                policy: &loaded[other],
+                table: &tables[&policy_levels[other]],
+                device: &device,
+                embeddings: None,
+            },
         };
         let start = std::time::Instant::now();
         let episodes = rollout(&world, &scenarios, &mut chooser, args.max_steps);
@@ -178,10 +181,10 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
     pb.finish_and_clear();
     fill_gap_closed(&mut rows);
 
-    // The deployed loop's speed for the first trained policy evaluated.
+    // The deployed loop's speed for the last trained policy evaluated (dqn when there is one).
     let mut speed = None;
     if args.speed_episodes > 0
-        && let Some(name) = names.iter().find(|n| loaded.contains_key(*n))
+        && let Some(name) = names.iter().rev().find(|n| loaded.contains_key(*n))
     {
         let starts: Vec<_> = (0..args.speed_episodes)
             .map(|i| (scenarios[i % scenarios.len()], grid.state_at((i * 37 + 11) % n).expect("on the grid")))

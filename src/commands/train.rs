@@ -1,13 +1,15 @@
 //! `aod train --stage detector|bc`: train a stage on the training scenarios, evaluate it on the test ones.
 
-use crate::cache::FeatureCache;
+use crate::cache::{FeatureCache, MAP_MATRIX_FILE, MapMatrix};
 use crate::cli::{GlobalArgs, Stage, TrainArgs};
 use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
 use crate::detector::train::{DetectorFiles, evaluate_detector, train_detector};
+use crate::eval::WorldData;
 use crate::planning::ExpertPath;
 use crate::policy::input::FeatureTable;
-use crate::train::bc::{PolicyFiles, expert_samples, train_bc};
+use crate::train::bc::{PolicyFiles, expert_samples, load_policy, train_bc};
+use crate::train::dqn::{DqnInputs, train_dqn};
 use anyhow::{Context, Result, bail};
 
 /// Runs `aod train`.
@@ -48,12 +50,12 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
             Ok(())
         }
         Stage::Bc => train_bc_stage(&cfg, global, args),
+        Stage::Dqn => train_dqn_stage(&cfg, global, args),
     }
 }
 
-/// `aod train --stage bc`: the cache (checked against the detector and dataset), the experts,
-/// behaviour cloning, and the figures in `runs/<exp>/policy-bc/metrics.json`.
-fn train_bc_stage(cfg: &ExperimentConfig, global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
+/// The cache of the run, checked against its detector and dataset for `levels` levels.
+fn checked_cache(cfg: &ExperimentConfig, levels: usize) -> Result<FeatureCache> {
     let run = cfg.run_dir();
     let det = DetectorFiles::new(&run.join("detector"));
     if !det.weights().exists() {
@@ -64,8 +66,71 @@ fn train_bc_stage(cfg: &ExperimentConfig, global: &GlobalArgs, args: &TrainArgs)
     let ds_sum = crate::cache::dataset_checksum(&cfg.dataset.dir).with_context(|| {
         format!("invalid dataset {} (make it with `aod dataset generate`)", cfg.dataset.dir.display())
     })?;
-    let levels = cfg.policy.feature_levels;
     cache.verify(&det_sum, &ds_sum, levels)?;
+    Ok(cache)
+}
+
+/// `aod train --stage dqn`: Double DQN from the BC checkpoint over the cache environment.
+fn train_dqn_stage(cfg: &ExperimentConfig, global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
+    let run = cfg.run_dir();
+    let bc_dir = run.join("policy-bc");
+    if !PolicyFiles::new(&bc_dir).weights().exists() {
+        bail!("no behaviour-cloning policy in {} (train it with `aod train --stage bc`)", bc_dir.display());
+    }
+    let levels = ExperimentConfig::load(&PolicyFiles::new(&bc_dir).config())?.policy.feature_levels;
+    let cache = checked_cache(cfg, levels)?;
+    let matrix = MapMatrix::load(&run.join("cache").join(MAP_MATRIX_FILE))?;
+    let pb = crate::progress::bar(0, "validate", global.quiet);
+    let ds = Dataset::load_with_progress(&cfg.dataset.dir, &pb).with_context(|| {
+        format!("invalid dataset {} (make it with `aod dataset generate`)", cfg.dataset.dir.display())
+    })?;
+    pb.finish_and_clear();
+    let data = WorldData::load(&ds, &cache, &matrix)?;
+    let table = FeatureTable::load(&cache, levels)?;
+    let grid = &cache.header.grid;
+    let device = crate::backend::training_device(cfg.detector.backend, crate::world::mix_seed(&[cfg.seed, 0xD9]));
+    let (bc, _) = load_policy(&bc_dir, &table, grid, &device)?;
+    // The validation slice: evenly spread training scenarios (at least one), never the test split.
+    let pos = |names: &[String]| -> Vec<usize> {
+        cache.header.scenarios.iter().enumerate().filter(|(_, n)| names.contains(n)).map(|(k, _)| k).collect()
+    };
+    let train_all = pos(&ds.split.train);
+    let n_val = ((train_all.len() as f64 * cfg.dqn.validation_fraction).round() as usize).clamp(1, train_all.len());
+    let validation: Vec<usize> = (0..n_val).map(|j| train_all[(2 * j + 1) * train_all.len() / (2 * n_val)]).collect();
+    let train: Vec<usize> = train_all.iter().copied().filter(|k| !validation.contains(k)).collect();
+    let inputs = DqnInputs {
+        table: &table,
+        grid,
+        world: data.world(grid, ds.categories.len()),
+        train,
+        validation,
+        test: pos(&ds.split.test),
+    };
+    let dir = args.out.clone().unwrap_or_else(|| run.join("policy-dqn"));
+    let files = PolicyFiles::new(&dir);
+    let (_, report) = train_dqn(cfg, bc, &inputs, &files, args.max_steps, global.quiet)?;
+    crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
+    println!(
+        "dqn: {} updates ({} environment steps, encoder {}), {:.1} updates/s, {:.1} s; validation mAP {:.4} -> best {:.4} at update {}; {}",
+        report.updates,
+        report.env_steps,
+        if report.finetune_encoder { "fine-tuned" } else { "frozen" },
+        report.updates_per_s,
+        report.seconds,
+        report.start_validation_map,
+        report.best_validation_map,
+        report.best_update,
+        files.metrics().display()
+    );
+    Ok(())
+}
+
+/// `aod train --stage bc`: the cache (checked against the detector and dataset), the experts,
+/// behaviour cloning, and the figures in `runs/<exp>/policy-bc/metrics.json`.
+fn train_bc_stage(cfg: &ExperimentConfig, global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
+    let run = cfg.run_dir();
+    let levels = cfg.policy.feature_levels;
+    let cache = checked_cache(cfg, levels)?;
     let experts_path = run.join("experts.json");
     if !experts_path.exists() {
         bail!("no expert paths at {} (plan them with `aod astar-experts`)", experts_path.display());

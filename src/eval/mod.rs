@@ -18,7 +18,9 @@ use crate::grid::{Action, CameraState, ViewGrid};
 use crate::metrics::coco::CocoResult;
 use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, voc_map};
 use crate::policy::Policy;
-use crate::policy::input::{FeatureTable, Observation, batch_input, masked_argmax, push_history};
+use crate::policy::input::{
+    FeatureTable, Observation, batch_input, embedding_tensor, masked_argmax, push_history, side_input,
+};
 use crate::policy::net::HISTORY;
 use anyhow::{Result, bail};
 use burn::tensor::Device;
@@ -111,6 +113,8 @@ pub enum Chooser<'a> {
         table: &'a FeatureTable,
         /// Its device.
         device: &'a Device,
+        /// Every record's encoder(F_t), when the encoder is frozen: only the head runs.
+        embeddings: Option<&'a [f32]>,
     },
 }
 
@@ -226,7 +230,7 @@ pub fn rollout(world: &EvalWorld, scenarios: &[usize], chooser: &mut Chooser, ma
                 .iter()
                 .map(|&e| toward(g, state_of(&episodes[e]), g.state_at(targets[e] % n).expect("on the grid")))
                 .collect(),
-            Chooser::Network { policy, table, device } => {
+            Chooser::Network { policy, table, device, embeddings } => {
                 let mut out = Vec::with_capacity(active.len());
                 for chunk in active.chunks(256) {
                     let obs: Vec<Observation> = chunk
@@ -237,7 +241,12 @@ pub fn rollout(world: &EvalWorld, scenarios: &[usize], chooser: &mut Chooser, ma
                             history: histories[e],
                         })
                         .collect();
-                    let values = policy.forward(&batch_input(table, g, &obs, device));
+                    let values = match embeddings {
+                        Some(emb) => {
+                            policy.head(embedding_tensor(emb, &obs, device), &side_input(table, g, &obs, device))
+                        }
+                        None => policy.forward(&batch_input(table, g, &obs, device)),
+                    };
                     let v: Vec<f32> = values.into_data().try_to_vec::<f32>().expect("float values");
                     for (o, row) in obs.iter().zip(v.chunks(Action::COUNT)) {
                         out.push(masked_argmax(row, g.valid_actions(o.state)));

@@ -201,6 +201,32 @@ pub fn batch_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], d
     }
 }
 
+/// Width of encoder(F_t).
+pub const EMBEDDING: usize = 256;
+
+/// The policy input of a batch without F_t (a `[b, 1, 1, 1]` placeholder): for
+/// [`Policy::head`](super::Policy::head) on precomputed embeddings.
+pub fn side_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], device: &Device) -> PolicyInput {
+    let boxes: Vec<Vec<f32>> = obs.iter().map(|o| table.boxes(o.record).to_vec()).collect();
+    let camera: Vec<Vec<f32>> = obs.iter().map(|o| camera_one_hot(grid, o.state)).collect();
+    let history: Vec<Vec<f32>> = obs.iter().map(|o| history_one_hot(&o.history)).collect();
+    PolicyInput {
+        features: Tensor::zeros([obs.len(), 1, 1, 1], device),
+        boxes: rows_tensor(&boxes, table.box_values, device),
+        camera: rows_tensor(&camera, grid.n_views() + grid.n_scale(), device),
+        history: rows_tensor(&history, HISTORY * Action::COUNT, device),
+    }
+}
+
+/// The `[b, 256]` rows of `embeddings` (one [`EMBEDDING`]-wide row per record) for `obs`.
+pub fn embedding_tensor(embeddings: &[f32], obs: &[Observation], device: &Device) -> Tensor<2> {
+    let mut data = Vec::with_capacity(obs.len() * EMBEDDING);
+    for o in obs {
+        data.extend_from_slice(&embeddings[o.record * EMBEDDING..(o.record + 1) * EMBEDDING]);
+    }
+    Tensor::from_data(TensorData::new(data, [obs.len(), EMBEDDING]), device)
+}
+
 /// The `[b, 7]` mask tensor of a batch of observations.
 pub fn mask_tensor(grid: &ViewGrid, obs: &[Observation], device: &Device) -> Tensor<2> {
     let rows: Vec<Vec<f32>> = obs.iter().map(|o| action_mask(grid, o.state).to_vec()).collect();

@@ -5,4 +5,4 @@ pub mod encoder;
 pub mod input;
 pub mod net;
 
-pub use net::{Policy, PolicyInput};
+pub use net::{Policy, PolicyHeads, PolicyInput};

@@ -30,10 +30,9 @@ pub struct PolicyInput {
     pub history: Tensor<2>,
 }
 
-/// The policy with its action predictor.
+/// The heads: D_t, C_t and HA_t embeddings, the 352 -> 128 -> 7 head and the action predictor.
 #[derive(Module, Debug)]
-pub struct Policy {
-    encoder: Encoder,
+pub struct PolicyHeads {
     fc_boxes: Linear,
     fc_camera: Linear,
     fc_history: Linear,
@@ -43,14 +42,12 @@ pub struct Policy {
     pred_out: Linear,
 }
 
-impl Policy {
-    /// A fresh policy for `in_channels`-channel features, `box_values` values of D_t and a
-    /// camera one-hot of `camera_values`.
-    pub fn new(in_channels: usize, box_values: usize, camera_values: usize, device: &Device) -> Self {
+impl PolicyHeads {
+    /// Fresh heads for `box_values` values of D_t and a camera one-hot of `camera_values`.
+    pub fn new(box_values: usize, camera_values: usize, device: &Device) -> Self {
         let emb = ENCODER_CHANNELS[ENCODER_CHANNELS.len() - 1];
         let n = Action::COUNT;
         Self {
-            encoder: Encoder::new(in_channels, device),
             fc_boxes: LinearConfig::new(box_values, EMBED).init(device),
             fc_camera: LinearConfig::new(camera_values, EMBED).init(device),
             fc_history: LinearConfig::new(HISTORY * n, EMBED).init(device),
@@ -59,6 +56,51 @@ impl Policy {
             pred_hidden: LinearConfig::new(2 * emb, HIDDEN).init(device),
             pred_out: LinearConfig::new(HIDDEN, n).init(device),
         }
+    }
+
+    /// The head on an encoded F_t (the input's `features` are not read).
+    ///
+    /// # Shapes
+    /// encoded `[b, 256]` + the other inputs -> `[b, 7]`
+    pub fn forward(&self, encoded: Tensor<2>, input: &PolicyInput) -> Tensor<2> {
+        let d = relu(self.fc_boxes.forward(input.boxes.clone()));
+        let c = relu(self.fc_camera.forward(input.camera.clone()));
+        let h = relu(self.fc_history.forward(input.history.clone()));
+        let x = Tensor::cat(vec![encoded, d, c, h], 1); // [b, 352]
+        self.fc_out.forward(relu(self.fc_hidden.forward(x)))
+    }
+
+    /// The action predictor on encoded F_t and F_{t+1}.
+    ///
+    /// # Shapes
+    /// `[b, 256]`, `[b, 256]` -> `[b, 7]`
+    pub fn predict_action(&self, now: Tensor<2>, next: Tensor<2>) -> Tensor<2> {
+        self.pred_out.forward(relu(self.pred_hidden.forward(Tensor::cat(vec![now, next], 1))))
+    }
+}
+
+/// The policy with its action predictor.
+#[derive(Module, Debug)]
+pub struct Policy {
+    encoder: Encoder,
+    heads: PolicyHeads,
+}
+
+impl Policy {
+    /// A fresh policy for `in_channels`-channel features, `box_values` values of D_t and a
+    /// camera one-hot of `camera_values`.
+    pub fn new(in_channels: usize, box_values: usize, camera_values: usize, device: &Device) -> Self {
+        Self { encoder: Encoder::new(in_channels, device), heads: PolicyHeads::new(box_values, camera_values, device) }
+    }
+
+    /// A policy from an encoder and heads.
+    pub fn from_parts(encoder: Encoder, heads: PolicyHeads) -> Self {
+        Self { encoder, heads }
+    }
+
+    /// The encoder and the heads.
+    pub fn into_parts(self) -> (Encoder, PolicyHeads) {
+        (self.encoder, self.heads)
     }
 
     /// # Shapes
@@ -72,11 +114,7 @@ impl Policy {
     /// # Shapes
     /// encoded `[b, 256]` + the other inputs -> `[b, 7]`
     pub fn head(&self, encoded: Tensor<2>, input: &PolicyInput) -> Tensor<2> {
-        let d = relu(self.fc_boxes.forward(input.boxes.clone()));
-        let c = relu(self.fc_camera.forward(input.camera.clone()));
-        let h = relu(self.fc_history.forward(input.history.clone()));
-        let x = Tensor::cat(vec![encoded, d, c, h], 1); // [b, 352]
-        self.fc_out.forward(relu(self.fc_hidden.forward(x)))
+        self.heads.forward(encoded, input)
     }
 
     /// # Shapes
@@ -90,7 +128,7 @@ impl Policy {
     /// # Shapes
     /// `[b, 256]`, `[b, 256]` -> `[b, 7]`
     pub fn predict_action(&self, now: Tensor<2>, next: Tensor<2>) -> Tensor<2> {
-        self.pred_out.forward(relu(self.pred_hidden.forward(Tensor::cat(vec![now, next], 1))))
+        self.heads.predict_action(now, next)
     }
 }
 
@@ -116,9 +154,9 @@ mod tests {
         assert_eq!(p.forward(&input).dims(), [b, Action::COUNT]);
         assert_eq!(p.predict_action(enc.clone(), enc).dims(), [b, Action::COUNT]);
         // The head: 256 + 3 x 32 = 352 -> 128 -> 7; the predictor 512 -> 128 -> 7.
-        assert_eq!(p.fc_hidden.weight.val().dims(), [352, HIDDEN]);
-        assert_eq!(p.fc_out.weight.val().dims(), [HIDDEN, 7]);
-        assert_eq!(p.pred_hidden.weight.val().dims(), [512, HIDDEN]);
+        assert_eq!(p.heads.fc_hidden.weight.val().dims(), [352, HIDDEN]);
+        assert_eq!(p.heads.fc_out.weight.val().dims(), [HIDDEN, 7]);
+        assert_eq!(p.heads.pred_hidden.weight.val().dims(), [512, HIDDEN]);
         // Five concatenated levels (320 channels) and the quarter-hemisphere camera (10 + 5).
         let p5 = Policy::new(320, 100, 15, &dev);
         let f = Tensor::random([2, 320, 16, 20], Distribution::Normal(0.0, 1.0), &dev);

@@ -1,0 +1,394 @@
+//! Double DQN fine-tuning (Section III-E, Eqs. 4 to 6), starting from the behaviour-cloning
+//! policy, over the cache environment of `env.rs`.
+//!
+//! The loop reads top to bottom, CleanRL-style: `n_envs` episodes step together (one batched
+//! forward picks their epsilon-greedy, masked actions), their transitions go to the replay
+//! buffer, then one update on a sampled batch:
+//! `y = r + gamma * (1 - done) * Q_target(s', argmax_a Q_online(s', a))`, the argmax over the
+//! valid actions of s' only; `L2 = 0.5 * (Q_online(s, a) - y)^2 + L_P`. The target network is
+//! `online.valid()` (an independent snapshot), refreshed every `target_every_steps` updates.
+//!
+//! With `finetune_encoder: false` the encoder stays as behaviour cloning left it and every
+//! record's 256-value embedding is computed once: the updates train the heads alone (and the
+//! action predictor's head, so L_P still counts), cheap enough for the paper's 150,000.
+//!
+//! Every `eval_every_steps` updates the protocol's mAP is measured on a validation slice of
+//! the training scenarios (never the test split) and the best checkpoint is kept; the test
+//! split's mAP is logged beside it for the curve, never used to choose.
+
+use super::bc::PolicyFiles;
+use super::env::{EnvState, ViewEnv};
+use super::replay::{ReplayBuffer, Transition};
+use crate::config::ExperimentConfig;
+use crate::eval::{Chooser, EvalWorld, rollout, score};
+use crate::grid::{Action, ViewGrid};
+use crate::policy::input::{
+    EMBEDDING, FeatureTable, Observation, batch_input, embedding_tensor, mask_tensor, masked_argmax, rows_tensor,
+    side_input,
+};
+use crate::policy::{Policy, PolicyHeads};
+use crate::world::mix_seed;
+use anyhow::{Context, Result, bail};
+use burn::module::Module;
+use burn::optim::decay::WeightDecayConfig;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::activation::log_softmax;
+use burn::tensor::{Device, Tensor};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::Serialize;
+use std::io::Write;
+
+/// What the DQN stage reads besides its config.
+pub struct DqnInputs<'a> {
+    /// F_t and D_t of every record.
+    pub table: &'a FeatureTable,
+    /// The grid.
+    pub grid: &'a ViewGrid,
+    /// Ground truth, detections and M of every record, for the protocol's mAP.
+    pub world: EvalWorld<'a>,
+    /// Scenarios (cache positions) the agent trains on.
+    pub train: Vec<usize>,
+    /// Training scenarios held out to choose the checkpoint.
+    pub validation: Vec<usize>,
+    /// Test scenarios, logged only.
+    pub test: Vec<usize>,
+}
+
+/// What training reports at the end.
+#[derive(Debug, Clone, Serialize)]
+pub struct DqnReport {
+    /// Updates done.
+    pub updates: usize,
+    /// Environment steps taken.
+    pub env_steps: usize,
+    /// Whether the encoder was fine-tuned.
+    pub finetune_encoder: bool,
+    /// The update with the best validation mAP (its checkpoint is `policy.bpk`).
+    pub best_update: usize,
+    /// That validation mAP.
+    pub best_validation_map: f64,
+    /// The BC policy's validation mAP before any update.
+    pub start_validation_map: f64,
+    /// Wall time in seconds.
+    pub seconds: f64,
+    /// Updates per second.
+    pub updates_per_s: f64,
+}
+
+/// Cross-entropy of `logits` against one-hot `targets`, mean over the batch.
+fn cross_entropy(logits: Tensor<2>, targets: Tensor<2>) -> Tensor<1> {
+    (log_softmax(logits, 1) * targets).sum_dim(1).mean().neg().reshape([1])
+}
+
+/// `[b, 7]` one-hot rows of `actions`.
+fn one_hot(actions: &[Action], device: &Device) -> Tensor<2> {
+    let rows: Vec<Vec<f32>> = actions
+        .iter()
+        .map(|a| {
+            let mut v = vec![0.0; Action::COUNT];
+            v[a.index()] = 1.0;
+            v
+        })
+        .collect();
+    rows_tensor(&rows, Action::COUNT, device)
+}
+
+/// Every record's encoder(F_t) under `policy` (eval mode), `[n_records * 256]`.
+pub fn embed_all(policy: &Policy, table: &FeatureTable, device: &Device) -> Vec<f32> {
+    let mut out = Vec::with_capacity(table.len() * EMBEDDING);
+    let all: Vec<usize> = (0..table.len()).collect();
+    for chunk in all.chunks(128) {
+        let e = policy.encode(table.features_tensor(chunk, device));
+        out.extend(e.into_data().try_to_vec::<f32>().expect("float embeddings"));
+    }
+    out
+}
+
+/// The protocol's mAP of `policy` on `scenarios`.
+fn protocol_map(
+    policy: &Policy,
+    inputs: &DqnInputs,
+    embeddings: Option<&[f32]>,
+    scenarios: &[usize],
+    max_steps: usize,
+    device: &Device,
+) -> f64 {
+    if scenarios.is_empty() {
+        return f64::NAN;
+    }
+    let mut chooser = Chooser::Network { policy, table: inputs.table, device, embeddings };
+    let episodes = rollout(&inputs.world, scenarios, &mut chooser, max_steps);
+    score(&inputs.world, &episodes, max_steps, 1.0).map
+}
+
+/// What Double DQN trains: the whole policy (the encoder fine-tuned) or only its heads on
+/// precomputed embeddings (the encoder frozen).
+trait QModel: Module {
+    /// Q-values `[b, 7]` of `obs`.
+    fn q_values(&self, inputs: &DqnInputs, emb: Option<&[f32]>, obs: &[Observation], device: &Device) -> Tensor<2>;
+
+    /// Q-values of `now` and the action predictor's logits for (`now`, `next`).
+    fn q_and_prediction(
+        &self,
+        inputs: &DqnInputs,
+        emb: Option<&[f32]>,
+        now: &[Observation],
+        next: &[Observation],
+        device: &Device,
+    ) -> (Tensor<2>, Tensor<2>);
+}
+
+impl QModel for Policy {
+    fn q_values(&self, inputs: &DqnInputs, _: Option<&[f32]>, obs: &[Observation], device: &Device) -> Tensor<2> {
+        self.forward(&batch_input(inputs.table, inputs.grid, obs, device))
+    }
+
+    fn q_and_prediction(
+        &self,
+        inputs: &DqnInputs,
+        _: Option<&[f32]>,
+        now: &[Observation],
+        next: &[Observation],
+        device: &Device,
+    ) -> (Tensor<2>, Tensor<2>) {
+        let b = now.len();
+        let input = batch_input(inputs.table, inputs.grid, now, device);
+        let next_records: Vec<usize> = next.iter().map(|o| o.record).collect();
+        let both = Tensor::cat(vec![input.features.clone(), inputs.table.features_tensor(&next_records, device)], 0);
+        let enc = self.encode(both); // [2b, 256]
+        let (en, ex) = (enc.clone().narrow(0, 0, b), enc.narrow(0, b, b));
+        (self.head(en.clone(), &input), self.predict_action(en, ex))
+    }
+}
+
+impl QModel for PolicyHeads {
+    fn q_values(&self, inputs: &DqnInputs, emb: Option<&[f32]>, obs: &[Observation], device: &Device) -> Tensor<2> {
+        let emb = emb.expect("frozen-encoder DQN has embeddings");
+        self.forward(embedding_tensor(emb, obs, device), &side_input(inputs.table, inputs.grid, obs, device))
+    }
+
+    fn q_and_prediction(
+        &self,
+        inputs: &DqnInputs,
+        emb: Option<&[f32]>,
+        now: &[Observation],
+        next: &[Observation],
+        device: &Device,
+    ) -> (Tensor<2>, Tensor<2>) {
+        let emb = emb.expect("frozen-encoder DQN has embeddings");
+        let (en, ex) = (embedding_tensor(emb, now, device), embedding_tensor(emb, next, device));
+        (self.forward(en.clone(), &side_input(inputs.table, inputs.grid, now, device)), self.predict_action(en, ex))
+    }
+}
+
+/// Fine-tunes `bc` (the behaviour-cloning policy, loaded on the training device) by Double DQN;
+/// returns the best checkpoint's policy (plain device) and the report.
+pub fn train_dqn(
+    cfg: &ExperimentConfig,
+    bc: Policy,
+    inputs: &DqnInputs,
+    files: &PolicyFiles,
+    max_updates: Option<usize>,
+    quiet: bool,
+) -> Result<(Policy, DqnReport)> {
+    let plain = crate::backend::device(cfg.detector.backend, cfg.seed);
+    if cfg.dqn.finetune_encoder {
+        run_dqn(cfg, bc, &|p: &Policy| p.clone(), inputs, None, files, max_updates, quiet, &plain)
+    } else {
+        // NOTE: the embeddings come from the BC encoder in eval mode and stay valid all run.
+        let embeddings = embed_all(&bc.valid(), inputs.table, &plain);
+        let (encoder, heads) = bc.into_parts();
+        let encoder = encoder.valid();
+        let assemble = |h: &PolicyHeads| Policy::from_parts(encoder.clone(), h.clone());
+        run_dqn(cfg, heads, &assemble, inputs, Some(&embeddings), files, max_updates, quiet, &plain)
+    }
+}
+
+/// The Double DQN loop over any [`QModel`]; `to_policy` turns an eval-mode copy of the trained
+/// module into the whole policy (for the protocol and the checkpoint).
+#[allow(clippy::too_many_arguments)]
+fn run_dqn<M: QModel>(
+    cfg: &ExperimentConfig,
+    online: M,
+    to_policy: &dyn Fn(&M) -> Policy,
+    inputs: &DqnInputs,
+    emb: Option<&[f32]>,
+    files: &PolicyFiles,
+    max_updates: Option<usize>,
+    quiet: bool,
+    plain: &Device,
+) -> Result<(Policy, DqnReport)> {
+    let q = &cfg.dqn;
+    if inputs.train.is_empty() {
+        bail!("no training scenarios left for DQN after holding out the validation slice");
+    }
+    std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
+    crate::fsutil::write_json_atomic(&files.config(), cfg)?;
+    let device = online.devices().into_iter().next().context("the policy has parameters")?;
+    let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, 0xD9, 1]));
+    let grid = inputs.grid;
+    let env = ViewEnv { grid, matrix: inputs.world.matrix, max_steps: q.max_steps, alpha: q.alpha };
+    let mut online = online;
+    let mut target = online.valid();
+    let mut optim = AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(q.weight_decay as f32))).init();
+    let mut replay = ReplayBuffer::new(q.replay_capacity);
+
+    let start_validation_map =
+        protocol_map(&to_policy(&online.valid()), inputs, emb, &inputs.validation, q.max_steps, plain);
+    let mut best = (start_validation_map, 0usize);
+    to_policy(&online.valid()).save_file(files.weights()).map_err(|e| anyhow::anyhow!("saving the policy: {e:?}"))?;
+    let mut log = std::fs::File::create(files.log()).with_context(|| format!("writing {}", files.log().display()))?;
+    writeln!(
+        log,
+        "update,env_steps,epsilon,loss,td_loss,prediction_loss,mean_max_q,episode_return,validation_map,test_map,seconds"
+    )?;
+
+    let total = q.updates.min(max_updates.unwrap_or(usize::MAX));
+    let pb = crate::progress::bar(total as u64, "dqn", quiet);
+    let started = std::time::Instant::now();
+    let new_episode = |rng: &mut StdRng| -> EnvState {
+        let k = inputs.train[rng.random_range(0..inputs.train.len())];
+        env.reset(k, grid.state_at(rng.random_range(0..grid.len())).expect("on the grid"))
+    };
+    let mut envs: Vec<(EnvState, f64)> = (0..q.n_envs).map(|_| (new_episode(&mut rng), 0.0)).collect();
+    let (mut env_steps, mut returns, mut sums) = (0usize, Vec::<f64>::new(), [0.0f64; 4]);
+    let mut counted = 0usize;
+    for update in 1..=total {
+        // Act: epsilon-greedy over the valid actions, all environments in one forward.
+        let frac = (update as f64 / (q.epsilon_decay_fraction * total as f64).max(1.0)).min(1.0);
+        let epsilon = q.epsilon_start + frac * (q.epsilon_end - q.epsilon_start);
+        let online_eval = online.valid();
+        let obs: Vec<Observation> = envs.iter().map(|(s, _)| env.observe(s)).collect();
+        let values: Vec<f32> =
+            online_eval.q_values(inputs, emb, &obs, plain).into_data().try_to_vec::<f32>().expect("float values");
+        for (i, (state, ret)) in envs.iter_mut().enumerate() {
+            let valid = grid.valid_actions(state.state);
+            let action = if rng.random_bool(epsilon) {
+                let choices: Vec<Action> = Action::ALL.into_iter().filter(|a| valid[a.index()]).collect();
+                choices[rng.random_range(0..choices.len())]
+            } else {
+                masked_argmax(&values[i * Action::COUNT..(i + 1) * Action::COUNT], valid)
+            };
+            let out = env.step(state, action);
+            replay.push(Transition {
+                obs: obs[i],
+                action,
+                reward: out.reward as f32,
+                next: env.observe(&out.next),
+                done: out.done,
+            });
+            *ret += out.reward;
+            env_steps += 1;
+            if out.done {
+                returns.push(*ret);
+                *state = new_episode(&mut rng);
+                *ret = 0.0;
+            } else {
+                *state = out.next;
+            }
+        }
+        if replay.len() < q.learning_starts.max(q.batch_size) {
+            pb.inc(1);
+            continue;
+        }
+        // Learn: Double DQN target from the online argmax (valid actions of s') and the target net.
+        let batch = replay.sample(q.batch_size, &mut rng);
+        let now: Vec<Observation> = batch.iter().map(|t| t.obs).collect();
+        let next: Vec<Observation> = batch.iter().map(|t| t.next).collect();
+        let online_next: Vec<f32> =
+            online_eval.q_values(inputs, emb, &next, plain).into_data().try_to_vec::<f32>().expect("floats");
+        let target_next: Vec<f32> =
+            target.q_values(inputs, emb, &next, plain).into_data().try_to_vec::<f32>().expect("floats");
+        let y: Vec<Vec<f32>> = batch
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                let row = |v: &[f32]| v[i * Action::COUNT..(i + 1) * Action::COUNT].to_vec();
+                let a_star = masked_argmax(&row(&online_next), grid.valid_actions(t.next.state));
+                let bootstrap = if t.done { 0.0 } else { q.gamma as f32 * row(&target_next)[a_star.index()] };
+                vec![t.reward + bootstrap]
+            })
+            .collect();
+        let y = rows_tensor(&y, 1, &device);
+        let actions: Vec<Action> = batch.iter().map(|t| t.action).collect();
+        let a_hot = one_hot(&actions, &device);
+        let (q_all, pred) = online.q_and_prediction(inputs, emb, &now, &next, &device);
+        let q_sa = (q_all.clone() * a_hot.clone()).sum_dim(1); // [b, 1]
+        let td = (q_sa - y).powi_scalar(2).mean().mul_scalar(0.5).reshape([1]);
+        let l_p = cross_entropy(pred, a_hot);
+        let loss = td.clone() + l_p.clone();
+        let parts: [f32; 3] = [loss.clone().into_scalar(), td.into_scalar(), l_p.into_scalar()];
+        if !parts[0].is_finite() {
+            bail!(
+                "the DQN loss became {} at update {update}; the best checkpoint is kept in {}",
+                parts[0],
+                files.dir.display()
+            );
+        }
+        let masked = q_all.clone().inner() + mask_tensor(grid, &now, plain);
+        let max_q: f32 = masked.max_dim(1).mean().into_scalar();
+        let grads = GradientsParams::from_grads(loss.backward(), &online);
+        online = optim.step(q.learning_rate, online, grads);
+        for (s, v) in sums.iter_mut().zip([parts[0], parts[1], parts[2], max_q]) {
+            *s += v as f64;
+        }
+        counted += 1;
+        if update % q.target_every_steps == 0 {
+            target = online.valid(); // NOTE: valid() is an independent snapshot; clone() would share BatchNorm state
+        }
+        // Log; every eval_every_steps also the validation (and test) mAP, keeping the best.
+        let evaluate = update % q.eval_every_steps == 0 || update == total;
+        if update % 100 == 0 || evaluate {
+            let (mut val, mut test) = (f64::NAN, f64::NAN);
+            if evaluate {
+                let eval = to_policy(&online.valid());
+                val = protocol_map(&eval, inputs, emb, &inputs.validation, q.max_steps, plain);
+                test = protocol_map(&eval, inputs, emb, &inputs.test, q.max_steps, plain);
+                if val > best.0 || best.0.is_nan() {
+                    best = (val, update);
+                    let tmp = files.dir.join(".policy.bpk.tmp");
+                    eval.save_file(&tmp).map_err(|e| anyhow::anyhow!("saving the policy: {e:?}"))?;
+                    std::fs::rename(&tmp, files.weights()).context("renaming the policy into place")?;
+                }
+                let line = format!(
+                    "update {update}: validation mAP {val:.4} (best {:.4} at {}), test mAP {test:.4}",
+                    best.0, best.1
+                );
+                if pb.is_hidden() { log::info!("{line}") } else { pb.println(line) }
+            }
+            let c = counted.max(1) as f64;
+            let ret = if returns.is_empty() { f64::NAN } else { returns.iter().sum::<f64>() / returns.len() as f64 };
+            writeln!(
+                log,
+                "{update},{env_steps},{epsilon:.4},{},{},{},{},{ret},{val},{test},{:.1}",
+                sums[0] / c,
+                sums[1] / c,
+                sums[2] / c,
+                sums[3] / c,
+                started.elapsed().as_secs_f64()
+            )?;
+            pb.set_message(format!("loss {:.3} Q {:.2}", sums[0] / c, sums[3] / c));
+            (sums, counted) = ([0.0; 4], 0);
+            returns.clear();
+        }
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    let best_policy =
+        Policy::new(inputs.table.channels, inputs.table.box_values, grid.n_views() + grid.n_scale(), plain)
+            .try_load_file(files.weights())
+            .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.weights().display()))?;
+    let report = DqnReport {
+        updates: total,
+        env_steps,
+        finetune_encoder: emb.is_none(),
+        best_update: best.1,
+        best_validation_map: best.0,
+        start_validation_map,
+        seconds,
+        updates_per_s: total as f64 / seconds.max(1e-9),
+    };
+    Ok((best_policy, report))
+}

@@ -1,0 +1,96 @@
+//! The replay buffer of Double DQN: a ring of transitions, sampled uniformly with a seeded rng.
+
+use crate::grid::Action;
+use crate::policy::input::Observation;
+use rand::RngExt;
+use rand::rngs::StdRng;
+
+/// One transition.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transition {
+    /// The observation before the action.
+    pub obs: Observation,
+    /// The action taken.
+    pub action: Action,
+    /// Eq. 5's reward.
+    pub reward: f32,
+    /// The observation after it (the same image after `stop`).
+    pub next: Observation,
+    /// Whether the episode ended here (stop or the step cap: both are true terminals).
+    pub done: bool,
+}
+
+/// A fixed-capacity ring of transitions.
+pub struct ReplayBuffer {
+    items: Vec<Transition>,
+    capacity: usize,
+    next: usize,
+}
+
+impl ReplayBuffer {
+    /// An empty buffer holding at most `capacity` transitions.
+    ///
+    /// # Panics
+    /// If `capacity` is 0.
+    pub fn new(capacity: usize) -> Self {
+        assert!(capacity > 0, "a replay buffer holds at least one transition");
+        Self { items: Vec::with_capacity(capacity.min(1 << 20)), capacity, next: 0 }
+    }
+
+    /// Adds `t`, replacing the oldest when full.
+    pub fn push(&mut self, t: Transition) {
+        if self.items.len() < self.capacity {
+            self.items.push(t);
+        } else {
+            self.items[self.next] = t;
+        }
+        self.next = (self.next + 1) % self.capacity;
+    }
+
+    /// Transitions held.
+    pub fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    /// Whether it holds none.
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// `n` transitions drawn uniformly with replacement.
+    ///
+    /// # Panics
+    /// If the buffer is empty.
+    pub fn sample(&self, n: usize, rng: &mut StdRng) -> Vec<Transition> {
+        assert!(!self.items.is_empty(), "sampling from an empty replay buffer");
+        (0..n).map(|_| self.items[rng.random_range(0..self.items.len())]).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::CameraState;
+    use rand::SeedableRng;
+
+    fn t(record: usize) -> Transition {
+        let obs = Observation { record, state: CameraState::new(0, 0, 0), history: [None; 3] };
+        Transition { obs, action: Action::Stop, reward: record as f32, next: obs, done: true }
+    }
+
+    #[test]
+    fn the_ring_keeps_the_newest_and_samples_repeat_with_the_seed() {
+        let mut b = ReplayBuffer::new(3);
+        for r in 0..5 {
+            b.push(t(r));
+        }
+        assert_eq!(b.len(), 3);
+        let mut held: Vec<usize> = b.items.iter().map(|x| x.obs.record).collect();
+        held.sort_unstable();
+        assert_eq!(held, [2, 3, 4]);
+        let s1 = b.sample(20, &mut StdRng::seed_from_u64(1));
+        let s2 = b.sample(20, &mut StdRng::seed_from_u64(1));
+        assert_eq!(s1, s2);
+        assert!(s1.iter().all(|x| x.obs.record >= 2));
+    }
+}
