@@ -392,3 +392,62 @@ fn run_dqn<M: QModel>(
     };
     Ok((best_policy, report))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::CameraState;
+    use crate::metrics::{Detection, GtBox};
+
+    #[test]
+    fn double_dqn_learns_to_move_toward_the_better_views() {
+        // Four longitudes in a row, M rising to the right; each record's features carry its index.
+        let grid = ViewGrid {
+            longitudes_deg: vec![0.0, 30.0, 60.0, 90.0],
+            wrap_longitude: false,
+            latitudes_deg: vec![45.0],
+            distances_m: vec![60.0],
+        };
+        let m = vec![0.0, 0.3, 0.6, 0.9];
+        let (c, h, w) = (2, 4, 4);
+        let features: Vec<f32> =
+            (0..4).flat_map(|r| (0..c * h * w).map(move |i| (r as f32 - 1.5) * (i % 3) as f32)).collect();
+        let table = FeatureTable::from_parts((c, h, w), 100, features, vec![0.0; 400]);
+        let gt = GtBox { class: 0, bbox: [0.0, 0.0, 10.0, 10.0], crowd: false };
+        let gts = vec![vec![gt]; 4];
+        let dets: Vec<Vec<Detection>> =
+            m.iter().map(|&v| vec![Detection { class: 0, bbox: [0.0, 0.0, 10.0, 10.0], score: v }]).collect();
+        let inputs = DqnInputs {
+            table: &table,
+            grid: &grid,
+            world: EvalWorld { grid: &grid, gts: &gts, dets: &dets, matrix: &m, n_classes: 1 },
+            train: vec![0],
+            validation: vec![0],
+            test: vec![],
+        };
+        let mut cfg = ExperimentConfig::default();
+        cfg.dqn.updates = 1500;
+        cfg.dqn.learning_starts = 200;
+        cfg.dqn.eval_every_steps = 500;
+        cfg.dqn.target_every_steps = 100;
+        cfg.dqn.max_steps = 5;
+        let dev = crate::backend::training_device(cfg.detector.backend, 3);
+        let bc = Policy::new(c, 100, grid.n_views() + grid.n_scale(), &dev);
+        let dir = tempfile::tempdir().unwrap();
+        let files = PolicyFiles::new(dir.path());
+        let (policy, report) = train_dqn(&cfg, bc, &inputs, &files, None, true).unwrap();
+        assert!(files.weights().exists() && files.log().exists());
+        assert_eq!((report.updates, report.finetune_encoder), (1500, false));
+        // Greedy from the worst view: move right, toward the better ones.
+        let plain = crate::backend::device(cfg.detector.backend, 0);
+        let emb = embed_all(&policy, &table, &plain);
+        let obs = [Observation { record: 0, state: CameraState::new(0, 0, 0), history: [None; 3] }];
+        let q: Vec<f32> = policy
+            .head(embedding_tensor(&emb, &obs, &plain), &side_input(&table, &grid, &obs, &plain))
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        assert_eq!(masked_argmax(&q, grid.valid_actions(obs[0].state)), Action::Right, "Q = {q:?}");
+        assert!(report.best_validation_map >= report.start_validation_map);
+    }
+}
