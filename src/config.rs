@@ -96,7 +96,7 @@ pub struct DqnConfig {
 impl Default for DqnConfig {
     fn default() -> Self {
         Self {
-            updates: 20_000,
+            updates: 150_000,
             finetune_encoder: false,
             n_envs: 16,
             batch_size: 16,
@@ -111,7 +111,7 @@ impl Default for DqnConfig {
             epsilon_decay_fraction: 0.5,
             alpha: 0.5,
             max_steps: 10,
-            eval_every_steps: 2000,
+            eval_every_steps: 5000,
             validation_fraction: 0.2,
         }
     }
@@ -316,7 +316,7 @@ impl Default for DetectorConfig {
             focal_alpha: 0.25,
             focal_gamma: 2.0,
             center_sampling_radius: 1.5,
-            regression_range_scale: 1.0,
+            regression_range_scale: 2.0,
             score_threshold: 0.05,
             top_k_per_level: 1000,
             nms_iou: 0.6,

@@ -1,4 +1,4 @@
-//! `aod train --stage bc` and `aod eval` end to end on the smoke detector, cache and experts
+//! `aod train --stage bc`, `--stage dqn` and `aod eval` end to end on the smoke detector, cache and experts
 //! that `train.rs` and `cache.rs` made.
 
 use crate::util::TestDir;
@@ -17,7 +17,7 @@ fn without_timing(mut v: Value) -> Value {
     v
 }
 
-/// Behaviour cloning, then the evaluation of every policy, twice, and on another world.
+/// Behaviour cloning, Double DQN, then the evaluation of every policy, twice, and on another world.
 pub fn bc_and_eval(td: &TestDir, config: &str) {
     let out = td.aod(&["--config", config, "-q", "train", "--stage", "bc"]).success().to_string();
     assert!(out.contains("bc: 1 epochs on"), "{out}");
@@ -33,13 +33,21 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     let acc = metrics["epochs"][0]["train_accuracy"].as_f64().unwrap();
     assert!(acc > 1.0 / 7.0, "accuracy {acc} should beat chance");
 
+    // Double DQN from the BC checkpoint, the encoder frozen (the smoke config: 400 updates).
+    let out = td.aod(&["--config", config, "-q", "train", "--stage", "dqn"]).success().to_string();
+    assert!(out.contains("dqn: 400 updates (6400 environment steps, encoder frozen)"), "{out}");
+    let dqn = results(td, "runs/smoke/policy-dqn/metrics.json");
+    assert!(dqn["best_validation_map"].as_f64().unwrap() >= dqn["start_validation_map"].as_f64().unwrap());
+    let log = std::fs::read_to_string(td.join("runs/smoke/policy-dqn/train_log.csv")).unwrap();
+    assert_eq!(log.lines().count(), 1 + 4, "a header and a line every 100 updates");
+
     let out = td.aod(&["--config", config, "eval", "--speed-episodes", "2"]).success().to_string();
-    assert!(out.contains("deployed loop (bc, 1 thread)"), "{out}");
+    assert!(out.contains("deployed loop (dqn, 1 thread)"), "{out}");
     let r = results(td, "runs/smoke/eval/results.json");
     assert_eq!(r["max_steps"], 10);
     assert_eq!(r["split"], "test");
     let order: Vec<&str> = r["order"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
-    assert_eq!(order, ["original", "random", "oracle", "bc"]);
+    assert_eq!(order, ["original", "random", "oracle", "bc", "dqn"]);
     for name in order {
         let p = &r["policies"][name];
         assert_eq!(p["map_per_step"].as_array().unwrap().len(), 11, "{name}");
