@@ -30,3 +30,11 @@ pub fn device(kind: BackendKind, seed: u64) -> Device {
 pub fn training_device(kind: BackendKind, seed: u64) -> Device {
     device(kind, seed).autodiff()
 }
+
+/// Serialises the unit tests that seed burn's RNG or draw from it: Flex keeps one RNG for the
+/// whole process, so a test running beside another would see its draws interleaved.
+#[cfg(test)]
+pub(crate) fn rng_lock() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}

@@ -96,7 +96,7 @@ pub struct DqnConfig {
 impl Default for DqnConfig {
     fn default() -> Self {
         Self {
-            updates: 150_000,
+            updates: 50_000,
             finetune_encoder: false,
             n_envs: 16,
             batch_size: 16,

@@ -92,20 +92,25 @@ pub fn fcos_loss(out: &HeadOutput, targets: &[FcosTargets], alpha: f32, gamma: f
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::backend::{BackendKind, device};
+    use burn::tensor::Device;
+
+    /// A plain device, unseeded: these tests draw nothing from burn's RNG and must not reseed it.
+    fn device() -> Device {
+        Device::flex()
+    }
 
     fn t1(v: &[f32]) -> Tensor<1> {
-        Tensor::from_data(TensorData::new(v.to_vec(), [v.len()]), &device(BackendKind::Flex, 0))
+        Tensor::from_data(TensorData::new(v.to_vec(), [v.len()]), &device())
     }
 
     fn t2(v: &[[f32; 4]]) -> Tensor<2> {
         let flat: Vec<f32> = v.iter().flatten().copied().collect();
-        Tensor::from_data(TensorData::new(flat, [v.len(), 4]), &device(BackendKind::Flex, 0))
+        Tensor::from_data(TensorData::new(flat, [v.len(), 4]), &device())
     }
 
     #[test]
     fn focal_loss_is_near_zero_when_confidently_right_and_large_when_wrong() {
-        let dev = device(BackendKind::Flex, 0);
+        let dev = device();
         let logits = Tensor::<3>::from_data(TensorData::new(vec![12.0f32, -12.0], [1, 1, 2]), &dev);
         let targets = Tensor::<3>::from_data(TensorData::new(vec![1.0f32, 0.0], [1, 1, 2]), &dev);
         let right: f32 = focal_loss_sum(logits.clone(), targets.clone(), 0.25, 2.0).into_scalar();

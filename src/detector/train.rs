@@ -460,6 +460,7 @@ mod tests {
 
     #[test]
     fn a_few_adam_steps_on_one_batch_lower_the_loss() {
+        let _rng = crate::backend::rng_lock();
         let dev = training_device(BackendKind::Flex, 3);
         let cfg = tiny();
         let mut model = Fcos::new(&cfg, 2, &dev);
@@ -482,6 +483,7 @@ mod tests {
 
     #[test]
     fn a_checkpoint_saves_and_loads_to_the_same_outputs() {
+        let _rng = crate::backend::rng_lock();
         let dev = device(BackendKind::Flex, 5);
         let cfg = tiny();
         let model = Fcos::new(&cfg, 3, &dev);
@@ -504,6 +506,7 @@ mod tests {
 
     #[test]
     fn forward_gives_every_location_and_five_feature_levels() {
+        let _rng = crate::backend::rng_lock();
         let dev = device(BackendKind::Flex, 0);
         let model = Fcos::new(&tiny(), 4, &dev);
         let s = sample();

@@ -140,6 +140,7 @@ mod tests {
 
     #[test]
     fn shapes_of_the_encoder_the_head_and_the_predictor() {
+        let _rng = crate::backend::rng_lock();
         let dev = device(BackendKind::Flex, 1);
         let p = Policy::new(64, 100, 29, &dev);
         let b = 3;

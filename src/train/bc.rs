@@ -441,6 +441,7 @@ mod tests {
 
     #[test]
     fn behaviour_cloning_lowers_its_loss_beats_chance_and_repeats_with_the_seed() {
+        let _rng = crate::backend::rng_lock();
         let (grid, table, samples) = toy();
         let train: Vec<BcSample> = samples.iter().cycle().take(64).copied().collect();
         let mut cfg = ExperimentConfig::default();

@@ -64,7 +64,7 @@ pub struct DqnReport {
     pub env_steps: usize,
     /// Whether the encoder was fine-tuned.
     pub finetune_encoder: bool,
-    /// The update with the best validation mAP (its checkpoint is `policy.bpk`).
+    /// The update with the best validation mAP among the DQN evaluations (its checkpoint is `policy.bpk`).
     pub best_update: usize,
     /// That validation mAP.
     pub best_validation_map: f64,
@@ -236,7 +236,9 @@ fn run_dqn<M: QModel>(
 
     let start_validation_map =
         protocol_map(&to_policy(&online.valid()), inputs, emb, &inputs.validation, q.max_steps, plain);
-    let mut best = (start_validation_map, 0usize);
+    // NOTE: the BC start is not a candidate: BC was trained on the validation scenarios' experts
+    // too, so its validation mAP is inflated; the stage keeps the best DQN checkpoint.
+    let mut best = (f64::NAN, 0usize);
     to_policy(&online.valid()).save_file(files.weights()).map_err(|e| anyhow::anyhow!("saving the policy: {e:?}"))?;
     let mut log = std::fs::File::create(files.log()).with_context(|| format!("writing {}", files.log().display()))?;
     writeln!(
@@ -401,6 +403,7 @@ mod tests {
 
     #[test]
     fn double_dqn_learns_to_move_toward_the_better_views() {
+        let _rng = crate::backend::rng_lock();
         // Four longitudes in a row, M rising to the right; each record's features carry its index.
         let grid = ViewGrid {
             longitudes_deg: vec![0.0, 30.0, 60.0, 90.0],
@@ -448,6 +451,6 @@ mod tests {
             .try_to_vec::<f32>()
             .unwrap();
         assert_eq!(masked_argmax(&q, grid.valid_actions(obs[0].state)), Action::Right, "Q = {q:?}");
-        assert!(report.best_validation_map >= report.start_validation_map);
+        assert!(report.best_update > 0 && (0.0..=1.0).contains(&report.best_validation_map));
     }
 }

@@ -37,7 +37,8 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     let out = td.aod(&["--config", config, "-q", "train", "--stage", "dqn"]).success().to_string();
     assert!(out.contains("dqn: 400 updates (6400 environment steps, encoder frozen)"), "{out}");
     let dqn = results(td, "runs/smoke/policy-dqn/metrics.json");
-    assert!(dqn["best_validation_map"].as_f64().unwrap() >= dqn["start_validation_map"].as_f64().unwrap());
+    assert!((0.0..=1.0).contains(&dqn["best_validation_map"].as_f64().unwrap()));
+    assert!(dqn["best_update"].as_u64().unwrap() >= 200, "the best of the DQN evaluations, not the BC start");
     let log = std::fs::read_to_string(td.join("runs/smoke/policy-dqn/train_log.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + 4, "a header and a line every 100 updates");
 
