@@ -112,15 +112,7 @@ pub fn build_cache(
         image_width: ds.width,
         image_height: ds.height,
         scenarios: ds.scenarios.iter().map(|s| s.name.clone()).collect(),
-        levels: specs[..levels]
-            .iter()
-            .map(|s| LevelShape {
-                stride: s.stride,
-                channels: det.config.detector.fpn_channels,
-                height: s.height,
-                width: s.width,
-            })
-            .collect(),
+        levels: LevelShape::of_levels(&specs, levels, det.config.detector.fpn_channels),
         box_values: BOX_VALUES,
     };
     let mut writer = CacheWriter::create(dir, header.clone())?;

@@ -78,6 +78,11 @@ pub struct LevelShape {
 }
 
 impl LevelShape {
+    /// The shapes of the first `levels` FPN levels of `specs`, `channels` wide each.
+    pub fn of_levels(specs: &[crate::detector::levels::LevelSpec], levels: usize, channels: usize) -> Vec<Self> {
+        specs[..levels].iter().map(|s| Self { stride: s.stride, channels, height: s.height, width: s.width }).collect()
+    }
+
     /// Floats in one map of this level.
     pub fn len(&self) -> usize {
         self.channels * self.height * self.width

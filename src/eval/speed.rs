@@ -47,15 +47,7 @@ pub fn deployed_speed(
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building a thread pool")?;
     let grid = &ds.grid;
     let specs = level_specs(ds.width as usize, ds.height as usize);
-    let shapes: Vec<LevelShape> = specs[..levels]
-        .iter()
-        .map(|s| LevelShape {
-            stride: s.stride,
-            channels: det.config.detector.fpn_channels,
-            height: s.height,
-            width: s.width,
-        })
-        .collect();
+    let shapes = LevelShape::of_levels(&specs, levels, det.config.detector.fpn_channels);
     let channels: usize = shapes.iter().map(|s| s.channels).sum();
     let (h, w) = (shapes[0].height, shapes[0].width);
     let dc = decode_config(&det.config.detector);

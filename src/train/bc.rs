@@ -8,17 +8,17 @@
 //! batches), encode F_t and F_{t+1} in one pass, the two losses, Adam step; after each epoch the
 //! expert-action accuracy on the test scenarios' experts, a checkpoint and a log line.
 
+use super::{actions_one_hot, cross_entropy};
 use crate::config::ExperimentConfig;
 use crate::grid::{Action, ViewGrid};
 use crate::planning::{ExpertPath, triple_state};
-use crate::policy::input::{FeatureTable, Observation, batch_input, mask_tensor, rows_tensor};
+use crate::policy::input::{FeatureTable, Observation, batch_input, mask_tensor};
 use crate::policy::net::{HISTORY, Policy};
 use crate::world::mix_seed;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -170,23 +170,6 @@ pub struct BcEpoch {
     pub test_prediction_accuracy: f64,
 }
 
-/// Cross-entropy of `logits` `[b, 7]` against one-hot `targets` `[b, 7]`, mean over the batch.
-fn cross_entropy(logits: Tensor<2>, targets: Tensor<2>) -> Tensor<1> {
-    (log_softmax(logits, 1) * targets).sum_dim(1).mean().neg().reshape([1])
-}
-
-fn one_hot_rows(samples: &[&BcSample], device: &Device) -> Tensor<2> {
-    let rows: Vec<Vec<f32>> = samples
-        .iter()
-        .map(|s| {
-            let mut v = vec![0.0; Action::COUNT];
-            v[s.action.index()] = 1.0;
-            v
-        })
-        .collect();
-    rows_tensor(&rows, Action::COUNT, device)
-}
-
 /// Index of the highest value in each row of `[b, 7]` values.
 fn row_argmax(values: Tensor<2>) -> Vec<usize> {
     let v: Vec<f32> = values.into_data().try_to_vec::<f32>().expect("float values");
@@ -303,7 +286,7 @@ pub fn train_bc(
             let enc_now = enc.clone().narrow(0, 0, nb);
             let enc_next = enc.narrow(0, nb, nb);
             let logits = policy.head(enc_now.clone(), &input) + mask_tensor(grid, &obs, &device);
-            let targets = one_hot_rows(&samples, &device);
+            let targets = actions_one_hot(samples.iter().map(|s| s.action), &device);
             let l_bc = cross_entropy(logits.clone(), targets.clone());
             let l_p = cross_entropy(policy.predict_action(enc_now, enc_next), targets);
             let loss = l_bc.clone() + l_p.clone();

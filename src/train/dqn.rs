@@ -19,6 +19,7 @@
 use super::bc::PolicyFiles;
 use super::env::{EnvState, ViewEnv};
 use super::replay::{ReplayBuffer, Transition};
+use super::{actions_one_hot, cross_entropy};
 use crate::config::ExperimentConfig;
 use crate::eval::{Chooser, EvalWorld, rollout, score};
 use crate::grid::{Action, ViewGrid};
@@ -32,7 +33,6 @@ use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -74,24 +74,6 @@ pub struct DqnReport {
     pub seconds: f64,
     /// Updates per second.
     pub updates_per_s: f64,
-}
-
-/// Cross-entropy of `logits` against one-hot `targets`, mean over the batch.
-fn cross_entropy(logits: Tensor<2>, targets: Tensor<2>) -> Tensor<1> {
-    (log_softmax(logits, 1) * targets).sum_dim(1).mean().neg().reshape([1])
-}
-
-/// `[b, 7]` one-hot rows of `actions`.
-fn one_hot(actions: &[Action], device: &Device) -> Tensor<2> {
-    let rows: Vec<Vec<f32>> = actions
-        .iter()
-        .map(|a| {
-            let mut v = vec![0.0; Action::COUNT];
-            v[a.index()] = 1.0;
-            v
-        })
-        .collect();
-    rows_tensor(&rows, Action::COUNT, device)
 }
 
 /// Every record's encoder(F_t) under `policy` (eval mode), `[n_records * 256]`.
@@ -314,7 +296,7 @@ fn run_dqn<M: QModel>(
             .collect();
         let y = rows_tensor(&y, 1, &device);
         let actions: Vec<Action> = batch.iter().map(|t| t.action).collect();
-        let a_hot = one_hot(&actions, &device);
+        let a_hot = actions_one_hot(actions.iter().copied(), &device);
         let (q_all, pred) = online.q_and_prediction(inputs, emb, &now, &next, &device);
         let q_sa = (q_all.clone() * a_hot.clone()).sum_dim(1); // [b, 1]
         let td = (q_sa - y).powi_scalar(2).mean().mul_scalar(0.5).reshape([1]);

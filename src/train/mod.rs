@@ -5,3 +5,27 @@ pub mod bc;
 pub mod dqn;
 pub mod env;
 pub mod replay;
+
+use crate::grid::Action;
+use crate::policy::input::rows_tensor;
+use burn::tensor::activation::log_softmax;
+use burn::tensor::{Device, Tensor};
+
+/// Cross-entropy of `logits` `[b, 7]` against one-hot `targets` `[b, 7]`, mean over the batch
+/// (L_BC and L_P, Eqs. 1 and 2).
+pub(crate) fn cross_entropy(logits: Tensor<2>, targets: Tensor<2>) -> Tensor<1> {
+    (log_softmax(logits, 1) * targets).sum_dim(1).mean().neg().reshape([1])
+}
+
+/// `[b, 7]` one-hot rows of `actions`.
+pub(crate) fn actions_one_hot(actions: impl IntoIterator<Item = Action>, device: &Device) -> Tensor<2> {
+    let rows: Vec<Vec<f32>> = actions
+        .into_iter()
+        .map(|a| {
+            let mut v = vec![0.0; Action::COUNT];
+            v[a.index()] = 1.0;
+            v
+        })
+        .collect();
+    rows_tensor(&rows, Action::COUNT, device)
+}
