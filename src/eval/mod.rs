@@ -9,6 +9,7 @@
 //! seeded), `oracle` (walk a shortest path to the best state within `max_steps` moves, by M:
 //! the upper bound), and the trained policies.
 
+pub mod episodes;
 pub mod speed;
 
 use crate::cache::{DETECTIONS_FILE, FeatureCache, MapMatrix};
