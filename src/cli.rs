@@ -61,8 +61,8 @@ pub struct EvalArgs {
     /// Moves an episode may take before it is stopped.
     #[arg(long, default_value_t = 10)]
     pub max_steps: usize,
-    /// Policies to evaluate, comma-separated (original, random, oracle, bc, dqn); default: the
-    /// baselines and every trained policy.
+    /// Policies to evaluate, comma-separated (original, random, oracle, dccl, bc, dqn); default:
+    /// the baselines and every trained policy.
     #[arg(long, value_delimiter = ',')]
     pub policy: Option<Vec<String>>,
     /// Evaluate on another dataset of the same grid and classes (all its scenarios count as
@@ -75,6 +75,15 @@ pub struct EvalArgs {
     /// Episodes of the deployed loop (detector on the live image + policy) to time, per thread count (0 = skip).
     #[arg(long, default_value_t = 16)]
     pub speed_episodes: usize,
+    /// Also write the logged episodes of `--record-policy` to this MCAP file, for Foxglove.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+    /// Episodes per test scenario to log (in `episodes.json`, and in the MCAP file), from starts spread over the grid.
+    #[arg(long, default_value_t = 2)]
+    pub record_episodes: usize,
+    /// The policy whose episodes go into the MCAP file; default: dqn if evaluated, else the last policy.
+    #[arg(long)]
+    pub record_policy: Option<String>,
 }
 
 /// `aod cache`
@@ -120,6 +129,9 @@ pub enum Stage {
     Bc,
     /// Double DQN fine-tuning of the behaviour-cloning policy over the cache.
     Dqn,
+    /// The DCCL-style baseline: DQN only, all FPN levels and the action history, rewarded by
+    /// detection-score changes (needs a cache with `dccl.feature_levels` levels).
+    Dccl,
 }
 
 /// `aod train`

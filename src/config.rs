@@ -50,6 +50,10 @@ pub struct ExperimentConfig {
     pub bc: BcConfig,
     /// Double DQN fine-tuning (`aod train --stage dqn`).
     pub dqn: DqnConfig,
+    /// The DCCL-style baseline (`aod train --stage dccl`).
+    pub dccl: DcclConfig,
+    /// Budgets of the ablation studies (`aod ablate`).
+    pub ablate: AblateConfig,
 }
 
 /// Double DQN (Section III-E, Eqs. 4 to 6): L2 = L_RL + L_P, starting from behaviour cloning.
@@ -124,11 +128,68 @@ pub struct PolicyConfig {
     /// FPN levels the encoder reads, shallowest first: 1 = P3 (the paper's choice), up to 5;
     /// deeper levels are resized to P3's size and concatenated. The cache must hold at least as many.
     pub feature_levels: usize,
+    /// Feed D_t (the detector's boxes) to the policy; off, the input is zeros.
+    pub boxes_input: bool,
+    /// Feed C_t (the camera state one-hot) to the policy; off, the input is zeros.
+    pub camera_input: bool,
 }
 
 impl Default for PolicyConfig {
     fn default() -> Self {
-        Self { feature_levels: 1 }
+        Self { feature_levels: 1, boxes_input: true, camera_input: true }
+    }
+}
+
+/// The DCCL-style baseline (`aod train --stage dccl`, Sections I and II-A): reinforcement
+/// learning only (no behaviour cloning, no action predictor), the features of the detector's
+/// FPN levels plus the action history (no boxes, no camera state), rewarded by the change of
+/// the frame's detection score and a cost per step. The DQN settings are the `dqn` section's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DcclConfig {
+    /// FPN levels the policy reads (DCCL used all the neck's levels: 5). The cache must hold them.
+    pub feature_levels: usize,
+    /// Gradient updates.
+    pub updates: usize,
+    /// Train the (randomly initialised) encoder too, or only the heads on its fixed embeddings.
+    pub finetune_encoder: bool,
+    /// Detections at or above this score count in a frame's detection score (their summed scores).
+    pub score_threshold: f64,
+    /// Reward subtracted for every move: `r = S(t+1) - S(t) - step_cost`; `stop` earns 0.
+    pub step_cost: f64,
+}
+
+impl Default for DcclConfig {
+    fn default() -> Self {
+        Self { feature_levels: 5, updates: 50_000, finetune_encoder: false, score_threshold: 0.5, step_cost: 0.05 }
+    }
+}
+
+/// Budgets of `aod ablate`: every row trains its own policy, smaller than the main run's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AblateConfig {
+    /// Behaviour-cloning epochs of a row that clones.
+    pub bc_epochs: usize,
+    /// DQN updates of a row.
+    pub dqn_updates: usize,
+    /// DQN updates of a row that fine-tunes the encoder (each costs far more).
+    pub finetune_updates: usize,
+    /// The discount factors of `--study hparams` (the paper's Table IV: 0.97, 0.98, 0.99).
+    pub gammas: Vec<f64>,
+    /// The learning rates of `--study hparams` (Table IV: 0.01 to 0.0001).
+    pub learning_rates: Vec<f64>,
+}
+
+impl Default for AblateConfig {
+    fn default() -> Self {
+        Self {
+            bc_epochs: 1,
+            dqn_updates: 10_000,
+            finetune_updates: 1_000,
+            gammas: vec![0.97, 0.98, 0.99],
+            learning_rates: vec![0.01, 0.005, 0.001, 0.0005, 0.0001],
+        }
     }
 }
 
@@ -156,7 +217,8 @@ impl Default for BcConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CacheConfig {
-    /// FPN levels kept per image, shallowest first: 1 = P3 only (the paper's choice), up to 5 (P3 to P7).
+    /// FPN levels kept per image, shallowest first: 1 = P3 only (the paper's policy), up to 5
+    /// (P3 to P7, which the DCCL-style baseline and the layers ablation read).
     pub levels: usize,
     /// Images per detector forward pass.
     pub batch_size: usize,
@@ -164,7 +226,7 @@ pub struct CacheConfig {
 
 impl Default for CacheConfig {
     fn default() -> Self {
-        Self { levels: 1, batch_size: 8 }
+        Self { levels: 5, batch_size: 8 }
     }
 }
 
@@ -180,6 +242,8 @@ impl Default for ExperimentConfig {
             policy: PolicyConfig::default(),
             bc: BcConfig::default(),
             dqn: DqnConfig::default(),
+            dccl: DcclConfig::default(),
+            ablate: AblateConfig::default(),
         }
     }
 }
@@ -407,6 +471,27 @@ impl ExperimentConfig {
         }
         if !(1..=crate::detector::levels::N_LEVELS).contains(&self.policy.feature_levels) {
             return Err(ConfigError::new("policy.feature_levels", self.policy.feature_levels, "1 to 5 FPN levels"));
+        }
+        let c = &self.dccl;
+        if !(1..=crate::detector::levels::N_LEVELS).contains(&c.feature_levels) {
+            return Err(ConfigError::new("dccl.feature_levels", c.feature_levels, "1 to 5 FPN levels"));
+        }
+        if !(c.score_threshold.is_finite() && (0.0..=1.0).contains(&c.score_threshold)) {
+            return Err(ConfigError::new("dccl.score_threshold", c.score_threshold, "a score in [0, 1]"));
+        }
+        if !(c.step_cost.is_finite() && c.step_cost >= 0.0) {
+            return Err(ConfigError::new("dccl.step_cost", c.step_cost, "a non-negative number"));
+        }
+        let a = &self.ablate;
+        if a.gammas.is_empty() || a.gammas.iter().any(|g| !(0.0..=1.0).contains(g)) {
+            return Err(ConfigError::new("ablate.gammas", format!("{:?}", a.gammas), "discounts in [0, 1]"));
+        }
+        if a.learning_rates.is_empty() || a.learning_rates.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
+            return Err(ConfigError::new(
+                "ablate.learning_rates",
+                format!("{:?}", a.learning_rates),
+                "positive learning rates",
+            ));
         }
         if self.bc.batch_size == 0 {
             return Err(ConfigError::new("bc.batch_size", self.bc.batch_size, "at least 1"));

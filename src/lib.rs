@@ -18,7 +18,9 @@ pub mod metrics;
 pub mod planning;
 pub mod policy;
 pub mod progress;
+pub mod record;
 pub mod render;
+pub mod report;
 pub mod train;
 pub mod world;
 

@@ -7,8 +7,9 @@ use crate::cli::{EvalArgs, GlobalArgs};
 use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
 use crate::detector::trained::TrainedDetector;
+use crate::eval::episodes::{EpisodeLog, log_episode};
 use crate::eval::speed::{SpeedReport, deployed_speed};
-use crate::eval::{Chooser, PolicyResult, WorldData, fill_gap_closed, random_chooser, rollout, score};
+use crate::eval::{Chooser, PolicyResult, WorldData, fill_gap_closed, q_values_along, random_chooser, rollout, score};
 use crate::policy::input::FeatureTable;
 use crate::train::bc::{PolicyFiles, load_policy};
 use crate::world::mix_seed;
@@ -19,8 +20,12 @@ use std::path::PathBuf;
 
 /// The baselines, always available.
 const BASELINES: [&str; 3] = ["original", "random", "oracle"];
-/// The trained policies and their run folders.
-const TRAINED: [(&str, &str); 2] = [("bc", "policy-bc"), ("dqn", "policy-dqn")];
+/// The trained policies and their run folders, in table order.
+pub const TRAINED: [(&str, &str); 3] = [("dccl", "policy-dccl"), ("bc", "policy-bc"), ("dqn", "policy-dqn")];
+/// The file of logged episodes in the eval folder.
+pub const EPISODES_FILE: &str = "episodes.json";
+/// The results file in the eval folder.
+pub const RESULTS_FILE: &str = "results.json";
 
 /// `results.json` (field names are a stable interface).
 #[derive(Debug, Serialize)]
@@ -33,13 +38,15 @@ struct Results {
     policies: BTreeMap<String, PolicyResult>,
     /// Order the table prints the policies in.
     order: Vec<String>,
-    /// The deployed loop's speed, per thread count, for the named policy.
-    speed: Option<Speed>,
+    /// The deployed loop's speed of every trained policy evaluated, per thread count.
+    speed: Vec<Speed>,
 }
 
 #[derive(Debug, Serialize)]
 struct Speed {
     policy: String,
+    /// FPN levels the policy reads.
+    levels: usize,
     runs: Vec<SpeedReport>,
 }
 
@@ -77,15 +84,14 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
             ),
         }
     }
-    // The levels the trained policies read.
-    let mut policy_levels: HashMap<String, usize> = HashMap::new();
+    // The inputs the trained policies read.
+    let mut policy_inputs: HashMap<String, crate::config::PolicyConfig> = HashMap::new();
     for (n, d) in &trained {
         if names.iter().any(|m| m == n) {
-            let c = ExperimentConfig::load(&PolicyFiles::new(d).config())?;
-            policy_levels.insert(n.to_string(), c.policy.feature_levels);
+            policy_inputs.insert(n.to_string(), ExperimentConfig::load(&PolicyFiles::new(d).config())?.policy);
         }
     }
-    let levels_needed = policy_levels.values().copied().max().unwrap_or(1);
+    let levels_needed = policy_inputs.values().map(|p| p.feature_levels).max().unwrap_or(1);
 
     // The dataset and its cache: the run's own, or one built for `--dataset`.
     let (ds_dir, cache_dir, split) = match &args.dataset {
@@ -124,7 +130,7 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
         );
     }
     let grid = &ds.grid;
-    if !policy_levels.is_empty() {
+    if !policy_inputs.is_empty() {
         let own = FeatureCache::open(&run.join("cache"))?;
         if own.header.grid != *grid || own.header.classes != header.classes {
             bail!(
@@ -145,20 +151,18 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
     let world = data.world(grid, ds.categories.len());
 
     // Roll out every policy.
-    let mut tables: HashMap<usize, FeatureTable> = HashMap::new();
-    for &l in policy_levels.values() {
-        if let std::collections::hash_map::Entry::Vacant(v) = tables.entry(l) {
-            v.insert(FeatureTable::load(&cache, l)?);
-        }
-    }
+    let mut tables: HashMap<String, FeatureTable> = HashMap::new();
     let device = crate::backend::device(cfg.detector.backend, cfg.seed);
     let mut loaded = HashMap::new();
     for (name, dir) in &trained {
-        if let Some(&l) = policy_levels.get(*name) {
-            loaded.insert(name.to_string(), load_policy(dir, &tables[&l], grid, &device)?.0);
+        if let Some(p) = policy_inputs.get(*name) {
+            let table = FeatureTable::for_policy(&cache, p)?;
+            loaded.insert(name.to_string(), load_policy(dir, &table, grid, &device)?.0);
+            tables.insert(name.to_string(), table);
         }
     }
     let mut rows: Vec<(String, PolicyResult)> = Vec::new();
+    let mut logged = Vec::new();
     let pb = crate::progress::bar(names.len() as u64, "eval", global.quiet);
     for name in &names {
         pb.set_message(name.clone());
@@ -166,44 +170,54 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
             "original" => Chooser::Original,
             "random" => random_chooser(mix_seed(&[cfg.seed, 0xE7A1])),
             "oracle" => Chooser::Oracle,
-            other => Chooser::Network {
-                policy: &loaded[other],
-                table: &tables[&policy_levels[other]],
-                device: &device,
-                embeddings: None,
-            },
+            other => {
+                Chooser::Network { policy: &loaded[other], table: &tables[other], device: &device, embeddings: None }
+            }
         };
         let start = std::time::Instant::now();
         let episodes = rollout(&world, &scenarios, &mut chooser, args.max_steps);
         rows.push((name.clone(), score(&world, &episodes, args.max_steps, start.elapsed().as_secs_f64())));
+        // Log a few episodes per scenario, from starts spread over the grid.
+        let per = args.record_episodes.min(n);
+        for (j, &k) in scenarios.iter().enumerate() {
+            for i in 0..per {
+                let e = &episodes[j * n + (i * n + n / 2) / per.max(1) % n];
+                debug_assert_eq!(e.start_record / n, k);
+                let q = loaded.get(name).map(|p| q_values_along(p, &tables[name], grid, e, &device));
+                logged.push(log_episode(&ds, &world, name, e, q.as_deref()));
+            }
+        }
         pb.inc(1);
     }
     pb.finish_and_clear();
     fill_gap_closed(&mut rows);
 
-    // The deployed loop's speed for the last trained policy evaluated (dqn when there is one).
-    let mut speed = None;
-    if args.speed_episodes > 0
-        && let Some(name) = names.iter().rev().find(|n| loaded.contains_key(*n))
-    {
+    // The deployed loop's speed of every trained policy, on the same starts.
+    let mut speed = Vec::new();
+    if args.speed_episodes > 0 {
         let starts: Vec<_> = (0..args.speed_episodes)
             .map(|i| (scenarios[i % scenarios.len()], grid.state_at((i * 37 + 11) % n).expect("on the grid")))
             .collect();
-        let mut runs = Vec::new();
-        for threads in [1, 2] {
-            runs.push(deployed_speed(&ds, &det, &loaded[name], policy_levels[name], &starts, args.max_steps, threads)?);
+        for name in names.iter().filter(|n| loaded.contains_key(*n)) {
+            let inputs = &policy_inputs[name];
+            let mut runs = Vec::new();
+            for threads in [1, 2] {
+                runs.push(deployed_speed(&ds, &det, &loaded[name], inputs, &starts, args.max_steps, threads)?);
+            }
+            speed.push(Speed { policy: name.clone(), levels: inputs.feature_levels, runs });
         }
-        speed = Some(Speed { policy: name.clone(), runs });
     }
 
     let n_episodes = rows.first().map_or(0, |(_, r)| r.episodes);
     let order: Vec<String> = rows.iter().map(|(n, _)| n.clone()).collect();
     print!("{}", table(&rows, args.max_steps));
-    if let Some(s) = &speed {
+    for s in &speed {
         for r in &s.runs {
             println!(
-                "deployed loop ({}, {} thread{}): {:.1} steps/s (detector {:.1} ms + policy {:.1} ms a step, {} steps)",
+                "deployed loop ({}, {} level{}, {} thread{}): {:.1} steps/s (detector {:.1} ms + policy {:.1} ms a step, {} steps)",
                 s.policy,
+                s.levels,
+                if s.levels == 1 { "" } else { "s" },
                 r.threads,
                 if r.threads == 1 { "" } else { "s" },
                 r.steps_per_s,
@@ -222,7 +236,34 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
         order,
         speed,
     };
-    let path = out.join("results.json");
+    let log = EpisodeLog {
+        max_steps: args.max_steps,
+        dataset: ds_dir.clone(),
+        image_size: [ds.width, ds.height],
+        classes: ds.categories.iter().map(|c| c.name.clone()).collect(),
+        episodes: logged,
+    };
+    crate::fsutil::write_json_atomic(&out.join(EPISODES_FILE), &log)?;
+    if let Some(path) = &args.record {
+        let policy = match &args.record_policy {
+            Some(p) if results.policies.contains_key(p) => p.clone(),
+            Some(p) => bail!("--record-policy {p}: not among the evaluated policies ({})", results.order.join(", ")),
+            None if results.policies.contains_key("dqn") => "dqn".into(),
+            None => results.order.last().cloned().unwrap_or_default(),
+        };
+        let mut chosen = log.clone();
+        chosen.episodes.retain(|e| e.policy == policy);
+        let summary = crate::record::write_mcap(path, &chosen)?;
+        println!(
+            "record: {} episodes of {policy}, {} messages on {} channels, {:.1} MB; {}",
+            summary.episodes,
+            summary.messages,
+            summary.channels.len(),
+            summary.bytes as f64 / 1e6,
+            path.display()
+        );
+    }
+    let path = out.join(RESULTS_FILE);
     crate::fsutil::write_json_atomic(&path, &results)?;
     println!(
         "eval: {} policies, {} episodes each ({} split of {}), max {} steps; {}",

@@ -1,15 +1,16 @@
-//! `aod train --stage detector|bc`: train a stage on the training scenarios, evaluate it on the test ones.
+//! `aod train --stage detector|bc|dqn|dccl`: train a stage on the training scenarios, evaluate it on the test ones.
 
 use crate::cache::{FeatureCache, MAP_MATRIX_FILE, MapMatrix};
 use crate::cli::{GlobalArgs, Stage, TrainArgs};
-use crate::config::ExperimentConfig;
+use crate::config::{ExperimentConfig, PolicyConfig};
 use crate::dataset::Dataset;
 use crate::detector::train::{DetectorFiles, evaluate_detector, train_detector};
 use crate::eval::WorldData;
 use crate::planning::ExpertPath;
+use crate::policy::Policy;
 use crate::policy::input::FeatureTable;
 use crate::train::bc::{PolicyFiles, expert_samples, load_policy, train_bc};
-use crate::train::dqn::{DqnInputs, train_dqn};
+use crate::train::dqn::{DqnInputs, DqnReport, RlSpec, train_dqn};
 use anyhow::{Context, Result, bail};
 
 /// Runs `aod train`.
@@ -51,6 +52,7 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
         }
         Stage::Bc => train_bc_stage(&cfg, global, args),
         Stage::Dqn => train_dqn_stage(&cfg, global, args),
+        Stage::Dccl => train_dccl_stage(&cfg, global, args),
     }
 }
 
@@ -70,6 +72,79 @@ fn checked_cache(cfg: &ExperimentConfig, levels: usize) -> Result<FeatureCache> 
     Ok(cache)
 }
 
+/// What the reinforcement-learning stages read: the dataset, its cache (checked), the world
+/// data for the protocol, and the scenario slices.
+pub(crate) struct RlData {
+    /// The dataset.
+    pub ds: Dataset,
+    /// The run's cache.
+    pub cache: FeatureCache,
+    /// Ground truth, detections and M per record.
+    pub data: WorldData,
+    /// Training scenarios (cache positions) the agent learns on.
+    pub train: Vec<usize>,
+    /// Training scenarios held out to choose the checkpoint (never the test split).
+    pub validation: Vec<usize>,
+    /// Test scenarios, logged only.
+    pub test: Vec<usize>,
+}
+
+impl RlData {
+    /// Loads the run's data for a policy reading `levels` FPN levels.
+    pub fn load(cfg: &ExperimentConfig, levels: usize, quiet: bool) -> Result<Self> {
+        let run = cfg.run_dir();
+        let cache = checked_cache(cfg, levels)?;
+        let matrix = MapMatrix::load(&run.join("cache").join(MAP_MATRIX_FILE))?;
+        let pb = crate::progress::bar(0, "validate", quiet);
+        let ds = Dataset::load_with_progress(&cfg.dataset.dir, &pb).with_context(|| {
+            format!("invalid dataset {} (make it with `aod dataset generate`)", cfg.dataset.dir.display())
+        })?;
+        pb.finish_and_clear();
+        let data = WorldData::load(&ds, &cache, &matrix)?;
+        // The validation slice: evenly spread training scenarios (at least one).
+        let pos = |names: &[String]| -> Vec<usize> {
+            cache.header.scenarios.iter().enumerate().filter(|(_, n)| names.contains(n)).map(|(k, _)| k).collect()
+        };
+        let train_all = pos(&ds.split.train);
+        let n_val = ((train_all.len() as f64 * cfg.dqn.validation_fraction).round() as usize).clamp(1, train_all.len());
+        let validation: Vec<usize> =
+            (0..n_val).map(|j| train_all[(2 * j + 1) * train_all.len() / (2 * n_val)]).collect();
+        let train: Vec<usize> = train_all.iter().copied().filter(|k| !validation.contains(k)).collect();
+        let test = pos(&ds.split.test);
+        Ok(Self { ds, cache, data, train, validation, test })
+    }
+
+    /// The DQN stage's inputs over `table`.
+    pub fn inputs<'a>(&'a self, table: &'a FeatureTable) -> DqnInputs<'a> {
+        let grid = &self.cache.header.grid;
+        DqnInputs {
+            table,
+            grid,
+            world: self.data.world(grid, self.ds.categories.len()),
+            train: self.train.clone(),
+            validation: self.validation.clone(),
+            test: self.test.clone(),
+        }
+    }
+}
+
+/// The one-line summary of a DQN run.
+pub(crate) fn dqn_summary(stage: &str, report: &DqnReport, metrics: &std::path::Path) -> String {
+    format!(
+        "{stage}: {} updates ({} environment steps, encoder {}, reward {}), {:.1} updates/s, {:.1} s; validation mAP {:.4} -> best {:.4} at update {}; {}",
+        report.updates,
+        report.env_steps,
+        if report.finetune_encoder { "fine-tuned" } else { "frozen" },
+        report.reward,
+        report.updates_per_s,
+        report.seconds,
+        report.start_validation_map,
+        report.best_validation_map,
+        report.best_update,
+        metrics.display()
+    )
+}
+
 /// `aod train --stage dqn`: Double DQN from the BC checkpoint over the cache environment.
 fn train_dqn_stage(cfg: &ExperimentConfig, global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
     let run = cfg.run_dir();
@@ -77,51 +152,48 @@ fn train_dqn_stage(cfg: &ExperimentConfig, global: &GlobalArgs, args: &TrainArgs
     if !PolicyFiles::new(&bc_dir).weights().exists() {
         bail!("no behaviour-cloning policy in {} (train it with `aod train --stage bc`)", bc_dir.display());
     }
-    let levels = ExperimentConfig::load(&PolicyFiles::new(&bc_dir).config())?.policy.feature_levels;
-    let cache = checked_cache(cfg, levels)?;
-    let matrix = MapMatrix::load(&run.join("cache").join(MAP_MATRIX_FILE))?;
-    let pb = crate::progress::bar(0, "validate", global.quiet);
-    let ds = Dataset::load_with_progress(&cfg.dataset.dir, &pb).with_context(|| {
-        format!("invalid dataset {} (make it with `aod dataset generate`)", cfg.dataset.dir.display())
-    })?;
-    pb.finish_and_clear();
-    let data = WorldData::load(&ds, &cache, &matrix)?;
-    let table = FeatureTable::load(&cache, levels)?;
-    let grid = &cache.header.grid;
+    // The policy keeps the inputs it was cloned with.
+    let mut cfg = cfg.clone();
+    cfg.policy = ExperimentConfig::load(&PolicyFiles::new(&bc_dir).config())?.policy;
+    let rl = RlData::load(&cfg, cfg.policy.feature_levels, global.quiet)?;
+    let table = FeatureTable::for_policy(&rl.cache, &cfg.policy)?;
     let device = crate::backend::training_device(cfg.detector.backend, crate::world::mix_seed(&[cfg.seed, 0xD9]));
-    let (bc, _) = load_policy(&bc_dir, &table, grid, &device)?;
-    // The validation slice: evenly spread training scenarios (at least one), never the test split.
-    let pos = |names: &[String]| -> Vec<usize> {
-        cache.header.scenarios.iter().enumerate().filter(|(_, n)| names.contains(n)).map(|(k, _)| k).collect()
-    };
-    let train_all = pos(&ds.split.train);
-    let n_val = ((train_all.len() as f64 * cfg.dqn.validation_fraction).round() as usize).clamp(1, train_all.len());
-    let validation: Vec<usize> = (0..n_val).map(|j| train_all[(2 * j + 1) * train_all.len() / (2 * n_val)]).collect();
-    let train: Vec<usize> = train_all.iter().copied().filter(|k| !validation.contains(k)).collect();
-    let inputs = DqnInputs {
-        table: &table,
-        grid,
-        world: data.world(grid, ds.categories.len()),
-        train,
-        validation,
-        test: pos(&ds.split.test),
-    };
+    let (bc, _) = load_policy(&bc_dir, &table, &rl.cache.header.grid, &device)?;
+    let inputs = rl.inputs(&table);
     let dir = args.out.clone().unwrap_or_else(|| run.join("policy-dqn"));
     let files = PolicyFiles::new(&dir);
-    let (_, report) = train_dqn(cfg, bc, &inputs, &files, args.max_steps, global.quiet)?;
+    let spec = RlSpec::paper(&cfg, &inputs.world);
+    let (_, report) = train_dqn(&cfg, bc, &spec, &inputs, &files, args.max_steps, global.quiet)?;
     crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
-    println!(
-        "dqn: {} updates ({} environment steps, encoder {}), {:.1} updates/s, {:.1} s; validation mAP {:.4} -> best {:.4} at update {}; {}",
-        report.updates,
-        report.env_steps,
-        if report.finetune_encoder { "fine-tuned" } else { "frozen" },
-        report.updates_per_s,
-        report.seconds,
-        report.start_validation_map,
-        report.best_validation_map,
-        report.best_update,
-        files.metrics().display()
-    );
+    println!("{}", dqn_summary("dqn", &report, &files.metrics()));
+    Ok(())
+}
+
+/// The config a DCCL-style policy trains with: `dccl`'s levels, no boxes or camera state, and
+/// `dccl`'s updates and encoder setting in the `dqn` section (the one the checkpoint records).
+pub(crate) fn dccl_config(cfg: &ExperimentConfig) -> ExperimentConfig {
+    let mut c = cfg.clone();
+    c.policy = PolicyConfig { feature_levels: cfg.dccl.feature_levels, boxes_input: false, camera_input: false };
+    c.dqn.updates = cfg.dccl.updates;
+    c.dqn.finetune_encoder = cfg.dccl.finetune_encoder;
+    c
+}
+
+/// `aod train --stage dccl`: the DCCL-style baseline, DQN from a fresh policy.
+fn train_dccl_stage(cfg: &ExperimentConfig, global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
+    let cfg = dccl_config(cfg);
+    let rl = RlData::load(&cfg, cfg.policy.feature_levels, global.quiet)?;
+    let table = FeatureTable::for_policy(&rl.cache, &cfg.policy)?;
+    let grid = &rl.cache.header.grid;
+    let device = crate::backend::training_device(cfg.detector.backend, crate::world::mix_seed(&[cfg.seed, 0xDC]));
+    let start = Policy::new(table.channels, table.box_values, grid.n_views() + grid.n_scale(), &device);
+    let inputs = rl.inputs(&table);
+    let dir = args.out.clone().unwrap_or_else(|| cfg.run_dir().join("policy-dccl"));
+    let files = PolicyFiles::new(&dir);
+    let spec = RlSpec::dccl(&cfg, &inputs.world);
+    let (_, report) = train_dqn(&cfg, start, &spec, &inputs, &files, args.max_steps, global.quiet)?;
+    crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
+    println!("{}", dqn_summary("dccl", &report, &files.metrics()));
     Ok(())
 }
 
@@ -129,14 +201,13 @@ fn train_dqn_stage(cfg: &ExperimentConfig, global: &GlobalArgs, args: &TrainArgs
 /// behaviour cloning, and the figures in `runs/<exp>/policy-bc/metrics.json`.
 fn train_bc_stage(cfg: &ExperimentConfig, global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
     let run = cfg.run_dir();
-    let levels = cfg.policy.feature_levels;
-    let cache = checked_cache(cfg, levels)?;
+    let cache = checked_cache(cfg, cfg.policy.feature_levels)?;
     let experts_path = run.join("experts.json");
     if !experts_path.exists() {
         bail!("no expert paths at {} (plan them with `aod astar-experts`)", experts_path.display());
     }
     let experts: Vec<ExpertPath> = crate::fsutil::read_json_file(&experts_path)?;
-    let table = FeatureTable::load(&cache, levels)?;
+    let table = FeatureTable::for_policy(&cache, &cfg.policy)?;
     let grid = &cache.header.grid;
     let pos = |name: &str| cache.header.scenarios.iter().position(|s| s == name);
     let train = expert_samples(&experts, "train", grid, &pos)?;

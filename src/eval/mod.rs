@@ -319,6 +319,29 @@ pub fn fill_gap_closed(results: &mut [(String, PolicyResult)]) {
     }
 }
 
+/// The Q-values `policy` gives at each image of `episode` (with the history it had there),
+/// in `Action::ALL` order: one row per record visited.
+pub fn q_values_along(
+    policy: &Policy,
+    table: &FeatureTable,
+    grid: &ViewGrid,
+    episode: &Episode,
+    device: &Device,
+) -> Vec<Vec<f32>> {
+    let n = grid.len();
+    let mut history = [None; HISTORY];
+    let mut obs = Vec::with_capacity(episode.records.len());
+    for (t, &r) in episode.records.iter().enumerate() {
+        obs.push(Observation { record: r, state: grid.state_at(r % n).expect("on the grid"), history });
+        if let Some(&a) = episode.actions.get(t) {
+            history = push_history(&history, a);
+        }
+    }
+    let v: Vec<f32> =
+        policy.forward(&batch_input(table, grid, &obs, device)).into_data().try_to_vec::<f32>().expect("float values");
+    v.chunks(Action::COUNT).map(<[f32]>::to_vec).collect()
+}
+
 /// The seeded random baseline's chooser.
 pub fn random_chooser(seed: u64) -> Chooser<'static> {
     Chooser::Random(Box::new(StdRng::seed_from_u64(seed)))

@@ -39,13 +39,14 @@ pub fn deployed_speed(
     ds: &Dataset,
     det: &TrainedDetector,
     policy: &Policy,
-    levels: usize,
+    inputs: &crate::config::PolicyConfig,
     starts: &[(usize, CameraState)],
     max_steps: usize,
     threads: usize,
 ) -> Result<SpeedReport> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building a thread pool")?;
     let grid = &ds.grid;
+    let levels = inputs.feature_levels;
     let specs = level_specs(ds.width as usize, ds.height as usize);
     let shapes = LevelShape::of_levels(&specs, levels, det.config.detector.fpn_channels);
     let channels: usize = shapes.iter().map(|s| s.channels).sum();
@@ -87,14 +88,18 @@ pub fn deployed_speed(
                 let mut f = vec![0.0f32; channels * h * w];
                 let refs: Vec<&[f32]> = maps.iter().map(Vec::as_slice).collect();
                 concat_levels(&refs, &shapes, &mut f);
+                let mut boxes = boxes_vector(&found.boxes[0], ds.width as f32, ds.height as f32);
+                let mut camera = camera_one_hot(grid, s);
+                if !inputs.boxes_input {
+                    boxes.fill(0.0);
+                }
+                if !inputs.camera_input {
+                    camera.fill(0.0);
+                }
                 let input = PolicyInput {
                     features: Tensor::from_data(TensorData::new(f, [1, channels, h, w]), device),
-                    boxes: rows_tensor(
-                        &[boxes_vector(&found.boxes[0], ds.width as f32, ds.height as f32)],
-                        100,
-                        device,
-                    ),
-                    camera: rows_tensor(&[camera_one_hot(grid, s)], grid.n_views() + grid.n_scale(), device),
+                    boxes: rows_tensor(&[boxes], 100, device),
+                    camera: rows_tensor(&[camera], grid.n_views() + grid.n_scale(), device),
                     history: rows_tensor(&[history_one_hot(&history)], HISTORY * Action::COUNT, device),
                 };
                 let v: Vec<f32> = policy.forward(&input).into_data().try_to_vec::<f32>().expect("float values");

@@ -93,6 +93,8 @@ pub struct FeatureTable {
     pub width: usize,
     /// Values of D_t.
     pub box_values: usize,
+    /// Whether C_t reaches the policy (zeros otherwise).
+    pub camera_input: bool,
     features: Vec<f32>,
     boxes: Vec<f32>,
 }
@@ -119,7 +121,23 @@ impl FeatureTable {
             let maps: Vec<&[f32]> = rec.levels[..levels].iter().map(Vec::as_slice).collect();
             concat_levels(&maps, &h.levels[..levels], &mut features[r * per..(r + 1) * per]);
         }
-        Ok(Self { channels, height, width, box_values: h.box_values, features, boxes })
+        Ok(Self { channels, height, width, box_values: h.box_values, camera_input: true, features, boxes })
+    }
+
+    /// The inputs a policy trained with `policy` reads from `cache`: its levels, and D_t and
+    /// C_t zeroed where the config switches them off.
+    pub fn for_policy(cache: &FeatureCache, policy: &crate::config::PolicyConfig) -> Result<Self> {
+        let mut t = Self::load(cache, policy.feature_levels)?;
+        if !policy.boxes_input {
+            t.boxes.fill(0.0);
+        }
+        t.camera_input = policy.camera_input;
+        Ok(t)
+    }
+
+    /// C_t of `s` as the policy sees it: the one-hot, or zeros when the camera input is off.
+    pub fn camera(&self, grid: &ViewGrid, s: CameraState) -> Vec<f32> {
+        if self.camera_input { camera_one_hot(grid, s) } else { vec![0.0; grid.n_views() + grid.n_scale()] }
     }
 
     /// A table from its parts: `features` holds `[channels, height, width]` per record, `boxes`
@@ -136,7 +154,7 @@ impl FeatureTable {
         let per = channels * height * width;
         assert!(per > 0 && features.len().is_multiple_of(per), "features of whole records");
         assert_eq!(features.len() / per * box_values, boxes.len(), "one D_t per record");
-        Self { channels, height, width, box_values, features, boxes }
+        Self { channels, height, width, box_values, camera_input: true, features, boxes }
     }
 
     /// Number of records.
@@ -191,7 +209,7 @@ pub fn rows_tensor(rows: &[Vec<f32>], width: usize, device: &Device) -> Tensor<2
 pub fn batch_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], device: &Device) -> PolicyInput {
     let rs: Vec<usize> = obs.iter().map(|o| o.record).collect();
     let boxes: Vec<Vec<f32>> = obs.iter().map(|o| table.boxes(o.record).to_vec()).collect();
-    let camera: Vec<Vec<f32>> = obs.iter().map(|o| camera_one_hot(grid, o.state)).collect();
+    let camera: Vec<Vec<f32>> = obs.iter().map(|o| table.camera(grid, o.state)).collect();
     let history: Vec<Vec<f32>> = obs.iter().map(|o| history_one_hot(&o.history)).collect();
     PolicyInput {
         features: table.features_tensor(&rs, device),
@@ -208,7 +226,7 @@ pub const EMBEDDING: usize = 256;
 /// [`Policy::head`](super::Policy::head) on precomputed embeddings.
 pub fn side_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], device: &Device) -> PolicyInput {
     let boxes: Vec<Vec<f32>> = obs.iter().map(|o| table.boxes(o.record).to_vec()).collect();
-    let camera: Vec<Vec<f32>> = obs.iter().map(|o| camera_one_hot(grid, o.state)).collect();
+    let camera: Vec<Vec<f32>> = obs.iter().map(|o| table.camera(grid, o.state)).collect();
     let history: Vec<Vec<f32>> = obs.iter().map(|o| history_one_hot(&o.history)).collect();
     PolicyInput {
         features: Tensor::zeros([obs.len(), 1, 1, 1], device),

@@ -17,7 +17,7 @@
 //! split's mAP is logged beside it for the curve, never used to choose.
 
 use super::bc::PolicyFiles;
-use super::env::{EnvState, ViewEnv};
+use super::env::{EnvState, Reward, ViewEnv, detection_score};
 use super::replay::{ReplayBuffer, Transition};
 use super::{actions_one_hot, cross_entropy};
 use crate::config::ExperimentConfig;
@@ -55,6 +55,31 @@ pub struct DqnInputs<'a> {
     pub test: Vec<usize>,
 }
 
+/// What a DQN run learns from besides the `dqn` settings: the paper's (Eq. 5 on M, L2 = L_RL +
+/// L_P) or the DCCL-style baseline's (detection-score differences, L_RL alone).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RlSpec {
+    /// The reward.
+    pub reward: Reward,
+    /// The per-record signal the reward reads: M for Eq. 5, S for the score difference.
+    pub signal: Vec<f64>,
+    /// Whether the action predictor's L_P joins the loss (Eq. 6) or the loss is L_RL alone.
+    pub prediction_loss: bool,
+}
+
+impl RlSpec {
+    /// The paper's: Eq. 5 with `cfg.dqn.alpha` over the mAP matrix, and L_P.
+    pub fn paper(cfg: &ExperimentConfig, world: &EvalWorld) -> Self {
+        Self { reward: Reward::Eq5 { alpha: cfg.dqn.alpha }, signal: world.matrix.to_vec(), prediction_loss: true }
+    }
+
+    /// The DCCL-style baseline's: the change of the detection score less a step cost, no L_P.
+    pub fn dccl(cfg: &ExperimentConfig, world: &EvalWorld) -> Self {
+        let signal = world.dets.iter().map(|d| detection_score(d, cfg.dccl.score_threshold)).collect();
+        Self { reward: Reward::ScoreDifference { step_cost: cfg.dccl.step_cost }, signal, prediction_loss: false }
+    }
+}
+
 /// What training reports at the end.
 #[derive(Debug, Clone, Serialize)]
 pub struct DqnReport {
@@ -64,11 +89,15 @@ pub struct DqnReport {
     pub env_steps: usize,
     /// Whether the encoder was fine-tuned.
     pub finetune_encoder: bool,
+    /// Whether L_P was part of the loss.
+    pub prediction_loss: bool,
+    /// `eq5` or `score_difference`.
+    pub reward: String,
     /// The update with the best validation mAP among the DQN evaluations (its checkpoint is `policy.bpk`).
     pub best_update: usize,
     /// That validation mAP.
     pub best_validation_map: f64,
-    /// The BC policy's validation mAP before any update.
+    /// The starting policy's validation mAP before any update.
     pub start_validation_map: f64,
     /// Wall time in seconds.
     pub seconds: f64,
@@ -164,43 +193,52 @@ impl QModel for PolicyHeads {
     }
 }
 
-/// Fine-tunes `bc` (the behaviour-cloning policy, loaded on the training device) by Double DQN;
-/// returns the best checkpoint's policy (plain device) and the report.
+/// Trains `start` (the behaviour-cloning policy, or a fresh one for RL only, on the training
+/// device) by Double DQN with `spec`'s reward and loss; returns the best checkpoint's policy
+/// (plain device) and the report.
 pub fn train_dqn(
     cfg: &ExperimentConfig,
-    bc: Policy,
+    start: Policy,
+    spec: &RlSpec,
     inputs: &DqnInputs,
     files: &PolicyFiles,
     max_updates: Option<usize>,
     quiet: bool,
 ) -> Result<(Policy, DqnReport)> {
     let plain = crate::backend::device(cfg.detector.backend, cfg.seed);
+    let run = Run { cfg, spec, inputs, files, max_updates, quiet, plain: &plain };
     if cfg.dqn.finetune_encoder {
-        run_dqn(cfg, bc, &|p: &Policy| p.clone(), inputs, None, files, max_updates, quiet, &plain)
+        run_dqn(&run, start, &|p: &Policy| p.clone(), None)
     } else {
-        // NOTE: the embeddings come from the BC encoder in eval mode and stay valid all run.
-        let embeddings = embed_all(&bc.valid(), inputs.table, &plain);
-        let (encoder, heads) = bc.into_parts();
+        // NOTE: the embeddings come from the starting encoder in eval mode and stay valid all run.
+        let embeddings = embed_all(&start.valid(), inputs.table, &plain);
+        let (encoder, heads) = start.into_parts();
         let encoder = encoder.valid();
         let assemble = |h: &PolicyHeads| Policy::from_parts(encoder.clone(), h.clone());
-        run_dqn(cfg, heads, &assemble, inputs, Some(&embeddings), files, max_updates, quiet, &plain)
+        run_dqn(&run, heads, &assemble, Some(&embeddings))
     }
+}
+
+/// The settings of one DQN run.
+struct Run<'a> {
+    cfg: &'a ExperimentConfig,
+    spec: &'a RlSpec,
+    inputs: &'a DqnInputs<'a>,
+    files: &'a PolicyFiles,
+    max_updates: Option<usize>,
+    quiet: bool,
+    plain: &'a Device,
 }
 
 /// The Double DQN loop over any [`QModel`]; `to_policy` turns an eval-mode copy of the trained
 /// module into the whole policy (for the protocol and the checkpoint).
-#[allow(clippy::too_many_arguments)]
 fn run_dqn<M: QModel>(
-    cfg: &ExperimentConfig,
+    run: &Run,
     online: M,
     to_policy: &dyn Fn(&M) -> Policy,
-    inputs: &DqnInputs,
     emb: Option<&[f32]>,
-    files: &PolicyFiles,
-    max_updates: Option<usize>,
-    quiet: bool,
-    plain: &Device,
 ) -> Result<(Policy, DqnReport)> {
+    let Run { cfg, spec, inputs, files, max_updates, quiet, plain } = *run;
     let q = &cfg.dqn;
     if inputs.train.is_empty() {
         bail!("no training scenarios left for DQN after holding out the validation slice");
@@ -210,7 +248,7 @@ fn run_dqn<M: QModel>(
     let device = online.devices().into_iter().next().context("the policy has parameters")?;
     let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, 0xD9, 1]));
     let grid = inputs.grid;
-    let env = ViewEnv { grid, matrix: inputs.world.matrix, max_steps: q.max_steps, alpha: q.alpha };
+    let env = ViewEnv { grid, matrix: &spec.signal, max_steps: q.max_steps, reward: spec.reward };
     let mut online = online;
     let mut target = online.valid();
     let mut optim = AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(q.weight_decay as f32))).init();
@@ -297,10 +335,14 @@ fn run_dqn<M: QModel>(
         let y = rows_tensor(&y, 1, &device);
         let actions: Vec<Action> = batch.iter().map(|t| t.action).collect();
         let a_hot = actions_one_hot(actions.iter().copied(), &device);
-        let (q_all, pred) = online.q_and_prediction(inputs, emb, &now, &next, &device);
-        let q_sa = (q_all.clone() * a_hot.clone()).sum_dim(1); // [b, 1]
+        let (q_all, l_p) = if spec.prediction_loss {
+            let (q_all, pred) = online.q_and_prediction(inputs, emb, &now, &next, &device);
+            (q_all, cross_entropy(pred, a_hot.clone()))
+        } else {
+            (online.q_values(inputs, emb, &now, &device), Tensor::zeros([1], &device))
+        };
+        let q_sa = (q_all.clone() * a_hot).sum_dim(1); // [b, 1]
         let td = (q_sa - y).powi_scalar(2).mean().mul_scalar(0.5).reshape([1]);
-        let l_p = cross_entropy(pred, a_hot);
         let loss = td.clone() + l_p.clone();
         let parts: [f32; 3] = [loss.clone().into_scalar(), td.into_scalar(), l_p.into_scalar()];
         if !parts[0].is_finite() {
@@ -368,6 +410,11 @@ fn run_dqn<M: QModel>(
         updates: total,
         env_steps,
         finetune_encoder: emb.is_none(),
+        prediction_loss: spec.prediction_loss,
+        reward: match spec.reward {
+            Reward::Eq5 { .. } => "eq5".into(),
+            Reward::ScoreDifference { .. } => "score_difference".into(),
+        },
         best_update: best.1,
         best_validation_map: best.0,
         start_validation_map,
@@ -420,7 +467,8 @@ mod tests {
         let bc = Policy::new(c, 100, grid.n_views() + grid.n_scale(), &dev);
         let dir = tempfile::tempdir().unwrap();
         let files = PolicyFiles::new(dir.path());
-        let (policy, report) = train_dqn(&cfg, bc, &inputs, &files, None, true).unwrap();
+        let spec = RlSpec::paper(&cfg, &inputs.world);
+        let (policy, report) = train_dqn(&cfg, bc, &spec, &inputs, &files, None, true).unwrap();
         assert!(files.weights().exists() && files.log().exists());
         assert_eq!((report.updates, report.finetune_encoder), (1500, false));
         // Greedy from the worst view: move right, toward the better ones.

@@ -7,6 +7,10 @@
 //! - the end (`stop`, or the move that reaches the step cap T): `-3 + 5 * [m_T >= mu]`, where
 //!   m_T is the final image's mAP and mu the mean of m_0..m_T over the episode. The step cap is a
 //!   true terminal: the transition is stored with done = 1.
+//!
+//! The DCCL-style baseline's reward instead reads a per-record detection score S (the summed
+//! confidences of the confident detections, no ground truth): a move earns
+//! `S(t+1) - S(t) - step_cost`, `stop` earns 0.
 
 use crate::grid::{Action, CameraState, ViewGrid};
 use crate::policy::input::{Observation, push_history};
@@ -43,16 +47,37 @@ pub struct StepOutcome {
     pub done: bool,
 }
 
-/// The environment: a grid, the mAP matrix per cache record, and the reward settings.
+/// How a transition is rewarded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Reward {
+    /// Eq. 5 over the mAP matrix, with the opposite-action penalty alpha.
+    Eq5 {
+        /// The opposite-action penalty.
+        alpha: f64,
+    },
+    /// The DCCL-style reward over detection scores: `S(t+1) - S(t) - step_cost`, 0 for `stop`.
+    ScoreDifference {
+        /// The cost of a move.
+        step_cost: f64,
+    },
+}
+
+/// The environment: a grid, the signal per cache record (M for Eq. 5, S for the score
+/// difference), and the reward.
 pub struct ViewEnv<'a> {
     /// The view grid.
     pub grid: &'a ViewGrid,
-    /// M per cache record (`scenario * grid.len() + state index`).
+    /// The signal per cache record (`scenario * grid.len() + state index`).
     pub matrix: &'a [f64],
     /// The step cap T.
     pub max_steps: usize,
-    /// The opposite-action penalty alpha.
-    pub alpha: f64,
+    /// The reward.
+    pub reward: Reward,
+}
+
+/// A frame's detection score: the summed confidences of its detections at or above `threshold`.
+pub fn detection_score(dets: &[crate::metrics::Detection], threshold: f64) -> f64 {
+    dets.iter().filter(|d| d.score >= threshold).map(|d| d.score).sum()
 }
 
 impl ViewEnv<'_> {
@@ -89,14 +114,18 @@ impl ViewEnv<'_> {
             next.maps.push(self.matrix[self.record(s.scenario, next_state)]);
         }
         let done = action == Action::Stop || next.step >= self.max_steps;
-        let reward = if done {
-            let last = *next.maps.last().expect("m_0 is there");
-            let mean = next.maps.iter().sum::<f64>() / next.maps.len() as f64;
-            -3.0 + 5.0 * f64::from(u8::from(last >= mean))
-        } else {
-            let (now, then) = (s.maps[s.maps.len() - 1], next.maps[next.maps.len() - 1]);
-            let opposite = s.history[HISTORY - 1].and_then(Action::opposite) == Some(action);
-            paper_sign(then - now) - self.alpha * f64::from(u8::from(opposite))
+        let (now, then) = (s.maps[s.maps.len() - 1], next.maps[next.maps.len() - 1]);
+        let reward = match self.reward {
+            Reward::Eq5 { .. } if done => {
+                let mean = next.maps.iter().sum::<f64>() / next.maps.len() as f64;
+                -3.0 + 5.0 * f64::from(u8::from(then >= mean))
+            }
+            Reward::Eq5 { alpha } => {
+                let opposite = s.history[HISTORY - 1].and_then(Action::opposite) == Some(action);
+                paper_sign(then - now) - alpha * f64::from(u8::from(opposite))
+            }
+            Reward::ScoreDifference { .. } if action == Action::Stop => 0.0,
+            Reward::ScoreDifference { step_cost } => then - now - step_cost,
         };
         StepOutcome { next, reward, done }
     }
@@ -120,7 +149,7 @@ mod tests {
     #[test]
     fn eq5_rewards_by_hand() {
         let (g, m) = line();
-        let env = ViewEnv { grid: &g, matrix: &m, max_steps: 3, alpha: 0.5 };
+        let env = ViewEnv { grid: &g, matrix: &m, max_steps: 3, reward: Reward::Eq5 { alpha: 0.5 } };
         let s0 = env.reset(0, CameraState::new(0, 0, 0));
         // Better: +1. Then equal: sign(0) = -1. Then back left, the opposite of right: -1 - alpha.
         let a = env.step(&s0, Action::Right);
@@ -146,7 +175,7 @@ mod tests {
     fn at_the_grid_edge_the_state_and_record_follow_the_move() {
         let g = ViewGrid::carla_aod();
         let m: Vec<f64> = (0..2 * g.len()).map(|i| i as f64 / 240.0).collect();
-        let env = ViewEnv { grid: &g, matrix: &m, max_steps: 10, alpha: 0.0 };
+        let env = ViewEnv { grid: &g, matrix: &m, max_steps: 10, reward: Reward::Eq5 { alpha: 0.0 } };
         // Longitude 0 going left wraps to 7 on the paper's grid; scenario 1's records follow.
         let s = env.reset(1, CameraState::new(0, 2, 4));
         let o = env.step(&s, Action::Left);
@@ -155,5 +184,24 @@ mod tests {
         assert_eq!(o.next.history, [None, None, Some(Action::Left)]);
         let stopped = env.step(&o.next, Action::Stop);
         assert_eq!((stopped.next.state, stopped.next.step, stopped.done), (o.next.state, 1, true));
+    }
+
+    #[test]
+    fn score_difference_reward_by_hand() {
+        use crate::metrics::Detection;
+        let (g, _) = line();
+        let det = |score| Detection { class: 0, bbox: [0.0, 0.0, 5.0, 5.0], score };
+        // S = the confident detections' summed scores: 0.9 + 0.6 (0.2 is below 0.5).
+        assert!((detection_score(&[det(0.9), det(0.2), det(0.6)], 0.5) - 1.5).abs() < 1e-12);
+        assert_eq!(detection_score(&[], 0.5), 0.0);
+        let s_of = [0.5, 1.5, 1.5];
+        let env = ViewEnv { grid: &g, matrix: &s_of, max_steps: 2, reward: Reward::ScoreDifference { step_cost: 0.1 } };
+        let s0 = env.reset(0, CameraState::new(0, 0, 0));
+        let a = env.step(&s0, Action::Right);
+        assert!((a.reward - 0.9).abs() < 1e-12 && !a.done, "1.5 - 0.5 - 0.1: {}", a.reward);
+        // No opposite-action penalty and no terminal bonus: the cap ends it with the move's reward.
+        let b = env.step(&a.next, Action::Left);
+        assert!((b.reward - (-1.1)).abs() < 1e-12 && b.done, "{}", b.reward);
+        assert_eq!(env.step(&a.next, Action::Stop).reward, 0.0);
     }
 }

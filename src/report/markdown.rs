@@ -1,0 +1,337 @@
+//! The report's tables as markdown: policies (the paper's Table II), speed (Table III) and the
+//! ablations (Tables IV to VI), each beside the paper's own numbers.
+
+use super::inputs::{AblationTable, Cell, EvalResults};
+use super::paper;
+use std::fmt::Write;
+
+/// A markdown table from a header and rows (cells are escaped).
+pub fn table(header: &[String], rows: &[Vec<String>]) -> String {
+    let esc = |s: &str| s.replace('|', "\\|").replace('\n', " ");
+    let mut out = String::new();
+    let _ = writeln!(out, "| {} |", header.iter().map(|h| esc(h)).collect::<Vec<_>>().join(" | "));
+    let _ = writeln!(out, "|{}", header.iter().map(|_| " --- |").collect::<String>());
+    for r in rows {
+        let _ = writeln!(out, "| {} |", r.iter().map(|c| esc(c)).collect::<Vec<_>>().join(" | "));
+    }
+    out
+}
+
+/// A number as a table shows it: integers bare, three decimals below 10 (shortest form when
+/// that is shorter, e.g. a learning rate 0.0005), one decimal above.
+pub fn fmt_number(v: f64) -> String {
+    if !v.is_finite() {
+        return "–".to_string();
+    }
+    if v.fract() == 0.0 && v.abs() < 1e9 {
+        return format!("{v:.0}");
+    }
+    let shortest = format!("{v}");
+    let decimals = shortest.split('.').nth(1).map_or(0, str::len);
+    if v.abs() >= 10.0 {
+        format!("{v:.1}")
+    } else if decimals <= 3 || (v.abs() < 0.01 && decimals <= 6) {
+        shortest
+    } else if v.abs() >= 0.01 {
+        format!("{v:.3}")
+    } else {
+        format!("{v:.2e}")
+    }
+}
+
+fn signed(v: f64) -> String {
+    format!("{v:+.3}")
+}
+
+fn percent(v: f64) -> String {
+    format!("{:.0}%", v * 100.0)
+}
+
+/// The paper's column name of our policy `name`, for the table's first column.
+fn paper_name(name: &str) -> Option<&'static str> {
+    paper::TABLE_II_CARLA_FCOS.iter().find(|(_, n, _)| *n == name).map(|&(c, _, _)| c)
+}
+
+/// The policies table (Table II) beside the paper's CARLA-AOD FCOS row.
+pub fn policies_table(results: &EvalResults) -> String {
+    let original = results.policies.get("original").map(|p| p.map);
+    let paper_original = paper::table_ii("original").expect("Table II has an Original column");
+    let header: Vec<String> = [
+        "policy",
+        "mAP@0.5",
+        "vs original",
+        "gap closed",
+        "mean steps",
+        "better / same / worse",
+        "paper mAP@0.5",
+        "paper vs original",
+    ]
+    .map(String::from)
+    .to_vec();
+    let mut rows = Vec::new();
+    for (name, p) in results.ordered() {
+        let label = match paper_name(name) {
+            Some(c) => format!("{name} ({c})"),
+            None if name == "oracle" => "oracle (upper bound)".to_string(),
+            None => name.to_string(),
+        };
+        let paper_map = paper::table_ii(name);
+        rows.push(vec![
+            label,
+            format!("{:.3}", p.map),
+            original.map_or("–".into(), |o| signed(p.map - o)),
+            p.gap_closed.map_or("–".into(), |g| format!("{g:.3}")),
+            format!("{:.2}", p.mean_steps),
+            format!("{} / {} / {}", percent(p.improved), percent(p.same), percent(p.worse)),
+            paper_map.map_or("–".into(), |m| format!("{m:.3}")),
+            paper_map.map_or("–".into(), |m| signed(m - paper_original)),
+        ]);
+    }
+    for &(column, name, m) in &paper::TABLE_II_CARLA_FCOS {
+        if !results.policies.contains_key(name) {
+            let mut row = vec![format!("{name} ({column}): not evaluated here")];
+            row.extend(["–"; 5].map(String::from));
+            row.push(format!("{m:.3}"));
+            row.push(signed(m - paper_original));
+            rows.push(row);
+        }
+    }
+    table(&header, &rows)
+}
+
+/// The speed section (Table III): the deployed loop per thread count, and the paper's FCOS row.
+pub fn speed_section(results: &EvalResults) -> String {
+    let mut out = String::new();
+    match &results.speed {
+        Some(s) if !s.runs.is_empty() => {
+            let header: Vec<String> =
+                ["policy", "threads", "steps timed", "steps/s", "detector ms/step", "policy ms/step"]
+                    .map(String::from)
+                    .to_vec();
+            let mut rows: Vec<Vec<String>> = s
+                .runs
+                .iter()
+                .map(|r| {
+                    vec![
+                        s.policy.clone(),
+                        r.threads.to_string(),
+                        r.steps.to_string(),
+                        format!("{:.1}", r.steps_per_s),
+                        format!("{:.2}", r.detector_ms_per_step),
+                        format!("{:.2}", r.policy_ms_per_step),
+                    ]
+                })
+                .collect();
+            for (name, fps) in paper::TABLE_III_FCOS {
+                rows.push(vec![
+                    format!("paper: {name} (FCOS)"),
+                    "–".into(),
+                    "–".into(),
+                    format!("{fps:.1}"),
+                    "–".into(),
+                    "–".into(),
+                ]);
+            }
+            out.push_str(&table(&header, &rows));
+            out.push_str(
+                "\nA step is one decision of the deployed loop: the detector on the live image (batch 1), \
+                 the policy's inputs from its output, the policy and the masked choice (images decoded \
+                 beforehand). The paper counts steps per second the same way (its \"FPS\"), for a full-size \
+                 MMDetection FCOS on a GPU workstation; ours is a small detector on a CPU, so the absolute \
+                 numbers do not compare, only the split between detector and policy time does.\n",
+            );
+        }
+        _ => out.push_str(
+            "_No speed run in `eval/results.json`: `aod eval` times the deployed loop when a trained \
+             policy exists and `--speed-episodes` is above 0._\n",
+        ),
+    }
+    let cache_speed: Vec<String> = results
+        .ordered()
+        .into_iter()
+        .filter(|(n, _)| !matches!(*n, "original" | "random" | "oracle"))
+        .map(|(n, p)| format!("{n} {:.0}", p.steps_per_s))
+        .collect();
+    if !cache_speed.is_empty() {
+        let _ = writeln!(
+            out,
+            "\nOver the cache (features looked up, no detector run) the evaluation made these decisions \
+             per second: {}.",
+            cache_speed.join(", ")
+        );
+    }
+    out
+}
+
+/// Which paper table a study mirrors, and a title.
+pub fn study_title(study: &str) -> &'static str {
+    match study {
+        "hparams" => "Discount factor and learning rate (Table IV)",
+        "layers" => "Number of feature layers (Table V)",
+        "components" => "Components (Table VI)",
+        _ => "Ablation",
+    }
+}
+
+/// The column of `t` whose name (lowercase) matches one of `names` exactly or contains one.
+fn find_column<'a>(t: &'a AblationTable, names: &[&str]) -> Option<&'a str> {
+    t.columns.iter().map(String::as_str).find(|c| {
+        let c = c.to_lowercase();
+        names.iter().any(|n| c == *n || c.contains(n))
+    })
+}
+
+/// One ablation study: our table (with the paper's matching entry beside each row where rows
+/// can be matched by their values) and the paper's table.
+pub fn ablation_section(study: &str, ours: Option<&AblationTable>, file: &str) -> String {
+    let mut out = String::new();
+    match ours {
+        Some(t) => {
+            let mut header = vec!["configuration".to_string()];
+            header.extend(t.columns.iter().cloned());
+            let cell = |r: &super::inputs::AblationRow, c: &str| match r.values.get(c) {
+                Some(Cell::Number(v)) => fmt_number(*v),
+                Some(Cell::Text(s)) => s.clone(),
+                None => "–".to_string(),
+            };
+            let number = |r: &super::inputs::AblationRow, c: Option<&str>| c.and_then(|c| r.values.get(c)?.number());
+            // The paper's entry of each row, where the study's key columns identify one.
+            let extra: Option<(Vec<String>, Vec<Vec<String>>)> = match study {
+                "layers" => find_column(t, &["levels", "layers"]).map(|col| {
+                    let cells = t
+                        .rows
+                        .iter()
+                        .map(|r| match number(r, Some(col)).and_then(paper::table_v) {
+                            Some((m, fps)) => vec![format!("{m:.3}"), format!("{fps:.1}")],
+                            None => vec!["–".into(), "–".into()],
+                        })
+                        .collect();
+                    (vec!["paper mAP (CARLA-AOD)".into(), "paper FPS".into()], cells)
+                }),
+                "hparams" => {
+                    let g = find_column(t, &["gamma", "γ", "discount"]);
+                    let l = find_column(t, &["lr", "learning"]);
+                    (g.is_some() && l.is_some()).then(|| {
+                        let cells = t
+                            .rows
+                            .iter()
+                            .map(|r| match (number(r, g), number(r, l)) {
+                                (Some(g), Some(l)) => {
+                                    vec![paper::table_iv(g, l).map_or("–".into(), |m| format!("{m:.3}"))]
+                                }
+                                _ => vec!["–".into()],
+                            })
+                            .collect();
+                        (vec!["paper mAP (CARLA-AOD)".into()], cells)
+                    })
+                }
+                _ => None,
+            };
+            let mut rows: Vec<Vec<String>> = t
+                .rows
+                .iter()
+                .map(|r| std::iter::once(r.name.clone()).chain(t.columns.iter().map(|c| cell(r, c))).collect())
+                .collect();
+            if let Some((cols, cells)) = extra {
+                header.extend(cols);
+                for (row, more) in rows.iter_mut().zip(cells) {
+                    row.extend(more);
+                }
+            }
+            let _ = writeln!(out, "Ours (`{file}`):\n");
+            out.push_str(&table(&header, &rows));
+            if let Some(note) = t.note.as_deref().filter(|n| !n.trim().is_empty()) {
+                let _ = writeln!(out, "\n_{}_", note.trim());
+            }
+        }
+        None => {
+            let _ = writeln!(out, "_Not run: `{file}` is missing; `aod ablate --study {study}` makes it._");
+        }
+    }
+    out.push('\n');
+    out.push_str(&paper_ablation(study));
+    out
+}
+
+/// The paper's table of `study`, as printed (FCOS).
+fn paper_ablation(study: &str) -> String {
+    let mut out = String::new();
+    match study {
+        "hparams" => {
+            let _ = writeln!(out, "The paper's Table IV (CARLA-AOD, mAP@0.5; rows γ, columns learning rate):\n");
+            let lrs: Vec<f64> = paper::TABLE_IV.iter().take(5).map(|&(_, l, _)| l).collect();
+            let mut header = vec!["γ \\ lr".to_string()];
+            header.extend(lrs.iter().map(|&l| fmt_number(l)));
+            let rows: Vec<Vec<String>> = paper::TABLE_IV
+                .chunks(5)
+                .map(|c| {
+                    std::iter::once(fmt_number(c[0].0)).chain(c.iter().map(|&(_, _, m)| format!("{m:.3}"))).collect()
+                })
+                .collect();
+            out.push_str(&table(&header, &rows));
+        }
+        "layers" => {
+            let _ = writeln!(
+                out,
+                "The paper's Table V (mAP@0.5 of its method; originals without AOD: SA {:.3}, VP {:.3}, \
+                 CARLA-AOD {:.3}):\n",
+                paper::TABLE_V_ORIGINAL[0],
+                paper::TABLE_V_ORIGINAL[1],
+                paper::TABLE_V_ORIGINAL[2]
+            );
+            let header = ["layers", "SA", "VP", "CARLA-AOD", "FPS"].map(String::from).to_vec();
+            let rows: Vec<Vec<String>> = paper::TABLE_V
+                .iter()
+                .map(|&(l, m, fps)| {
+                    vec![
+                        l.to_string(),
+                        format!("{:.3}", m[0]),
+                        format!("{:.3}", m[1]),
+                        format!("{:.3}", m[2]),
+                        format!("{fps:.1}"),
+                    ]
+                })
+                .collect();
+            out.push_str(&table(&header, &rows));
+            out.push_str(
+                "\n(The paper's one-layer CARLA-AOD entry, 0.830, differs from the 0.873 its Tables II and VI \
+                 give for the same final model; quoted as printed.)\n",
+            );
+        }
+        "components" => {
+            let _ = writeln!(out, "The paper's Table VI (mAP@0.5):\n");
+            let header = ["components", "SA", "VP", "CARLA-AOD"].map(String::from).to_vec();
+            let rows: Vec<Vec<String>> = paper::TABLE_VI
+                .iter()
+                .map(|&(name, m)| {
+                    vec![name.to_string(), format!("{:.3}", m[0]), format!("{:.3}", m[1]), format!("{:.3}", m[2])]
+                })
+                .collect();
+            out.push_str(&table(&header, &rows));
+        }
+        _ => {}
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_print_as_a_reader_expects() {
+        assert_eq!(fmt_number(1.0), "1");
+        assert_eq!(fmt_number(0.63), "0.63");
+        assert_eq!(fmt_number(0.631_234), "0.631");
+        assert_eq!(fmt_number(0.0005), "0.0005");
+        assert_eq!(fmt_number(0.000_123_456_7), "1.23e-4");
+        assert_eq!(fmt_number(48.123), "48.1");
+        assert_eq!(fmt_number(f64::NAN), "–");
+    }
+
+    #[test]
+    fn tables_escape_pipes() {
+        let t = table(&["a|b".to_string()], &[vec!["x".to_string()]]);
+        assert_eq!(t, "| a\\|b |\n| --- |\n| x |\n");
+    }
+}

@@ -1,0 +1,332 @@
+//! `aod report`: one markdown file, `report/report.md`, that sets a run's results beside the
+//! paper's (Tables II to VI), with PNG figures under `report/figures/`: the mAP per step of every
+//! policy (Fig. 8), the mAP matrix M of a test scenario or two (Section III-D), and a few
+//! episodes as image strips (Fig. 9).
+//!
+//! Reads `eval/results.json` and `cache/map_matrix.json` (required), `eval/episodes.json` and
+//! `ablate/<study>/table.json` (optional: the report says which command makes a missing one).
+//! Every file is written atomically; the same inputs give the same bytes.
+
+pub mod curves;
+pub mod heatmap;
+pub mod inputs;
+pub mod markdown;
+pub mod paper;
+pub mod plot;
+pub mod strips;
+
+use crate::cache::{MAP_MATRIX_FILE, MapMatrix};
+use crate::eval::episodes::EpisodeLog;
+use anyhow::{Context, Result, bail};
+use inputs::{AblationTable, EvalResults, STUDIES};
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
+/// File name of the report inside its folder.
+pub const REPORT_FILE: &str = "report.md";
+/// The figures' folder inside the report's folder.
+pub const FIGURES_DIR: &str = "figures";
+/// Scenarios whose matrix is drawn.
+pub const MATRIX_SCENARIOS: usize = 2;
+
+/// What [`write_report`] wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReportSummary {
+    /// The markdown file.
+    pub markdown: PathBuf,
+    /// The figures, in the order the report shows them.
+    pub figures: Vec<PathBuf>,
+}
+
+/// A figure of the report and its caption.
+struct Figure {
+    file: String,
+    alt: String,
+    caption: String,
+}
+
+/// A file name made of `stem` with anything but letters, digits, `-` and `_` replaced.
+fn file_stem(stem: &str) -> String {
+    stem.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+}
+
+/// The scenarios whose matrix the report draws: the split's first test scenarios present in
+/// the matrix, else the matrix's first scenarios.
+pub fn matrix_scenarios(matrix: &MapMatrix) -> Vec<String> {
+    let test: Vec<String> = matrix
+        .split
+        .iter()
+        .flat_map(|s| s.test.iter())
+        .filter(|n| matrix.scenarios.contains_key(*n))
+        .take(MATRIX_SCENARIOS)
+        .cloned()
+        .collect();
+    if !test.is_empty() {
+        return test;
+    }
+    matrix.scenarios.keys().take(MATRIX_SCENARIOS).cloned().collect()
+}
+
+/// Writes the report of `run` into `out` (normally `run/report`). Errors name the missing or
+/// invalid input file and the command that makes it (`results.json`: `aod eval`;
+/// `map_matrix.json`: `aod cache`).
+pub fn write_report(run: &Path, out: &Path, quiet: bool) -> Result<ReportSummary> {
+    plot::register_fonts()?;
+    // Inputs: all read and checked before anything is written.
+    let results_path = run.join("eval").join("results.json");
+    let results = EvalResults::load(&results_path)?;
+    let matrix_path = run.join("cache").join(MAP_MATRIX_FILE);
+    if !matrix_path.exists() {
+        bail!("{} is missing: run `aod cache` to make it", matrix_path.display());
+    }
+    let matrix = MapMatrix::load(&matrix_path)
+        .with_context(|| format!("{} is invalid: make it again with `aod cache`", matrix_path.display()))?;
+    let episodes_path = run.join("eval").join("episodes.json");
+    let log: Option<EpisodeLog> = if episodes_path.exists() {
+        Some(
+            crate::fsutil::read_json_file(&episodes_path)
+                .with_context(|| format!("{} is invalid: make it again with `aod eval`", episodes_path.display()))?,
+        )
+    } else {
+        None
+    };
+    let mut ablations = Vec::new();
+    for study in STUDIES {
+        let rel = format!("ablate/{study}/table.json");
+        let table = AblationTable::load(&run.join(&rel), study)?;
+        ablations.push((study, rel, table));
+    }
+
+    let fig_dir = out.join(FIGURES_DIR);
+    let scenarios = matrix_scenarios(&matrix);
+    let policy = log.as_ref().and_then(strips::pick_policy).map(str::to_string);
+    let n_figures = 1 + scenarios.len() + usize::from(policy.is_some());
+    let pb = crate::progress::bar(n_figures as u64, "report", quiet);
+    let mut figures: Vec<Figure> = Vec::new();
+
+    // Fig. 8: mAP per step.
+    pb.set_message("curves");
+    let file = "map_per_step.png".to_string();
+    curves::draw_map_per_step(&results, &fig_dir.join(&file))?;
+    figures.push(Figure {
+        file,
+        alt: "mAP@0.5 per step of every policy".into(),
+        caption: format!(
+            "mAP@0.5 of the {} set's current images after t = 0..{} steps, one line per policy \
+             (legend: the policy and its final mAP). At t = 0 every policy sees the start images, so the \
+             lines meet; a policy that stopped keeps its last image. The paper's Fig. 8.",
+            results.split, results.max_steps
+        ),
+    });
+    pb.inc(1);
+
+    // Section III-D: the mAP matrix of a test scenario or two.
+    let mut matrix_notes = Vec::new();
+    for name in &scenarios {
+        pb.set_message(name.clone());
+        let file = format!("matrix_{}.png", file_stem(name));
+        heatmap::draw_matrix(&matrix, name, &fig_dir.join(&file))?;
+        let m = matrix.flat(name)?;
+        let mean = m.iter().sum::<f64>() / m.len() as f64;
+        let best = m.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let n_best = m.iter().filter(|&&v| v == best).count();
+        let n_zero = m.iter().filter(|&&v| v == 0.0).count();
+        matrix_notes.push(format!(
+            "`{name}` ({}): mean {mean:.3} over {} views, best {best:.3} ({n_best} view{}), {n_zero} view{} at 0.",
+            matrix.split_of(name),
+            m.len(),
+            if n_best == 1 { "" } else { "s" },
+            if n_zero == 1 { "" } else { "s" }
+        ));
+        figures.push(Figure {
+            file,
+            alt: format!("mAP matrix of {name}"),
+            caption: format!(
+                "The mAP matrix M of `{name}`: the detector's mAP@0.5 on each single image, one panel per \
+                 distance λ, longitude δ across and latitude θ up, colour from 0 (dark purple) to 1 (yellow) \
+                 with the value in each cell. The table the A-star experts, the reward and the oracle read."
+            ),
+        });
+        pb.inc(1);
+    }
+
+    // Fig. 9: a few episodes as image strips.
+    let mut strip_note = None;
+    if let (Some(log), Some(policy)) = (&log, &policy) {
+        pb.set_message("episodes");
+        let file = format!("trajectories_{}.png", file_stem(policy));
+        let s = strips::draw_trajectories(log, policy, &fig_dir.join(&file))?;
+        figures.push(Figure {
+            file,
+            alt: format!("episodes of {policy}"),
+            caption: format!(
+                "{} episode{} of `{policy}` (the longest of the {} in `eval/episodes.json`), one row each: \
+                 the images the camera saw from the start image (left) on, with the detector's boxes \
+                 (green, score ≥ 0.3) and the ground truth (yellow); under each image the step t, its \
+                 per-image mAP@0.5 and the action taken there. The paper's Fig. 9.",
+                s.shown,
+                if s.shown == 1 { "" } else { "s" },
+                s.logged
+            ),
+        });
+        if !s.missing_images.is_empty() {
+            strip_note = Some(format!(
+                "{} image{} could not be read and {} drawn grey (the first: `{}`); is the dataset `{}` where \
+                 the log says?",
+                s.missing_images.len(),
+                if s.missing_images.len() == 1 { "" } else { "s" },
+                if s.missing_images.len() == 1 { "is" } else { "are" },
+                s.missing_images[0].display(),
+                log.dataset.display()
+            ));
+        }
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    remove_stale_figures(&fig_dir, &figures)?;
+
+    let md = render(run, &results, &matrix, &figures, &matrix_notes, log.as_ref(), strip_note.as_deref(), &ablations);
+    let markdown = out.join(REPORT_FILE);
+    crate::fsutil::write_atomic(&markdown, md.as_bytes())?;
+    Ok(ReportSummary { markdown, figures: figures.iter().map(|f| fig_dir.join(&f.file)).collect() })
+}
+
+/// Removes figures an earlier report wrote that this one did not (another policy or scenario),
+/// so the folder holds exactly what the report shows. Only the report's own file patterns.
+fn remove_stale_figures(dir: &Path, keep: &[Figure]) -> Result<()> {
+    let entries = std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))?;
+    for e in entries {
+        let e = e.with_context(|| format!("listing {}", dir.display()))?;
+        let name = e.file_name().to_string_lossy().to_string();
+        let ours = name == "map_per_step.png"
+            || (name.ends_with(".png") && (name.starts_with("matrix_") || name.starts_with("trajectories_")));
+        if ours && !keep.iter().any(|f| f.file == name) {
+            std::fs::remove_file(e.path()).with_context(|| format!("removing {}", e.path().display()))?;
+        }
+    }
+    Ok(())
+}
+
+/// Embeds `f` as figure number `n`.
+fn embed(out: &mut String, n: usize, f: &Figure) {
+    let _ = writeln!(out, "![{}]({FIGURES_DIR}/{})\n", f.alt, f.file);
+    let _ = writeln!(out, "_Figure {n}. {}_\n", f.caption);
+}
+
+/// The markdown of the report.
+#[allow(clippy::too_many_arguments)]
+fn render(
+    run: &Path,
+    results: &EvalResults,
+    matrix: &MapMatrix,
+    figures: &[Figure],
+    matrix_notes: &[String],
+    log: Option<&EpisodeLog>,
+    strip_note: Option<&str>,
+    ablations: &[(&str, String, Option<AblationTable>)],
+) -> String {
+    let mut md = String::new();
+    let run_name = run.file_name().map_or_else(|| run.display().to_string(), |n| n.to_string_lossy().to_string());
+    let g = &matrix.grid;
+    let names: Vec<&str> = results.ordered().into_iter().map(|(n, _)| n).collect();
+    let _ = writeln!(md, "# Active object detection: report of run `{run_name}`\n");
+    let _ = writeln!(
+        md,
+        "Made by `aod report` from `eval/results.json`: {} policies ({}), {} episodes each on the `{}` split \
+         of `{}`, at most {} steps an episode; the view grid has {} longitudes x {} latitudes x {} distances \
+         = {} views. The paper's numbers beside ours are those of its FCOS detector on CARLA-AOD.\n",
+        names.len(),
+        names.join(", "),
+        results.episodes,
+        results.split,
+        results.dataset.display(),
+        results.max_steps,
+        g.n_lon(),
+        g.n_lat(),
+        g.n_scale(),
+        g.len()
+    );
+    let mut fig_no = 0;
+    let mut next_figure = |md: &mut String, prefix: &str| {
+        if let Some((i, f)) = figures.iter().enumerate().skip(fig_no).find(|(_, f)| f.file.starts_with(prefix)) {
+            fig_no = i + 1;
+            embed(md, i + 1, f);
+        }
+    };
+
+    let _ = writeln!(md, "## Policies (Table II)\n");
+    md.push_str(&markdown::policies_table(results));
+    md.push_str(
+        "\nmAP@0.5 is that of the set of final images, one per start image; _vs original_ is the gain over \
+         stopping at once; _gap closed_ is (policy − original) / (oracle − original); _better / same / worse_ \
+         are the shares of episodes whose final image has a higher, equal or lower per-image mAP than the \
+         start image. `random` (uniform valid moves) and `oracle` (a shortest walk to the best view within \
+         the step cap, by M: the upper bound) are our baselines; the paper has neither.\n",
+    );
+    let _ = writeln!(md, "\n**What differs from the paper.**\n");
+    let n_test = matrix.split.as_ref().map_or(0, |s| s.test.len());
+    let n_train = matrix.split.as_ref().map_or(0, |s| s.train.len());
+    let original = results.policies.get("original").map(|p| p.map);
+    let images = log.map_or("smaller images".to_string(), |l| {
+        format!("{}x{} pixel images where the paper's FCOS resizes to 1333x800", l.image_size[0], l.image_size[1])
+    });
+    let _ = writeln!(
+        md,
+        "- The default benchmark is synthetic: procedural scenes rendered by `aod dataset generate`, not \
+         CARLA; here {n_train} training and {n_test} test scenarios where CARLA-AOD has 18 scenarios split \
+         3:2, and {images}."
+    );
+    let _ = writeln!(
+        md,
+        "- Our detector is a small FCOS-style network trained from scratch on the training scenarios, weaker \
+         than the paper's MMDetection FCOS: it starts at {} where the paper's starts at 0.808, and leaves more \
+         (and other) room to improve. Compare gains and the gap closed, not absolute mAP.",
+        original.map_or("(no `original` row)".to_string(), |o| format!("{o:.3}"))
+    );
+    let _ = writeln!(
+        md,
+        "- Policies are trained with our budgets (see the run's config), far smaller than the paper's \
+         150,000 steps; `dccl`, where present, is our DCCL-style re-implementation, not the authors' code.\n"
+    );
+
+    let _ = writeln!(md, "## mAP per step (Fig. 8)\n");
+    next_figure(&mut md, "map_per_step");
+
+    let _ = writeln!(md, "## Speed (Table III)\n");
+    md.push_str(&markdown::speed_section(results));
+    md.push('\n');
+
+    let _ = writeln!(md, "## The mAP matrix (Section III-D)\n");
+    for note in matrix_notes {
+        let _ = writeln!(md, "- {note}");
+    }
+    md.push('\n');
+    for _ in matrix_notes {
+        next_figure(&mut md, "matrix_");
+    }
+
+    let _ = writeln!(md, "## Episodes (Fig. 9)\n");
+    if log.is_some() {
+        next_figure(&mut md, "trajectories_");
+        if let Some(note) = strip_note {
+            let _ = writeln!(md, "_{note}_\n");
+        }
+    } else {
+        let _ = writeln!(md, "_Not drawn: `eval/episodes.json` is missing; `aod eval` makes it._\n");
+    }
+
+    let _ = writeln!(md, "## Ablations (Tables IV to VI)\n");
+    for (study, rel, table) in ablations {
+        let _ = writeln!(md, "### {}\n", markdown::study_title(study));
+        md.push_str(&markdown::ablation_section(study, table.as_ref(), rel));
+        md.push('\n');
+    }
+    // One blank line at the end, not two.
+    while md.ends_with("\n\n") {
+        md.pop();
+    }
+    md
+}
+
+#[cfg(test)]
+mod tests;

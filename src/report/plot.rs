@@ -1,0 +1,103 @@
+//! What every figure shares: the bundled font (so text draws on a machine without system
+//! fonts), the colour map of the heatmaps, the policies' line colours, and PNG encoding of an
+//! in-memory RGB canvas (written atomically, never by the backend itself).
+
+use anyhow::{Context, Result};
+use image::ImageEncoder;
+use plotters::style::{FontStyle, RGBColor};
+use std::path::Path;
+use std::sync::OnceLock;
+
+/// The font family name figures ask for.
+pub const FONT: &str = "sans-serif";
+
+/// DejaVu Sans 2.37 (Bitstream Vera licence, see `assets/fonts/LICENSE-DejaVu.txt`).
+static DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+
+/// Registers the bundled font under [`FONT`] (once per process; later calls are free).
+pub fn register_fonts() -> Result<()> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, DEJAVU_SANS).is_ok());
+    anyhow::ensure!(ok, "the bundled font DejaVuSans.ttf could not be parsed");
+    Ok(())
+}
+
+/// A white RGB8 canvas of `width x height` pixels, row-major, for `BitMapBackend::with_buffer`.
+pub fn white_canvas(width: u32, height: u32) -> Vec<u8> {
+    vec![255; width as usize * height as usize * 3]
+}
+
+/// Encodes an RGB8 canvas as PNG and writes it to `path` atomically.
+pub fn save_png(path: &Path, rgb: &[u8], width: u32, height: u32) -> Result<()> {
+    let mut bytes = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut bytes)
+        .write_image(rgb, width, height, image::ExtendedColorType::Rgb8)
+        .with_context(|| format!("encoding {}", path.display()))?;
+    crate::fsutil::write_atomic(path, &bytes)
+}
+
+/// Viridis at a few stops (matplotlib's colour map, sampled every 1/8): perceptually uniform,
+/// readable in grey and by most colour-blind readers.
+const VIRIDIS: [(u8, u8, u8); 9] = [
+    (68, 1, 84),
+    (71, 44, 122),
+    (59, 81, 139),
+    (44, 113, 142),
+    (33, 144, 141),
+    (39, 173, 129),
+    (92, 200, 99),
+    (170, 220, 50),
+    (253, 231, 37),
+];
+
+/// The colour of `v` in [0, 1] (clamped; NaN maps to grey).
+pub fn colour_of(v: f64) -> RGBColor {
+    if !v.is_finite() {
+        return RGBColor(128, 128, 128);
+    }
+    let x = v.clamp(0.0, 1.0) * (VIRIDIS.len() - 1) as f64;
+    let i = (x.floor() as usize).min(VIRIDIS.len() - 2);
+    let f = x - i as f64;
+    let mix = |a: u8, b: u8| (f64::from(a) + (f64::from(b) - f64::from(a)) * f).round() as u8;
+    let (a, b) = (VIRIDIS[i], VIRIDIS[i + 1]);
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// Whether text on `c` should be dark (the background is light).
+pub fn dark_text_on(c: RGBColor) -> bool {
+    0.299 * f64::from(c.0) + 0.587 * f64::from(c.1) + 0.114 * f64::from(c.2) > 140.0
+}
+
+/// The line colour of a policy: fixed for the known ones (so figures of two runs agree), from
+/// a palette by position for others.
+pub fn policy_colour(name: &str, position: usize) -> RGBColor {
+    match name {
+        "original" => RGBColor(120, 120, 120),
+        "random" => RGBColor(230, 159, 0),
+        "oracle" => RGBColor(0, 0, 0),
+        "bc" => RGBColor(0, 114, 178),
+        "dqn" => RGBColor(213, 94, 0),
+        "dccl" => RGBColor(0, 158, 115),
+        _ => {
+            const OTHERS: [RGBColor; 4] =
+                [RGBColor(204, 121, 167), RGBColor(86, 180, 233), RGBColor(140, 86, 75), RGBColor(188, 189, 34)];
+            OTHERS[position % OTHERS.len()]
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn colour_map_runs_from_dark_purple_to_yellow() {
+        assert_eq!(colour_of(0.0), RGBColor(68, 1, 84));
+        assert_eq!(colour_of(1.0), RGBColor(253, 231, 37));
+        assert_eq!(colour_of(2.0), colour_of(1.0));
+        assert!(!dark_text_on(colour_of(0.0)));
+        assert!(dark_text_on(colour_of(1.0)));
+        register_fonts().unwrap();
+        register_fonts().unwrap();
+    }
+}
