@@ -53,6 +53,113 @@ pub enum Command {
     AstarExperts(AstarArgs),
     /// Roll out every policy from every test image and report mAP per step, side by side.
     Eval(EvalArgs),
+    /// The paper's ablations (Tables IV to VI): train and evaluate one policy per row, resumably.
+    Ablate(AblateArgs),
+    /// The report: figures (mAP per step, mAP matrices, trajectories) and the tables beside the paper's.
+    Report(ReportArgs),
+    /// Every stage in order (dataset, detector, cache, experts, bc, dqn, dccl, eval, report),
+    /// skipping those whose inputs and config are unchanged, continuing after a kill.
+    Run(RunArgs),
+}
+
+/// A stage of `aod run`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RunStage {
+    /// `aod dataset generate` (skipped when the dataset folder exists and this run did not make it).
+    Dataset,
+    /// `aod train --stage detector`.
+    Detector,
+    /// `aod cache`.
+    Cache,
+    /// `aod astar-experts`.
+    Experts,
+    /// `aod train --stage bc`.
+    Bc,
+    /// `aod train --stage dqn`.
+    Dqn,
+    /// `aod train --stage dccl`.
+    Dccl,
+    /// `aod eval --record runs/<exp>/eval/episodes.mcap`.
+    Eval,
+    /// `aod report`.
+    Report,
+}
+
+impl RunStage {
+    /// The stages in order.
+    pub const ALL: [RunStage; 9] = [
+        RunStage::Dataset,
+        RunStage::Detector,
+        RunStage::Cache,
+        RunStage::Experts,
+        RunStage::Bc,
+        RunStage::Dqn,
+        RunStage::Dccl,
+        RunStage::Eval,
+        RunStage::Report,
+    ];
+
+    /// The stage's name.
+    pub fn name(self) -> &'static str {
+        match self {
+            RunStage::Dataset => "dataset",
+            RunStage::Detector => "detector",
+            RunStage::Cache => "cache",
+            RunStage::Experts => "experts",
+            RunStage::Bc => "bc",
+            RunStage::Dqn => "dqn",
+            RunStage::Dccl => "dccl",
+            RunStage::Eval => "eval",
+            RunStage::Report => "report",
+        }
+    }
+}
+
+/// `aod run`
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Rerun this stage and every stage after it, even if up to date.
+    #[arg(long, value_enum)]
+    pub from: Option<RunStage>,
+    /// The run folder; defaults to `runs/<experiment>` (its last component becomes the experiment name).
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+}
+
+/// `aod report`
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The report folder; defaults to `runs/<experiment>/report`.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+}
+
+/// Which ablation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Study {
+    /// 1 to 5 FPN levels: mAP and deployed steps/s per row (Table V).
+    Layers,
+    /// Original; + shallow features (RL only); + action prediction; + behaviour cloning (Table VI).
+    Components,
+    /// The gamma x learning-rate grid of the `ablate` section (Table IV).
+    Hparams,
+}
+
+/// `aod ablate`
+#[derive(Debug, Args)]
+pub struct AblateArgs {
+    /// Which study.
+    #[arg(long, value_enum)]
+    pub study: Study,
+    /// Moves an episode may take in the evaluation.
+    #[arg(long, default_value_t = 10)]
+    pub max_steps: usize,
+    /// The study's folder; defaults to `runs/<experiment>/ablate/<study>`.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Remake every row, even those already made with the same config.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `aod eval`

@@ -56,15 +56,40 @@ pub fn read_json_file<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> 
 /// FNV-1a (64 bit) over the bytes of `paths` in order, as 16 hex digits: a fingerprint that
 /// tells two detectors or datasets apart (not a cryptographic hash).
 pub fn checksum_files(paths: &[PathBuf]) -> Result<String> {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut h = Fnv::default();
     for p in paths {
-        let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
-        for &b in &bytes {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        h.feed(&std::fs::read(p).with_context(|| format!("reading {}", p.display()))?);
+    }
+    Ok(h.hex())
+}
+
+/// FNV-1a (64 bit) of `bytes`, as 16 hex digits (the same fingerprint as [`checksum_files`]).
+pub fn checksum_bytes(bytes: &[u8]) -> String {
+    let mut h = Fnv::default();
+    h.feed(bytes);
+    h.hex()
+}
+
+/// A running FNV-1a (64 bit) hash.
+struct Fnv(u64);
+
+impl Default for Fnv {
+    fn default() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv {
+    fn feed(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 ^= u64::from(b);
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
         }
     }
-    Ok(format!("{h:016x}"))
+
+    fn hex(&self) -> String {
+        format!("{:016x}", self.0)
+    }
 }
 
 /// A folder being built under a temporary name beside `target`; [`StagingDir::commit`]

@@ -41,5 +41,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Cache(args) => commands::cache::run(global, args),
         Command::AstarExperts(args) => commands::astar::run(global, args),
         Command::Eval(args) => commands::eval::run(global, args),
+        Command::Ablate(args) => commands::ablate::run(global, args),
+        Command::Report(args) => commands::report::run(global, args),
+        Command::Run(args) => commands::run::run(global, args),
     }
 }

@@ -1,6 +1,15 @@
 //! Progress bars: drawn on stderr, hidden under `--quiet` or when stderr is not a terminal.
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::sync::Mutex;
+
+/// The stage label `aod run` puts before every bar (empty outside it).
+static STAGE: Mutex<String> = Mutex::new(String::new());
+
+/// Sets the label shown before every bar from now on (`aod run`'s `[3/9] cache`).
+pub fn set_stage(label: &str) {
+    *STAGE.lock().unwrap_or_else(|e| e.into_inner()) = label.to_string();
+}
 
 /// A bar over `len` items with a short message; hidden when `quiet`.
 pub fn bar(len: u64, message: &str, quiet: bool) -> ProgressBar {
@@ -9,10 +18,14 @@ pub fn bar(len: u64, message: &str, quiet: bool) -> ProgressBar {
         if quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() },
     );
     pb.set_style(
-        ProgressStyle::with_template("{msg:>10} [{bar:32}] {pos}/{len} {elapsed} eta {eta}")
+        ProgressStyle::with_template("{prefix}{msg:>10} [{bar:32}] {pos}/{len} {elapsed} eta {eta}")
             .expect("valid template")
             .progress_chars("=> "),
     );
+    let stage = STAGE.lock().unwrap_or_else(|e| e.into_inner()).clone();
+    if !stage.is_empty() {
+        pb.set_prefix(format!("{stage} "));
+    }
     pb.set_message(message.to_string());
     pb
 }

@@ -277,6 +277,20 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
+/// The table of a `results.json`, as `aod eval` prints it.
+pub fn table_from_file(path: &std::path::Path) -> Result<String> {
+    #[derive(serde::Deserialize)]
+    struct Saved {
+        max_steps: usize,
+        policies: BTreeMap<String, PolicyResult>,
+        order: Vec<String>,
+    }
+    let saved: Saved = crate::fsutil::read_json_file(path)?;
+    let rows: Vec<(String, PolicyResult)> =
+        saved.order.iter().filter_map(|n| saved.policies.get(n).map(|r| (n.clone(), r.clone()))).collect();
+    Ok(table(&rows, saved.max_steps))
+}
+
 /// The results as a text table, in `rows` order.
 fn table(rows: &[(String, PolicyResult)], max_steps: usize) -> String {
     let mut s = format!(

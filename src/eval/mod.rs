@@ -143,7 +143,7 @@ impl Episode {
 }
 
 /// A policy's figures (`results.json`'s `policies.<name>`; field names are a stable interface).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct PolicyResult {
     /// mAP@0.5 of the set of final images.
     pub map: f64,

@@ -1,6 +1,7 @@
 //! The Foxglove message types the recording uses, as serde structs whose JSON matches the
-//! official JSON schemas (foxglove/schemas, `schemas/jsonschema/`), which are embedded verbatim
-//! under `src/record/schemas/` and written into the MCAP file next to their channels.
+//! official JSON schemas (foxglove/schemas, `schemas/jsonschema/` at commit dd8b4f3, February
+//! 2025), which are embedded verbatim under `src/record/schemas/` and written into the MCAP file
+//! next to their channels.
 //!
 //! Field names are the schemas' (snake_case); `bytes` fields are base64 strings, as the
 //! schemas' `"contentEncoding": "base64"` says.

@@ -24,9 +24,25 @@ pub struct EvalResults {
     /// The order the tables list the policies in.
     #[serde(default)]
     pub order: Vec<String>,
-    /// The deployed loop's speed, when it was measured.
-    #[serde(default)]
-    pub speed: Option<SpeedFigures>,
+    /// The deployed loop's speed of every trained policy timed (empty when none was). Older
+    /// files hold one object or `null`; both are read.
+    #[serde(default, deserialize_with = "speed_list")]
+    pub speed: Vec<SpeedFigures>,
+}
+
+/// `speed` as a list, from a list, one object or `null`.
+fn speed_list<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<SpeedFigures>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Form {
+        Many(Vec<SpeedFigures>),
+        One(SpeedFigures),
+    }
+    Ok(match Option::<Form>::deserialize(d)? {
+        Some(Form::Many(v)) => v,
+        Some(Form::One(s)) => vec![s],
+        None => Vec::new(),
+    })
 }
 
 /// One policy's figures (`policies.<name>`).
@@ -57,6 +73,9 @@ pub struct PolicyFigures {
 pub struct SpeedFigures {
     /// The policy timed.
     pub policy: String,
+    /// FPN levels the policy reads, when the file says.
+    #[serde(default)]
+    pub levels: Option<usize>,
     /// One run per thread count.
     pub runs: Vec<SpeedRun>,
 }
@@ -143,7 +162,7 @@ pub struct AblationRow {
     pub values: BTreeMap<String, Cell>,
 }
 
-/// A table cell: a number or a text.
+/// A table cell: a number, a text, or `null` (no value, e.g. an undefined gap closed).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(untagged)]
 pub enum Cell {
@@ -151,6 +170,10 @@ pub enum Cell {
     Number(f64),
     /// A text.
     Text(String),
+    /// `null`.
+    Empty(()),
+    /// Anything else (shown as JSON).
+    Other(serde_json::Value),
 }
 
 impl Cell {
@@ -158,7 +181,7 @@ impl Cell {
     pub fn number(&self) -> Option<f64> {
         match self {
             Cell::Number(v) => Some(*v),
-            Cell::Text(_) => None,
+            _ => None,
         }
     }
 }

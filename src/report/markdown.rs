@@ -71,7 +71,8 @@ pub fn policies_table(results: &EvalResults) -> String {
     let mut rows = Vec::new();
     for (name, p) in results.ordered() {
         let label = match paper_name(name) {
-            Some(c) => format!("{name} ({c})"),
+            Some(c) if !c.eq_ignore_ascii_case(name) => format!("{name} ({c})"),
+            Some(_) => name.to_string(),
             None if name == "oracle" => "oracle (upper bound)".to_string(),
             None => name.to_string(),
         };
@@ -99,52 +100,66 @@ pub fn policies_table(results: &EvalResults) -> String {
     table(&header, &rows)
 }
 
-/// The speed section (Table III): the deployed loop per thread count, and the paper's FCOS row.
+/// The speed section (Table III): the deployed loop of every timed policy per thread count,
+/// and the paper's FCOS row.
 pub fn speed_section(results: &EvalResults) -> String {
     let mut out = String::new();
-    match &results.speed {
-        Some(s) if !s.runs.is_empty() => {
-            let header: Vec<String> =
-                ["policy", "threads", "steps timed", "steps/s", "detector ms/step", "policy ms/step"]
-                    .map(String::from)
-                    .to_vec();
-            let mut rows: Vec<Vec<String>> = s
-                .runs
-                .iter()
-                .map(|r| {
-                    vec![
-                        s.policy.clone(),
-                        r.threads.to_string(),
-                        r.steps.to_string(),
-                        format!("{:.1}", r.steps_per_s),
-                        format!("{:.2}", r.detector_ms_per_step),
-                        format!("{:.2}", r.policy_ms_per_step),
-                    ]
-                })
-                .collect();
-            for (name, fps) in paper::TABLE_III_FCOS {
-                rows.push(vec![
-                    format!("paper: {name} (FCOS)"),
-                    "–".into(),
-                    "–".into(),
-                    format!("{fps:.1}"),
-                    "–".into(),
-                    "–".into(),
-                ]);
-            }
-            out.push_str(&table(&header, &rows));
-            out.push_str(
-                "\nA step is one decision of the deployed loop: the detector on the live image (batch 1), \
-                 the policy's inputs from its output, the policy and the masked choice (images decoded \
-                 beforehand). The paper counts steps per second the same way (its \"FPS\"), for a full-size \
-                 MMDetection FCOS on a GPU workstation; ours is a small detector on a CPU, so the absolute \
-                 numbers do not compare, only the split between detector and policy time does.\n",
-            );
-        }
-        _ => out.push_str(
+    let timed: Vec<_> = results.speed.iter().filter(|s| !s.runs.is_empty()).collect();
+    if timed.is_empty() {
+        out.push_str(
             "_No speed run in `eval/results.json`: `aod eval` times the deployed loop when a trained \
              policy exists and `--speed-episodes` is above 0._\n",
-        ),
+        );
+    } else {
+        let header: Vec<String> =
+            ["policy", "levels", "threads", "steps timed", "steps/s", "detector ms/step", "policy ms/step"]
+                .map(String::from)
+                .to_vec();
+        let mut rows = Vec::new();
+        for s in &timed {
+            for r in &s.runs {
+                rows.push(vec![
+                    s.policy.clone(),
+                    s.levels.map_or("–".into(), |l| l.to_string()),
+                    r.threads.to_string(),
+                    r.steps.to_string(),
+                    format!("{:.1}", r.steps_per_s),
+                    format!("{:.2}", r.detector_ms_per_step),
+                    format!("{:.2}", r.policy_ms_per_step),
+                ]);
+            }
+        }
+        for (name, fps) in paper::TABLE_III_FCOS {
+            let mut row = vec![format!("paper: {name} (FCOS)")];
+            row.extend(["–"; 3].map(String::from));
+            row.push(format!("{fps:.1}"));
+            row.extend(["–"; 2].map(String::from));
+            rows.push(row);
+        }
+        out.push_str(&table(&header, &rows));
+        // The paper's claim is a ratio (ours over DCCL); set ours beside it where both ran.
+        let one_thread =
+            |name: &str| timed.iter().find(|s| s.policy == name).and_then(|s| s.runs.iter().find(|r| r.threads == 1));
+        if let (Some(d), Some(c)) = (one_thread("dqn"), one_thread("dccl")) {
+            let [(_, paper_dccl), (_, paper_ours)] = paper::TABLE_III_FCOS;
+            let _ = writeln!(
+                out,
+                "\nOn one thread `dqn` makes {:.2}x the steps per second of `dccl` ({:.1} against {:.1}); the \
+                 paper's FCOS row gives {:.2}x ({paper_ours:.1} against {paper_dccl:.1}).",
+                d.steps_per_s / c.steps_per_s,
+                d.steps_per_s,
+                c.steps_per_s,
+                paper_ours / paper_dccl
+            );
+        }
+        out.push_str(
+            "\nA step is one decision of the deployed loop: the detector on the live image (batch 1), \
+             the policy's inputs from its output, the policy and the masked choice (images decoded \
+             beforehand). The paper counts steps per second the same way (its \"FPS\"), for a full-size \
+             MMDetection FCOS on its GPU workstation (Xeon E5-2620, RTX Titan); ours is a small detector \
+             on a CPU, so the absolute numbers do not compare; the ratio of policy to detector time and \
+             the change with threads do.\n",
+        );
     }
     let cache_speed: Vec<String> = results
         .ordered()
@@ -192,7 +207,8 @@ pub fn ablation_section(study: &str, ours: Option<&AblationTable>, file: &str) -
             let cell = |r: &super::inputs::AblationRow, c: &str| match r.values.get(c) {
                 Some(Cell::Number(v)) => fmt_number(*v),
                 Some(Cell::Text(s)) => s.clone(),
-                None => "–".to_string(),
+                Some(Cell::Other(v)) => v.to_string(),
+                Some(Cell::Empty(())) | None => "–".to_string(),
             };
             let number = |r: &super::inputs::AblationRow, c: Option<&str>| c.and_then(|c| r.values.get(c)?.number());
             // The paper's entry of each row, where the study's key columns identify one.
@@ -222,8 +238,16 @@ pub fn ablation_section(study: &str, ours: Option<&AblationTable>, file: &str) -
                                 _ => vec!["–".into()],
                             })
                             .collect();
-                        (vec!["paper mAP (CARLA-AOD)".into()], cells)
+                        (vec!["paper mAP".into()], cells)
                     })
+                }
+                "components" => {
+                    let cells = t
+                        .rows
+                        .iter()
+                        .map(|r| vec![paper::table_vi(&r.name).map_or("–".into(), |m| format!("{m:.3}"))])
+                        .collect();
+                    Some((vec!["paper mAP (CARLA-AOD)".into()], cells))
                 }
                 _ => None,
             };
@@ -258,7 +282,11 @@ fn paper_ablation(study: &str) -> String {
     let mut out = String::new();
     match study {
         "hparams" => {
-            let _ = writeln!(out, "The paper's Table IV (CARLA-AOD, mAP@0.5; rows γ, columns learning rate):\n");
+            let _ = writeln!(
+                out,
+                "The paper's Table IV (mAP@0.5, rows γ, columns learning rate; its best entry is Table II's \
+                 CARLA-AOD FCOS result):\n"
+            );
             let lrs: Vec<f64> = paper::TABLE_IV.iter().take(5).map(|&(_, l, _)| l).collect();
             let mut header = vec!["γ \\ lr".to_string()];
             header.extend(lrs.iter().map(|&l| fmt_number(l)));

@@ -285,8 +285,9 @@ fn render(
     );
     let _ = writeln!(
         md,
-        "- Policies are trained with our budgets (see the run's config), far smaller than the paper's \
-         150,000 steps; `dccl`, where present, is our DCCL-style re-implementation, not the authors' code.\n"
+        "- Policies are trained with the run's own budgets (its config), smaller than the paper's (150,000 \
+         RL steps; 6 h of imitation and 5 h of RL on a GPU); `dccl`, where present, is our DCCL-style \
+         re-implementation, not the authors' code.\n"
     );
 
     let _ = writeln!(md, "## mAP per step (Fig. 8)\n");

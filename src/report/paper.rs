@@ -14,7 +14,8 @@ pub fn table_ii(name: &str) -> Option<f64> {
 /// Table III, FCOS: steps per second of DCCL and of the paper's method.
 pub const TABLE_III_FCOS: [(&str, f64); 2] = [("DCCL", 12.7), ("Ours", 19.8)];
 
-/// Table IV (CARLA-AOD, FCOS): (discount factor γ, learning rate, mAP@0.5).
+/// Table IV (FCOS; its best entry, 0.873, is Table II's CARLA-AOD result): (discount factor γ,
+/// learning rate, mAP@0.5).
 pub const TABLE_IV: [(f64, f64, f64); 15] = [
     (0.97, 0.01, 0.841),
     (0.97, 0.005, 0.842),
@@ -63,6 +64,24 @@ pub const TABLE_VI: [(&str, [f64; 3]); 4] = [
     ("+ shallow features + action prediction + behavior cloning", [0.827, 0.831, 0.873]),
 ];
 
+/// The paper's Table VI CARLA-AOD entry for an ablation row named `name`, matched by the
+/// component it adds last (`... cloning`, `... prediction`, `... shallow ...`, `original`).
+pub fn table_vi(name: &str) -> Option<f64> {
+    let n = name.to_lowercase();
+    let row = if n.contains("clon") {
+        3
+    } else if n.contains("prediction") {
+        2
+    } else if n.contains("shallow") {
+        1
+    } else if n.contains("original") {
+        0
+    } else {
+        return None;
+    };
+    Some(TABLE_VI[row].1[2])
+}
+
 /// Equal up to rounding of the numbers as written in a JSON file.
 fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1.0)
@@ -81,5 +100,10 @@ mod tests {
         assert_eq!(table_iv(0.95, 0.001), None);
         assert_eq!(table_v(2.0), Some((0.851, 17.5)));
         assert_eq!(table_v(6.0), None);
+        assert_eq!(table_vi("+ behaviour cloning, encoder fine-tuned"), Some(0.873));
+        assert_eq!(table_vi("+ action prediction"), Some(0.835));
+        assert_eq!(table_vi("+ shallow features (RL only)"), Some(0.828));
+        assert_eq!(table_vi("original"), Some(0.808));
+        assert_eq!(table_vi("something else"), None);
     }
 }

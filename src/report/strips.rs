@@ -64,10 +64,15 @@ pub fn pick_episodes<'a>(log: &'a EpisodeLog, policy: &str) -> Vec<&'a LoggedEpi
     mine.into_iter().map(|(_, e)| e).collect()
 }
 
-/// The thumbnail size for images of `size`: the largest that fits [`THUMB_MAX`], aspect kept
-/// (small images are enlarged, so the captions under them stay readable).
+/// The thumbnail size for images of `size`, aspect kept: a whole multiple of it when it fits
+/// [`THUMB_MAX`] (so small images stay crisp and their captions readable), else the largest
+/// downscaled size that fits.
 fn thumb_size(size: [u32; 2]) -> (u32, u32) {
     let (w, h) = (size[0].max(1), size[1].max(1));
+    let k = (THUMB_MAX.0 / w).min(THUMB_MAX.1 / h);
+    if k >= 1 {
+        return (w * k, h * k);
+    }
     let s = (f64::from(THUMB_MAX.0) / f64::from(w)).min(f64::from(THUMB_MAX.1) / f64::from(h));
     (((f64::from(w) * s).round() as u32).max(1), ((f64::from(h) * s).round() as u32).max(1))
 }
@@ -106,7 +111,13 @@ pub fn draw_trajectories(log: &EpisodeLog, policy: &str, path: &Path) -> Result<
                 Ok(img) => {
                     let rgb = img.to_rgb8();
                     let scale = (f64::from(tw) / f64::from(rgb.width()), f64::from(th) / f64::from(rgb.height()));
-                    let thumb = imageops::resize(&rgb, tw, th, imageops::FilterType::Triangle);
+                    // Whole-multiple enlargements repeat pixels; reductions average them.
+                    let filter = if tw >= rgb.width() && tw % rgb.width() == 0 && th % rgb.height() == 0 {
+                        imageops::FilterType::Nearest
+                    } else {
+                        imageops::FilterType::Triangle
+                    };
+                    let thumb = imageops::resize(&rgb, tw, th, filter);
                     imageops::replace(&mut canvas, &thumb, i64::from(x), i64::from(y));
                     Some(scale)
                 }
@@ -228,6 +239,7 @@ mod tests {
     fn thumbnails_keep_the_aspect() {
         assert_eq!(thumb_size([640, 480]), (192, 144));
         assert_eq!(thumb_size([320, 160]), (192, 96));
+        assert_eq!(thumb_size([160, 128]), (160, 128));
         assert_eq!(thumb_size([64, 48]), (192, 144));
         assert_eq!(action_text(Some(Action::Up)), "→ up");
         assert_eq!(action_text(None), "(step cap)");

@@ -69,10 +69,10 @@ fn make_run(root: &Path) -> PathBuf {
             "dqn": policy(&[0.5, 0.6, 0.65, 0.66], 1.4, Some(0.4)),
         },
         "order": ["original", "oracle", "dqn"],
-        "speed": { "policy": "dqn", "runs": [
+        "speed": [{ "policy": "dqn", "levels": 1, "runs": [
             { "threads": 1, "steps": 30, "steps_per_s": 40.5, "detector_ms_per_step": 15.0, "policy_ms_per_step": 9.7 },
             { "threads": 2, "steps": 30, "steps_per_s": 52.0, "detector_ms_per_step": 11.0, "policy_ms_per_step": 8.2 }
-        ]}
+        ]}]
     });
     write_json_atomic(&run.join("eval/results.json"), &results).unwrap();
 
@@ -131,6 +131,16 @@ fn make_run(root: &Path) -> PathBuf {
         "note": "tiny budgets"
     });
     write_json_atomic(&run.join("ablate/layers/table.json"), &layers).unwrap();
+    let components = json!({
+        "study": "components",
+        "columns": ["mAP", "gap closed"],
+        "rows": [
+            { "name": "original", "values": { "mAP": 0.5, "gap closed": 0.0 } },
+            { "name": "+ shallow features (RL only)", "values": { "mAP": 0.52, "gap closed": null } }
+        ],
+        "note": "Table VI."
+    });
+    write_json_atomic(&run.join("ablate/components/table.json"), &components).unwrap();
     run
 }
 
@@ -166,12 +176,13 @@ fn report_shows_every_policy_figure_and_table() {
     assert!(md.contains("0.873") && md.contains("0.808") && md.contains("19.8"));
     assert!(md.contains("bc (Behavior Clone): not evaluated here"));
     // Speed, ablations present and missing.
-    assert!(md.contains("| dqn | 2 | 30 | 52.0 | 11.00 | 8.20 |"));
+    assert!(md.contains("| dqn | 1 | 2 | 30 | 52.0 | 11.00 | 8.20 |"), "{md}");
     assert!(md.contains("| 1 level | 1 | 0.63 | 48.1 | 0.830 | 19.8 |"), "{md}");
     assert!(md.contains("| 2 levels | 2 | 0.641 | n/a | 0.851 | 17.5 |"));
     assert!(md.contains("_tiny budgets_"));
     assert!(md.contains("`ablate/hparams/table.json` is missing; `aod ablate --study hparams` makes it"));
-    assert!(md.contains("`aod ablate --study components` makes it"));
+    assert!(md.contains("| original | 0.5 | 0 | 0.808 |"), "{md}");
+    assert!(md.contains("| + shallow features (RL only) | 0.52 | – | 0.828 |"), "{md}");
     // The missing image is drawn grey and named.
     assert!(md.contains("1 image could not be read"), "{md}");
     assert!(md.contains("not-there.png"));
@@ -249,11 +260,21 @@ fn without_episodes_the_report_says_what_makes_them() {
     assert!(md.contains("`eval/episodes.json` is missing; `aod eval` makes it"));
 }
 
-// TEMPORARY-VISUAL-CHECK
 #[test]
-#[ignore]
-fn visual_check() {
-    let run = PathBuf::from(std::env::var("AOD_REPORT_RUN").unwrap());
-    let s = write_report(&run, &run.join("report"), true).unwrap();
-    eprintln!("{s:?}");
+fn older_speed_forms_still_read() {
+    let base = json!({
+        "max_steps": 0, "split": "test", "dataset": "d", "episodes": 1,
+        "policies": { "original": policy(&[0.5], 0.0, None) }, "order": ["original"]
+    });
+    let run = |speed: serde_json::Value| {
+        let mut v = base.clone();
+        v["speed"] = speed;
+        serde_json::from_value::<inputs::EvalResults>(v).unwrap().speed
+    };
+    assert!(run(serde_json::Value::Null).is_empty());
+    let one = run(json!({ "policy": "dqn", "runs": [] }));
+    assert_eq!((one.len(), one[0].policy.as_str(), one[0].levels), (1, "dqn", None));
+    assert_eq!(run(json!([{ "policy": "a", "levels": 5, "runs": [] }, { "policy": "b", "runs": [] }])).len(), 2);
+    let without: inputs::EvalResults = serde_json::from_value(base).unwrap();
+    assert!(without.speed.is_empty());
 }
