@@ -291,9 +291,9 @@ fn make_row(
     Ok(StudyRow { name: plan.name.clone(), values })
 }
 
-/// The behaviour-cloning policy of `cfg` (training device): trained once per distinct BC
-/// setting and policy inputs, under the study's `bc-<fingerprint>` folder, and reused by the
-/// rows that share it.
+/// The behaviour-cloning policy of `cfg` (training device): the run's own `policy-bc` when it
+/// was trained with the same BC settings, policy inputs and seed; else trained once per distinct
+/// setting under the study's `bc-<fingerprint>` folder and reused by the rows that share it.
 fn shared_bc(
     cfg: &ExperimentConfig,
     rl: &RlData,
@@ -303,11 +303,19 @@ fn shared_bc(
     quiet: bool,
 ) -> Result<Policy> {
     let grid = &rl.cache.header.grid;
+    let device = crate::backend::training_device(cfg.detector.backend, crate::world::mix_seed(&[cfg.seed, 0xBC]));
+    // The run's own BC policy serves when it was trained with the same settings.
+    let own = PolicyFiles::new(&cfg.run_dir().join("policy-bc"));
+    if own.metrics().exists()
+        && let Ok(c) = ExperimentConfig::load(&own.config())
+        && (c.bc == cfg.bc && c.policy == cfg.policy && c.seed == cfg.seed)
+    {
+        return Ok(crate::train::bc::load_policy(&own.dir, table, grid, &device)?.0);
+    }
     let key = serde_json::to_string(&(&cfg.bc, &cfg.policy, cfg.seed))?;
     let sum = crate::fsutil::checksum_bytes(key.as_bytes());
     let dir: PathBuf = row_dir.parent().context("rows live in a folder")?.join(format!("bc-{sum}"));
     let files = PolicyFiles::new(&dir);
-    let device = crate::backend::training_device(cfg.detector.backend, crate::world::mix_seed(&[cfg.seed, 0xBC]));
     if files.metrics().exists() {
         return Ok(crate::train::bc::load_policy(&dir, table, grid, &device)?.0);
     }

@@ -64,6 +64,7 @@ pub fn run(global: &GlobalArgs, args: &RunArgs) -> Result<()> {
     let started = Instant::now();
     let mut fingerprints: Vec<String> = Vec::new();
     let (mut done, mut skipped) = (0, 0);
+    let mut remade: Vec<RunStage> = Vec::new();
     for (i, &stage) in all.iter().enumerate() {
         let name = stage.name();
         let key = fingerprint_key(&cfg, stage, &fingerprints, &eval_args);
@@ -77,7 +78,8 @@ pub fn run(global: &GlobalArgs, args: &RunArgs) -> Result<()> {
             .ok()
             .and_then(|b| serde_json::from_slice::<Stamp>(&b).ok())
             .is_some_and(|s| s.fingerprint == fp);
-        let forced = args.from.is_some() && i >= from;
+        // Forced by --from, or an input was remade in this invocation.
+        let forced = (args.from.is_some() && i >= from) || upstream(stage).iter().any(|s| remade.contains(s));
         if current && !forced {
             if !global.quiet {
                 eprintln!("{label}: up to date, skipped");
@@ -106,6 +108,9 @@ pub fn run(global: &GlobalArgs, args: &RunArgs) -> Result<()> {
         let seconds = t0.elapsed().as_secs_f64();
         crate::fsutil::write_json_atomic(&stamp_path, &Stamp { stage: name.into(), fingerprint: fp, seconds, found })?;
         let _ = std::fs::remove_file(&started_path);
+        if !found {
+            remade.push(stage);
+        }
         done += 1;
     }
     crate::progress::set_stage("");
@@ -121,26 +126,40 @@ pub fn run(global: &GlobalArgs, args: &RunArgs) -> Result<()> {
     Ok(())
 }
 
+/// The stages whose outputs `stage` reads.
+fn upstream(stage: RunStage) -> &'static [RunStage] {
+    match stage {
+        RunStage::Dataset => &[],
+        RunStage::Detector => &[RunStage::Dataset],
+        RunStage::Cache => &[RunStage::Detector, RunStage::Dataset],
+        RunStage::Experts => &[RunStage::Cache],
+        RunStage::Bc => &[RunStage::Experts, RunStage::Cache],
+        RunStage::Dqn => &[RunStage::Bc, RunStage::Cache],
+        RunStage::Dccl => &[RunStage::Cache],
+        RunStage::Eval => &[RunStage::Dccl, RunStage::Dqn, RunStage::Bc, RunStage::Cache],
+        RunStage::Report => &[RunStage::Eval, RunStage::Cache],
+    }
+}
+
 /// What `stage`'s output depends on: the config sections it reads, the seed, and the upstream
 /// stages' fingerprints (`done` holds those of the stages before it, in order).
 fn fingerprint_key(cfg: &ExperimentConfig, stage: RunStage, done: &[String], eval: &EvalArgs) -> Value {
-    let up = |s: RunStage| done[RunStage::ALL.iter().position(|&x| x == s).expect("listed")].clone();
-    let base = json!({ "stage": stage.name(), "seed": cfg.seed, "version": env!("CARGO_PKG_VERSION") });
+    let pos = |s: RunStage| RunStage::ALL.iter().position(|&x| x == s).expect("listed");
+    let up: Vec<&String> = upstream(stage).iter().map(|&s| &done[pos(s)]).collect();
+    let base = json!({ "stage": stage.name(), "seed": cfg.seed, "version": env!("CARGO_PKG_VERSION"), "up": up });
     let own = match stage {
         RunStage::Dataset => json!({ "dataset": cfg.dataset }),
-        RunStage::Detector => json!({ "detector": cfg.detector, "up": [up(RunStage::Dataset)] }),
-        RunStage::Cache => json!({ "cache": cfg.cache, "up": [up(RunStage::Detector)] }),
-        RunStage::Experts => json!({ "up": [up(RunStage::Cache)] }),
-        RunStage::Bc => json!({ "policy": cfg.policy, "bc": cfg.bc, "up": [up(RunStage::Experts)] }),
-        RunStage::Dqn => json!({ "dqn": cfg.dqn, "up": [up(RunStage::Bc)] }),
-        RunStage::Dccl => json!({ "dccl": cfg.dccl, "dqn": cfg.dqn, "up": [up(RunStage::Cache)] }),
+        RunStage::Detector => json!({ "detector": cfg.detector }),
+        RunStage::Cache => json!({ "cache": cfg.cache }),
+        RunStage::Experts | RunStage::Report => json!({}),
+        RunStage::Bc => json!({ "policy": cfg.policy, "bc": cfg.bc }),
+        RunStage::Dqn => json!({ "dqn": cfg.dqn }),
+        RunStage::Dccl => json!({ "dccl": cfg.dccl, "dqn": cfg.dqn }),
         RunStage::Eval => json!({
             "max_steps": eval.max_steps,
             "speed_episodes": eval.speed_episodes,
             "record_episodes": eval.record_episodes,
-            "up": [up(RunStage::Dccl), up(RunStage::Dqn), up(RunStage::Bc), up(RunStage::Cache)],
         }),
-        RunStage::Report => json!({ "up": [up(RunStage::Eval)] }),
     };
     json!({ "base": base, "own": own })
 }

@@ -9,15 +9,17 @@ use serde_json::Value;
 
 /// Runs the cache and the experts in `td`, whose `runs/smoke/detector` holds a trained detector.
 pub fn cache_and_experts(td: &TestDir, config: &str) {
+    // The smoke config keeps all five levels (the DCCL-style baseline reads them); one on request.
     let out = td.aod(&["--config", config, "-q", "cache"]).success().to_string();
-    assert!(out.contains("cache: 360 images of 3 scenarios, 1 level(s) (64x16x20)"), "{out}");
+    assert!(out.contains("cache: 360 images of 3 scenarios, 5 level(s) (64x16x20, 64x8x10,"), "{out}");
     let dir = td.join("runs/smoke/cache");
     for f in ["cache.json", "features.bin", "detections.json", "map_matrix.json", "stats.json"] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
     let cache = FeatureCache::open(&dir).unwrap();
     assert_eq!(cache.header.n_records(), 360);
-    assert_eq!(std::fs::metadata(dir.join("features.bin")).unwrap().len(), 360 * (100 + 64 * 16 * 20) * 4);
+    let per_record = 100 + 64 * (16 * 20 + 8 * 10 + 4 * 5 + 2 * 3 + 2);
+    assert_eq!(std::fs::metadata(dir.join("features.bin")).unwrap().len(), 360 * per_record * 4);
     let boxes = cache.read_boxes(5).unwrap();
     assert!(boxes.iter().all(|v| (0.0..=1.0).contains(v)));
 
@@ -37,12 +39,13 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
         serde_json::from_str(td.aod(&["map", "--gt", gt, "--detections", det, "--json"]).success()).unwrap();
     assert!((0.0..=1.0).contains(&map["map50"].as_f64().unwrap()), "{map}");
 
-    // Five levels on request: P3 to P7 of a 160 x 128 image.
-    td.aod(&["--config", config, "-q", "cache", "--levels", "5", "--out", "runs/smoke/cache5"]).success();
-    let c5 = FeatureCache::open(&td.join("runs/smoke/cache5")).unwrap();
-    let cells: Vec<(usize, usize)> = c5.header.levels.iter().map(|l| (l.height, l.width)).collect();
+    // P3 to P7 of a 160 x 128 image; one level on request, the same P3.
+    let cells: Vec<(usize, usize)> = cache.header.levels.iter().map(|l| (l.height, l.width)).collect();
     assert_eq!(cells, [(16, 20), (8, 10), (4, 5), (2, 3), (1, 2)]);
-    assert_eq!(c5.read_level(7, 0).unwrap(), cache.read_level(7, 0).unwrap(), "P3 is the same in both");
+    td.aod(&["--config", config, "-q", "cache", "--levels", "1", "--out", "runs/smoke/cache1"]).success();
+    let c1 = FeatureCache::open(&td.join("runs/smoke/cache1")).unwrap();
+    assert_eq!(c1.header.levels.len(), 1);
+    assert_eq!(c1.read_level(7, 0).unwrap(), cache.read_level(7, 0).unwrap(), "P3 is the same in both");
 
     // Experts from every start state; each replays to its endpoint and ends with stop.
     let out = td.aod(&["--config", config, "astar-experts"]).success().to_string();

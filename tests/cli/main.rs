@@ -4,6 +4,7 @@
 mod cache;
 mod generate;
 mod map;
+mod pipeline;
 mod policy;
 mod train;
 mod util;

@@ -17,6 +17,10 @@ fn without_timing(mut v: Value) -> Value {
     v
 }
 
+fn p_original_map(r: &Value) -> Option<f64> {
+    r["policies"]["original"]["map"].as_f64()
+}
+
 /// Behaviour cloning, Double DQN, then the evaluation of every policy, twice, and on another world.
 pub fn bc_and_eval(td: &TestDir, config: &str) {
     let out = td.aod(&["--config", config, "-q", "train", "--stage", "bc"]).success().to_string();
@@ -42,13 +46,79 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     let log = std::fs::read_to_string(td.join("runs/smoke/policy-dqn/train_log.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + 4, "a header and a line every 100 updates");
 
-    let out = td.aod(&["--config", config, "eval", "--speed-episodes", "2"]).success().to_string();
-    assert!(out.contains("deployed loop (dqn, 1 thread)"), "{out}");
+    // The DCCL-style baseline: RL only from a fresh policy, five levels, the detection-score reward.
+    let out = td.aod(&["--config", config, "-q", "train", "--stage", "dccl"]).success().to_string();
+    assert!(out.contains("dccl: 400 updates (6400 environment steps, encoder frozen, reward score_difference)"), "{out}");
+    let dccl_cfg = results(td, "runs/smoke/policy-dccl/config.json");
+    assert_eq!(dccl_cfg["policy"]["feature_levels"], 5);
+    assert_eq!((dccl_cfg["policy"]["boxes_input"].as_bool(), dccl_cfg["policy"]["camera_input"].as_bool()), (Some(false), Some(false)));
+    assert_eq!(results(td, "runs/smoke/policy-dccl/metrics.json")["prediction_loss"], false);
+
+    let out = td
+        .aod(&["--config", config, "eval", "--speed-episodes", "2", "--record", "runs/smoke/eval/episodes.mcap"])
+        .success()
+        .to_string();
+    assert!(out.contains("deployed loop (dqn, 1 level, 1 thread)"), "{out}");
+    assert!(out.contains("deployed loop (dccl, 5 levels, 1 thread)"), "{out}");
+    assert!(out.contains("record: 2 episodes of dqn"), "{out}");
     let r = results(td, "runs/smoke/eval/results.json");
     assert_eq!(r["max_steps"], 10);
     assert_eq!(r["split"], "test");
     let order: Vec<&str> = r["order"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
-    assert_eq!(order, ["original", "random", "oracle", "bc", "dqn"]);
+    assert_eq!(order, ["original", "random", "oracle", "dccl", "bc", "dqn"]);
+    let speed: Vec<(&str, u64)> = r["speed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| (s["policy"].as_str().unwrap(), s["levels"].as_u64().unwrap()))
+        .collect();
+    assert_eq!(speed, [("dccl", 5), ("bc", 1), ("dqn", 1)]);
+
+    // The logged episodes: 2 per test scenario and policy, each step's image on disk.
+    let log: aod::eval::episodes::EpisodeLog =
+        serde_json::from_slice(&std::fs::read(td.join("runs/smoke/eval/episodes.json")).unwrap()).unwrap();
+    assert_eq!(log.episodes.len(), 6 * 2);
+    for e in &log.episodes {
+        assert!(!e.steps.is_empty() && e.steps.len() <= 11);
+        let trained = ["dccl", "bc", "dqn"].contains(&e.policy.as_str());
+        for st in &e.steps {
+            assert!(td.join("datasets/smoke").join(&st.image).exists(), "{}", st.image);
+            assert_eq!(st.q_values.as_ref().map(Vec::len), trained.then_some(7), "{}", e.policy);
+        }
+    }
+    // The MCAP file, read back: five channels, one message per step on each, every image decodes.
+    let back = aod::record::read_summary(&td.join("runs/smoke/eval/episodes.mcap")).unwrap();
+    let dqn_steps: u64 = log.episodes.iter().filter(|e| e.policy == "dqn").map(|e| e.steps.len() as u64).sum();
+    assert_eq!(back.messages.len(), 5, "{:?}", back.messages);
+    assert!(back.messages.values().all(|&n| n == dqn_steps), "{:?}", back.messages);
+    assert_eq!(back.schemas["/camera/image"], "foxglove.CompressedImage");
+    assert_eq!(back.schemas["/tf"], "foxglove.FrameTransform");
+    assert_eq!(back.images_decoded as u64, dqn_steps);
+
+    // The report: the markdown names every policy and embeds figures that decode.
+    let out = td.aod(&["--config", config, "-q", "report"]).success().to_string();
+    assert!(out.contains("runs/smoke/report/report.md"), "{out}");
+    let md = std::fs::read_to_string(td.join("runs/smoke/report/report.md")).unwrap();
+    for name in ["original", "oracle", "dccl", "bc", "dqn", "figures/map_per_step.png", "figures/trajectories_dqn.png"] {
+        assert!(md.contains(name), "report.md lacks {name}");
+    }
+    for f in std::fs::read_dir(td.join("runs/smoke/report/figures")).unwrap() {
+        let img = image::open(f.unwrap().path()).unwrap();
+        assert!(img.width() > 200 && img.height() > 100);
+    }
+
+    // The components ablation at the smoke budget, then again: every row is kept.
+    let out = td.aod(&["--config", config, "-q", "ablate", "--study", "components"]).success().to_string();
+    assert!(out.contains("ablate components: 5 rows (5 made, 0 kept)"), "{out}");
+    for row in ["original", "+ shallow features (RL only)", "+ action prediction", "+ behaviour cloning"] {
+        assert!(out.contains(&format!("| {row} |")), "{row} missing in {out}");
+    }
+    let t = results(td, "runs/smoke/ablate/components/table.json");
+    let original = &t["rows"][0]["values"]["mAP"];
+    assert_eq!(original.as_f64(), p_original_map(&r), "the original row is the detector's own mAP");
+    let out = td.aod(&["--config", config, "-q", "ablate", "--study", "components"]).success().to_string();
+    assert!(out.contains("5 rows (0 made, 5 kept)"), "{out}");
+    assert_eq!(results(td, "runs/smoke/ablate/components/table.json"), t);
     for name in order {
         let p = &r["policies"][name];
         assert_eq!(p["map_per_step"].as_array().unwrap().len(), 11, "{name}");

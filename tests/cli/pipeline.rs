@@ -1,0 +1,89 @@
+//! `aod run` end to end on `configs/smoke.json`: every stage from nothing, the table at the
+//! end, then a second run that skips everything, then a run killed during DQN that continues
+//! without redoing the earlier stages and gives the same results as the uninterrupted one.
+
+use crate::util::TestDir;
+use serde_json::Value;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
+
+fn json(td: &TestDir, path: &str) -> Value {
+    serde_json::from_slice(&std::fs::read(td.join(path)).unwrap_or_else(|e| panic!("{path}: {e}"))).unwrap()
+}
+
+/// results.json without the fields that depend on timing.
+fn figures(td: &TestDir) -> Value {
+    let mut v = json(td, "runs/smoke/eval/results.json");
+    v.as_object_mut().unwrap().remove("speed");
+    for (_, p) in v["policies"].as_object_mut().unwrap() {
+        p.as_object_mut().unwrap().remove("steps_per_s");
+    }
+    v
+}
+
+#[test]
+fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
+    let td = TestDir::new();
+    let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
+    assert!(out.contains("run: 9 stages (9 run, 0 up to date)"), "{out}");
+    for policy in ["original", "random", "oracle", "dccl", "bc", "dqn"] {
+        assert!(out.lines().any(|l| l.starts_with(policy)), "the table lacks {policy}:\n{out}");
+    }
+    for f in [
+        "runs/smoke/config.json",
+        "runs/smoke/eval/results.json",
+        "runs/smoke/eval/episodes.json",
+        "runs/smoke/eval/episodes.mcap",
+        "runs/smoke/report/report.md",
+        "runs/smoke/report/figures/map_per_step.png",
+        "runs/smoke/policy-dccl/policy.bpk",
+    ] {
+        assert!(td.join(f).exists(), "{f} missing");
+    }
+    let back = aod::record::read_summary(&td.join("runs/smoke/eval/episodes.mcap")).unwrap();
+    assert!(back.images_decoded > 0 && back.messages.len() == 5, "{:?}", back.messages);
+    let first = figures(&td);
+    let p = &first["policies"];
+    assert!(p["oracle"]["map"].as_f64() >= p["original"]["map"].as_f64());
+    for stage in ["dataset", "detector", "cache", "experts", "bc", "dqn", "dccl", "eval", "report"] {
+        let s = json(&td, &format!("runs/smoke/stages/{stage}.json"));
+        assert_eq!(s["stage"], stage);
+        assert!(!td.join(format!("runs/smoke/stages/{stage}.started.json")).exists());
+    }
+
+    // Unchanged: nothing runs.
+    let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
+    assert!(out.contains("run: 9 stages (0 run, 9 up to date)"), "{out}");
+
+    // Killed during DQN (forced by --from), then run again: the stages before DQN are kept.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_aod"))
+        .args(["--config", SMOKE, "-q", "run", "--from", "dqn"])
+        .current_dir(td.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let started = td.join("runs/smoke/stages/dqn.started.json");
+    let t0 = Instant::now();
+    while !started.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(600), "DQN never started");
+        assert!(child.try_wait().unwrap().is_none(), "aod run ended before DQN started");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!td.join("runs/smoke/stages/dqn.json").exists(), "a killed stage is not stamped done");
+    let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
+    // dqn, then eval and report that read it; dccl does not read dqn and stays.
+    assert!(out.contains("run: 9 stages (3 run, 6 up to date)"), "{out}");
+    assert_eq!(figures(&td), first, "the continued run gives the uninterrupted run's results");
+
+    // A config change reruns what depends on it only.
+    let cfg = std::fs::read_to_string(SMOKE).unwrap().replace("\"step_cost\": 0.05", "\"step_cost\": 0.1");
+    td.write("smoke2.json", cfg);
+    let out = td.aod(&["--config", "smoke2.json", "-q", "run"]).success().to_string();
+    assert!(out.contains("run: 9 stages (3 run, 6 up to date)"), "dccl, eval, report: {out}");
+}
