@@ -219,6 +219,28 @@ pub fn train_dqn(
     }
 }
 
+/// The Double DQN targets of Eq. 4 for `batch`: `r + gamma * (1 - done) * Q_target(s', a*)` with
+/// `a* = argmax` of the online values over the valid actions of s'. `online_next` and
+/// `target_next` are the two networks' values of the batch's s', `[b * 7]` row-major.
+pub fn double_dqn_targets(
+    batch: &[Transition],
+    online_next: &[f32],
+    target_next: &[f32],
+    grid: &ViewGrid,
+    gamma: f32,
+) -> Vec<f32> {
+    batch
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let rows = i * Action::COUNT..(i + 1) * Action::COUNT;
+            let a_star = masked_argmax(&online_next[rows.clone()], grid.valid_actions(t.next.state));
+            let bootstrap = if t.done { 0.0 } else { gamma * target_next[rows][a_star.index()] };
+            t.reward + bootstrap
+        })
+        .collect()
+}
+
 /// The settings of one DQN run.
 struct Run<'a> {
     cfg: &'a ExperimentConfig,
@@ -322,15 +344,9 @@ fn run_dqn<M: QModel>(
             online_eval.q_values(inputs, emb, &next, plain).into_data().try_to_vec::<f32>().expect("floats");
         let target_next: Vec<f32> =
             target.q_values(inputs, emb, &next, plain).into_data().try_to_vec::<f32>().expect("floats");
-        let y: Vec<Vec<f32>> = batch
-            .iter()
-            .enumerate()
-            .map(|(i, t)| {
-                let row = |v: &[f32]| v[i * Action::COUNT..(i + 1) * Action::COUNT].to_vec();
-                let a_star = masked_argmax(&row(&online_next), grid.valid_actions(t.next.state));
-                let bootstrap = if t.done { 0.0 } else { q.gamma as f32 * row(&target_next)[a_star.index()] };
-                vec![t.reward + bootstrap]
-            })
+        let y: Vec<Vec<f32>> = double_dqn_targets(&batch, &online_next, &target_next, grid, q.gamma as f32)
+            .into_iter()
+            .map(|v| vec![v])
             .collect();
         let y = rows_tensor(&y, 1, &device);
         let actions: Vec<Action> = batch.iter().map(|t| t.action).collect();
@@ -429,6 +445,62 @@ mod tests {
     use super::*;
     use crate::grid::CameraState;
     use crate::metrics::{Detection, GtBox};
+
+    #[test]
+    fn double_dqn_target_by_hand() {
+        // A 2 x 1 x 2 grid without wrap: at (0, 0, 0) left, down, up and forward are invalid.
+        let grid = ViewGrid {
+            longitudes_deg: vec![0.0, 90.0],
+            wrap_longitude: false,
+            latitudes_deg: vec![45.0],
+            distances_m: vec![40.0, 80.0],
+        };
+        let corner = Observation { record: 0, state: CameraState::new(0, 0, 0), history: [None; 3] };
+        let t = |reward, done| Transition { obs: corner, action: Action::Right, reward, next: corner, done };
+        let batch = [t(1.0, false), t(-1.0, true)];
+        // Online values of s': `left` (invalid there) is the largest; of the valid ones (right,
+        // backward, stop) `backward` wins. The target net's value of `backward` is 0.5, of `left` 9.
+        let mut online = vec![0.0f32; 14];
+        online[Action::Left.index()] = 5.0;
+        online[Action::Backward.index()] = 2.0;
+        online[Action::Right.index()] = 1.0;
+        let mut target = vec![0.0f32; 14];
+        target[Action::Left.index()] = 9.0;
+        target[Action::Backward.index()] = 0.5;
+        target[Action::Right.index()] = 3.0; // the target net's own max is not used: Double DQN
+        let y = double_dqn_targets(&batch, &online, &target, &grid, 0.9);
+        assert!((y[0] - (1.0 + 0.9 * 0.5)).abs() < 1e-6, "{y:?}");
+        assert_eq!(y[1], -1.0, "no bootstrap at a terminal");
+    }
+
+    #[test]
+    fn the_target_network_only_changes_at_sync() {
+        let _rng = crate::backend::rng_lock();
+        let dev = crate::backend::training_device(crate::backend::BackendKind::Flex, 5);
+        let grid = ViewGrid::carla_aod();
+        let (c, h, w) = (4, 4, 4);
+        let table =
+            FeatureTable::from_parts((c, h, w), 100, (0..2 * 64).map(|i| (i % 7) as f32).collect(), vec![0.1; 200]);
+        let obs: Vec<Observation> =
+            (0..2).map(|r| Observation { record: r, state: CameraState::new(r, 1, 2), history: [None; 3] }).collect();
+        let mut online = Policy::new(c, 100, grid.n_views() + grid.n_scale(), &dev);
+        let target = online.valid();
+        let plain = target.devices()[0].clone();
+        let values =
+            |p: &Policy| p.forward(&batch_input(&table, &grid, &obs, &plain)).into_data().try_to_vec::<f32>().unwrap();
+        let before = values(&target);
+        // An optimizer step on the online network (training mode: BatchNorm statistics move too).
+        let mut optim = AdamConfig::new().init();
+        for _ in 0..3 {
+            let q = online.forward(&batch_input(&table, &grid, &obs, &dev));
+            let grads = GradientsParams::from_grads(q.powi_scalar(2).mean().backward(), &online);
+            online = optim.step(1e-2, online, grads);
+        }
+        assert_eq!(values(&target), before, "the target is an independent snapshot");
+        let synced = online.valid();
+        assert_ne!(values(&synced), before, "the online network moved");
+        assert_eq!(values(&synced), values(&online.valid()));
+    }
 
     #[test]
     fn double_dqn_learns_to_move_toward_the_better_views() {

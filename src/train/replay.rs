@@ -93,4 +93,20 @@ mod tests {
         assert_eq!(s1, s2);
         assert!(s1.iter().all(|x| x.obs.record >= 2));
     }
+
+    #[test]
+    fn sampling_is_uniform_over_the_held_transitions() {
+        let mut b = ReplayBuffer::new(4);
+        for r in 0..4 {
+            b.push(t(r));
+        }
+        let mut counts = [0usize; 4];
+        for x in b.sample(40_000, &mut StdRng::seed_from_u64(9)) {
+            counts[x.obs.record] += 1;
+        }
+        // 10,000 expected each; the binomial standard deviation is about 87: 5 sigma is 435.
+        for c in counts {
+            assert!(c.abs_diff(10_000) < 435, "{counts:?}");
+        }
+    }
 }

@@ -48,10 +48,16 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
 
     // The DCCL-style baseline: RL only from a fresh policy, five levels, the detection-score reward.
     let out = td.aod(&["--config", config, "-q", "train", "--stage", "dccl"]).success().to_string();
-    assert!(out.contains("dccl: 400 updates (6400 environment steps, encoder frozen, reward score_difference)"), "{out}");
+    assert!(
+        out.contains("dccl: 400 updates (6400 environment steps, encoder frozen, reward score_difference)"),
+        "{out}"
+    );
     let dccl_cfg = results(td, "runs/smoke/policy-dccl/config.json");
     assert_eq!(dccl_cfg["policy"]["feature_levels"], 5);
-    assert_eq!((dccl_cfg["policy"]["boxes_input"].as_bool(), dccl_cfg["policy"]["camera_input"].as_bool()), (Some(false), Some(false)));
+    assert_eq!(
+        (dccl_cfg["policy"]["boxes_input"].as_bool(), dccl_cfg["policy"]["camera_input"].as_bool()),
+        (Some(false), Some(false))
+    );
     assert_eq!(results(td, "runs/smoke/policy-dccl/metrics.json")["prediction_loss"], false);
 
     let out = td
@@ -99,7 +105,8 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     let out = td.aod(&["--config", config, "-q", "report"]).success().to_string();
     assert!(out.contains("runs/smoke/report/report.md"), "{out}");
     let md = std::fs::read_to_string(td.join("runs/smoke/report/report.md")).unwrap();
-    for name in ["original", "oracle", "dccl", "bc", "dqn", "figures/map_per_step.png", "figures/trajectories_dqn.png"] {
+    for name in ["original", "oracle", "dccl", "bc", "dqn", "figures/map_per_step.png", "figures/trajectories_dqn.png"]
+    {
         assert!(md.contains(name), "report.md lacks {name}");
     }
     for f in std::fs::read_dir(td.join("runs/smoke/report/figures")).unwrap() {
@@ -130,6 +137,8 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     assert_eq!(p["original"]["mean_steps"], 0.0);
     assert!(p["oracle"]["map"].as_f64().unwrap() >= p["original"]["map"].as_f64().unwrap());
     assert_eq!(p["oracle"]["gap_closed"], 1.0);
+    let (dqn, bc) = (p["dqn"]["map"].as_f64().unwrap(), p["bc"]["map"].as_f64().unwrap());
+    assert!(dqn >= bc - 0.05, "a short DQN run should not make the BC policy worse beyond noise: {dqn} < {bc}");
 
     // The same seed gives the same figures.
     td.aod(&["--config", config, "-q", "eval", "--speed-episodes", "0", "--out", "runs/smoke/eval2"]).success();
