@@ -4,10 +4,10 @@ use clap::{ArgAction, Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 
 /// Active object detection (AOD) from a UAV: a camera on a grid of views around a target
-/// area learns where to look so that a detector finds every vehicle. This version has the
-/// dataset stage (generate, validate and preview view-grid datasets), the mAP metrics, the
-/// FCOS-style detector, the feature cache with the mAP matrix, the A-star experts, behaviour
-/// cloning of the policy, and the evaluation against the baselines.
+/// area learns where to look so that a detector finds every vehicle. `aod run` runs every
+/// stage in order (dataset, detector, cache, A-star experts, behaviour cloning, Double DQN,
+/// the DCCL-style baseline, the evaluation with MCAP recording, the report); each stage is
+/// also a command of its own.
 #[derive(Debug, Parser)]
 #[command(name = "aod", version)]
 pub struct Cli {
@@ -43,7 +43,7 @@ pub enum Command {
     Dataset(DatasetArgs),
     /// Evaluate COCO-format detections against COCO-style ground truth (mAP@0.5, COCO mAP, per-class AP).
     Map(MapArgs),
-    /// Train one stage (the detector; the policy by behaviour cloning, then Double DQN) and evaluate it.
+    /// Train one stage (the detector; the policy by behaviour cloning, then Double DQN; the DCCL-style baseline) and evaluate it.
     Train(TrainArgs),
     /// Detect vehicles in one image with the trained detector: boxes as JSON, and drawn.
     Detect(DetectArgs),
