@@ -39,7 +39,7 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
 
     // Double DQN from the BC checkpoint, the encoder frozen (the smoke config: 400 updates).
     let out = td.aod(&["--config", config, "-q", "train", "--stage", "dqn"]).success().to_string();
-    assert!(out.contains("dqn: 400 updates (6400 environment steps, encoder frozen)"), "{out}");
+    assert!(out.contains("dqn: 400 updates (6400 environment steps, encoder frozen, reward eq5)"), "{out}");
     let dqn = results(td, "runs/smoke/policy-dqn/metrics.json");
     assert!((0.0..=1.0).contains(&dqn["best_validation_map"].as_f64().unwrap()));
     assert!(dqn["best_update"].as_u64().unwrap() >= 200, "the best of the DQN evaluations, not the BC start");
