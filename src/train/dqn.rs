@@ -1,5 +1,7 @@
 //! Double DQN fine-tuning (Section III-E, Eqs. 4 to 6), starting from the behaviour-cloning
-//! policy, over the cache environment of `env.rs`.
+//! policy, over the cache environment of `env.rs`; the same loop trains the DCCL-style
+//! baseline and the RL-only ablation rows from a fresh policy ([`RlSpec`] picks the reward and
+//! whether L_P joins the loss).
 //!
 //! The loop reads top to bottom, CleanRL-style: `n_envs` episodes step together (one batched
 //! forward picks their epsilon-greedy, masked actions), their transitions go to the replay
