@@ -352,3 +352,61 @@ pub fn markdown(t: &StudyTable) -> String {
     s.push_str(&format!("\n{}\n", t.note));
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_study_plans_the_paper_rows_at_the_ablation_budget() {
+        let mut cfg = ExperimentConfig::default();
+        cfg.ablate.gammas = vec![0.97, 0.99];
+        cfg.ablate.learning_rates = vec![0.01, 0.001, 0.0001];
+        let base = row_base(&cfg);
+        assert_eq!((base.bc.epochs, base.dqn.updates, base.dqn.finetune_encoder), (1, 10_000, false));
+        let (layers, cols, _) = plans(&cfg, &base, Study::Layers);
+        let levels: Vec<usize> = layers.iter().map(|p| p.cfg.policy.feature_levels).collect();
+        assert_eq!(levels, [1, 2, 3, 4, 5]);
+        assert!(layers.iter().all(|p| p.recipe == Recipe::BcThenDqn) && cols.contains(&"steps/s".to_string()));
+        let (comp, _, _) = plans(&cfg, &base, Study::Components);
+        let recipes: Vec<&Recipe> = comp.iter().map(|p| &p.recipe).collect();
+        assert_eq!(
+            recipes,
+            [
+                &Recipe::Original,
+                &Recipe::RlOnly { prediction_loss: false },
+                &Recipe::RlOnly { prediction_loss: true },
+                &Recipe::BcThenDqn,
+                &Recipe::BcThenDqn
+            ]
+        );
+        assert!(comp[4].cfg.dqn.finetune_encoder && comp[4].cfg.dqn.updates == cfg.ablate.finetune_updates);
+        let (grid, _, _) = plans(&cfg, &base, Study::Hparams);
+        let pairs: Vec<(f64, f64)> = grid.iter().map(|p| (p.cfg.dqn.gamma, p.cfg.dqn.learning_rate)).collect();
+        assert_eq!(pairs.len(), 6);
+        assert_eq!((pairs[0], pairs[5]), ((0.97, 0.01), (0.99, 0.0001)));
+        // Every row has its own folder, and the shared BC setting is the same across the grid.
+        let keys: std::collections::HashSet<&str> = grid.iter().map(|p| p.key.as_str()).collect();
+        assert_eq!(keys.len(), 6);
+        assert!(grid.iter().all(|p| p.cfg.bc == grid[0].cfg.bc && p.cfg.policy == grid[0].cfg.policy));
+    }
+
+    #[test]
+    fn the_markdown_table_has_a_line_per_row_and_dashes_for_missing_values() {
+        let row = |name: &str, map: Value| StudyRow {
+            name: name.into(),
+            values: [("mAP".to_string(), map), ("levels".to_string(), Value::from(2))].into_iter().collect(),
+        };
+        let t = StudyTable {
+            study: "layers".into(),
+            columns: vec!["levels".into(), "mAP".into()],
+            rows: vec![row("a", Value::from(0.65432)), row("b", Value::Null)],
+            note: "budget".into(),
+        };
+        let md = markdown(&t);
+        assert!(md.contains("| row | levels | mAP |"), "{md}");
+        assert!(md.contains("| a | 2 | 0.6543 |"), "{md}");
+        assert!(md.contains("| b | 2 | - |"), "{md}");
+        assert!(md.trim_end().ends_with("budget"));
+    }
+}
