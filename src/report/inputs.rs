@@ -45,28 +45,8 @@ fn speed_list<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<SpeedFigures
     })
 }
 
-/// One policy's figures (`policies.<name>`).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-pub struct PolicyFigures {
-    /// mAP@0.5 of the set of final images.
-    pub map: f64,
-    /// mAP@0.5 of the set at step t = 0..=max_steps.
-    pub map_per_step: Vec<f64>,
-    /// Mean moves per episode.
-    pub mean_steps: f64,
-    /// (policy - original) / (oracle - original); `None` when undefined.
-    pub gap_closed: Option<f64>,
-    /// Share of episodes that ended on a better image than they started on.
-    pub improved: f64,
-    /// Share that ended on an equally good one.
-    pub same: f64,
-    /// Share that ended on a worse one.
-    pub worse: f64,
-    /// Decisions per second of the evaluation loop over the cache (no detector).
-    pub steps_per_s: f64,
-    /// Episodes.
-    pub episodes: usize,
-}
+/// One policy's figures (`policies.<name>`): what `aod eval` writes.
+pub type PolicyFigures = crate::eval::PolicyResult;
 
 /// `speed`: the deployed loop (detector + policy) per thread count.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
