@@ -1,5 +1,5 @@
 //! Policy speed (the paper's Tables III and V): one decision at batch 1 and a batch of 256
-//! over the cache, for 1 and 5 FPN levels, and one behaviour-cloning step at batch 16 (F_t
+//! over the cache, for 1 and 5 FPN levels (a branch of the encoder per level), and one behaviour-cloning step at batch 16 (F_t
 //! and F_{t+1} encoded together). `cargo bench --bench policy`.
 
 use aod::backend::{BackendKind, device, training_device};
@@ -21,16 +21,16 @@ fn input(b: usize, channels: usize, dev: &Device) -> PolicyInput {
 fn bench_policy(c: &mut Criterion) {
     let dev = device(BackendKind::Flex, 0);
     for levels in [1, 5] {
-        let p = Policy::new(64 * levels, 100, 29, &dev);
+        let p = Policy::new(&vec![64; levels], 100, 29, &dev);
         let one = input(1, 64 * levels, &dev);
         c.bench_function(&format!("policy/decide_batch1_levels{levels}"), |b| b.iter(|| p.forward(&one).into_data()));
     }
-    let p = Policy::new(64, 100, 29, &dev);
+    let p = Policy::new(&[64], 100, 29, &dev);
     let many = input(256, 64, &dev);
     c.bench_function("policy/decide_batch256", |b| b.iter(|| p.forward(&many).into_data()));
 
     let ad = training_device(BackendKind::Flex, 0);
-    let mut model = Some(Policy::new(64, 100, 29, &ad));
+    let mut model = Some(Policy::new(&[64], 100, 29, &ad));
     let mut optim = AdamConfig::new().init();
     let x = input(16, 64, &ad);
     let next = Tensor::random([16, 64, 16, 20], Distribution::Normal(0.0, 1.0), &ad);

@@ -38,3 +38,46 @@ pub(crate) fn rng_lock() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
+
+/// While alive, this thread treats subnormal floats as zero (x86-64's MXCSR flush-to-zero and
+/// denormals-are-zero bits; a no-op elsewhere); dropping it restores the previous mode.
+///
+/// Long optimiser runs on small heads drift some values into the subnormal range, where every
+/// multiply takes a slow microcode path.
+// NOTE: MXCSR is per thread: this covers work on the calling thread only.
+pub struct FlushSubnormals {
+    #[cfg(target_arch = "x86_64")]
+    saved: u32,
+}
+
+/// MXCSR's flush-to-zero (bit 15) and denormals-are-zero (bit 6).
+#[cfg(target_arch = "x86_64")]
+const FTZ_DAZ: u32 = 0x8040;
+
+impl FlushSubnormals {
+    /// Switches the calling thread to flushing subnormals.
+    #[allow(deprecated)] // _mm_getcsr/_mm_setcsr: the replacement is inline assembly
+    pub fn on() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            // SAFETY: reading and setting MXCSR's FTZ and DAZ bits changes only how this
+            // thread's SSE/AVX arithmetic treats subnormals; no memory is involved.
+            let saved = unsafe { std::arch::x86_64::_mm_getcsr() };
+            unsafe { std::arch::x86_64::_mm_setcsr(saved | FTZ_DAZ) };
+            Self { saved }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        Self {}
+    }
+}
+
+impl Drop for FlushSubnormals {
+    #[allow(deprecated)]
+    fn drop(&mut self) {
+        // SAFETY: restores the mode saved by `on`.
+        #[cfg(target_arch = "x86_64")]
+        unsafe {
+            std::arch::x86_64::_mm_setcsr(self.saved)
+        };
+    }
+}

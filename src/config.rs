@@ -100,7 +100,7 @@ pub struct DqnConfig {
 impl Default for DqnConfig {
     fn default() -> Self {
         Self {
-            updates: 50_000,
+            updates: 150_000,
             finetune_encoder: false,
             n_envs: 16,
             batch_size: 16,
@@ -161,7 +161,7 @@ pub struct DcclConfig {
 
 impl Default for DcclConfig {
     fn default() -> Self {
-        Self { feature_levels: 5, updates: 50_000, finetune_encoder: false, score_threshold: 0.5, step_cost: 0.05 }
+        Self { feature_levels: 5, updates: 150_000, finetune_encoder: false, score_threshold: 0.5, step_cost: 0.05 }
     }
 }
 
@@ -185,7 +185,7 @@ impl Default for AblateConfig {
     fn default() -> Self {
         Self {
             bc_epochs: 1,
-            dqn_updates: 10_000,
+            dqn_updates: 30_000,
             finetune_updates: 1_000,
             gammas: vec![0.97, 0.98, 0.99],
             learning_rates: vec![0.01, 0.005, 0.001, 0.0005, 0.0001],

@@ -97,7 +97,10 @@ pub fn run(global: &GlobalArgs, args: &AblateArgs) -> Result<()> {
     for (i, plan) in plans.iter().enumerate() {
         let dir = out.join("rows").join(&plan.key);
         let row_path = dir.join("row.json");
-        let what = format!("{:?}", plan.recipe);
+        let what = match crate::policy::encoder::layout_tag(plan.cfg.policy.feature_levels) {
+            Some(tag) => format!("{:?}, {tag}", plan.recipe),
+            None => format!("{:?}", plan.recipe),
+        };
         if !args.force && row_path.exists() {
             let f: RowFile = crate::fsutil::read_json_file(&row_path)?;
             if f.config == plan.cfg && f.what == what {
@@ -252,7 +255,7 @@ fn make_row(
         Recipe::RlOnly { prediction_loss } => {
             let device =
                 crate::backend::training_device(cfg.detector.backend, crate::world::mix_seed(&[cfg.seed, 0xAB]));
-            let start = Policy::new(table.channels, table.box_values, grid.n_views() + grid.n_scale(), &device);
+            let start = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), &device);
             let inputs = rl.inputs(&table);
             let spec = RlSpec { prediction_loss, ..RlSpec::paper(cfg, &inputs.world) };
             Some(train_dqn(cfg, start, &spec, &inputs, &PolicyFiles::new(&dir.join("dqn")), None, quiet)?.0)
@@ -363,7 +366,7 @@ mod tests {
         cfg.ablate.gammas = vec![0.97, 0.99];
         cfg.ablate.learning_rates = vec![0.01, 0.001, 0.0001];
         let base = row_base(&cfg);
-        assert_eq!((base.bc.epochs, base.dqn.updates, base.dqn.finetune_encoder), (1, 10_000, false));
+        assert_eq!((base.bc.epochs, base.dqn.updates, base.dqn.finetune_encoder), (1, 30_000, false));
         let (layers, cols, _) = plans(&cfg, &base, Study::Layers);
         let levels: Vec<usize> = layers.iter().map(|p| p.cfg.policy.feature_levels).collect();
         assert_eq!(levels, [1, 2, 3, 4, 5]);

@@ -161,7 +161,16 @@ fn fingerprint_key(cfg: &ExperimentConfig, stage: RunStage, done: &[String], eva
             "record_episodes": eval.record_episodes,
         }),
     };
-    json!({ "base": base, "own": own })
+    let mut key = json!({ "base": base, "own": own });
+    let levels = match stage {
+        RunStage::Bc | RunStage::Dqn => Some(cfg.policy.feature_levels),
+        RunStage::Dccl => Some(cfg.dccl.feature_levels),
+        _ => None,
+    };
+    if let Some(tag) = levels.and_then(crate::policy::encoder::layout_tag) {
+        key["encoder"] = json!(tag);
+    }
+    key
 }
 
 /// Runs one stage through its command; true when its output was found in place instead.
@@ -205,4 +214,42 @@ fn run_stage(
         RunStage::Report => super::report::run(sub, &ReportArgs { out: None })?,
     }
     Ok(false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn eval_args() -> EvalArgs {
+        EvalArgs {
+            max_steps: 10,
+            policy: None,
+            dataset: None,
+            out: None,
+            speed_episodes: 16,
+            record: None,
+            record_episodes: 2,
+            record_policy: None,
+        }
+    }
+
+    #[test]
+    fn multi_level_policies_carry_the_encoder_layout_in_their_fingerprint() {
+        let mut cfg = ExperimentConfig::default();
+        let done: Vec<String> = RunStage::ALL.iter().map(|s| format!("fp-{}", s.name())).collect();
+        let key = |cfg: &ExperimentConfig, stage| fingerprint_key(cfg, stage, &done, &eval_args());
+        // One level: the key of the first release, so its checkpoints stay up to date.
+        cfg.policy.feature_levels = 1;
+        let one = key(&cfg, RunStage::Bc);
+        assert!(one.get("encoder").is_none());
+        cfg.policy.feature_levels = 2;
+        let two = key(&cfg, RunStage::Bc);
+        assert_eq!(two["encoder"], "a branch per level");
+        assert_ne!(one, two);
+        assert_eq!(key(&cfg, RunStage::Dqn)["encoder"], "a branch per level");
+        // DCCL reads its own level count; the detector never has the tag.
+        cfg.dccl.feature_levels = 5;
+        assert_eq!(key(&cfg, RunStage::Dccl)["encoder"], "a branch per level");
+        assert!(key(&cfg, RunStage::Detector).get("encoder").is_none());
+    }
 }

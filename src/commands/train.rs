@@ -186,7 +186,7 @@ fn train_dccl_stage(cfg: &ExperimentConfig, global: &GlobalArgs, args: &TrainArg
     let table = FeatureTable::for_policy(&rl.cache, &cfg.policy)?;
     let grid = &rl.cache.header.grid;
     let device = crate::backend::training_device(cfg.detector.backend, crate::world::mix_seed(&[cfg.seed, 0xDC]));
-    let start = Policy::new(table.channels, table.box_values, grid.n_views() + grid.n_scale(), &device);
+    let start = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), &device);
     let inputs = rl.inputs(&table);
     let dir = args.out.clone().unwrap_or_else(|| cfg.run_dir().join("policy-dccl"));
     let files = PolicyFiles::new(&dir);

@@ -243,9 +243,10 @@ pub fn rollout(world: &EvalWorld, scenarios: &[usize], chooser: &mut Chooser, ma
                         })
                         .collect();
                     let values = match embeddings {
-                        Some(emb) => {
-                            policy.head(embedding_tensor(emb, &obs, device), &side_input(table, g, &obs, device))
-                        }
+                        Some(emb) => policy.head(
+                            embedding_tensor(emb, policy.embedding_width(), &obs, device),
+                            &side_input(table, g, &obs, device),
+                        ),
                         None => policy.forward(&batch_input(table, g, &obs, device)),
                     };
                     let v: Vec<f32> = values.into_data().try_to_vec::<f32>().expect("float values");

@@ -87,6 +87,8 @@ pub fn concat_levels(maps: &[&[f32]], shapes: &[LevelShape], out: &mut [f32]) {
 pub struct FeatureTable {
     /// Channels of F_t after concatenating the levels.
     pub channels: usize,
+    /// Channels of each level, in the order they are concatenated.
+    pub level_channels: Vec<usize>,
     /// Height of F_t (the shallowest level's).
     pub height: usize,
     /// Width of F_t (the shallowest level's).
@@ -110,7 +112,8 @@ impl FeatureTable {
             h.levels.len()
         );
         let (height, width) = (h.levels[0].height, h.levels[0].width);
-        let channels: usize = h.levels[..levels].iter().map(|l| l.channels).sum();
+        let level_channels: Vec<usize> = h.levels[..levels].iter().map(|l| l.channels).collect();
+        let channels: usize = level_channels.iter().sum();
         let per = channels * height * width;
         let n = h.n_records();
         let mut features = vec![0.0f32; n * per];
@@ -121,7 +124,16 @@ impl FeatureTable {
             let maps: Vec<&[f32]> = rec.levels[..levels].iter().map(Vec::as_slice).collect();
             concat_levels(&maps, &h.levels[..levels], &mut features[r * per..(r + 1) * per]);
         }
-        Ok(Self { channels, height, width, box_values: h.box_values, camera_input: true, features, boxes })
+        Ok(Self {
+            channels,
+            level_channels,
+            height,
+            width,
+            box_values: h.box_values,
+            camera_input: true,
+            features,
+            boxes,
+        })
     }
 
     /// The inputs a policy trained with `policy` reads from `cache`: its levels, and D_t and
@@ -140,8 +152,8 @@ impl FeatureTable {
         if self.camera_input { camera_one_hot(grid, s) } else { vec![0.0; grid.n_views() + grid.n_scale()] }
     }
 
-    /// A table from its parts: `features` holds `[channels, height, width]` per record, `boxes`
-    /// `box_values` per record.
+    /// A table of one level from its parts: `features` holds `[channels, height, width]` per
+    /// record, `boxes` `box_values` per record.
     ///
     /// # Panics
     /// If the lengths do not agree.
@@ -154,7 +166,21 @@ impl FeatureTable {
         let per = channels * height * width;
         assert!(per > 0 && features.len().is_multiple_of(per), "features of whole records");
         assert_eq!(features.len() / per * box_values, boxes.len(), "one D_t per record");
-        Self { channels, height, width, box_values, camera_input: true, features, boxes }
+        Self {
+            channels,
+            level_channels: vec![channels],
+            height,
+            width,
+            box_values,
+            camera_input: true,
+            features,
+            boxes,
+        }
+    }
+
+    /// Width of encoder(F_t) for this table's levels: 256 per level.
+    pub fn embedding_width(&self) -> usize {
+        super::encoder::BRANCH_WIDTH * self.level_channels.len()
     }
 
     /// Number of records.
@@ -219,9 +245,6 @@ pub fn batch_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], d
     }
 }
 
-/// Width of encoder(F_t).
-pub const EMBEDDING: usize = 256;
-
 /// The policy input of a batch without F_t (a `[b, 1, 1, 1]` placeholder): for
 /// [`Policy::head`](super::Policy::head) on precomputed embeddings.
 pub fn side_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], device: &Device) -> PolicyInput {
@@ -236,13 +259,13 @@ pub fn side_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], de
     }
 }
 
-/// The `[b, 256]` rows of `embeddings` (one [`EMBEDDING`]-wide row per record) for `obs`.
-pub fn embedding_tensor(embeddings: &[f32], obs: &[Observation], device: &Device) -> Tensor<2> {
-    let mut data = Vec::with_capacity(obs.len() * EMBEDDING);
+/// The `[b, width]` rows of `embeddings` (one `width`-wide row per record) for `obs`.
+pub fn embedding_tensor(embeddings: &[f32], width: usize, obs: &[Observation], device: &Device) -> Tensor<2> {
+    let mut data = Vec::with_capacity(obs.len() * width);
     for o in obs {
-        data.extend_from_slice(&embeddings[o.record * EMBEDDING..(o.record + 1) * EMBEDDING]);
+        data.extend_from_slice(&embeddings[o.record * width..(o.record + 1) * width]);
     }
-    Tensor::from_data(TensorData::new(data, [obs.len(), EMBEDDING]), device)
+    Tensor::from_data(TensorData::new(data, [obs.len(), width]), device)
 }
 
 /// The `[b, 7]` mask tensor of a batch of observations.

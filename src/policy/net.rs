@@ -1,9 +1,10 @@
 //! The policy network of Section III-C (Fig. 3): encoder(F_t) -> 256, D_t -> 32, C_t -> 32,
 //! HA_t -> 32, concatenated 352 -> 128 -> 7 (one value per action: logits for behaviour
 //! cloning, Q-values for DQN); and the action predictor, encoder(F_t) and encoder(F_{t+1})
-//! concatenated 512 -> 128 -> 7 (L_P of Eq. 1, training only).
+//! concatenated 512 -> 128 -> 7 (L_P of Eq. 1, training only). With L levels the encoder gives
+//! 256 L values (one branch per level), so the head reads 256 L + 96 and the predictor 512 L.
 
-use super::encoder::{ENCODER_CHANNELS, Encoder};
+use super::encoder::Encoder;
 use crate::grid::Action;
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
@@ -43,9 +44,9 @@ pub struct PolicyHeads {
 }
 
 impl PolicyHeads {
-    /// Fresh heads for `box_values` values of D_t and a camera one-hot of `camera_values`.
-    pub fn new(box_values: usize, camera_values: usize, device: &Device) -> Self {
-        let emb = ENCODER_CHANNELS[ENCODER_CHANNELS.len() - 1];
+    /// Fresh heads for an encoder output of `emb` values, `box_values` values of D_t and a
+    /// camera one-hot of `camera_values`.
+    pub fn new(emb: usize, box_values: usize, camera_values: usize, device: &Device) -> Self {
         let n = Action::COUNT;
         Self {
             fc_boxes: LinearConfig::new(box_values, EMBED).init(device),
@@ -61,19 +62,19 @@ impl PolicyHeads {
     /// The head on an encoded F_t (the input's `features` are not read).
     ///
     /// # Shapes
-    /// encoded `[b, 256]` + the other inputs -> `[b, 7]`
+    /// encoded `[b, 256 L]` + the other inputs -> `[b, 7]`
     pub fn forward(&self, encoded: Tensor<2>, input: &PolicyInput) -> Tensor<2> {
         let d = relu(self.fc_boxes.forward(input.boxes.clone()));
         let c = relu(self.fc_camera.forward(input.camera.clone()));
         let h = relu(self.fc_history.forward(input.history.clone()));
-        let x = Tensor::cat(vec![encoded, d, c, h], 1); // [b, 352]
+        let x = Tensor::cat(vec![encoded, d, c, h], 1); // [b, 256 L + 96]
         self.fc_out.forward(relu(self.fc_hidden.forward(x)))
     }
 
     /// The action predictor on encoded F_t and F_{t+1}.
     ///
     /// # Shapes
-    /// `[b, 256]`, `[b, 256]` -> `[b, 7]`
+    /// `[b, 256 L]`, `[b, 256 L]` -> `[b, 7]`
     pub fn predict_action(&self, now: Tensor<2>, next: Tensor<2>) -> Tensor<2> {
         self.pred_out.forward(relu(self.pred_hidden.forward(Tensor::cat(vec![now, next], 1))))
     }
@@ -87,10 +88,17 @@ pub struct Policy {
 }
 
 impl Policy {
-    /// A fresh policy for `in_channels`-channel features, `box_values` values of D_t and a
-    /// camera one-hot of `camera_values`.
-    pub fn new(in_channels: usize, box_values: usize, camera_values: usize, device: &Device) -> Self {
-        Self { encoder: Encoder::new(in_channels, device), heads: PolicyHeads::new(box_values, camera_values, device) }
+    /// A fresh policy for F_t made of levels of `level_channels` channels each, `box_values`
+    /// values of D_t and a camera one-hot of `camera_values`.
+    pub fn new(level_channels: &[usize], box_values: usize, camera_values: usize, device: &Device) -> Self {
+        let encoder = Encoder::new(level_channels, device);
+        let heads = PolicyHeads::new(encoder.width(), box_values, camera_values, device);
+        Self { encoder, heads }
+    }
+
+    /// Width of encoder(F_t): 256 per level.
+    pub fn embedding_width(&self) -> usize {
+        self.encoder.width()
     }
 
     /// A policy from an encoder and heads.
@@ -104,7 +112,7 @@ impl Policy {
     }
 
     /// # Shapes
-    /// `[b, c, h, w]` -> `[b, 256]`
+    /// `[b, c, h, w]` -> `[b, 256 L]`
     pub fn encode(&self, features: Tensor<4>) -> Tensor<2> {
         self.encoder.forward(features)
     }
@@ -112,7 +120,7 @@ impl Policy {
     /// The head on an already encoded F_t.
     ///
     /// # Shapes
-    /// encoded `[b, 256]` + the other inputs -> `[b, 7]`
+    /// encoded `[b, 256 L]` + the other inputs -> `[b, 7]`
     pub fn head(&self, encoded: Tensor<2>, input: &PolicyInput) -> Tensor<2> {
         self.heads.forward(encoded, input)
     }
@@ -126,7 +134,7 @@ impl Policy {
     /// The action predictor on encoded F_t and F_{t+1}.
     ///
     /// # Shapes
-    /// `[b, 256]`, `[b, 256]` -> `[b, 7]`
+    /// `[b, 256 L]`, `[b, 256 L]` -> `[b, 7]`
     pub fn predict_action(&self, now: Tensor<2>, next: Tensor<2>) -> Tensor<2> {
         self.heads.predict_action(now, next)
     }
@@ -142,7 +150,7 @@ mod tests {
     fn shapes_of_the_encoder_the_head_and_the_predictor() {
         let _rng = crate::backend::rng_lock();
         let dev = device(BackendKind::Flex, 1);
-        let p = Policy::new(64, 100, 29, &dev);
+        let p = Policy::new(&[64], 100, 29, &dev);
         let b = 3;
         let input = PolicyInput {
             features: Tensor::random([b, 64, 16, 20], Distribution::Normal(0.0, 1.0), &dev),
@@ -158,9 +166,29 @@ mod tests {
         assert_eq!(p.heads.fc_hidden.weight.val().dims(), [352, HIDDEN]);
         assert_eq!(p.heads.fc_out.weight.val().dims(), [HIDDEN, 7]);
         assert_eq!(p.heads.pred_hidden.weight.val().dims(), [512, HIDDEN]);
-        // Five concatenated levels (320 channels) and the quarter-hemisphere camera (10 + 5).
-        let p5 = Policy::new(320, 100, 15, &dev);
+        // Five concatenated levels (320 channels) and the quarter-hemisphere camera (10 + 5):
+        // a branch per level, 5 x 256 values, a head of 1280 + 96.
+        let p5 = Policy::new(&[64; 5], 100, 15, &dev);
         let f = Tensor::random([2, 320, 16, 20], Distribution::Normal(0.0, 1.0), &dev);
-        assert_eq!(p5.encode(f).dims(), [2, 256]);
+        assert_eq!(p5.embedding_width(), 1280);
+        assert_eq!(p5.encode(f).dims(), [2, 1280]);
+        assert_eq!(p5.heads.fc_hidden.weight.val().dims(), [1280 + 96, HIDDEN]);
+        assert_eq!(p5.heads.pred_hidden.weight.val().dims(), [2560, HIDDEN]);
+    }
+
+    #[test]
+    fn each_level_has_its_own_branch() {
+        let _rng = crate::backend::rng_lock();
+        let dev = device(BackendKind::Flex, 1);
+        let p = Policy::new(&[8, 4], 100, 29, &dev).valid();
+        let a = Tensor::<4>::random([1, 8, 16, 16], Distribution::Normal(0.0, 1.0), &dev);
+        let b = Tensor::<4>::random([1, 4, 16, 16], Distribution::Normal(0.0, 1.0), &dev);
+        let b2 = Tensor::<4>::random([1, 4, 16, 16], Distribution::Normal(0.0, 1.0), &dev);
+        let e1: Vec<f32> = p.encode(Tensor::cat(vec![a.clone(), b], 1)).into_data().try_to_vec::<f32>().unwrap();
+        let e2: Vec<f32> = p.encode(Tensor::cat(vec![a, b2], 1)).into_data().try_to_vec::<f32>().unwrap();
+        // Changing the second level's map leaves the first branch's 256 values as they were
+        // and changes the second's.
+        assert_eq!(e1[..256], e2[..256]);
+        assert!(e1[256..].iter().zip(&e2[256..]).any(|(x, y)| (x - y).abs() > 1e-6));
     }
 }

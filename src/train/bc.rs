@@ -136,9 +136,17 @@ pub fn load_policy(
 ) -> Result<(Policy, ExperimentConfig)> {
     let files = PolicyFiles::new(dir);
     let cfg = ExperimentConfig::load(&files.config())?;
-    let policy = Policy::new(table.channels, table.box_values, grid.n_views() + grid.n_scale(), device)
+    let levels = table.level_channels.len();
+    let hint = if levels > 1 {
+        format!(
+            " (a {levels}-level policy has an encoder branch per level; one trained before that layout must be retrained)"
+        )
+    } else {
+        String::new()
+    };
+    let policy = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), device)
         .try_load_file(files.weights())
-        .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.weights().display()))?;
+        .map_err(|e| anyhow::anyhow!("loading {}: {e:?}{hint}", files.weights().display()))?;
     Ok((policy, cfg))
 }
 
@@ -243,7 +251,7 @@ pub fn train_bc(
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, 0xBC]));
     let plain = crate::backend::device(cfg.detector.backend, cfg.seed);
     let camera_values = grid.n_views() + grid.n_scale();
-    let mut policy = Policy::new(table.channels, table.box_values, camera_values, &device);
+    let mut policy = Policy::new(&table.level_channels, table.box_values, camera_values, &device);
     let mut optim = AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(b.weight_decay as f32))).init();
     let mut state = BcState { epochs_done: 0, steps: 0, epochs: Vec::new() };
     if resume && files.state().exists() {

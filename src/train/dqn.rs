@@ -26,8 +26,7 @@ use crate::config::ExperimentConfig;
 use crate::eval::{Chooser, EvalWorld, rollout, score};
 use crate::grid::{Action, ViewGrid};
 use crate::policy::input::{
-    EMBEDDING, FeatureTable, Observation, batch_input, embedding_tensor, mask_tensor, masked_argmax, rows_tensor,
-    side_input,
+    FeatureTable, Observation, batch_input, embedding_tensor, mask_tensor, masked_argmax, rows_tensor, side_input,
 };
 use crate::policy::{Policy, PolicyHeads};
 use crate::world::mix_seed;
@@ -107,9 +106,9 @@ pub struct DqnReport {
     pub updates_per_s: f64,
 }
 
-/// Every record's encoder(F_t) under `policy` (eval mode), `[n_records * 256]`.
+/// Every record's encoder(F_t) under `policy` (eval mode), `[n_records * 256 L]`.
 pub fn embed_all(policy: &Policy, table: &FeatureTable, device: &Device) -> Vec<f32> {
-    let mut out = Vec::with_capacity(table.len() * EMBEDDING);
+    let mut out = Vec::with_capacity(table.len() * policy.embedding_width());
     let all: Vec<usize> = (0..table.len()).collect();
     for chunk in all.chunks(128) {
         let e = policy.encode(table.features_tensor(chunk, device));
@@ -169,7 +168,7 @@ impl QModel for Policy {
         let input = batch_input(inputs.table, inputs.grid, now, device);
         let next_records: Vec<usize> = next.iter().map(|o| o.record).collect();
         let both = Tensor::cat(vec![input.features.clone(), inputs.table.features_tensor(&next_records, device)], 0);
-        let enc = self.encode(both); // [2b, 256]
+        let enc = self.encode(both); // [2b, 256 L]
         let (en, ex) = (enc.clone().narrow(0, 0, b), enc.narrow(0, b, b));
         (self.head(en.clone(), &input), self.predict_action(en, ex))
     }
@@ -178,7 +177,8 @@ impl QModel for Policy {
 impl QModel for PolicyHeads {
     fn q_values(&self, inputs: &DqnInputs, emb: Option<&[f32]>, obs: &[Observation], device: &Device) -> Tensor<2> {
         let emb = emb.expect("frozen-encoder DQN has embeddings");
-        self.forward(embedding_tensor(emb, obs, device), &side_input(inputs.table, inputs.grid, obs, device))
+        let width = inputs.table.embedding_width();
+        self.forward(embedding_tensor(emb, width, obs, device), &side_input(inputs.table, inputs.grid, obs, device))
     }
 
     fn q_and_prediction(
@@ -190,7 +190,8 @@ impl QModel for PolicyHeads {
         device: &Device,
     ) -> (Tensor<2>, Tensor<2>) {
         let emb = emb.expect("frozen-encoder DQN has embeddings");
-        let (en, ex) = (embedding_tensor(emb, now, device), embedding_tensor(emb, next, device));
+        let width = inputs.table.embedding_width();
+        let (en, ex) = (embedding_tensor(emb, width, now, device), embedding_tensor(emb, width, next, device));
         (self.forward(en.clone(), &side_input(inputs.table, inputs.grid, now, device)), self.predict_action(en, ex))
     }
 }
@@ -207,6 +208,7 @@ pub fn train_dqn(
     max_updates: Option<usize>,
     quiet: bool,
 ) -> Result<(Policy, DqnReport)> {
+    let _ftz = crate::backend::FlushSubnormals::on();
     let plain = crate::backend::device(cfg.detector.backend, cfg.seed);
     let run = Run { cfg, spec, inputs, files, max_updates, quiet, plain: &plain };
     if cfg.dqn.finetune_encoder {
@@ -421,7 +423,7 @@ fn run_dqn<M: QModel>(
     pb.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
     let best_policy =
-        Policy::new(inputs.table.channels, inputs.table.box_values, grid.n_views() + grid.n_scale(), plain)
+        Policy::new(&inputs.table.level_channels, inputs.table.box_values, grid.n_views() + grid.n_scale(), plain)
             .try_load_file(files.weights())
             .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.weights().display()))?;
     let report = DqnReport {
@@ -485,7 +487,7 @@ mod tests {
             FeatureTable::from_parts((c, h, w), 100, (0..2 * 64).map(|i| (i % 7) as f32).collect(), vec![0.1; 200]);
         let obs: Vec<Observation> =
             (0..2).map(|r| Observation { record: r, state: CameraState::new(r, 1, 2), history: [None; 3] }).collect();
-        let mut online = Policy::new(c, 100, grid.n_views() + grid.n_scale(), &dev);
+        let mut online = Policy::new(&[c], 100, grid.n_views() + grid.n_scale(), &dev);
         let target = online.valid();
         let plain = target.devices()[0].clone();
         let values =
@@ -538,7 +540,7 @@ mod tests {
         cfg.dqn.target_every_steps = 100;
         cfg.dqn.max_steps = 5;
         let dev = crate::backend::training_device(cfg.detector.backend, 3);
-        let bc = Policy::new(c, 100, grid.n_views() + grid.n_scale(), &dev);
+        let bc = Policy::new(&[c], 100, grid.n_views() + grid.n_scale(), &dev);
         let dir = tempfile::tempdir().unwrap();
         let files = PolicyFiles::new(dir.path());
         let spec = RlSpec::paper(&cfg, &inputs.world);
@@ -550,7 +552,7 @@ mod tests {
         let emb = embed_all(&policy, &table, &plain);
         let obs = [Observation { record: 0, state: CameraState::new(0, 0, 0), history: [None; 3] }];
         let q: Vec<f32> = policy
-            .head(embedding_tensor(&emb, &obs, &plain), &side_input(&table, &grid, &obs, &plain))
+            .head(embedding_tensor(&emb, 256, &obs, &plain), &side_input(&table, &grid, &obs, &plain))
             .into_data()
             .try_to_vec::<f32>()
             .unwrap();
