@@ -327,7 +327,7 @@ pub struct DetectorConfig {
     pub final_lr_fraction: f64,
     /// Adam weight decay (L2 added to the gradient, as PyTorch's Adam).
     pub weight_decay: f64,
-    /// Gradient clipping by global norm (0 = off).
+    /// Gradient clipping by norm, per parameter tensor as burn clips (0 = off).
     pub grad_clip_norm: f64,
     /// Probability of a horizontal flip per training image.
     pub hflip_probability: f64,
