@@ -315,7 +315,10 @@ fn shared_bc(
     {
         return Ok(crate::train::bc::load_policy(&own.dir, table, grid, &device)?.0);
     }
-    let key = serde_json::to_string(&(&cfg.bc, &cfg.policy, cfg.seed))?;
+    let mut key = serde_json::to_string(&(&cfg.bc, &cfg.policy, cfg.seed))?;
+    if let Some(tag) = crate::policy::encoder::layout_tag(cfg.policy.feature_levels) {
+        key.push_str(tag); // not a BC policy of the earlier layout
+    }
     let sum = crate::fsutil::checksum_bytes(key.as_bytes());
     let dir: PathBuf = row_dir.parent().context("rows live in a folder")?.join(format!("bc-{sum}"));
     let files = PolicyFiles::new(&dir);
