@@ -285,8 +285,8 @@ fn render(
     );
     let _ = writeln!(
         md,
-        "- Policies are trained with the run's own budgets (its config), smaller than the paper's (150,000 \
-         RL steps; 6 h of imitation and 5 h of RL on a GPU); `dccl`, where present, is our DCCL-style \
+        "- Policies are trained with the run's own budgets (its config; the paper's: 150,000 RL steps, 6 h \
+         of imitation and 5 h of RL on a GPU); `dccl`, where present, is our DCCL-style \
          re-implementation, not the authors' code.\n"
     );
 
