@@ -81,3 +81,22 @@ impl Drop for FlushSubnormals {
         };
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn subnormal_results_are_flushed_while_the_guard_lives() {
+        let product = || std::hint::black_box(1.0e-30f32) * std::hint::black_box(1.0e-10f32);
+        assert!(product() > 0.0 && !product().is_normal(), "1e-40 is subnormal");
+        {
+            let _ftz = FlushSubnormals::on();
+            assert_eq!(product(), 0.0);
+            // Subnormal inputs count as zero too.
+            assert_eq!(std::hint::black_box(1.0e-40f32) * std::hint::black_box(2.0f32), 0.0);
+        }
+        assert!(product() > 0.0, "the mode is restored on drop");
+    }
+}
