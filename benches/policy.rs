@@ -1,6 +1,7 @@
 //! Policy speed (the paper's Tables III and V): one decision at batch 1 and a batch of 256
-//! over the cache, for 1 and 5 FPN levels (a branch of the encoder per level), and one behaviour-cloning step at batch 16 (F_t
-//! and F_{t+1} encoded together). `cargo bench --bench policy`.
+//! over the cache, for 1 and 5 FPN levels (a branch of the encoder per level), and one
+//! behaviour-cloning step at batch 16 (F_t and F_{t+1} encoded together).
+//! `cargo bench --bench policy`.
 
 use aod::backend::{BackendKind, device, training_device};
 use aod::policy::net::{HISTORY, Policy, PolicyInput};

@@ -147,7 +147,7 @@ impl Encoder {
     /// `[b, sum of level channels, h, w]` (h, w >= 4) -> `[b, 256 * levels]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
         if self.deeper.is_empty() {
-            return self.branch(&self.blocks, x);
+            return self.branch(&self.blocks, x); // the paper's one level: no slicing, no concatenation
         }
         let branches = std::iter::once(self.blocks.as_slice()).chain(self.deeper.iter().map(|b| b.blocks.as_slice()));
         let mut c0 = 0;

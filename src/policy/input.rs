@@ -85,8 +85,6 @@ pub fn concat_levels(maps: &[&[f32]], shapes: &[LevelShape], out: &mut [f32]) {
 
 /// Every record's F_t and D_t, in memory, ready to batch.
 pub struct FeatureTable {
-    /// Channels of F_t after concatenating the levels.
-    pub channels: usize,
     /// Channels of each level, in the order they are concatenated.
     pub level_channels: Vec<usize>,
     /// Height of F_t (the shallowest level's).
@@ -124,16 +122,7 @@ impl FeatureTable {
             let maps: Vec<&[f32]> = rec.levels[..levels].iter().map(Vec::as_slice).collect();
             concat_levels(&maps, &h.levels[..levels], &mut features[r * per..(r + 1) * per]);
         }
-        Ok(Self {
-            channels,
-            level_channels,
-            height,
-            width,
-            box_values: h.box_values,
-            camera_input: true,
-            features,
-            boxes,
-        })
+        Ok(Self { level_channels, height, width, box_values: h.box_values, camera_input: true, features, boxes })
     }
 
     /// The inputs a policy trained with `policy` reads from `cache`: its levels, and D_t and
@@ -166,16 +155,12 @@ impl FeatureTable {
         let per = channels * height * width;
         assert!(per > 0 && features.len().is_multiple_of(per), "features of whole records");
         assert_eq!(features.len() / per * box_values, boxes.len(), "one D_t per record");
-        Self {
-            channels,
-            level_channels: vec![channels],
-            height,
-            width,
-            box_values,
-            camera_input: true,
-            features,
-            boxes,
-        }
+        Self { level_channels: vec![channels], height, width, box_values, camera_input: true, features, boxes }
+    }
+
+    /// Channels of F_t after concatenating the levels.
+    pub fn channels(&self) -> usize {
+        self.level_channels.iter().sum()
     }
 
     /// Width of encoder(F_t) for this table's levels: 256 per level.
@@ -185,7 +170,7 @@ impl FeatureTable {
 
     /// Number of records.
     pub fn len(&self) -> usize {
-        self.features.len() / (self.channels * self.height * self.width)
+        self.features.len() / (self.channels() * self.height * self.width)
     }
 
     /// Whether the table has no record.
@@ -195,7 +180,7 @@ impl FeatureTable {
 
     /// F_t of record `r`, `[channels, height, width]`.
     pub fn features(&self, r: usize) -> &[f32] {
-        let per = self.channels * self.height * self.width;
+        let per = self.channels() * self.height * self.width;
         &self.features[r * per..(r + 1) * per]
     }
 
@@ -206,11 +191,12 @@ impl FeatureTable {
 
     /// A `[b, channels, height, width]` tensor of the records `rs`.
     pub fn features_tensor(&self, rs: &[usize], device: &Device) -> Tensor<4> {
-        let mut data = Vec::with_capacity(rs.len() * self.channels * self.height * self.width);
+        let channels = self.channels();
+        let mut data = Vec::with_capacity(rs.len() * channels * self.height * self.width);
         for &r in rs {
             data.extend_from_slice(self.features(r));
         }
-        Tensor::from_data(TensorData::new(data, [rs.len(), self.channels, self.height, self.width]), device)
+        Tensor::from_data(TensorData::new(data, [rs.len(), channels, self.height, self.width]), device)
     }
 }
 
