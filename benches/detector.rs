@@ -7,7 +7,7 @@ use aod::config::DetectorConfig;
 use aod::detector::decode::DecodeConfig;
 use aod::detector::detect;
 use aod::detector::levels::level_specs;
-use aod::detector::loss::fcos_loss;
+use aod::detector::loss::{BoxLossWeighting, fcos_loss};
 use aod::detector::model::{Fcos, images_to_tensor};
 use aod::detector::targets::assign_targets;
 use burn::optim::{AdamConfig, GradientsParams};
@@ -32,7 +32,7 @@ fn bench_detector(c: &mut Criterion) {
         b.iter(|| {
             let m = train_model.take().expect("model");
             let out = m.forward(images_to_tensor(&batch, &ad));
-            let loss = fcos_loss(&out.head, &targets, 0.25, 2.0, &ad);
+            let loss = fcos_loss(&out.head, &targets, 0.25, 2.0, BoxLossWeighting::Uniform, &ad);
             let grads = GradientsParams::from_grads(loss.total.backward(), &m);
             train_model = Some(optim.step(1e-3, m, grads));
         })

@@ -71,6 +71,8 @@ pub enum RunStage {
     Detector,
     /// `aod cache`.
     Cache,
+    /// `aod train --stage folds` (with `heldout.folds: 0`, nothing to do).
+    Folds,
     /// `aod astar-experts`.
     Experts,
     /// `aod train --stage bc`.
@@ -87,10 +89,11 @@ pub enum RunStage {
 
 impl RunStage {
     /// The stages in order.
-    pub const ALL: [RunStage; 9] = [
+    pub const ALL: [RunStage; 10] = [
         RunStage::Dataset,
         RunStage::Detector,
         RunStage::Cache,
+        RunStage::Folds,
         RunStage::Experts,
         RunStage::Bc,
         RunStage::Dqn,
@@ -105,6 +108,7 @@ impl RunStage {
             RunStage::Dataset => "dataset",
             RunStage::Detector => "detector",
             RunStage::Cache => "cache",
+            RunStage::Folds => "folds",
             RunStage::Experts => "experts",
             RunStage::Bc => "bc",
             RunStage::Dqn => "dqn",
@@ -219,7 +223,8 @@ pub struct CacheArgs {
 /// `aod astar-experts`
 #[derive(Debug, Args)]
 pub struct AstarArgs {
-    /// The mAP matrix; defaults to `runs/<experiment>/cache/map_matrix.json`.
+    /// The mAP matrix; defaults to `runs/<experiment>/cache/map_matrix.json`, or with
+    /// `heldout.folds` on to the held-out environment's, `runs/<experiment>/heldout/map_matrix.json`.
     #[arg(long)]
     pub matrix: Option<PathBuf>,
     /// Output file; defaults to `runs/<experiment>/experts.json`.
@@ -232,6 +237,9 @@ pub struct AstarArgs {
 pub enum Stage {
     /// The FCOS-style detector, on the training scenarios.
     Detector,
+    /// The `heldout.folds` detectors, each without one fold of the training scenarios, and the
+    /// held-out environment they give the policies (needs `aod cache`)
+    Folds,
     /// Behaviour cloning of the A-star experts (needs `aod cache` and `aod astar-experts`).
     Bc,
     /// Double DQN fine-tuning of the behaviour-cloning policy over the cache.

@@ -5,8 +5,8 @@
 use super::matrix::{MAP_MATRIX_FILE, MapMatrix};
 use super::store::{BOX_VALUES, CacheHeader, CacheRecord, CacheWriter, DTYPE, FORMAT, LevelShape, TOP_BOXES, VERSION};
 use super::{DETECTIONS_FILE, STATS_FILE};
-use crate::dataset::Dataset;
 use crate::dataset::coco::{ANNOTATIONS_FILE, GRID_FILE, SPLIT_FILE};
+use crate::dataset::{Dataset, ImageEntry, Scenario};
 use crate::detector::levels::level_specs;
 use crate::detector::train::gt_boxes;
 use crate::detector::trained::TrainedDetector;
@@ -41,6 +41,27 @@ pub fn boxes_vector(dets: &[Detection], width: f32, height: f32) -> Vec<f32> {
         }
     }
     v
+}
+
+/// A scenario's image entries and decoded images in flat state order ([`ViewGrid::index_of`]),
+/// decoded in parallel.
+///
+/// [`ViewGrid::index_of`]: crate::grid::ViewGrid::index_of
+pub fn scenario_images<'a>(ds: &Dataset, sc: &'a Scenario) -> Result<(Vec<&'a ImageEntry>, Vec<image::RgbImage>)> {
+    let grid = &ds.grid;
+    let entries: Vec<&ImageEntry> = grid
+        .states()
+        .map(|s| sc.image_at(grid, s).with_context(|| format!("scenario {} has no image at state {s}", sc.name)))
+        .collect::<Result<_>>()?;
+    let images: Vec<image::RgbImage> = entries
+        .par_iter()
+        .map(|e| {
+            ds.read_image(sc, e.camera)
+                .expect("the state lies on the grid")
+                .with_context(|| format!("reading {}", ds.root.join(&e.file_name).display()))
+        })
+        .collect::<Result<_>>()?;
+    Ok((entries, images))
 }
 
 /// What a cache build measured (`stats.json`).
@@ -124,19 +145,7 @@ pub fn build_cache(
     let mut all_gts: Vec<Vec<GtBox>> = Vec::with_capacity(header.n_records());
     let mut flat: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for sc in &ds.scenarios {
-        // The scenario's images in flat state order, decoded in parallel.
-        let entries: Vec<_> = grid
-            .states()
-            .map(|s| sc.image_at(grid, s).with_context(|| format!("scenario {} has no image at state {s}", sc.name)))
-            .collect::<Result<_>>()?;
-        let images: Vec<image::RgbImage> = entries
-            .par_iter()
-            .map(|e| {
-                ds.read_image(sc, e.camera)
-                    .expect("the state lies on the grid")
-                    .with_context(|| format!("reading {}", ds.root.join(&e.file_name).display()))
-            })
-            .collect::<Result<_>>()?;
+        let (entries, images) = scenario_images(ds, sc)?;
         let mut m = Vec::with_capacity(entries.len());
         for (chunk, chunk_entries) in images.chunks(batch_size).zip(entries.chunks(batch_size)) {
             let refs: Vec<&image::RgbImage> = chunk.iter().collect();

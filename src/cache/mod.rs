@@ -6,7 +6,7 @@ pub mod build;
 pub mod matrix;
 pub mod store;
 
-pub use build::{CacheStats, build_cache, dataset_checksum};
+pub use build::{CacheStats, build_cache, dataset_checksum, scenario_images};
 pub use matrix::{MAP_MATRIX_FILE, MapMatrix};
 pub use store::{CacheError, CacheHeader, CacheRecord, CacheWriter, FeatureCache};
 

@@ -10,7 +10,16 @@ use anyhow::{Result, bail};
 /// Runs `aod astar-experts`.
 pub fn run(global: &GlobalArgs, args: &AstarArgs) -> Result<()> {
     let cfg = ExperimentConfig::from_args(global)?;
-    let path = args.matrix.clone().unwrap_or_else(|| cfg.run_dir().join("cache").join(MAP_MATRIX_FILE));
+    // The environment the policies learn from: the held-out one with `heldout.folds` on.
+    let path = match &args.matrix {
+        Some(p) => p.clone(),
+        None if cfg.heldout.folds > 0 => {
+            let run = cfg.run_dir();
+            let cache = crate::cache::FeatureCache::open(&run.join("cache"))?;
+            crate::detector::folds::checked_heldout(&run, &cache, cfg.heldout.folds)?.1.join(MAP_MATRIX_FILE)
+        }
+        None => cfg.run_dir().join("cache").join(MAP_MATRIX_FILE),
+    };
     if !path.exists() {
         bail!("no mAP matrix at {} (build it with `aod cache`)", path.display());
     }

@@ -2,7 +2,7 @@
 //! `runs/<exp>/eval/results.json`; and the speed of the deployed loop.
 
 use super::cache::ensure_cache;
-use crate::cache::{FeatureCache, MAP_MATRIX_FILE, MapMatrix, dataset_checksum};
+use crate::cache::{DETECTIONS_FILE, FeatureCache, MAP_MATRIX_FILE, MapMatrix, dataset_checksum};
 use crate::cli::{EvalArgs, GlobalArgs};
 use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
@@ -141,7 +141,7 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
         }
     }
 
-    let data = WorldData::load(&ds, &cache, &matrix)?;
+    let data = WorldData::load(&ds, &cache, &matrix, &cache_dir.join(DETECTIONS_FILE))?;
     let n = grid.len();
     let scenarios: Vec<usize> =
         (0..ds.scenarios.len()).filter(|&k| split == "all" || ds.split.test.contains(&ds.scenarios[k].name)).collect();

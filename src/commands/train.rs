@@ -1,6 +1,6 @@
-//! `aod train --stage detector|bc|dqn|dccl`: train a stage on the training scenarios, evaluate it on the test ones.
+//! `aod train --stage detector|folds|bc|dqn|dccl`: train a stage on the training scenarios, evaluate it on the test ones.
 
-use crate::cache::{FeatureCache, MAP_MATRIX_FILE, MapMatrix};
+use crate::cache::{DETECTIONS_FILE, FeatureCache, MAP_MATRIX_FILE, MapMatrix};
 use crate::cli::{GlobalArgs, Stage, TrainArgs};
 use crate::config::{ExperimentConfig, PolicyConfig};
 use crate::dataset::Dataset;
@@ -50,10 +50,42 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
             );
             Ok(())
         }
+        Stage::Folds => train_folds_stage(&cfg, global, args),
         Stage::Bc => train_bc_stage(&cfg, global, args),
         Stage::Dqn => train_dqn_stage(&cfg, global, args),
         Stage::Dccl => train_dccl_stage(&cfg, global, args),
     }
+}
+
+/// `aod train --stage folds`: the held-out detectors and the environment they give.
+fn train_folds_stage(cfg: &ExperimentConfig, global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
+    if cfg.heldout.folds == 0 {
+        println!("folds: heldout.folds is 0, so the policies learn from the main cache; nothing to train");
+        return Ok(());
+    }
+    if args.out.is_some() || args.max_steps.is_some() {
+        bail!("--out and --max-steps do not apply to --stage folds (it writes runs/<experiment>/heldout/)");
+    }
+    let cache = checked_cache(cfg, 1)?;
+    let ds = Dataset::load(&cfg.dataset.dir).with_context(|| {
+        format!("invalid dataset {} (make it with `aod dataset generate`)", cfg.dataset.dir.display())
+    })?;
+    let start = std::time::Instant::now();
+    let s = crate::detector::folds::train_folds(cfg, &ds, &cache, args.resume, global.quiet)?;
+    let per_fold: Vec<String> =
+        s.folds.iter().map(|f| format!("{:.4} ({} held out)", f.test_map50, f.heldout.len())).collect();
+    println!(
+        "folds: {} detectors in {:.1} s, test mAP@0.5 {}; training scenarios' mean per-image mAP {:.4} held out (main detector {:.4}), images at 1.0 {:.1}% ({:.1}%); {}",
+        s.folds.len(),
+        start.elapsed().as_secs_f64(),
+        per_fold.join(", "),
+        s.train_mean_image_map[0],
+        s.train_mean_image_map[1],
+        100.0 * s.train_share_at_one[0],
+        100.0 * s.train_share_at_one[1],
+        crate::detector::folds::heldout_dir(&cfg.run_dir()).join(crate::detector::folds::FOLDS_FILE).display()
+    );
+    Ok(())
 }
 
 /// The cache of the run, checked against its detector and dataset for `levels` levels.
@@ -79,7 +111,8 @@ pub(crate) struct RlData {
     pub ds: Dataset,
     /// The run's cache.
     pub cache: FeatureCache,
-    /// Ground truth, detections and M per record.
+    /// Ground truth, detections and M per record: the held-out environment's with
+    /// `heldout.folds` on (the training scenarios' from detectors that did not see them).
     pub data: WorldData,
     /// Training scenarios (cache positions) the agent learns on.
     pub train: Vec<usize>,
@@ -94,13 +127,18 @@ impl RlData {
     pub fn load(cfg: &ExperimentConfig, levels: usize, quiet: bool) -> Result<Self> {
         let run = cfg.run_dir();
         let cache = checked_cache(cfg, levels)?;
-        let matrix = MapMatrix::load(&run.join("cache").join(MAP_MATRIX_FILE))?;
+        let env_dir = if cfg.heldout.folds > 0 {
+            crate::detector::folds::checked_heldout(&run, &cache, cfg.heldout.folds)?.1
+        } else {
+            cache.dir.clone()
+        };
+        let matrix = MapMatrix::load(&env_dir.join(MAP_MATRIX_FILE))?;
         let pb = crate::progress::bar(0, "validate", quiet);
         let ds = Dataset::load_with_progress(&cfg.dataset.dir, &pb).with_context(|| {
             format!("invalid dataset {} (make it with `aod dataset generate`)", cfg.dataset.dir.display())
         })?;
         pb.finish_and_clear();
-        let data = WorldData::load(&ds, &cache, &matrix)?;
+        let data = WorldData::load(&ds, &cache, &matrix, &env_dir.join(DETECTIONS_FILE))?;
         // The validation slice: evenly spread training scenarios (at least one).
         let pos = |names: &[String]| -> Vec<usize> {
             cache.header.scenarios.iter().enumerate().filter(|(_, n)| names.contains(n)).map(|(k, _)| k).collect()

@@ -1,11 +1,27 @@
 //! FCOS losses, normalised by the number of foreground locations as torchvision does:
 //! sigmoid focal loss (alpha 0.25, gamma 2) over every location and class, GIoU loss on the
-//! boxes of foreground locations, and binary cross-entropy on their centerness.
+//! boxes of foreground locations, and binary cross-entropy on their centerness. The GIoU loss
+//! may instead weigh each location by its centerness target and divide by their sum, as
+//! MMDetection's `FCOSHead` does ([`BoxLossWeighting`]).
 
 use super::head::HeadOutput;
 use super::targets::FcosTargets;
 use burn::tensor::activation::{sigmoid, softplus};
 use burn::tensor::{Device, Int, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+/// How the GIoU loss weighs the foreground locations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BoxLossWeighting {
+    /// Every location counts 1; the sum is divided by the number of foreground locations
+    /// (torchvision's FCOS).
+    Uniform,
+    /// Every location counts its centerness target; the sum is divided by the sum of those
+    /// targets (MMDetection's `FCOSHead`): locations near a box's centre count more, those at
+    /// its edge, whose distances are the most lopsided, less.
+    Centerness,
+}
 
 /// The three losses of a batch and their sum (to back-propagate).
 #[derive(Debug, Clone)]
@@ -32,6 +48,18 @@ pub fn focal_loss_sum(logits: Tensor<3>, targets: Tensor<3>, alpha: f32, gamma: 
 /// GIoU loss summed over boxes given as (left, top, right, bottom) distances from the same
 /// location: `1 - GIoU`.
 pub fn giou_loss_sum(pred: Tensor<2>, target: Tensor<2>) -> Tensor<1> {
+    (giou(pred, target).neg() + 1.0).sum()
+}
+
+/// GIoU loss weighted per box and summed: `sum_i w_i (1 - GIoU_i)`, `weights` `[n]`.
+pub fn weighted_giou_loss_sum(pred: Tensor<2>, target: Tensor<2>, weights: Tensor<1>) -> Tensor<1> {
+    let [n, _] = pred.dims();
+    ((giou(pred, target).neg() + 1.0) * weights.reshape([n, 1])).sum()
+}
+
+/// GIoU of box pairs given as (left, top, right, bottom) distances from the same location,
+/// `[n, 4]` -> `[n, 1]`.
+fn giou(pred: Tensor<2>, target: Tensor<2>) -> Tensor<2> {
     let col = |t: &Tensor<2>, i: usize| t.clone().narrow(1, i, 1);
     let (pl, pt, pr, pb) = (col(&pred, 0), col(&pred, 1), col(&pred, 2), col(&pred, 3));
     let (tl, tt, tr, tb) = (col(&target, 0), col(&target, 1), col(&target, 2), col(&target, 3));
@@ -45,8 +73,7 @@ pub fn giou_loss_sum(pred: Tensor<2>, target: Tensor<2>) -> Tensor<1> {
     let w_c = pl.max_pair(tl) + pr.max_pair(tr);
     let h_c = pt.max_pair(tt) + pb.max_pair(tb);
     let enclosing = w_c * h_c + 1e-7;
-    let giou = iou - (enclosing.clone() - union) / enclosing;
-    (giou.neg() + 1.0).sum()
+    iou - (enclosing.clone() - union) / enclosing
 }
 
 /// BCE with logits summed: `log(1 + e^x) - x t`.
@@ -54,8 +81,15 @@ pub fn bce_with_logits_sum(logits: Tensor<1>, targets: Tensor<1>) -> Tensor<1> {
     (softplus(logits.clone(), 1.0) - logits * targets).sum()
 }
 
-/// The FCOS loss of a batch against per-image targets.
-pub fn fcos_loss(out: &HeadOutput, targets: &[FcosTargets], alpha: f32, gamma: f32, device: &Device) -> FcosLoss {
+/// The FCOS loss of a batch against per-image targets, the box loss weighted by `box_weighting`.
+pub fn fcos_loss(
+    out: &HeadOutput,
+    targets: &[FcosTargets],
+    alpha: f32,
+    gamma: f32,
+    box_weighting: BoxLossWeighting,
+    device: &Device,
+) -> FcosLoss {
     let [b, n, k] = out.cls_logits.dims();
     assert_eq!(targets.len(), b, "one target set per image");
     let mut one_hot = vec![0.0f32; b * n * k];
@@ -83,8 +117,16 @@ pub fn fcos_loss(out: &HeadOutput, targets: &[FcosTargets], alpha: f32, gamma: f
         let pred = out.ltrb.clone().reshape([b * n, 4]).select(0, idx.clone());
         let target = Tensor::<2>::from_data(TensorData::new(ltrb, [p, 4]), device);
         let ctr_pred = out.centerness.clone().reshape([b * n]).select(0, idx);
+        let bbox = match box_weighting {
+            BoxLossWeighting::Uniform => giou_loss_sum(pred, target) / n_pos,
+            BoxLossWeighting::Centerness => {
+                let denominator = ctr.iter().sum::<f32>().max(1e-6);
+                let weights = Tensor::<1>::from_data(TensorData::new(ctr.clone(), [p]), device);
+                weighted_giou_loss_sum(pred, target, weights) / denominator
+            }
+        };
         let ctr_target = Tensor::<1>::from_data(TensorData::new(ctr, [p]), device);
-        (giou_loss_sum(pred, target) / n_pos, bce_with_logits_sum(ctr_pred, ctr_target) / n_pos)
+        (bbox, bce_with_logits_sum(ctr_pred, ctr_target) / n_pos)
     };
     FcosLoss { total: cls.clone() + bbox.clone() + centerness.clone(), cls, bbox, centerness }
 }
@@ -134,6 +176,55 @@ mod tests {
         // Boxes of zero overlap around the same location cannot exist; shrink one to a sliver.
         let far: f32 = giou_loss_sum(t2(&[[0.0, 0.0, 1e-3, 1e-3]]), t2(&[[10.0, 10.0, 10.0, 10.0]])).into_scalar();
         assert!(far > 0.99, "{far}");
+    }
+
+    #[test]
+    fn weighted_giou_weighs_each_box_by_its_weight() {
+        // Box 0 exact (loss 0), box 1 at loss 0.25: weights 0.2 and 0.8 give 0.8 * 0.25.
+        let pred = t2(&[[2.0, 3.0, 4.0, 5.0], [2.0, 4.0, 4.0, 4.0]]);
+        let target = t2(&[[2.0, 3.0, 4.0, 5.0], [4.0, 4.0, 4.0, 4.0]]);
+        let v: f32 = weighted_giou_loss_sum(pred.clone(), target.clone(), t1(&[0.2, 0.8])).into_scalar();
+        assert!((v - 0.2).abs() < 1e-5, "{v}");
+        let ones: f32 = weighted_giou_loss_sum(pred.clone(), target.clone(), t1(&[1.0, 1.0])).into_scalar();
+        let plain: f32 = giou_loss_sum(pred, target).into_scalar();
+        assert!((ones - plain).abs() < 1e-6, "{ones} vs {plain}");
+    }
+
+    #[test]
+    fn centerness_weighting_divides_by_the_sum_of_centerness_targets() {
+        use crate::detector::levels::LevelSpec;
+        use crate::detector::targets::assign_targets;
+        let dev = device();
+        // One level of stride 8 that takes every box: locations x = 12, 20, 28 at y = 20 fall
+        // strictly inside the box, with different centerness.
+        let levels = [LevelSpec { stride: 8, height: 8, width: 8, range: (0.0, f32::INFINITY) }];
+        let t = assign_targets(&levels, &[[10.0, 12.0, 20.0, 16.0]], &[0], 1.5);
+        assert_eq!(t.n_positive, 3);
+        let n = t.labels.len();
+        // Every location predicts a 4 x 4 box about itself: a loss below 1 that differs by location.
+        let out = HeadOutput {
+            cls_logits: Tensor::zeros([1, n, 1], &dev),
+            ltrb: Tensor::ones([1, n, 4], &dev) * 2.0,
+            centerness: Tensor::zeros([1, n], &dev),
+        };
+        let per_location: Vec<(f32, f32)> = t
+            .ltrb
+            .iter()
+            .zip(&t.labels)
+            .zip(&t.centerness)
+            .filter(|((_, l), _)| l.is_some())
+            .map(|((ltrb, _), &c)| {
+                let loss: f32 = giou_loss_sum(t2(&[[2.0; 4]]), t2(&[*ltrb])).into_scalar();
+                (loss, c)
+            })
+            .collect();
+        let uniform = per_location.iter().map(|p| p.0).sum::<f32>() / per_location.len() as f32;
+        let weighted =
+            per_location.iter().map(|p| p.0 * p.1).sum::<f32>() / per_location.iter().map(|p| p.1).sum::<f32>();
+        let got = |w| -> f32 { fcos_loss(&out, std::slice::from_ref(&t), 0.25, 2.0, w, &dev).bbox.into_scalar() };
+        assert!((got(BoxLossWeighting::Uniform) - uniform).abs() < 1e-5);
+        assert!((got(BoxLossWeighting::Centerness) - weighted).abs() < 1e-5);
+        assert!((uniform - weighted).abs() > 1e-3, "the test needs locations of different losses");
     }
 
     #[test]

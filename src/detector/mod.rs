@@ -4,6 +4,8 @@
 
 pub mod backbone;
 pub mod decode;
+pub mod ema;
+pub mod folds;
 pub mod fpn;
 pub mod head;
 pub mod levels;

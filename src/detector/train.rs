@@ -4,8 +4,10 @@
 //!
 //! The loop reads top to bottom: shuffle the training images (seeded per epoch, so a resumed
 //! run draws the same batches), augment (horizontal flip, photometric jitter), assign FCOS
-//! targets, forward, loss, backward, Adam step; checkpoint and log after every epoch.
+//! targets, forward, loss, backward, Adam step, and the weights' moving average when
+//! `ema_decay` is on; checkpoint and log after every epoch.
 
+use super::ema::WeightEma;
 use super::levels::{LevelSpec, level_specs, with_range_scale};
 use super::loss::fcos_loss;
 use super::model::{Fcos, images_to_tensor};
@@ -40,9 +42,13 @@ impl DetectorFiles {
     pub fn new(dir: &Path) -> Self {
         Self { dir: dir.to_path_buf() }
     }
-    /// The trained weights (burnpack).
+    /// The trained weights (burnpack): the moving average when `ema_decay` is on.
     pub fn weights(&self) -> PathBuf {
         self.dir.join("model.bpk")
+    }
+    /// The optimizer's own weights when `ema_decay` is on (what `--resume` continues from).
+    pub fn live_weights(&self) -> PathBuf {
+        self.dir.join("live.bpk")
     }
     /// Adam's state, for `--resume`.
     pub fn optimizer(&self) -> PathBuf {
@@ -75,6 +81,9 @@ pub struct TrainState {
     pub steps: usize,
     /// Mean loss of the last finished epoch.
     pub last_epoch_loss: f64,
+    /// Updates folded into the weights' moving average (0 without one).
+    #[serde(default)]
+    pub ema_updates: usize,
 }
 
 /// One training image in memory with its ground truth.
@@ -230,14 +239,30 @@ pub fn train_detector(
         adam = adam.with_grad_clipping(Some(GradientClippingConfig::Norm(d.grad_clip_norm as f32)));
     }
     let mut optim = adam.init();
-    let mut state = TrainState { epochs_done: 0, steps: 0, last_epoch_loss: f64::NAN };
+    let mut ema = (d.ema_decay > 0.0).then(|| WeightEma::new(d.ema_decay));
+    let mut state = TrainState { epochs_done: 0, steps: 0, last_epoch_loss: f64::NAN, ema_updates: 0 };
     if resume && files.state().exists() {
         let text =
             std::fs::read_to_string(files.state()).with_context(|| format!("reading {}", files.state().display()))?;
         state = serde_json::from_str(&text).with_context(|| format!("parsing {}", files.state().display()))?;
-        model = model
-            .try_load_file(files.weights())
-            .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.weights().display()))?;
+        let load = |m: Fcos, path: PathBuf| {
+            m.try_load_file(&path).map_err(|e| anyhow::anyhow!("loading {}: {e:?}", path.display()))
+        };
+        if let Some(ema) = &mut ema {
+            if !files.live_weights().exists() {
+                bail!(
+                    "cannot resume {} with `detector.ema_decay` on: {} is missing (the checkpoint was made without \
+                     the moving average); train from the start",
+                    files.dir.display(),
+                    files.live_weights().display()
+                );
+            }
+            let average = load(model.clone(), files.weights())?;
+            ema.resume(&average.valid(), state.ema_updates);
+            model = load(model, files.live_weights())?;
+        } else {
+            model = load(model, files.weights())?;
+        }
         optim = optim
             .load(files.optimizer())
             .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.optimizer().display()))?;
@@ -256,7 +281,8 @@ pub fn train_detector(
     let pb = crate::progress::bar(total as u64, "detector", quiet);
     let start = std::time::Instant::now();
     let mut log = std::fs::OpenOptions::new().append(true).open(files.log()).context("opening the training log")?;
-    let (mut trained, mut taken, mut last_loss) = (0usize, 0usize, f64::NAN);
+    // A finished run that is resumed trains nothing and reports its last epoch's loss.
+    let (mut trained, mut taken, mut last_loss) = (0usize, 0usize, state.last_epoch_loss);
     'epochs: for epoch in state.epochs_done..d.epochs {
         // Seeded per epoch: a resumed run draws the same batches and augmentations.
         let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, 0xDE7, epoch as u64]));
@@ -288,7 +314,14 @@ pub fn train_detector(
                 .collect();
             let images: Vec<&image::RgbImage> = augmented.iter().map(|a| &a.image).collect();
             let out = model.forward(images_to_tensor(&images, &device));
-            let loss = fcos_loss(&out.head, &targets, d.focal_alpha as f32, d.focal_gamma as f32, &device);
+            let loss = fcos_loss(
+                &out.head,
+                &targets,
+                d.focal_alpha as f32,
+                d.focal_gamma as f32,
+                d.box_loss_weighting,
+                &device,
+            );
             let parts: [f32; 4] = [
                 loss.total.clone().into_scalar(),
                 loss.cls.clone().into_scalar(),
@@ -313,6 +346,9 @@ pub fn train_detector(
                 d.final_lr_fraction,
             );
             model = optim.step(lr, model, grads);
+            if let Some(ema) = &mut ema {
+                ema.update(&model.valid());
+            }
             taken += 1;
             sum += parts[0] as f64;
             count += 1;
@@ -332,14 +368,28 @@ pub fn train_detector(
             trained += batch.len();
         }
         last_loss = sum / count.max(1) as f64;
-        // Checkpoint: weights, optimizer, then the state that says they are complete.
-        let tmp_w = files.dir.join(".model.bpk.tmp");
-        model.clone().save_file(&tmp_w).map_err(|e| anyhow::anyhow!("saving weights: {e:?}"))?;
-        std::fs::rename(&tmp_w, files.weights()).context("renaming the weights into place")?;
+        // Checkpoint: weights (the live ones too with a moving average), optimizer, then the
+        // state that says they are complete.
+        let save = |m: Fcos, to: PathBuf| -> Result<()> {
+            let tmp = files.dir.join(format!(".{}.tmp", to.file_name().and_then(|n| n.to_str()).unwrap_or("weights")));
+            m.save_file(&tmp).map_err(|e| anyhow::anyhow!("saving {}: {e:?}", to.display()))?;
+            std::fs::rename(&tmp, &to).with_context(|| format!("renaming {} into place", to.display()))
+        };
+        if let Some(ema) = &ema {
+            save(model.clone(), files.live_weights())?;
+            save(ema.apply(model.valid()), files.weights())?;
+        } else {
+            save(model.clone(), files.weights())?;
+        }
         let tmp_o = files.dir.join(".optimizer.bpk.tmp");
         optim.save(&tmp_o).map_err(|e| anyhow::anyhow!("saving the optimizer: {e:?}"))?;
         std::fs::rename(&tmp_o, files.optimizer()).context("renaming the optimizer state into place")?;
-        state = TrainState { epochs_done: epoch + 1, steps: state.steps + count, last_epoch_loss: last_loss };
+        state = TrainState {
+            epochs_done: epoch + 1,
+            steps: state.steps + count,
+            last_epoch_loss: last_loss,
+            ema_updates: ema.as_ref().map_or(0, WeightEma::updates),
+        };
         crate::fsutil::write_json_atomic(&files.state(), &state)?;
         let line = format!("epoch {}/{}: loss {last_loss:.4}", epoch + 1, d.epochs);
         if pb.is_hidden() { log::info!("{line}") } else { pb.println(line) }
@@ -351,6 +401,11 @@ pub fn train_detector(
         final_loss: last_loss,
         seconds,
         images_per_s: trained as f64 / seconds.max(1e-9),
+    };
+    // The deployed weights: the moving average when there is one.
+    let model = match &ema {
+        Some(ema) => ema.apply(model.valid()),
+        None => model,
     };
     Ok((model, report))
 }
@@ -436,6 +491,7 @@ mod tests {
     use super::*;
     use crate::backend::{BackendKind, device, training_device};
     use crate::config::DetectorConfig;
+    use crate::detector::loss::BoxLossWeighting;
 
     fn tiny() -> DetectorConfig {
         DetectorConfig {
@@ -472,7 +528,7 @@ mod tests {
         let mut losses = Vec::new();
         for _ in 0..12 {
             let out = model.forward(images_to_tensor(&[&s.image], &dev));
-            let loss = fcos_loss(&out.head, &targets, 0.25, 2.0, &dev);
+            let loss = fcos_loss(&out.head, &targets, 0.25, 2.0, BoxLossWeighting::Uniform, &dev);
             losses.push(loss.total.clone().into_scalar::<f32>());
             let grads = GradientsParams::from_grads(loss.total.backward(), &model);
             model = optim.step(5e-3, model, grads);

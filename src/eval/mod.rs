@@ -12,7 +12,7 @@
 pub mod episodes;
 pub mod speed;
 
-use crate::cache::{DETECTIONS_FILE, FeatureCache, MapMatrix};
+use crate::cache::{FeatureCache, MapMatrix};
 use crate::dataset::Dataset;
 use crate::detector::train::gt_boxes;
 use crate::grid::{Action, CameraState, ViewGrid};
@@ -29,6 +29,7 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 use std::collections::HashMap;
+use std::path::Path;
 
 /// What the protocol needs of every cache record.
 pub struct EvalWorld<'a> {
@@ -55,8 +56,10 @@ pub struct WorldData {
 }
 
 impl WorldData {
-    /// Reads them for the records of `cache`, which was built from `ds`.
-    pub fn load(ds: &Dataset, cache: &FeatureCache, matrix: &MapMatrix) -> Result<Self> {
+    /// Reads them for the records of `cache`, which was built from `ds`: M from `matrix` and
+    /// the detections from `det_path` (COCO results; the cache's own `detections.json`, or the
+    /// held-out environment's).
+    pub fn load(ds: &Dataset, cache: &FeatureCache, matrix: &MapMatrix, det_path: &Path) -> Result<Self> {
         let header = &cache.header;
         let grid = &ds.grid;
         let n = grid.len();
@@ -70,8 +73,7 @@ impl WorldData {
             }
         }
         let class_of: HashMap<u64, usize> = ds.categories.iter().enumerate().map(|(i, c)| (c.id, i)).collect();
-        let det_path = cache.dir.join(DETECTIONS_FILE);
-        let results: Vec<CocoResult> = crate::fsutil::read_json_file(&det_path)?;
+        let results: Vec<CocoResult> = crate::fsutil::read_json_file(det_path)?;
         let mut dets: Vec<Vec<Detection>> = vec![Vec::new(); header.n_records()];
         for r in results {
             let (Some(&rec), Some(&class)) = (record_of_image.get(&r.image_id), class_of.get(&r.category_id)) else {

@@ -27,7 +27,7 @@ fn figures(td: &TestDir) -> Value {
 fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     let td = TestDir::new();
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
-    assert!(out.contains("run: 9 stages (9 run, 0 up to date)"), "{out}");
+    assert!(out.contains("run: 10 stages (10 run, 0 up to date)"), "{out}");
     for policy in ["original", "random", "oracle", "dccl", "bc", "dqn"] {
         assert!(out.lines().any(|l| l.starts_with(policy)), "the table lacks {policy}:\n{out}");
     }
@@ -47,15 +47,32 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     let first = figures(&td);
     let p = &first["policies"];
     assert!(p["oracle"]["map"].as_f64() >= p["original"]["map"].as_f64());
-    for stage in ["dataset", "detector", "cache", "experts", "bc", "dqn", "dccl", "eval", "report"] {
+    for stage in ["dataset", "detector", "cache", "folds", "experts", "bc", "dqn", "dccl", "eval", "report"] {
         let s = json(&td, &format!("runs/smoke/stages/{stage}.json"));
         assert_eq!(s["stage"], stage);
         assert!(!td.join(format!("runs/smoke/stages/{stage}.started.json")).exists());
     }
 
+    // The held-out environment: every scenario, the test ones copied from the main cache.
+    let folds = json(&td, "runs/smoke/heldout/folds.json");
+    assert_eq!(folds["folds"].as_array().unwrap().len(), 2, "{folds}");
+    let held = json(&td, "runs/smoke/heldout/map_matrix.json");
+    let main = json(&td, "runs/smoke/cache/map_matrix.json");
+    let split = &main["split"];
+    for name in split["test"].as_array().unwrap() {
+        let n = name.as_str().unwrap();
+        assert_eq!(held["scenarios"][n], main["scenarios"][n], "test scenario {n}");
+    }
+    for name in split["train"].as_array().unwrap() {
+        assert!(held["scenarios"][name.as_str().unwrap()].is_array(), "training scenario {name}");
+    }
+    for f in ["runs/smoke/heldout/fold-0/model.bpk", "runs/smoke/heldout/fold-1/metrics.json"] {
+        assert!(td.join(f).exists(), "{f} missing");
+    }
+
     // Unchanged: nothing runs.
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
-    assert!(out.contains("run: 9 stages (0 run, 9 up to date)"), "{out}");
+    assert!(out.contains("run: 10 stages (0 run, 10 up to date)"), "{out}");
 
     // Killed during DQN (forced by --from), then run again: the stages before DQN are kept.
     let mut child = Command::new(env!("CARGO_BIN_EXE_aod"))
@@ -78,12 +95,18 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     assert!(!td.join("runs/smoke/stages/dqn.json").exists(), "a killed stage is not stamped done");
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
     // dqn, then eval and report that read it; dccl does not read dqn and stays.
-    assert!(out.contains("run: 9 stages (3 run, 6 up to date)"), "{out}");
+    assert!(out.contains("run: 10 stages (3 run, 7 up to date)"), "{out}");
     assert_eq!(figures(&td), first, "the continued run gives the uninterrupted run's results");
+
+    // Without the held-out environment the RL stages stop with a clear error.
+    std::fs::rename(td.join("runs/smoke/heldout/folds.json"), td.join("folds.json")).unwrap();
+    td.aod(&["--config", SMOKE, "-q", "train", "--stage", "dqn", "--out", "dqn-x"])
+        .fails_with(&["no held-out environment", "aod train --stage folds"]);
+    std::fs::rename(td.join("folds.json"), td.join("runs/smoke/heldout/folds.json")).unwrap();
 
     // A config change reruns what depends on it only.
     let cfg = std::fs::read_to_string(SMOKE).unwrap().replace("\"step_cost\": 0.05", "\"step_cost\": 0.1");
     td.write("smoke2.json", cfg);
     let out = td.aod(&["--config", "smoke2.json", "-q", "run"]).success().to_string();
-    assert!(out.contains("run: 9 stages (3 run, 6 up to date)"), "dccl, eval, report: {out}");
+    assert!(out.contains("run: 10 stages (3 run, 7 up to date)"), "dccl, eval, report: {out}");
 }

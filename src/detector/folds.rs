@@ -1,0 +1,274 @@
+//! Held-out detectors for the environment the policies learn from (`aod train --stage folds`).
+//!
+//! The detector trains on the training scenarios, so on them its per-image mAP saturates (on
+//! the default benchmark: mean 0.873 and 48% of images at exactly 1.0, against 0.619 and 3.8%
+//! on the test scenarios) and most moves leave M unchanged, which Eq. 5 punishes: the policy
+//! learns to stop. With `heldout.folds = k` the training scenarios are dealt into k folds and
+//! k more detectors are trained, detector i on every training scenario outside fold i, with the
+//! main detector's settings. Each then detects on its own fold's images, so every training
+//! scenario gets detections and an mAP matrix from a detector that never saw it, as the test
+//! scenarios get theirs from the main detector. This is cross-fitting, as in k-fold
+//! cross-validation.
+//!
+//! `runs/<exp>/heldout/` holds the fold detectors (`fold-<i>/`, resumable like the main one)
+//! and the environment: `map_matrix.json` and `detections.json` for every scenario (the test
+//! scenarios' copied from the main cache) and `folds.json`, which names the cache they extend.
+//! The experts, behaviour cloning (through the experts), DQN, the DCCL-style baseline and the
+//! ablations learn from these; the policies still see the main detector's features and boxes,
+//! as when deployed, and `aod eval` reads only the main cache.
+
+use super::train::{DetectorFiles, evaluate_detector, gt_boxes, train_detector};
+use super::trained::TrainedDetector;
+use super::{decode_config, detect, levels::level_specs};
+use crate::cache::{DETECTIONS_FILE, FeatureCache, MAP_MATRIX_FILE, MapMatrix, scenario_images};
+use crate::config::ExperimentConfig;
+use crate::dataset::Dataset;
+use crate::metrics::coco::CocoResult;
+use crate::metrics::{IOU_50, ImageBoxes, image_map50, voc_map};
+use crate::world::mix_seed;
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The folder of the held-out environment inside a run folder.
+pub const HELDOUT_DIR: &str = "heldout";
+/// The summary that marks the environment complete and names the cache it extends.
+pub const FOLDS_FILE: &str = "folds.json";
+
+/// Fold `i`'s scenarios: the training scenarios sorted by name, dealt round-robin into `k`
+/// folds (so each kind spreads over the folds as evenly as the names allow).
+///
+/// # Panics
+/// When `k` is 0.
+pub fn fold_scenarios(train: &[String], k: usize) -> Vec<Vec<String>> {
+    assert!(k > 0, "fold_scenarios: k must be positive");
+    let mut sorted = train.to_vec();
+    sorted.sort();
+    (0..k).map(|i| sorted.iter().skip(i).step_by(k).cloned().collect()).collect()
+}
+
+/// One fold detector's figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FoldReport {
+    /// The fold's scenarios: the detector never saw them, and detects on them.
+    pub heldout: Vec<String>,
+    /// The training scenarios it trained on.
+    pub trained_on: Vec<String>,
+    /// Its mAP@0.5 on the test split.
+    pub test_map50: f64,
+    /// Its mAP@0.5 on its held-out scenarios' images as one set.
+    pub heldout_map50: f64,
+    /// Seconds spent training in this call (0 when it was already trained).
+    pub train_seconds: f64,
+}
+
+/// `folds.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FoldsSummary {
+    /// The main cache's detector checksum: the test scenarios' entries are that detector's.
+    pub detector_checksum: String,
+    /// The dataset's checksum.
+    pub dataset_checksum: String,
+    /// One report per fold.
+    pub folds: Vec<FoldReport>,
+    /// Over the training scenarios, the mean per-image mAP: held out, and from the main detector.
+    pub train_mean_image_map: [f64; 2],
+    /// Over the training scenarios, the share of images at mAP exactly 1: held out, and from the main detector.
+    pub train_share_at_one: [f64; 2],
+}
+
+/// The held-out environment's folder of run folder `run`.
+pub fn heldout_dir(run: &Path) -> PathBuf {
+    run.join(HELDOUT_DIR)
+}
+
+/// Trains the fold detectors of `cfg.heldout.folds` (continuing finished or checkpointed ones
+/// when `resume`), then writes the held-out environment into `runs/<exp>/heldout/` beside the
+/// main cache `cache`. Needs `cfg.heldout.folds >= 2`.
+pub fn train_folds(
+    cfg: &ExperimentConfig,
+    ds: &Dataset,
+    cache: &FeatureCache,
+    resume: bool,
+    quiet: bool,
+) -> Result<FoldsSummary> {
+    let k = cfg.heldout.folds;
+    if k < 2 {
+        bail!("heldout.folds is {k}: the held-out environment needs at least 2 folds");
+    }
+    if ds.split.train.len() < k {
+        bail!(
+            "heldout.folds is {k} but {} has only {} training scenarios: every fold needs one",
+            ds.root.display(),
+            ds.split.train.len()
+        );
+    }
+    let run = cfg.run_dir();
+    let out = heldout_dir(&run);
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let main_matrix = MapMatrix::load(&cache.dir.join(MAP_MATRIX_FILE))?;
+    let main_dets: Vec<CocoResult> = crate::fsutil::read_json_file(&cache.dir.join(DETECTIONS_FILE))?;
+    let classes: Vec<&str> = ds.categories.iter().map(|c| c.name.as_str()).collect();
+    let n_classes = classes.len();
+    let specs = level_specs(ds.width as usize, ds.height as usize);
+
+    let mut flat: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    let mut results: Vec<CocoResult> = Vec::new();
+    let mut reports = Vec::with_capacity(k);
+    for (i, heldout) in fold_scenarios(&ds.split.train, k).into_iter().enumerate() {
+        let trained_on: Vec<String> = ds.split.train.iter().filter(|n| !heldout.contains(n)).cloned().collect();
+        let mut fold_cfg = cfg.clone();
+        fold_cfg.seed = mix_seed(&[cfg.seed, 0xF01D, i as u64]);
+        let mut fold_ds = ds.clone();
+        fold_ds.split.train = trained_on.clone();
+        let files = DetectorFiles::new(&out.join(format!("fold-{i}")));
+        std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
+        crate::fsutil::write_json_atomic(&files.dir.join("classes.json"), &classes)?;
+        if !quiet {
+            eprintln!(
+                "fold {}/{k}: training on {} scenarios, holding out {}",
+                i + 1,
+                trained_on.len(),
+                heldout.join(", ")
+            );
+        }
+        let (model, report) = train_detector(&fold_cfg, &fold_ds, &files, resume, None, quiet)?;
+        let metrics = evaluate_detector(&fold_cfg, ds, &model, quiet)?;
+        crate::fsutil::write_json_atomic(&files.metrics(), &serde_json::json!({ "train": report, "test": metrics }))?;
+        drop(model);
+
+        // Detect on the fold's own scenarios with the saved weights, as the cache does.
+        let det = TrainedDetector::load(&files.dir)?;
+        let dc = decode_config(&det.config.detector);
+        let mut gts_all = Vec::new();
+        let mut dets_all = Vec::new();
+        for sc in ds.scenarios.iter().filter(|s| heldout.contains(&s.name)) {
+            let (entries, images) = scenario_images(ds, sc)?;
+            let mut m = Vec::with_capacity(entries.len());
+            for (chunk, chunk_entries) in images.chunks(cfg.cache.batch_size).zip(entries.chunks(cfg.cache.batch_size))
+            {
+                let refs: Vec<&image::RgbImage> = chunk.iter().collect();
+                let found = detect(&det.model, &refs, &specs, n_classes, &dc, &det.device);
+                for (boxes, entry) in found.boxes.into_iter().zip(chunk_entries) {
+                    let gt = gt_boxes(entry);
+                    m.push(image_map50(ImageBoxes { gt: &gt, dets: &boxes }, n_classes));
+                    results.extend(boxes.iter().map(|d| CocoResult {
+                        image_id: entry.id,
+                        category_id: ds.categories[d.class].id,
+                        bbox: d.bbox,
+                        score: d.score,
+                    }));
+                    gts_all.push(gt);
+                    dets_all.push(boxes);
+                }
+            }
+            flat.insert(sc.name.clone(), m);
+        }
+        let views: Vec<ImageBoxes> = gts_all.iter().zip(&dets_all).map(|(gt, dets)| ImageBoxes { gt, dets }).collect();
+        reports.push(FoldReport {
+            heldout,
+            trained_on,
+            test_map50: metrics.map50,
+            heldout_map50: voc_map(&views, n_classes, IOU_50).map,
+            train_seconds: if report.epochs_trained > 0 { report.seconds } else { 0.0 },
+        });
+    }
+
+    // The test scenarios keep the main detector's entries.
+    let test_ids: std::collections::HashSet<u64> = ds
+        .scenarios
+        .iter()
+        .filter(|s| ds.split.test.contains(&s.name))
+        .flat_map(|s| s.images.iter().map(|e| e.id))
+        .collect();
+    for name in &ds.split.test {
+        flat.insert(name.clone(), main_matrix.flat(name)?);
+    }
+    results.extend(main_dets.into_iter().filter(|r| test_ids.contains(&r.image_id)));
+
+    let stats = |m: &dyn Fn(&str) -> Result<Vec<f64>>| -> Result<(f64, f64)> {
+        let all: Vec<f64> = ds.split.train.iter().map(|n| m(n)).collect::<Result<Vec<_>>>()?.concat();
+        let n = all.len().max(1) as f64;
+        Ok((all.iter().sum::<f64>() / n, all.iter().filter(|&&v| v == 1.0).count() as f64 / n))
+    };
+    let mut matrix = MapMatrix::from_flat(ds.grid.clone(), flat);
+    matrix.split = Some(ds.split.clone());
+    matrix.detector_checksum = Some(cache.header.detector_checksum.clone());
+    matrix.dataset_checksum = Some(cache.header.dataset_checksum.clone());
+    let (held_mean, held_one) = stats(&|n| matrix.flat(n))?;
+    let (main_mean, main_one) = stats(&|n| main_matrix.flat(n))?;
+    let summary = FoldsSummary {
+        detector_checksum: cache.header.detector_checksum.clone(),
+        dataset_checksum: cache.header.dataset_checksum.clone(),
+        folds: reports,
+        train_mean_image_map: [held_mean, main_mean],
+        train_share_at_one: [held_one, main_one],
+    };
+    // The summary last: it marks the environment complete.
+    let _ = std::fs::remove_file(out.join(FOLDS_FILE));
+    crate::fsutil::write_json_atomic(&out.join(MAP_MATRIX_FILE), &matrix)?;
+    crate::fsutil::write_json_atomic(&out.join(DETECTIONS_FILE), &results)?;
+    crate::fsutil::write_json_atomic(&out.join(FOLDS_FILE), &summary)?;
+    Ok(summary)
+}
+
+/// The held-out environment of run folder `run`, checked against the main `cache`: its
+/// `folds.json` summary and the folder holding `map_matrix.json` and `detections.json`.
+pub fn checked_heldout(run: &Path, cache: &FeatureCache, folds: usize) -> Result<(FoldsSummary, PathBuf)> {
+    let dir = heldout_dir(run);
+    let path = dir.join(FOLDS_FILE);
+    if !path.exists() {
+        bail!(
+            "heldout.folds is {folds} but there is no held-out environment at {} (make it with `aod train --stage folds`)",
+            dir.display()
+        );
+    }
+    let summary: FoldsSummary = crate::fsutil::read_json_file(&path)?;
+    if summary.detector_checksum != cache.header.detector_checksum
+        || summary.dataset_checksum != cache.header.dataset_checksum
+    {
+        bail!(
+            "{} was made beside another cache (detector {}, dataset {}) than {} (detector {}, dataset {}); rerun `aod train --stage folds`",
+            path.display(),
+            summary.detector_checksum,
+            summary.dataset_checksum,
+            cache.dir.display(),
+            cache.header.detector_checksum,
+            cache.header.dataset_checksum
+        );
+    }
+    if summary.folds.len() != folds {
+        bail!(
+            "{} has {} folds but heldout.folds is {folds}; rerun `aod train --stage folds`",
+            path.display(),
+            summary.folds.len()
+        );
+    }
+    Ok((summary, dir))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(v: &[&str]) -> Vec<String> {
+        v.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn every_training_scenario_is_held_out_exactly_once() {
+        let train = names(&["town-02", "rural-01", "urban-03", "rural-04", "town-05", "urban-01", "town-01"]);
+        let folds = fold_scenarios(&train, 3);
+        assert_eq!(folds.len(), 3);
+        let mut all: Vec<String> = folds.concat();
+        all.sort();
+        let mut want = train.clone();
+        want.sort();
+        assert_eq!(all, want);
+        // Round-robin over the sorted names: sizes differ by at most one, kinds spread.
+        assert_eq!(folds.iter().map(Vec::len).collect::<Vec<_>>(), vec![3, 2, 2]);
+        assert_eq!(folds[0], names(&["rural-01", "town-02", "urban-03"]));
+        assert_eq!(fold_scenarios(&train, 3), folds, "deterministic");
+    }
+}
