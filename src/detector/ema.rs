@@ -124,7 +124,7 @@ mod tests {
     }
 
     fn weights(l: &Linear) -> Vec<f32> {
-        l.weight.val().into_data().to_vec::<f32>().unwrap()
+        l.weight.val().into_data().try_to_vec::<f32>().unwrap()
     }
 
     fn with_weights(l: &Linear, v: f32) -> Linear {
@@ -160,12 +160,30 @@ mod tests {
         moved.running_mean = burn::module::RunningState::new(Tensor::from_data(TensorData::from([2.0f32, 4.0]), &dev));
         ema.update(&moved);
         let out = ema.apply(norm.valid());
-        let mean: Vec<f32> = out.running_mean.value().into_data().to_vec().unwrap();
+        let mean: Vec<f32> = out.running_mean.value().into_data().try_to_vec().unwrap();
         // d = min(0.5, 2 / 11) on the second update.
         let d = 2.0f32 / 11.0;
         assert!((mean[0] - (1.0 - d) * 2.0).abs() < 1e-6 && (mean[1] - (1.0 - d) * 4.0).abs() < 1e-6, "{mean:?}");
-        let gamma: Vec<f32> = out.gamma.val().into_data().to_vec().unwrap();
+        let gamma: Vec<f32> = out.gamma.val().into_data().try_to_vec().unwrap();
         assert_eq!(gamma, vec![1.0, 1.0]);
+    }
+
+    #[test]
+    fn resuming_from_the_applied_average_continues_as_if_uninterrupted() {
+        let dev = device();
+        let base = LinearConfig::new(3, 2).init(&dev);
+        let steps: Vec<Linear> = (1..=4).map(|i| with_weights(&base, i as f32)).collect();
+        let mut whole = WeightEma::new(0.8);
+        steps.iter().for_each(|m| whole.update(m));
+        let mut first = WeightEma::new(0.8);
+        steps[..2].iter().for_each(|m| first.update(m));
+        let saved = first.apply(base.clone());
+        let mut resumed = WeightEma::new(0.8);
+        resumed.resume(&saved, first.updates());
+        steps[2..].iter().for_each(|m| resumed.update(m));
+        assert_eq!(resumed.updates(), 4);
+        let (a, b) = (weights(&whole.apply(base.clone())), weights(&resumed.apply(base)));
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6), "{a:?} vs {b:?}");
     }
 
     #[test]

@@ -201,21 +201,20 @@ mod tests {
         let t = assign_targets(&levels, &[[10.0, 12.0, 20.0, 16.0]], &[0], 1.5);
         assert_eq!(t.n_positive, 3);
         let n = t.labels.len();
-        // Every location predicts a 4 x 4 box about itself: a loss below 1 that differs by location.
+        // The most central location (centerness 1) predicts its box exactly, the others a 4 x 4
+        // box about themselves: their losses differ, and so do their weights.
+        let best = (0..n).max_by(|&a, &b| t.centerness[a].total_cmp(&t.centerness[b])).unwrap();
+        let pred: Vec<[f32; 4]> = (0..n).map(|j| if j == best { t.ltrb[j] } else { [2.0; 4] }).collect();
         let out = HeadOutput {
             cls_logits: Tensor::zeros([1, n, 1], &dev),
-            ltrb: Tensor::ones([1, n, 4], &dev) * 2.0,
+            ltrb: Tensor::<2>::from_data(TensorData::new(pred.concat(), [n, 4]), &dev).reshape([1, n, 4]),
             centerness: Tensor::zeros([1, n], &dev),
         };
-        let per_location: Vec<(f32, f32)> = t
-            .ltrb
-            .iter()
-            .zip(&t.labels)
-            .zip(&t.centerness)
-            .filter(|((_, l), _)| l.is_some())
-            .map(|((ltrb, _), &c)| {
-                let loss: f32 = giou_loss_sum(t2(&[[2.0; 4]]), t2(&[*ltrb])).into_scalar();
-                (loss, c)
+        let per_location: Vec<(f32, f32)> = (0..n)
+            .filter(|&j| t.labels[j].is_some())
+            .map(|j| {
+                let loss: f32 = giou_loss_sum(t2(&[pred[j]]), t2(&[t.ltrb[j]])).into_scalar();
+                (loss, t.centerness[j])
             })
             .collect();
         let uniform = per_location.iter().map(|p| p.0).sum::<f32>() / per_location.len() as f32;
