@@ -1,5 +1,5 @@
-//! `aod cache` and `aod astar-experts` end to end, on the smoke detector that `train.rs`
-//! trains (one training serves both files, to keep CI short).
+//! `aod cache`, `aod train --stage folds` and `aod astar-experts` end to end, on the smoke
+//! detector that `train.rs` trains (one training serves both files, to keep CI short).
 
 use crate::util::TestDir;
 use aod::cache::{FeatureCache, MapMatrix};
@@ -46,6 +46,17 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
     let c1 = FeatureCache::open(&td.join("runs/smoke/cache1")).unwrap();
     assert_eq!(c1.header.levels.len(), 1);
     assert_eq!(c1.read_level(7, 0).unwrap(), cache.read_level(7, 0).unwrap(), "P3 is the same in both");
+
+    // The held-out environment (the smoke config's 2 folds, one training scenario each), which
+    // the experts plan on by default: each fold's detector trained on the other scenario only.
+    let out = td.aod(&["--config", config, "-q", "train", "--stage", "folds"]).success().to_string();
+    assert!(out.contains("folds: 2 detectors in"), "{out}");
+    let folds: Value =
+        serde_json::from_slice(&std::fs::read(td.join("runs/smoke/heldout/folds.json")).unwrap()).unwrap();
+    for f in folds["folds"].as_array().unwrap() {
+        let (held, trained) = (f["heldout"].as_array().unwrap(), f["trained_on"].as_array().unwrap());
+        assert!(!held.is_empty() && held.iter().all(|h| !trained.contains(h)), "{f}");
+    }
 
     // Experts from every start state; each replays to its endpoint and ends with stop.
     let out = td.aod(&["--config", config, "astar-experts"]).success().to_string();
