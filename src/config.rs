@@ -234,14 +234,15 @@ pub struct CacheConfig {
 pub struct HeldoutConfig {
     /// k >= 2: the training scenarios are dealt into k folds and k more detectors trained, each
     /// without one fold, which it then detects on, so every training scenario's M comes from a
-    /// detector that never saw it. 0: from the main detector, which trained on them (its M
-    /// saturates there).
+    /// detector that never saw it. 0 (the default): from the main detector, which trained on
+    /// them (its M saturates there). On the default benchmark 2 folds gave every policy a lower
+    /// test mAP: the fold detectors, on 5 or 6 scenarios, are much weaker than the main one.
     pub folds: usize,
 }
 
 impl Default for HeldoutConfig {
     fn default() -> Self {
-        Self { folds: 2 }
+        Self { folds: 0 }
     }
 }
 

@@ -296,7 +296,8 @@ fn make_row(
 
 /// The behaviour-cloning policy of `cfg` (training device): the run's own `policy-bc` when it
 /// was trained with the same BC settings, policy inputs and seed; else trained once per distinct
-/// setting under the study's `bc-<fingerprint>` folder and reused by the rows that share it.
+/// setting and expert file under the study's `bc-<fingerprint>` folder and reused by the rows
+/// that share it.
 fn shared_bc(
     cfg: &ExperimentConfig,
     rl: &RlData,
@@ -315,7 +316,9 @@ fn shared_bc(
     {
         return Ok(crate::train::bc::load_policy(&own.dir, table, grid, &device)?.0);
     }
-    let mut key = serde_json::to_string(&(&cfg.bc, &cfg.policy, cfg.seed))?;
+    // The experts it imitates count too: another environment (`heldout`) plans other paths.
+    let experts_sum = crate::fsutil::checksum_files(&[experts_path.to_path_buf()])?;
+    let mut key = serde_json::to_string(&(&cfg.bc, &cfg.policy, cfg.seed, experts_sum))?;
     if let Some(tag) = crate::policy::encoder::layout_tag(cfg.policy.feature_levels) {
         key.push_str(tag); // not a BC policy of the earlier layout
     }
