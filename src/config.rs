@@ -229,7 +229,7 @@ pub struct CacheConfig {
 
 /// Where the training scenarios' detections and mAP matrix, which the experts, behaviour
 /// cloning, DQN and the DCCL-style baseline learn from, come from.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HeldoutConfig {
     /// k >= 2: the training scenarios are dealt into k folds and k more detectors trained, each
@@ -238,12 +238,6 @@ pub struct HeldoutConfig {
     /// them (its M saturates there). On the default benchmark 2 folds gave every policy a lower
     /// test mAP: the fold detectors, on 5 or 6 scenarios, are much weaker than the main one.
     pub folds: usize,
-}
-
-impl Default for HeldoutConfig {
-    fn default() -> Self {
-        Self { folds: 0 }
-    }
 }
 
 impl Default for CacheConfig {
