@@ -16,7 +16,7 @@ pub fn run(global: &GlobalArgs, args: &AstarArgs) -> Result<()> {
         None if cfg.heldout.folds > 0 => {
             let run = cfg.run_dir();
             let cache = crate::cache::FeatureCache::open(&run.join("cache"))?;
-            crate::detector::folds::checked_heldout(&run, &cache, cfg.heldout.folds)?.1.join(MAP_MATRIX_FILE)
+            crate::detector::folds::checked_heldout(&run, &cache, cfg.heldout.folds)?.join(MAP_MATRIX_FILE)
         }
         None => cfg.run_dir().join("cache").join(MAP_MATRIX_FILE),
     };

@@ -128,7 +128,7 @@ impl RlData {
         let run = cfg.run_dir();
         let cache = checked_cache(cfg, levels)?;
         let env_dir = if cfg.heldout.folds > 0 {
-            crate::detector::folds::checked_heldout(&run, &cache, cfg.heldout.folds)?.1
+            crate::detector::folds::checked_heldout(&run, &cache, cfg.heldout.folds)?
         } else {
             cache.dir.clone()
         };

@@ -18,7 +18,6 @@
 //! as when deployed, and `aod eval` reads only the main cache.
 
 use super::train::{DetectorFiles, evaluate_detector, gt_boxes, train_detector};
-use super::trained::TrainedDetector;
 use super::{decode_config, detect, levels::level_specs};
 use crate::cache::{DETECTIONS_FILE, FeatureCache, MAP_MATRIX_FILE, MapMatrix, scenario_images};
 use crate::config::ExperimentConfig;
@@ -27,6 +26,7 @@ use crate::metrics::coco::CocoResult;
 use crate::metrics::{IOU_50, ImageBoxes, image_map50, voc_map};
 use crate::world::mix_seed;
 use anyhow::{Context, Result, bail};
+use burn::module::Module;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -59,7 +59,7 @@ pub struct FoldReport {
     pub test_map50: f64,
     /// Its mAP@0.5 on its held-out scenarios' images as one set.
     pub heldout_map50: f64,
-    /// Seconds spent training in this call (0 when it was already trained).
+    /// Seconds spent training in this call.
     pub train_seconds: f64,
 }
 
@@ -136,11 +136,11 @@ pub fn train_folds(
         let (model, report) = train_detector(&fold_cfg, &fold_ds, &files, resume, None, quiet)?;
         let metrics = evaluate_detector(&fold_cfg, ds, &model, quiet)?;
         crate::fsutil::write_json_atomic(&files.metrics(), &serde_json::json!({ "train": report, "test": metrics }))?;
-        drop(model);
 
-        // Detect on the fold's own scenarios with the saved weights, as the cache does.
-        let det = TrainedDetector::load(&files.dir)?;
-        let dc = decode_config(&det.config.detector);
+        // Detect on the fold's own scenarios, as the cache does.
+        let model = model.valid();
+        let device = crate::backend::device(cfg.detector.backend, fold_cfg.seed);
+        let dc = decode_config(&cfg.detector);
         let mut gts_all = Vec::new();
         let mut dets_all = Vec::new();
         for sc in ds.scenarios.iter().filter(|s| heldout.contains(&s.name)) {
@@ -149,7 +149,7 @@ pub fn train_folds(
             for (chunk, chunk_entries) in images.chunks(cfg.cache.batch_size).zip(entries.chunks(cfg.cache.batch_size))
             {
                 let refs: Vec<&image::RgbImage> = chunk.iter().collect();
-                let found = detect(&det.model, &refs, &specs, n_classes, &dc, &det.device);
+                let found = detect(&model, &refs, &specs, n_classes, &dc, &device);
                 for (boxes, entry) in found.boxes.into_iter().zip(chunk_entries) {
                     let gt = gt_boxes(entry);
                     m.push(image_map50(ImageBoxes { gt: &gt, dets: &boxes }, n_classes));
@@ -171,7 +171,7 @@ pub fn train_folds(
             trained_on,
             test_map50: metrics.map50,
             heldout_map50: voc_map(&views, n_classes, IOU_50).map,
-            train_seconds: if report.epochs_trained > 0 { report.seconds } else { 0.0 },
+            train_seconds: report.seconds,
         });
     }
 
@@ -213,9 +213,9 @@ pub fn train_folds(
     Ok(summary)
 }
 
-/// The held-out environment of run folder `run`, checked against the main `cache`: its
-/// `folds.json` summary and the folder holding `map_matrix.json` and `detections.json`.
-pub fn checked_heldout(run: &Path, cache: &FeatureCache, folds: usize) -> Result<(FoldsSummary, PathBuf)> {
+/// The folder of run `run`'s held-out environment (`map_matrix.json`, `detections.json`),
+/// checked through its `folds.json` against the main `cache` and `folds`.
+pub fn checked_heldout(run: &Path, cache: &FeatureCache, folds: usize) -> Result<PathBuf> {
     let dir = heldout_dir(run);
     let path = dir.join(FOLDS_FILE);
     if !path.exists() {
@@ -245,7 +245,7 @@ pub fn checked_heldout(run: &Path, cache: &FeatureCache, folds: usize) -> Result
             summary.folds.len()
         );
     }
-    Ok((summary, dir))
+    Ok(dir)
 }
 
 #[cfg(test)]

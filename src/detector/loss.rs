@@ -117,15 +117,14 @@ pub fn fcos_loss(
         let pred = out.ltrb.clone().reshape([b * n, 4]).select(0, idx.clone());
         let target = Tensor::<2>::from_data(TensorData::new(ltrb, [p, 4]), device);
         let ctr_pred = out.centerness.clone().reshape([b * n]).select(0, idx);
+        let ctr_sum = ctr.iter().sum::<f32>();
+        let ctr_target = Tensor::<1>::from_data(TensorData::new(ctr, [p]), device);
         let bbox = match box_weighting {
             BoxLossWeighting::Uniform => giou_loss_sum(pred, target) / n_pos,
             BoxLossWeighting::Centerness => {
-                let denominator = ctr.iter().sum::<f32>().max(1e-6);
-                let weights = Tensor::<1>::from_data(TensorData::new(ctr.clone(), [p]), device);
-                weighted_giou_loss_sum(pred, target, weights) / denominator
+                weighted_giou_loss_sum(pred, target, ctr_target.clone()) / ctr_sum.max(1e-6)
             }
         };
-        let ctr_target = Tensor::<1>::from_data(TensorData::new(ctr, [p]), device);
         (bbox, bce_with_logits_sum(ctr_pred, ctr_target) / n_pos)
     };
     FcosLoss { total: cls.clone() + bbox.clone() + centerness.clone(), cls, bbox, centerness }
