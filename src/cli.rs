@@ -223,8 +223,9 @@ pub struct CacheArgs {
 /// `aod astar-experts`
 #[derive(Debug, Args)]
 pub struct AstarArgs {
-    /// The mAP matrix; defaults to `runs/<experiment>/cache/map_matrix.json`, or with
-    /// `heldout.folds` on to the held-out environment's, `runs/<experiment>/heldout/map_matrix.json`.
+    /// A matrix file to plan over instead of the environment's: by default every image of the
+    /// cache (or, with `heldout.folds` on, of the held-out environment) scored by
+    /// `environment.metric`; `map50` plans over its `map_matrix.json` itself.
     #[arg(long)]
     pub matrix: Option<PathBuf>,
     /// Output file; defaults to `runs/<experiment>/experts.json`.

@@ -47,6 +47,8 @@ pub struct ExperimentConfig {
     /// The held-out detectors the policies' environment comes from on the training scenarios
     /// (`aod train --stage folds`).
     pub heldout: HeldoutConfig,
+    /// How the policies' training environment scores an image.
+    pub environment: EnvironmentConfig,
     /// The policy network.
     pub policy: PolicyConfig,
     /// Behaviour cloning on the A-star experts (`aod train --stage bc`).
@@ -240,6 +242,24 @@ pub struct HeldoutConfig {
     pub folds: usize,
 }
 
+/// How the environment the policies learn in scores an image: the matrix the A-star experts
+/// plan over, Eq. 5's m_t, and the validation mAP that picks the DQN checkpoints. The
+/// evaluation, its oracle and the mAP matrix file stay at mAP@0.5.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EnvironmentConfig {
+    /// `map50_to95` (the default): mAP averaged over IoU 0.50:0.95, which still ranks the
+    /// training scenarios' views where the main detector's mAP@0.5 is saturated at 1.0;
+    /// `map50`: the mAP matrix M itself.
+    pub metric: crate::metrics::ImageMetric,
+}
+
+impl Default for EnvironmentConfig {
+    fn default() -> Self {
+        Self { metric: crate::metrics::ImageMetric::Map50To95 }
+    }
+}
+
 impl Default for CacheConfig {
     fn default() -> Self {
         Self { levels: 5, batch_size: 8 }
@@ -256,6 +276,7 @@ impl Default for ExperimentConfig {
             detector: DetectorConfig::default(),
             cache: CacheConfig::default(),
             heldout: HeldoutConfig::default(),
+            environment: EnvironmentConfig::default(),
             policy: PolicyConfig::default(),
             bc: BcConfig::default(),
             dqn: DqnConfig::default(),

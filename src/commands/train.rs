@@ -6,6 +6,7 @@ use crate::config::{ExperimentConfig, PolicyConfig};
 use crate::dataset::Dataset;
 use crate::detector::train::{DetectorFiles, evaluate_detector, train_detector};
 use crate::eval::WorldData;
+use crate::metrics::ImageMetric;
 use crate::planning::ExpertPath;
 use crate::policy::Policy;
 use crate::policy::input::FeatureTable;
@@ -120,6 +121,9 @@ pub(crate) struct RlData {
     pub validation: Vec<usize>,
     /// Test scenarios, logged only.
     pub test: Vec<usize>,
+    /// The folder of the environment's detections and mAP matrix: the cache's, or the
+    /// held-out environment's with `heldout.folds` on.
+    pub env_dir: std::path::PathBuf,
 }
 
 impl RlData {
@@ -149,7 +153,32 @@ impl RlData {
             (0..n_val).map(|j| train_all[(2 * j + 1) * train_all.len() / (2 * n_val)]).collect();
         let train: Vec<usize> = train_all.iter().copied().filter(|k| !validation.contains(k)).collect();
         let test = pos(&ds.split.test);
-        Ok(Self { ds, cache, data, train, validation, test })
+        Ok(Self { ds, cache, data, train, validation, test, env_dir })
+    }
+
+    /// The matrix the experts plan over: every scenario's `cfg.environment.metric` per state
+    /// (the environment's mAP matrix file itself for mAP@0.5).
+    pub fn environment_matrix(&self, cfg: &ExperimentConfig) -> Result<MapMatrix> {
+        let file = MapMatrix::load(&self.env_dir.join(MAP_MATRIX_FILE))?;
+        if cfg.environment.metric == ImageMetric::Map50 {
+            return Ok(file);
+        }
+        let grid = &self.cache.header.grid;
+        let values = self.data.world(grid, self.ds.categories.len()).image_metric(cfg.environment.metric);
+        let n = grid.len();
+        let flat = self
+            .cache
+            .header
+            .scenarios
+            .iter()
+            .enumerate()
+            .map(|(k, name)| (name.clone(), values[k * n..(k + 1) * n].to_vec()));
+        Ok(MapMatrix {
+            split: file.split,
+            detector_checksum: file.detector_checksum,
+            dataset_checksum: file.dataset_checksum,
+            ..MapMatrix::from_flat(grid.clone(), flat.collect())
+        })
     }
 
     /// The DQN stage's inputs over `table`.

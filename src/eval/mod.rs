@@ -17,7 +17,7 @@ use crate::dataset::Dataset;
 use crate::detector::train::gt_boxes;
 use crate::grid::{Action, CameraState, ViewGrid};
 use crate::metrics::coco::CocoResult;
-use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, voc_map};
+use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, ImageMetric, voc_map};
 use crate::policy::Policy;
 use crate::policy::input::{
     FeatureTable, Observation, batch_input, embedding_tensor, masked_argmax, push_history, side_input,
@@ -43,6 +43,21 @@ pub struct EvalWorld<'a> {
     pub matrix: &'a [f64],
     /// Number of classes.
     pub n_classes: usize,
+}
+
+impl EvalWorld<'_> {
+    /// Every record's `metric`: the mAP matrix itself for mAP@0.5, else from the boxes.
+    pub fn image_metric(&self, metric: ImageMetric) -> Vec<f64> {
+        match metric {
+            ImageMetric::Map50 => self.matrix.to_vec(),
+            metric => self
+                .gts
+                .iter()
+                .zip(self.dets)
+                .map(|(gt, dets)| metric.of(ImageBoxes { gt, dets }, self.n_classes))
+                .collect(),
+        }
+    }
 }
 
 /// The per-record ground truth, detections and M of a dataset's cache, owned.
@@ -274,6 +289,18 @@ pub fn rollout(world: &EvalWorld, scenarios: &[usize], chooser: &mut Chooser, ma
     episodes
 }
 
+/// `metric` of the set of the episodes' final images.
+pub fn final_map(world: &EvalWorld, episodes: &[Episode], metric: ImageMetric) -> f64 {
+    let views: Vec<ImageBoxes> = episodes
+        .iter()
+        .map(|e| {
+            let r = *e.records.last().expect("a start");
+            ImageBoxes { gt: &world.gts[r], dets: &world.dets[r] }
+        })
+        .collect();
+    metric.of_set(&views, world.n_classes)
+}
+
 /// Scores a set of episodes.
 pub fn score(world: &EvalWorld, episodes: &[Episode], max_steps: usize, seconds: f64) -> PolicyResult {
     let set_map = |t: usize| {
@@ -425,5 +452,21 @@ mod tests {
             }
             assert_eq!(grid.index_of(s), Some(*e.records.last().unwrap()));
         }
+    }
+
+    #[test]
+    fn the_environment_metric_reads_the_matrix_at_map50_and_the_boxes_above() {
+        let (grid, gts, mut dets, m) = world([true, false, false, true]);
+        // Record 3's box is 20 x 16 in the 20 x 20 car: IoU 0.8, a hit at 7 of the 10 thresholds.
+        dets[3][0].bbox = [10.0, 10.0, 20.0, 16.0];
+        let w = EvalWorld { grid: &grid, gts: &gts, dets: &dets, matrix: &m, n_classes: 1 };
+        assert_eq!(w.image_metric(ImageMetric::Map50), m);
+        let coco = w.image_metric(ImageMetric::Map50To95);
+        assert_eq!(coco[..3], [1.0, 0.0, 0.0]);
+        assert!((coco[3] - 0.7).abs() < 1e-12, "{}", coco[3]);
+        // The set of final images: the original stops at once, so the set is all four records.
+        let orig = rollout(&w, &[0], &mut Chooser::Original, 2);
+        assert_eq!(final_map(&w, &orig, ImageMetric::Map50), score(&w, &orig, 2, 1.0).map);
+        assert!(final_map(&w, &orig, ImageMetric::Map50To95) < final_map(&w, &orig, ImageMetric::Map50));
     }
 }

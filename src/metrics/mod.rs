@@ -11,7 +11,7 @@ pub mod map;
 
 pub use ap::{Detection, GtBox, ImageBoxes};
 pub use coco::{CocoFigures, CocoResult, EvalSet, GtFile, MapInputError, coco_figures};
-pub use map::{IOU_50, MapReport, image_map50, voc_map};
+pub use map::{IOU_50, IOU_50_95, ImageMetric, MapReport, image_map50, voc_map};
 
 #[cfg(test)]
 mod tests {

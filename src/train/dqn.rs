@@ -23,8 +23,9 @@ use super::env::{EnvState, Reward, ViewEnv, detection_score};
 use super::replay::{ReplayBuffer, Transition};
 use super::{actions_one_hot, cross_entropy};
 use crate::config::ExperimentConfig;
-use crate::eval::{Chooser, EvalWorld, rollout, score};
+use crate::eval::{Chooser, EvalWorld, final_map, rollout};
 use crate::grid::{Action, ViewGrid};
+use crate::metrics::ImageMetric;
 use crate::policy::input::{
     FeatureTable, Observation, batch_input, embedding_tensor, mask_tensor, masked_argmax, rows_tensor, side_input,
 };
@@ -69,9 +70,11 @@ pub struct RlSpec {
 }
 
 impl RlSpec {
-    /// The paper's: Eq. 5 with `cfg.dqn.alpha` over the mAP matrix, and L_P.
+    /// The paper's: Eq. 5 with `cfg.dqn.alpha` over every image's `cfg.environment.metric` (the
+    /// mAP matrix itself for `map50`), and L_P.
     pub fn paper(cfg: &ExperimentConfig, world: &EvalWorld) -> Self {
-        Self { reward: Reward::Eq5 { alpha: cfg.dqn.alpha }, signal: world.matrix.to_vec(), prediction_loss: true }
+        let signal = world.image_metric(cfg.environment.metric);
+        Self { reward: Reward::Eq5 { alpha: cfg.dqn.alpha }, signal, prediction_loss: true }
     }
 
     /// The DCCL-style baseline's: the change of the detection score less a step cost, no L_P.
@@ -117,13 +120,13 @@ pub fn embed_all(policy: &Policy, table: &FeatureTable, device: &Device) -> Vec<
     out
 }
 
-/// The protocol's mAP of `policy` on `scenarios`.
+/// The protocol's `metric` (of the set of final images) for `policy` on `scenarios`.
 fn protocol_map(
     policy: &Policy,
     inputs: &DqnInputs,
     embeddings: Option<&[f32]>,
     scenarios: &[usize],
-    max_steps: usize,
+    (max_steps, metric): (usize, ImageMetric),
     device: &Device,
 ) -> f64 {
     if scenarios.is_empty() {
@@ -131,7 +134,7 @@ fn protocol_map(
     }
     let mut chooser = Chooser::Network { policy, table: inputs.table, device, embeddings };
     let episodes = rollout(&inputs.world, scenarios, &mut chooser, max_steps);
-    score(&inputs.world, &episodes, max_steps, 1.0).map
+    final_map(&inputs.world, &episodes, metric)
 }
 
 /// What Double DQN trains: the whole policy (the encoder fine-tuned) or only its heads on
@@ -279,9 +282,12 @@ fn run_dqn<M: QModel>(
     let mut target = online.valid();
     let mut optim = AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(q.weight_decay as f32))).init();
     let mut replay = ReplayBuffer::new(q.replay_capacity);
+    // The checkpoint is chosen by the environment's metric; the test split is logged at mAP@0.5,
+    // the evaluation's figure.
+    let val_protocol = (q.max_steps, cfg.environment.metric);
 
     let start_validation_map =
-        protocol_map(&to_policy(&online.valid()), inputs, emb, &inputs.validation, q.max_steps, plain);
+        protocol_map(&to_policy(&online.valid()), inputs, emb, &inputs.validation, val_protocol, plain);
     // NOTE: the BC start is not a candidate: BC was trained on the validation scenarios' experts
     // too, so its validation mAP is inflated; the stage keeps the best DQN checkpoint.
     let mut best = (f64::NAN, 0usize);
@@ -389,8 +395,8 @@ fn run_dqn<M: QModel>(
             let (mut val, mut test) = (f64::NAN, f64::NAN);
             if evaluate {
                 let eval = to_policy(&online.valid());
-                val = protocol_map(&eval, inputs, emb, &inputs.validation, q.max_steps, plain);
-                test = protocol_map(&eval, inputs, emb, &inputs.test, q.max_steps, plain);
+                val = protocol_map(&eval, inputs, emb, &inputs.validation, val_protocol, plain);
+                test = protocol_map(&eval, inputs, emb, &inputs.test, (q.max_steps, ImageMetric::Map50), plain);
                 if val > best.0 || best.0.is_nan() {
                     best = (val, update);
                     let tmp = files.dir.join(".policy.bpk.tmp");
@@ -539,6 +545,8 @@ mod tests {
         cfg.dqn.eval_every_steps = 500;
         cfg.dqn.target_every_steps = 100;
         cfg.dqn.max_steps = 5;
+        // The hand-made M is the signal (every detection here is exact, so mAP@[.5:.95] would be 1 everywhere).
+        cfg.environment.metric = ImageMetric::Map50;
         let dev = crate::backend::training_device(cfg.detector.backend, 3);
         let bc = Policy::new(&[c], 100, grid.n_views() + grid.n_scale(), &dev);
         let dir = tempfile::tempdir().unwrap();

@@ -79,5 +79,18 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
     for key in ["scenario", "start", "endpoint", "states", "actions", "map"] {
         assert!(raw[0].get(key).is_some(), "experts.json lacks {key}");
     }
+    // The default environment metric is mAP@[.5:.95]: the paths' m is not M (mAP@0.5), which
+    // `--matrix` plans over instead.
+    let m_of = |p: &ExpertPath, i: usize| {
+        let st = p.states[i];
+        matrix.scenarios[&p.scenario][st[0]][st[1]][st[2]]
+    };
+    assert!(paths.iter().any(|p| (p.map[0] - m_of(p, 0)).abs() > 1e-9), "the default experts plan over M itself");
+    let m50 = td.join("m50.json");
+    let m50_arg = m50.to_str().unwrap();
+    td.aod(&["--config", config, "astar-experts", "--matrix", "runs/smoke/cache/map_matrix.json", "--out", m50_arg])
+        .success();
+    let on_m: Vec<ExpertPath> = serde_json::from_slice(&std::fs::read(&m50).unwrap()).unwrap();
+    assert!(on_m.iter().all(|p| (0..p.states.len()).all(|i| p.map[i] == m_of(p, i))));
     td.aod(&["--config", config, "astar-experts", "--matrix", "missing.json"]).fails_with(&["aod cache"]);
 }
