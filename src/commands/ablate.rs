@@ -97,10 +97,13 @@ pub fn run(global: &GlobalArgs, args: &AblateArgs) -> Result<()> {
     for (i, plan) in plans.iter().enumerate() {
         let dir = out.join("rows").join(&plan.key);
         let row_path = dir.join("row.json");
-        let what = match crate::policy::encoder::layout_tag(plan.cfg.policy.feature_levels) {
+        let mut what = match crate::policy::encoder::layout_tag(plan.cfg.policy.feature_levels) {
             Some(tag) => format!("{:?}, {tag}", plan.recipe),
             None => format!("{:?}", plan.recipe),
         };
+        // NOTE: rows made before `environment.metric` existed read back with its default; the
+        // tag keeps them from passing for rows of this environment.
+        what.push_str(&format!(", environment {}", plan.cfg.environment.metric.label()));
         if !args.force && row_path.exists() {
             let f: RowFile = crate::fsutil::read_json_file(&row_path)?;
             if f.config == plan.cfg && f.what == what {

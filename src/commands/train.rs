@@ -198,13 +198,14 @@ impl RlData {
 /// The one-line summary of a DQN run.
 pub(crate) fn dqn_summary(stage: &str, report: &DqnReport, metrics: &std::path::Path) -> String {
     format!(
-        "{stage}: {} updates ({} environment steps, encoder {}, reward {}), {:.1} updates/s, {:.1} s; validation mAP {:.4} -> best {:.4} at update {}; {}",
+        "{stage}: {} updates ({} environment steps, encoder {}, reward {}), {:.1} updates/s, {:.1} s; validation {} {:.4} -> best {:.4} at update {}; {}",
         report.updates,
         report.env_steps,
         if report.finetune_encoder { "fine-tuned" } else { "frozen" },
         report.reward,
         report.updates_per_s,
         report.seconds,
+        report.validation_metric,
         report.start_validation_map,
         report.best_validation_map,
         report.best_update,

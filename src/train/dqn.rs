@@ -14,9 +14,10 @@
 //! record's 256-value embedding is computed once: the updates train the heads alone (and the
 //! action predictor's head, so L_P still counts), cheap enough for the paper's 150,000.
 //!
-//! Every `eval_every_steps` updates the protocol's mAP is measured on a validation slice of
-//! the training scenarios (never the test split) and the best checkpoint is kept; the test
-//! split's mAP is logged beside it for the curve, never used to choose.
+//! Every `eval_every_steps` updates the protocol's figure is measured on a validation slice of
+//! the training scenarios (never the test split), in `environment.metric` like the reward, and
+//! the best checkpoint is kept; the test split's mAP@0.5 is logged beside it for the curve,
+//! never used to choose.
 
 use super::bc::PolicyFiles;
 use super::env::{EnvState, Reward, ViewEnv, detection_score};
@@ -97,6 +98,8 @@ pub struct DqnReport {
     pub prediction_loss: bool,
     /// `eq5` or `score_difference`.
     pub reward: String,
+    /// What the validation figures measure (`environment.metric`'s label).
+    pub validation_metric: String,
     /// The update with the best validation mAP among the DQN evaluations (its checkpoint is `policy.bpk`).
     pub best_update: usize,
     /// That validation mAP.
@@ -441,6 +444,7 @@ fn run_dqn<M: QModel>(
             Reward::Eq5 { .. } => "eq5".into(),
             Reward::ScoreDifference { .. } => "score_difference".into(),
         },
+        validation_metric: cfg.environment.metric.label().into(),
         best_update: best.1,
         best_validation_map: best.0,
         start_validation_map,
