@@ -129,7 +129,8 @@ fn protocol_map(
     inputs: &DqnInputs,
     embeddings: Option<&[f32]>,
     scenarios: &[usize],
-    (max_steps, metric): (usize, ImageMetric),
+    max_steps: usize,
+    metric: ImageMetric,
     device: &Device,
 ) -> f64 {
     if scenarios.is_empty() {
@@ -287,10 +288,10 @@ fn run_dqn<M: QModel>(
     let mut replay = ReplayBuffer::new(q.replay_capacity);
     // The checkpoint is chosen by the environment's metric; the test split is logged at mAP@0.5,
     // the evaluation's figure.
-    let val_protocol = (q.max_steps, cfg.environment.metric);
+    let val_metric = cfg.environment.metric;
 
     let start_validation_map =
-        protocol_map(&to_policy(&online.valid()), inputs, emb, &inputs.validation, val_protocol, plain);
+        protocol_map(&to_policy(&online.valid()), inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
     // NOTE: the BC start is not a candidate: BC was trained on the validation scenarios' experts
     // too, so its validation mAP is inflated; the stage keeps the best DQN checkpoint.
     let mut best = (f64::NAN, 0usize);
@@ -398,8 +399,8 @@ fn run_dqn<M: QModel>(
             let (mut val, mut test) = (f64::NAN, f64::NAN);
             if evaluate {
                 let eval = to_policy(&online.valid());
-                val = protocol_map(&eval, inputs, emb, &inputs.validation, val_protocol, plain);
-                test = protocol_map(&eval, inputs, emb, &inputs.test, (q.max_steps, ImageMetric::Map50), plain);
+                val = protocol_map(&eval, inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
+                test = protocol_map(&eval, inputs, emb, &inputs.test, q.max_steps, ImageMetric::Map50, plain);
                 if val > best.0 || best.0.is_nan() {
                     best = (val, update);
                     let tmp = files.dir.join(".policy.bpk.tmp");
