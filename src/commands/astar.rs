@@ -23,7 +23,7 @@ pub fn run(global: &GlobalArgs, args: &AstarArgs) -> Result<()> {
         }
         // The environment the policies learn in: the held-out one with `heldout.folds` on,
         // scored by `environment.metric`.
-        None => (RlData::load(&cfg, 1, global.quiet)?.environment_matrix(&cfg)?, cfg.environment.metric.label()),
+        None => (RlData::load(&cfg, 1, global.quiet)?.environment_matrix(&cfg), cfg.environment.metric.label()),
     };
     let start = std::time::Instant::now();
     let paths = plan_all(&matrix)?;

@@ -121,9 +121,9 @@ pub(crate) struct RlData {
     pub validation: Vec<usize>,
     /// Test scenarios, logged only.
     pub test: Vec<usize>,
-    /// The folder of the environment's detections and mAP matrix: the cache's, or the
-    /// held-out environment's with `heldout.folds` on.
-    pub env_dir: std::path::PathBuf,
+    /// The environment's mAP matrix file: the cache's, or the held-out environment's with
+    /// `heldout.folds` on.
+    pub matrix: MapMatrix,
 }
 
 impl RlData {
@@ -153,15 +153,14 @@ impl RlData {
             (0..n_val).map(|j| train_all[(2 * j + 1) * train_all.len() / (2 * n_val)]).collect();
         let train: Vec<usize> = train_all.iter().copied().filter(|k| !validation.contains(k)).collect();
         let test = pos(&ds.split.test);
-        Ok(Self { ds, cache, data, train, validation, test, env_dir })
+        Ok(Self { ds, cache, data, train, validation, test, matrix })
     }
 
     /// The matrix the experts plan over: every scenario's `cfg.environment.metric` per state
     /// (the environment's mAP matrix file itself for mAP@0.5).
-    pub fn environment_matrix(&self, cfg: &ExperimentConfig) -> Result<MapMatrix> {
-        let file = MapMatrix::load(&self.env_dir.join(MAP_MATRIX_FILE))?;
+    pub fn environment_matrix(&self, cfg: &ExperimentConfig) -> MapMatrix {
         if cfg.environment.metric == ImageMetric::Map50 {
-            return Ok(file);
+            return self.matrix.clone();
         }
         let grid = &self.cache.header.grid;
         let values = self.data.world(grid, self.ds.categories.len()).image_metric(cfg.environment.metric);
@@ -173,12 +172,12 @@ impl RlData {
             .iter()
             .enumerate()
             .map(|(k, name)| (name.clone(), values[k * n..(k + 1) * n].to_vec()));
-        Ok(MapMatrix {
-            split: file.split,
-            detector_checksum: file.detector_checksum,
-            dataset_checksum: file.dataset_checksum,
+        MapMatrix {
+            split: self.matrix.split.clone(),
+            detector_checksum: self.matrix.detector_checksum.clone(),
+            dataset_checksum: self.matrix.dataset_checksum.clone(),
             ..MapMatrix::from_flat(grid.clone(), flat.collect())
-        })
+        }
     }
 
     /// The DQN stage's inputs over `table`.

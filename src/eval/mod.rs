@@ -17,7 +17,7 @@ use crate::dataset::Dataset;
 use crate::detector::train::gt_boxes;
 use crate::grid::{Action, CameraState, ViewGrid};
 use crate::metrics::coco::CocoResult;
-use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, ImageMetric, voc_map};
+use crate::metrics::{Detection, GtBox, ImageBoxes, ImageMetric};
 use crate::policy::Policy;
 use crate::policy::input::{
     FeatureTable, Observation, batch_input, embedding_tensor, masked_argmax, push_history, side_input,
@@ -289,30 +289,20 @@ pub fn rollout(world: &EvalWorld, scenarios: &[usize], chooser: &mut Chooser, ma
     episodes
 }
 
+/// `metric` of the set of images at `records`.
+fn set_metric(world: &EvalWorld, records: impl Iterator<Item = usize>, metric: ImageMetric) -> f64 {
+    let views: Vec<ImageBoxes> = records.map(|r| ImageBoxes { gt: &world.gts[r], dets: &world.dets[r] }).collect();
+    metric.of_set(&views, world.n_classes)
+}
+
 /// `metric` of the set of the episodes' final images.
 pub fn final_map(world: &EvalWorld, episodes: &[Episode], metric: ImageMetric) -> f64 {
-    let views: Vec<ImageBoxes> = episodes
-        .iter()
-        .map(|e| {
-            let r = *e.records.last().expect("a start");
-            ImageBoxes { gt: &world.gts[r], dets: &world.dets[r] }
-        })
-        .collect();
-    metric.of_set(&views, world.n_classes)
+    set_metric(world, episodes.iter().map(|e| *e.records.last().expect("a start")), metric)
 }
 
 /// Scores a set of episodes.
 pub fn score(world: &EvalWorld, episodes: &[Episode], max_steps: usize, seconds: f64) -> PolicyResult {
-    let set_map = |t: usize| {
-        let views: Vec<ImageBoxes> = episodes
-            .iter()
-            .map(|e| {
-                let r = e.record_at(t);
-                ImageBoxes { gt: &world.gts[r], dets: &world.dets[r] }
-            })
-            .collect();
-        voc_map(&views, world.n_classes, IOU_50).map
-    };
+    let set_map = |t: usize| set_metric(world, episodes.iter().map(|e| e.record_at(t)), ImageMetric::Map50);
     let map_per_step: Vec<f64> = (0..=max_steps).map(set_map).collect();
     let n = episodes.len().max(1) as f64;
     let (mut improved, mut same, mut worse) = (0usize, 0usize, 0usize);
