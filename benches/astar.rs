@@ -1,8 +1,8 @@
 //! A-star expert speed: one path, and every start state of an 18-scenario benchmark (2,160
 //! paths, what `aod astar-experts` plans on the default config). `cargo bench --bench astar`.
 
-use aod::cache::MapMatrix;
 use aod::grid::{CameraState, ViewGrid};
+use aod::matrix::MapMatrix;
 use aod::planning::astar::plan_expert;
 use aod::planning::plan_all;
 use criterion::{Criterion, criterion_group, criterion_main};

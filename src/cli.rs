@@ -5,9 +5,9 @@ use std::path::PathBuf;
 
 /// Active object detection (AOD) from a UAV: a camera on a grid of views around a target
 /// area learns where to look so that a detector finds every vehicle. `aod run` runs every
-/// stage in order (dataset, detector, cache, A-star experts, behaviour cloning, Double DQN,
-/// the DCCL-style baseline, the evaluation with MCAP recording, the report); each stage is
-/// also a command of its own.
+/// stage in order (dataset, detector, cache, the held-out folds, A-star experts, behaviour
+/// cloning, Double DQN, the DCCL-style baseline, the evaluation with MCAP recording, the
+/// report); each stage is also a command of its own.
 #[derive(Debug, Parser)]
 #[command(name = "aod", version)]
 pub struct Cli {
@@ -57,66 +57,10 @@ pub enum Command {
     Ablate(AblateArgs),
     /// The report: figures (mAP per step, mAP matrices, trajectories) and the tables beside the paper's.
     Report(ReportArgs),
-    /// Every stage in order (dataset, detector, cache, experts, bc, dqn, dccl, eval, report),
-    /// skipping those whose inputs and config are unchanged, continuing after a kill.
+    /// Every stage in order (dataset, detector, cache, folds, experts, bc, dqn, dccl, eval,
+    /// report), skipping those that are current (same config, inputs and build, outputs in
+    /// place), continuing after a kill.
     Run(RunArgs),
-}
-
-/// A stage of `aod run`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum RunStage {
-    /// `aod dataset generate` (skipped when the dataset folder exists and this run did not make it).
-    Dataset,
-    /// `aod train --stage detector`.
-    Detector,
-    /// `aod cache`.
-    Cache,
-    /// `aod train --stage folds` (with `heldout.folds: 0`, nothing to do).
-    Folds,
-    /// `aod astar-experts`.
-    Experts,
-    /// `aod train --stage bc`.
-    Bc,
-    /// `aod train --stage dqn`.
-    Dqn,
-    /// `aod train --stage dccl`.
-    Dccl,
-    /// `aod eval --record runs/<exp>/eval/episodes.mcap`.
-    Eval,
-    /// `aod report`.
-    Report,
-}
-
-impl RunStage {
-    /// The stages in order.
-    pub const ALL: [RunStage; 10] = [
-        RunStage::Dataset,
-        RunStage::Detector,
-        RunStage::Cache,
-        RunStage::Folds,
-        RunStage::Experts,
-        RunStage::Bc,
-        RunStage::Dqn,
-        RunStage::Dccl,
-        RunStage::Eval,
-        RunStage::Report,
-    ];
-
-    /// The stage's name.
-    pub fn name(self) -> &'static str {
-        match self {
-            RunStage::Dataset => "dataset",
-            RunStage::Detector => "detector",
-            RunStage::Cache => "cache",
-            RunStage::Folds => "folds",
-            RunStage::Experts => "experts",
-            RunStage::Bc => "bc",
-            RunStage::Dqn => "dqn",
-            RunStage::Dccl => "dccl",
-            RunStage::Eval => "eval",
-            RunStage::Report => "report",
-        }
-    }
 }
 
 /// `aod run`
@@ -124,7 +68,7 @@ impl RunStage {
 pub struct RunArgs {
     /// Rerun this stage and every stage after it, even if up to date.
     #[arg(long, value_enum)]
-    pub from: Option<RunStage>,
+    pub from: Option<crate::pipeline::RunStage>,
     /// The run folder; defaults to `runs/<experiment>` (its last component becomes the experiment name).
     #[arg(long, short)]
     pub out: Option<PathBuf>,
@@ -138,23 +82,12 @@ pub struct ReportArgs {
     pub out: Option<PathBuf>,
 }
 
-/// Which ablation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Study {
-    /// 1 to 5 FPN levels: mAP and deployed steps/s per row (Table V).
-    Layers,
-    /// Original; + shallow features (RL only); + action prediction; + behaviour cloning (Table VI).
-    Components,
-    /// The gamma x learning-rate grid of the `ablate` section (Table IV).
-    Hparams,
-}
-
 /// `aod ablate`
 #[derive(Debug, Args)]
 pub struct AblateArgs {
     /// Which study.
     #[arg(long, value_enum)]
-    pub study: Study,
+    pub study: crate::study::Study,
     /// Moves an episode may take in the evaluation.
     #[arg(long, default_value_t = 10)]
     pub max_steps: usize,
@@ -323,20 +256,12 @@ pub enum DatasetCommand {
     Preview(PreviewArgs),
 }
 
-/// Built-in world presets.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Preset {
-    /// CARLA-AOD-shaped: urban, town and rural scenarios, cars, vans, trucks and buses.
-    CarlaAod,
-}
-
 /// `aod dataset generate`
 #[derive(Debug, Args)]
 pub struct GenerateArgs {
     /// World preset; overrides the config's `dataset.preset`.
     #[arg(long, value_enum)]
-    pub preset: Option<Preset>,
+    pub preset: Option<crate::world::Preset>,
     /// Output folder; overrides the config's `dataset.dir`.
     #[arg(long, short)]
     pub out: Option<PathBuf>,

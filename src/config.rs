@@ -1,8 +1,8 @@
 //! The experiment config: one JSON file with every stage's settings. Unknown keys are an
 //! error that names the key; `validate` checks values right after loading.
 
-use crate::cli::{GlobalArgs, Preset};
 use crate::grid::ViewGrid;
+use crate::world::Preset;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -59,6 +59,29 @@ pub struct ExperimentConfig {
     pub dccl: DcclConfig,
     /// Budgets of the ablation studies (`aod ablate`).
     pub ablate: AblateConfig,
+}
+
+/// FPN levels of the detector (P3 to P7): the most a cache or a policy can read.
+pub const FPN_LEVELS: usize = 5;
+
+/// How the GIoU loss weighs the foreground locations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BoxLossWeighting {
+    /// Every location counts 1; the sum is divided by the number of foreground locations
+    /// (torchvision's FCOS).
+    Uniform,
+    /// Every location counts its centerness target; the sum is divided by the sum of those
+    /// targets (MMDetection's `FCOSHead`): locations near a box's centre count more, those at
+    /// its edge, whose distances are the most lopsided, less.
+    Centerness,
+}
+
+impl ExperimentConfig {
+    /// The run folder's layout (`<runs_dir>/<name>/`).
+    pub fn run(&self) -> crate::artifacts::RunDir {
+        crate::artifacts::RunDir::new(&self.run_dir())
+    }
 }
 
 /// Double DQN (Section III-E, Eqs. 4 to 6): L2 = L_RL + L_P, starting from behaviour cloning.
@@ -386,7 +409,7 @@ pub struct DetectorConfig {
     /// counts 1, divided by their number) or `centerness` (MMDetection's: each counts its
     /// centerness target, divided by their sum; on the default benchmark 0.600 test mAP@0.5
     /// against 0.590).
-    pub box_loss_weighting: crate::detector::loss::BoxLossWeighting,
+    pub box_loss_weighting: BoxLossWeighting,
     /// Decay of a moving average of the weights, kept during training and deployed instead of
     /// the last weights (as YOLOv5 and timm do); 0 = off. On the default benchmark 0.999 lost
     /// 0.004 to 0.008 test mAP@0.5, so it is off.
@@ -427,7 +450,7 @@ impl Default for DetectorConfig {
             focal_alpha: 0.25,
             focal_gamma: 2.0,
             center_sampling_radius: 1.5,
-            box_loss_weighting: crate::detector::loss::BoxLossWeighting::Centerness,
+            box_loss_weighting: BoxLossWeighting::Centerness,
             ema_decay: 0.0,
             regression_range_scale: 2.0,
             score_threshold: 0.05,
@@ -455,15 +478,6 @@ impl ExperimentConfig {
             anyhow::anyhow!("at `{path}`: {}", e.into_inner())
         })?;
         cfg.validate()?;
-        Ok(cfg)
-    }
-
-    /// Loads the config named by the global options and applies `--seed`.
-    pub fn from_args(global: &GlobalArgs) -> Result<Self> {
-        let mut cfg = Self::load(&global.config)?;
-        if let Some(seed) = global.seed {
-            cfg.seed = seed;
-        }
         Ok(cfg)
     }
 

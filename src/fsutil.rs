@@ -70,6 +70,12 @@ pub fn checksum_bytes(bytes: &[u8]) -> String {
     h.hex()
 }
 
+/// The fingerprint of `value`: [`checksum_bytes`] of its compact JSON. `aod run`'s stage
+/// stamps, the ablation rows and the ablations' shared behaviour-cloning policy are keyed by it.
+pub fn fingerprint<T: serde::Serialize + ?Sized>(value: &T) -> String {
+    checksum_bytes(&serde_json::to_vec(value).expect("fingerprinted values serialise"))
+}
+
 /// A running FNV-1a (64 bit) hash.
 struct Fnv(u64);
 

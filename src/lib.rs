@@ -3,26 +3,60 @@
 //!
 //! The library holds every stage; the `aod` binary is a thin shell over [`run`].
 
-pub mod backend;
-pub mod cache;
-pub mod cli;
-pub mod commands;
-pub mod config;
-pub mod dataset;
-pub mod detector;
-pub mod eval;
+// Layered bottom to top: a module uses only the modules of the groups above its own (the
+// `layering` test checks it). The CLI comes last: nothing below `commands` knows it.
+
+// Plumbing: run-folder layout, files, seeds, progress, logging.
+pub mod artifacts;
 pub mod fsutil;
-pub mod grid;
 pub mod logging;
-pub mod metrics;
-pub mod planning;
-pub mod policy;
 pub mod progress;
-pub mod record;
-pub mod render;
-pub mod report;
-pub mod train;
+pub mod seeds;
+
+// The view space and the compute device.
+pub mod backend;
+pub mod grid;
+
+// Worlds (below the config: a preset names one), the experiment config.
 pub mod world;
+
+pub mod config;
+
+// Images, datasets, metrics.
+pub mod render;
+
+pub mod dataset;
+
+pub mod metrics;
+
+pub mod matrix;
+
+// The detector, planning, the cache and its environments, the policy.
+pub mod detector;
+
+pub mod planning;
+
+pub mod cache;
+
+pub mod policy;
+
+// Recording, the protocol, training, studies, the report, `aod run`.
+pub mod record;
+
+pub mod eval;
+
+pub mod train;
+
+pub mod study;
+
+pub mod report;
+
+pub mod pipeline;
+
+// The command line.
+pub mod cli;
+
+pub mod commands;
 
 use cli::{Cli, Command, DatasetCommand};
 

@@ -2,17 +2,19 @@
 //! record order), stream F_t and D_t to the store, and compute the detections and the mAP
 //! matrix on the way. Only one scenario's images are in memory at a time.
 
-use super::matrix::{MAP_MATRIX_FILE, MapMatrix};
-use super::store::{BOX_VALUES, CacheHeader, CacheRecord, CacheWriter, DTYPE, FORMAT, LevelShape, TOP_BOXES, VERSION};
-use super::{DETECTIONS_FILE, STATS_FILE};
-use crate::dataset::coco::{ANNOTATIONS_FILE, GRID_FILE, SPLIT_FILE};
+use super::store::{
+    BOX_VALUES, CacheHeader, CacheRecord, CacheWriter, DTYPE, FORMAT, FeatureCache, LevelShape, TOP_BOXES, VERSION,
+};
+use crate::artifacts::{CacheFiles, DatasetDir, MAKE_DATASET};
+use crate::config::ExperimentConfig;
 use crate::dataset::{Dataset, ImageEntry, Scenario};
 use crate::detector::levels::level_specs;
 use crate::detector::train::gt_boxes;
 use crate::detector::trained::TrainedDetector;
 use crate::detector::{decode_config, detect};
+use crate::matrix::MapMatrix;
 use crate::metrics::coco::CocoResult;
-use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, image_map50, voc_map};
+use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, best_minus_mean, image_map50, voc_map};
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -23,7 +25,8 @@ use std::path::Path;
 /// Checksum of a dataset folder's annotations, grid and split (the images are named by the
 /// annotations; re-rendering them with other settings changes the annotations too).
 pub fn dataset_checksum(root: &Path) -> Result<String> {
-    crate::fsutil::checksum_files(&[root.join(ANNOTATIONS_FILE), root.join(GRID_FILE), root.join(SPLIT_FILE)])
+    crate::fsutil::checksum_files(&DatasetDir::new(root).json_files())
+        .with_context(|| format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", root.display()))
 }
 
 /// D_t: the top [`TOP_BOXES`] detections (highest score first) as (centre x, centre y, width,
@@ -190,7 +193,8 @@ pub fn build_cache(
             })
         })
         .collect();
-    let path = dir.join(DETECTIONS_FILE);
+    let files = CacheFiles::new(dir);
+    let path = files.detections();
     let mut f =
         std::io::BufWriter::new(std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?);
     serde_json::to_writer(&mut f, &results).with_context(|| format!("writing {}", path.display()))?;
@@ -200,7 +204,7 @@ pub fn build_cache(
     matrix.split = Some(ds.split.clone());
     matrix.detector_checksum = Some(header.detector_checksum.clone());
     matrix.dataset_checksum = Some(header.dataset_checksum.clone());
-    crate::fsutil::write_json_atomic(&dir.join(MAP_MATRIX_FILE), &matrix)?;
+    crate::fsutil::write_json_atomic(&files.matrix(), &matrix)?;
 
     let set_map = |names: &[String]| {
         let views: Vec<ImageBoxes> = ds
@@ -215,13 +219,8 @@ pub fn build_cache(
         voc_map(&views, n_classes, IOU_50).map
     };
     let all_m: Vec<f64> = matrix.scenarios.keys().flat_map(|n| matrix.flat(n).expect("built above")).collect();
-    let gains: Vec<f64> = ds
-        .split
-        .test
-        .iter()
-        .filter_map(|n| matrix.flat(n).ok())
-        .map(|m| m.iter().copied().fold(f64::MIN, f64::max) - m.iter().sum::<f64>() / m.len() as f64)
-        .collect();
+    let gains: Vec<f64> =
+        ds.split.test.iter().filter_map(|n| matrix.flat(n).ok()).map(|m| best_minus_mean(&m)).collect();
     let seconds = start.elapsed().as_secs_f64();
     let stats = CacheStats {
         n_images: header.n_records(),
@@ -236,8 +235,105 @@ pub fn build_cache(
         mean_image_map: all_m.iter().sum::<f64>() / all_m.len().max(1) as f64,
         mean_best_minus_mean_view_map: gains.iter().sum::<f64>() / gains.len().max(1) as f64,
     };
-    crate::fsutil::write_json_atomic(&dir.join(STATS_FILE), &stats)?;
+    crate::fsutil::write_json_atomic(&files.stats(), &stats)?;
     Ok((header, matrix, stats))
+}
+
+/// The run's cache, checked against its detector and dataset for `levels` levels.
+pub fn checked_cache(cfg: &ExperimentConfig, levels: usize) -> Result<FeatureCache> {
+    let run = cfg.run();
+    let det = run.detector();
+    det.require_finished()?;
+    let cache = FeatureCache::open(&run.cache().dir)?;
+    let det_sum = crate::fsutil::checksum_files(&[det.weights()])?;
+    let ds_sum = dataset_checksum(&cfg.dataset.dir)?;
+    cache.verify(&det_sum, &ds_sum, levels)?;
+    Ok(cache)
+}
+
+/// What [`ensure_cache`] did.
+#[derive(Debug, Clone)]
+pub enum CacheOutcome {
+    /// A cache made by the same detector from the same dataset with the same levels was there.
+    Current,
+    /// The cache was built.
+    Built {
+        /// Its header.
+        header: CacheHeader,
+        /// What the build measured.
+        stats: CacheStats,
+    },
+}
+
+impl CacheOutcome {
+    /// The one-line summary of the outcome for the cache in `out` (`aod cache` prints it).
+    pub fn summary(&self, out: &Path) -> String {
+        let Self::Built { header, stats } = self else {
+            return format!("{} is current (same detector, dataset and levels); --force rebuilds it", out.display());
+        };
+        format!(
+            "cache: {} images of {} scenarios, {} level(s) ({}), {:.1} MB of features; {:.1} s ({:.1} images/s), peak memory {}; mAP@0.5 train {:.4} test {:.4}, mean per-image {:.4}, best-minus-mean view (test) {:.4}; {}",
+            stats.n_images,
+            stats.n_scenarios,
+            stats.levels,
+            header
+                .levels
+                .iter()
+                .map(|l| format!("{}x{}x{}", l.channels, l.height, l.width))
+                .collect::<Vec<_>>()
+                .join(", "),
+            stats.feature_bytes as f64 / 1e6,
+            stats.seconds,
+            stats.images_per_s,
+            stats.peak_memory_mb.map_or("n/a".into(), |m| format!("{m:.0} MB")),
+            stats.map50_train,
+            stats.map50_test,
+            stats.mean_image_map,
+            stats.mean_best_minus_mean_view_map,
+            out.display()
+        )
+    }
+}
+
+impl CacheOutcome {
+    /// Prints [`CacheOutcome::summary`]: a built cache's on stdout, a current one's on stderr.
+    pub fn print(&self, out: &Path) {
+        match self {
+            CacheOutcome::Current => eprintln!("{}", self.summary(out)),
+            CacheOutcome::Built { .. } => println!("{}", self.summary(out)),
+        }
+    }
+}
+
+/// Builds the cache of the dataset in `ds_dir` with `det` into `out` (under a staging name,
+/// renamed at the end), unless a cache made by the same detector from the same dataset with
+/// the same levels is there (and not `force`); returns its mAP matrix and what was done.
+pub fn ensure_cache(
+    ds_dir: &Path,
+    det: &TrainedDetector,
+    levels: usize,
+    batch_size: usize,
+    out: &Path,
+    force: bool,
+    quiet: bool,
+) -> Result<(MapMatrix, CacheOutcome)> {
+    let ds_sum = dataset_checksum(ds_dir)?;
+    let files = CacheFiles::new(out);
+    let current = !force
+        && FeatureCache::open(out)
+            .is_ok_and(|c| c.header.levels.len() == levels && c.verify(&det.checksum, &ds_sum, levels).is_ok())
+        && files.matrix().exists();
+    if current {
+        return Ok((MapMatrix::load(&files.matrix())?, CacheOutcome::Current));
+    }
+    let pb = crate::progress::bar(0, "validate", quiet);
+    let ds = Dataset::load_with_progress(ds_dir, &pb)
+        .with_context(|| format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", ds_dir.display()))?;
+    pb.finish_and_clear();
+    let staging = crate::fsutil::StagingDir::new(out, true)?;
+    let (header, matrix, stats) = build_cache(&ds, det, levels, batch_size, staging.path(), quiet)?;
+    staging.commit()?;
+    Ok((matrix, CacheOutcome::Built { header, stats }))
 }
 
 #[cfg(test)]

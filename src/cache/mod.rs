@@ -1,16 +1,16 @@
 //! One pass of the frozen detector over the whole dataset (Section III-C, III-D): per image
 //! the shallowest FPN features F_t (or the N shallowest), the detections and D_t, and the
 //! per-state mAP matrix M. The policy stages read only this, so RL never runs the detector.
+//! Also the environments the policies learn in: the cache itself, or the held-out one
+//! ([`heldout`]), and [`ensure_cache`], which builds a cache unless a current one is there.
 
-pub mod build;
-pub mod matrix;
-pub mod store;
+mod build;
+pub mod heldout;
+mod store;
 
-pub use build::{CacheStats, build_cache, dataset_checksum, scenario_images};
-pub use matrix::{MAP_MATRIX_FILE, MapMatrix};
-pub use store::{CacheError, CacheHeader, CacheRecord, CacheWriter, FeatureCache};
-
-/// File name of the detections (COCO results format) inside a cache folder.
-pub const DETECTIONS_FILE: &str = "detections.json";
-/// File name of the build statistics inside a cache folder.
-pub const STATS_FILE: &str = "stats.json";
+pub use build::{
+    CacheOutcome, CacheStats, boxes_vector, build_cache, checked_cache, dataset_checksum, ensure_cache, scenario_images,
+};
+pub use store::{
+    BOX_VALUES, CacheError, CacheHeader, CacheRecord, CacheWriter, FORMAT, FeatureCache, LevelShape, TOP_BOXES,
+};

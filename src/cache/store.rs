@@ -7,16 +7,13 @@
 //! `r % n_states` ([`ViewGrid::index_of`]). Inside a record: D_t (`box_values` floats), then
 //! each level's `[channels, height, width]` map in row-major order.
 
+use crate::artifacts::{CACHE_FEATURES_FILE as FEATURES_FILE, CACHE_HEADER_FILE as HEADER_FILE};
 use crate::grid::{CameraState, ViewGrid};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-/// File name of the header inside a cache folder.
-pub const HEADER_FILE: &str = "cache.json";
-/// File name of the records inside a cache folder.
-pub const FEATURES_FILE: &str = "features.bin";
 /// The `format` field of every header.
 pub const FORMAT: &str = "aod-feature-cache";
 /// The header version this code reads and writes.

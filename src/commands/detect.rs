@@ -1,7 +1,6 @@
 //! `aod detect --image FILE.png`: run the trained detector on one image.
 
 use crate::cli::{DetectArgs, GlobalArgs};
-use crate::config::ExperimentConfig;
 use crate::dataset::preview::{class_colour, draw_box, encode_png};
 use crate::detector::levels::level_specs;
 use crate::detector::trained::TrainedDetector;
@@ -10,8 +9,8 @@ use anyhow::{Context, Result, bail};
 
 /// Runs `aod detect`.
 pub fn run(global: &GlobalArgs, args: &DetectArgs) -> Result<()> {
-    let cfg = ExperimentConfig::from_args(global)?;
-    let dir = args.detector.clone().unwrap_or_else(|| cfg.run_dir().join("detector"));
+    let cfg = super::load_config(global)?;
+    let dir = args.detector.clone().unwrap_or_else(|| cfg.run().detector().dir);
     let det = TrainedDetector::load(&dir)?;
     let image =
         image::open(&args.image).with_context(|| format!("reading image {}", args.image.display()))?.into_rgb8();

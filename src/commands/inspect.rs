@@ -2,7 +2,6 @@
 //! (tables, or JSON with `--json`), optionally also writing the JSON to a file.
 
 use crate::cli::{GlobalArgs, InspectArgs};
-use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
 use crate::dataset::stats::{DatasetStats, dataset_stats};
 use anyhow::{Context, Result};
@@ -21,7 +20,7 @@ pub fn run(global: &GlobalArgs, args: &InspectArgs) -> Result<()> {
     // The config is only needed for its `dataset.dir`: with a DIR, no config file is read.
     let dir = match &args.dir {
         Some(dir) => dir.clone(),
-        None => ExperimentConfig::from_args(global)?.dataset.dir,
+        None => super::load_config(global)?.dataset.dir,
     };
     let pb = crate::progress::bar(0, "decoding", global.quiet);
     let ds = Dataset::load_with_progress(&dir, &pb).with_context(|| format!("invalid dataset {}", dir.display()))?;

@@ -1,142 +1,15 @@
 //! `aod map`: evaluate detections in the COCO results format against COCO-style ground truth.
 
 use crate::cli::{GlobalArgs, MapArgs};
-use crate::metrics::{CocoFigures, CocoResult, EvalSet, GtFile, IOU_50, coco_figures, image_map50, voc_map};
+use crate::metrics::report::{map_report, read_coco_json};
+use crate::metrics::{CocoResult, GtFile};
 use anyhow::{Context, Result};
-use serde::Serialize;
-use std::path::Path;
-
-/// What `aod map` reports (`--json`).
-#[derive(Debug, Clone, Serialize)]
-pub struct MapOutput {
-    /// VOC-style mAP at IoU 0.5 (all-point AP, mean over classes with ground truth): the paper's figure.
-    pub map50: f64,
-    /// COCO's figures (hotcoco, identical to pycocotools).
-    pub coco: CocoFigures,
-    /// Per class: id, name, boxes, detections, APs.
-    pub per_class: Vec<ClassRow>,
-    /// Per image mAP@0.5, with `--per-image`.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub per_image: Option<Vec<ImageRow>>,
-}
-
-/// One class's figures.
-#[derive(Debug, Clone, Serialize)]
-pub struct ClassRow {
-    /// Category id.
-    pub id: u64,
-    /// Category name.
-    pub name: String,
-    /// Ground-truth boxes (crowd regions excluded).
-    pub n_gt: usize,
-    /// Detections.
-    pub n_detections: usize,
-    /// VOC-style AP at IoU 0.5; `null` without ground truth.
-    pub ap50: Option<f64>,
-    /// COCO AP at IoU 0.5 (101-point); `null` without ground truth.
-    pub coco_ap50: Option<f64>,
-}
-
-/// One image's mAP@0.5.
-#[derive(Debug, Clone, Serialize)]
-pub struct ImageRow {
-    /// Image id.
-    pub image_id: u64,
-    /// Ground-truth boxes.
-    pub n_gt: usize,
-    /// Detections.
-    pub n_detections: usize,
-    /// mAP@0.5 of the image alone (0 when it has no ground truth).
-    pub map50: f64,
-}
-
-fn read_json<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -> Result<T> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {what} {}", path.display()))?;
-    let de = &mut serde_json::Deserializer::from_str(&text);
-    serde_path_to_error::deserialize(de).map_err(|e| {
-        // Python's json.dump writes NaN and Infinity, which JSON does not have.
-        let hint = if text.contains("NaN") || text.contains("Infinity") {
-            " (NaN and Infinity are not JSON numbers: every score and box value must be finite)"
-        } else {
-            ""
-        };
-        anyhow::anyhow!("{what} {}: at `{}`: {}{hint}", path.display(), e.path(), e.inner())
-    })
-}
-
-/// Evaluates and returns the figures.
-pub fn evaluate(gt: &GtFile, dets: &[CocoResult], per_image: bool) -> Result<MapOutput> {
-    let set = EvalSet::new(gt, dets)?;
-    let images = set.images();
-    let n_classes = set.categories.len();
-    let voc = voc_map(&images, n_classes, IOU_50);
-    let coco = coco_figures(&set)?;
-    let per_class = set
-        .categories
-        .iter()
-        .enumerate()
-        .map(|(k, (id, name))| ClassRow {
-            id: *id,
-            name: name.clone(),
-            n_gt: set.gt.iter().flatten().filter(|g| g.class == k && !g.crowd).count(),
-            n_detections: set.dets.iter().flatten().filter(|d| d.class == k).count(),
-            ap50: voc.per_class[k],
-            coco_ap50: coco.ap50_per_class[k],
-        })
-        .collect();
-    let per_image = per_image.then(|| {
-        images
-            .iter()
-            .zip(&set.image_ids)
-            .map(|(img, &image_id)| ImageRow {
-                image_id,
-                n_gt: img.gt.len(),
-                n_detections: img.dets.len(),
-                map50: image_map50(*img, n_classes),
-            })
-            .collect()
-    });
-    Ok(MapOutput { map50: voc.map, coco, per_class, per_image })
-}
-
-fn ap(v: Option<f64>) -> String {
-    v.map_or_else(|| "-".into(), |v| format!("{v:.4}"))
-}
-
-fn tables(o: &MapOutput) -> String {
-    let mut out = format!(
-        "mAP@0.5 {:.4} (VOC-style, all-point)   COCO AP50 {:.4} (101-point)   COCO mAP@[.5:.95] {:.4}\n\n",
-        o.map50, o.coco.ap50, o.coco.map
-    );
-    let w = o.per_class.iter().map(|c| c.name.len()).max().unwrap_or(5).max(5);
-    out.push_str(&format!(
-        "{:<w$}  {:>6}  {:>10}  {:>8}  {:>10}\n",
-        "class", "boxes", "detections", "AP50", "COCO AP50"
-    ));
-    for c in &o.per_class {
-        out.push_str(&format!(
-            "{:<w$}  {:>6}  {:>10}  {:>8}  {:>10}\n",
-            c.name,
-            c.n_gt,
-            c.n_detections,
-            ap(c.ap50),
-            ap(c.coco_ap50)
-        ));
-    }
-    if let Some(rows) = &o.per_image {
-        out.push_str(&format!("\n{:>10}  {:>6}  {:>10}  {:>8}\n", "image", "boxes", "detections", "mAP@0.5"));
-        for r in rows {
-            out.push_str(&format!("{:>10}  {:>6}  {:>10}  {:>8.4}\n", r.image_id, r.n_gt, r.n_detections, r.map50));
-        }
-    }
-    out
-}
 
 /// Runs `aod map`.
 pub fn run(_global: &GlobalArgs, args: &MapArgs) -> Result<()> {
-    let gt: GtFile = read_json(&args.gt, "ground truth")?;
-    let dets: Vec<CocoResult> = read_json(&args.detections, "detections")?;
-    let out = evaluate(&gt, &dets, args.per_image)
+    let gt: GtFile = read_coco_json(&args.gt, "ground truth")?;
+    let dets: Vec<CocoResult> = read_coco_json(&args.detections, "detections")?;
+    let out = map_report(&gt, &dets, args.per_image)
         .with_context(|| format!("evaluating {} against {}", args.detections.display(), args.gt.display()))?;
     if let Some(path) = &args.out {
         crate::fsutil::write_json_atomic(path, &out)?;
@@ -144,7 +17,7 @@ pub fn run(_global: &GlobalArgs, args: &MapArgs) -> Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        print!("{}", tables(&out));
+        print!("{}", out.tables());
         println!(
             "{} images, {} detections: mAP@0.5 {:.4}, COCO mAP {:.4}",
             gt.images.len(),

@@ -1,4 +1,5 @@
-//! One file per subcommand: load the config and inputs, call a stage, write its outputs.
+//! One file per subcommand: parse what the command line leaves to it, load the config, call one
+//! library stage, print its summary. No stage logic lives here.
 
 pub mod ablate;
 pub mod astar;
@@ -12,3 +13,16 @@ pub mod preview;
 pub mod report;
 pub mod run;
 pub mod train;
+
+use crate::cli::GlobalArgs;
+use crate::config::ExperimentConfig;
+use anyhow::Result;
+
+/// Loads the config named by the global options and applies `--seed`.
+pub fn load_config(global: &GlobalArgs) -> Result<ExperimentConfig> {
+    let mut cfg = ExperimentConfig::load(&global.config)?;
+    if let Some(seed) = global.seed {
+        cfg.seed = seed;
+    }
+    Ok(cfg)
+}

@@ -15,7 +15,7 @@ fn default_out(cfg: &ExperimentConfig, scenario: &str) -> Result<PathBuf> {
     if Path::new(&file).file_name() != Some(file.as_ref()) || scenario.is_empty() {
         bail!("scenario name `{scenario}` cannot be used as a file name; pass --out");
     }
-    Ok(cfg.run_dir().join("preview").join(file))
+    Ok(cfg.run().preview(scenario))
 }
 
 /// Runs `aod dataset preview`.
@@ -24,7 +24,7 @@ pub fn run(global: &GlobalArgs, args: &PreviewArgs) -> Result<()> {
     let (dir, out) = match (&args.dir, &args.out) {
         (Some(dir), Some(out)) => (dir.clone(), out.clone()),
         (dir, out) => {
-            let cfg = ExperimentConfig::from_args(global)?;
+            let cfg = super::load_config(global)?;
             let out = match out {
                 Some(out) => out.clone(),
                 None => default_out(&cfg, &args.scenario)?,

@@ -8,7 +8,8 @@ use super::write::DatasetWriter;
 use crate::config::{ExperimentConfig, RenderConfig};
 use crate::grid::{CameraState, ViewGrid};
 use crate::render::{ObjectLabel, Renderer};
-use crate::world::{Scene, VehicleClass, carla, mix_seed};
+use crate::seeds::{RENDER_VIEW, SPLIT, mix_seed};
+use crate::world::{Scene, VehicleClass, carla};
 use anyhow::Result;
 use glam::Vec3;
 use rayon::prelude::*;
@@ -33,6 +34,23 @@ pub struct GenerateReport {
     pub layout_attempts: Vec<u32>,
     /// Wall-clock seconds of the whole command.
     pub seconds: f64,
+}
+
+impl GenerateReport {
+    /// The one-line summary `aod dataset generate` prints.
+    pub fn summary(&self) -> String {
+        let redrawn = self.layout_attempts.iter().filter(|&&a| a > 1).count();
+        format!(
+            "generated {}: {} scenarios, {} images, {} instances in {:.1} s ({:.1} images/s; {} layouts re-drawn)",
+            self.dir.display(),
+            self.scenarios,
+            self.images,
+            self.instances,
+            self.seconds,
+            self.images as f64 / self.seconds.max(1e-9),
+            redrawn,
+        )
+    }
 }
 
 /// The four vehicle categories, ids 1 to 4.
@@ -143,7 +161,7 @@ pub fn generate_dataset(cfg: &ExperimentConfig, out: &Path, replace: bool, quiet
         .map(|&(i, j)| {
             let s = states[j];
             let (lon, lat, dist) = d.grid.pose(s).expect("state from the grid");
-            let view = renderers[i].render(lon, lat, dist, mix_seed(&[cfg.seed, 0x5E45, i as u64, j as u64]));
+            let view = renderers[i].render(lon, lat, dist, mix_seed(&[cfg.seed, RENDER_VIEW, i as u64, j as u64]));
             let file = writer.write_image(&scenes[i].0.name, s, &view.image)?;
             pb.inc(1);
             Ok((file, view.labels))
@@ -199,7 +217,7 @@ pub fn generate_dataset(cfg: &ExperimentConfig, out: &Path, replace: bool, quiet
     };
     let named: Vec<(String, String)> =
         scenes.iter().map(|(s, _)| (s.name.clone(), s.kind.name().to_string())).collect();
-    let split = split_scenarios(&named, d.train_fraction, mix_seed(&[cfg.seed, 0x5911]));
+    let split = split_scenarios(&named, d.train_fraction, mix_seed(&[cfg.seed, SPLIT]));
     let dir = writer.finish(&coco, &d.grid, &split)?;
     Ok(GenerateReport {
         dir,

@@ -4,7 +4,7 @@
 /// Stride of P3, the shallowest level; level `l` (0-based) has stride `8 << l`.
 pub const P3_STRIDE: usize = 8;
 /// Number of FPN levels (P3 to P7), as FCOS.
-pub const N_LEVELS: usize = 5;
+pub const N_LEVELS: usize = crate::config::FPN_LEVELS;
 /// FCOS's regression-range edges for an 800-pixel shorter side (the paper's MMDetection setting).
 pub const FCOS_RANGE_EDGES_800: [f32; 4] = [64.0, 128.0, 256.0, 512.0];
 

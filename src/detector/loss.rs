@@ -8,20 +8,8 @@ use super::head::HeadOutput;
 use super::targets::FcosTargets;
 use burn::tensor::activation::{sigmoid, softplus};
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use serde::{Deserialize, Serialize};
 
-/// How the GIoU loss weighs the foreground locations.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum BoxLossWeighting {
-    /// Every location counts 1; the sum is divided by the number of foreground locations
-    /// (torchvision's FCOS).
-    Uniform,
-    /// Every location counts its centerness target; the sum is divided by the sum of those
-    /// targets (MMDetection's `FCOSHead`): locations near a box's centre count more, those at
-    /// its edge, whose distances are the most lopsided, less.
-    Centerness,
-}
+pub use crate::config::BoxLossWeighting;
 
 /// The three losses of a batch and their sum (to back-propagate).
 #[derive(Debug, Clone)]

@@ -5,16 +5,18 @@
 pub mod backbone;
 pub mod decode;
 pub mod ema;
-pub mod folds;
 pub mod fpn;
 pub mod head;
 pub mod levels;
 pub mod loss;
 pub mod model;
 pub mod nms;
+mod stage;
 pub mod targets;
 pub mod train;
 pub mod trained;
+
+pub use stage::{DetectorOutcome, detector_stage};
 
 use crate::config::DetectorConfig;
 use crate::metrics::Detection;

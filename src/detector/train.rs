@@ -31,46 +31,7 @@ use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// Files of a detector run folder.
-pub struct DetectorFiles {
-    /// The folder, `runs/<exp>/detector/`.
-    pub dir: PathBuf,
-}
-
-impl DetectorFiles {
-    /// The files under `dir`.
-    pub fn new(dir: &Path) -> Self {
-        Self { dir: dir.to_path_buf() }
-    }
-    /// The trained weights (burnpack): the moving average when `ema_decay` is on.
-    pub fn weights(&self) -> PathBuf {
-        self.dir.join("model.bpk")
-    }
-    /// The optimizer's own weights when `ema_decay` is on (what `--resume` continues from).
-    pub fn live_weights(&self) -> PathBuf {
-        self.dir.join("live.bpk")
-    }
-    /// Adam's state, for `--resume`.
-    pub fn optimizer(&self) -> PathBuf {
-        self.dir.join("optimizer.bpk")
-    }
-    /// Progress of the run, for `--resume`.
-    pub fn state(&self) -> PathBuf {
-        self.dir.join("state.json")
-    }
-    /// The loss curve.
-    pub fn log(&self) -> PathBuf {
-        self.dir.join("train_log.csv")
-    }
-    /// The resolved config the weights were trained with.
-    pub fn config(&self) -> PathBuf {
-        self.dir.join("config.json")
-    }
-    /// Test-split metrics.
-    pub fn metrics(&self) -> PathBuf {
-        self.dir.join("metrics.json")
-    }
-}
+pub use crate::artifacts::DetectorFiles;
 
 /// Progress saved with every checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -10,12 +10,18 @@
 //! the upper bound), and the trained policies.
 
 pub mod episodes;
+pub mod results;
 pub mod speed;
+mod stage;
 
-use crate::cache::{FeatureCache, MapMatrix};
+pub use results::{EvalResults, PolicySpeed};
+pub use stage::{BASELINES, EvalOptions, EvalOutput, evaluate};
+
+use crate::cache::FeatureCache;
 use crate::dataset::Dataset;
 use crate::detector::train::gt_boxes;
 use crate::grid::{Action, CameraState, ViewGrid};
+use crate::matrix::MapMatrix;
 use crate::metrics::coco::CocoResult;
 use crate::metrics::{Detection, GtBox, ImageBoxes, ImageMetric};
 use crate::policy::Policy;
@@ -328,6 +334,12 @@ pub fn score(world: &EvalWorld, episodes: &[Episode], max_steps: usize, seconds:
     }
 }
 
+/// The share of the gap between the detector alone and the oracle that `map` closes:
+/// (map - original) / (oracle - original); `None` when the oracle gains nothing.
+pub fn gap_closed(map: f64, original: f64, oracle: f64) -> Option<f64> {
+    ((oracle - original).abs() > 1e-12).then(|| (map - original) / (oracle - original))
+}
+
 /// Fills in every result's `gap_closed` from the `original` and `oracle` rows.
 pub fn fill_gap_closed(results: &mut [(String, PolicyResult)]) {
     let get = |name: &str| results.iter().find(|(n, _)| n == name).map(|(_, r)| r.map);
@@ -335,7 +347,7 @@ pub fn fill_gap_closed(results: &mut [(String, PolicyResult)]) {
         return;
     };
     for (_, r) in results.iter_mut() {
-        r.gap_closed = ((oracle - original).abs() > 1e-12).then(|| (r.map - original) / (oracle - original));
+        r.gap_closed = gap_closed(r.map, original, oracle);
     }
 }
 

@@ -3,23 +3,22 @@
 //! images are decoded before timing (a camera hands over pixels, not PNG files). Run inside a
 //! rayon pool of a chosen size, for one thread and two.
 
-use crate::cache::build::boxes_vector;
-use crate::cache::store::LevelShape;
+use crate::cache::{LevelShape, boxes_vector};
 use crate::dataset::Dataset;
 use crate::detector::levels::level_specs;
 use crate::detector::trained::TrainedDetector;
 use crate::detector::{decode_config, detect};
-use crate::grid::{Action, CameraState};
+use crate::grid::{Action, CameraState, ViewGrid};
 use crate::policy::Policy;
 use crate::policy::input::{camera_one_hot, concat_levels, history_one_hot, masked_argmax, push_history, rows_tensor};
 use crate::policy::net::{HISTORY, PolicyInput};
 use anyhow::{Context, Result};
 use burn::tensor::{Tensor, TensorData};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
 /// The speed figures of one thread count.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SpeedReport {
     /// Threads of the rayon pool the loop ran in.
     pub threads: usize,
@@ -31,6 +30,15 @@ pub struct SpeedReport {
     pub detector_ms_per_step: f64,
     /// Milliseconds per step in the policy (inputs, forward, choice).
     pub policy_ms_per_step: f64,
+}
+
+/// `count` start states for timing the deployed loop, spread over `scenarios` (positions in the
+/// dataset) and the grid; the evaluation and the layers ablation time the same ones.
+pub fn speed_starts(scenarios: &[usize], grid: &ViewGrid, count: usize) -> Vec<(usize, CameraState)> {
+    let n = grid.len();
+    (0..count)
+        .map(|i| (scenarios[i % scenarios.len()], grid.state_at((i * 37 + 11) % n).expect("on the grid")))
+        .collect()
 }
 
 /// Runs the deployed loop from each of `starts` (scenario position in `ds`, start state) for up

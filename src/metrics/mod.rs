@@ -8,10 +8,20 @@ pub mod ap;
 pub mod coco;
 pub mod iou;
 pub mod map;
+pub mod report;
 
 pub use ap::{Detection, GtBox, ImageBoxes};
 pub use coco::{CocoFigures, CocoResult, EvalSet, GtFile, MapInputError, coco_figures};
 pub use map::{IOU_50, IOU_50_95, ImageMetric, MapReport, image_map50, voc_map};
+
+/// The best value of `m` minus its mean (0 for an empty slice): how much a scenario's best view
+/// beats its average view, the room a policy has.
+pub fn best_minus_mean(m: &[f64]) -> f64 {
+    if m.is_empty() {
+        return 0.0;
+    }
+    m.iter().copied().fold(f64::MIN, f64::max) - m.iter().sum::<f64>() / m.len() as f64
+}
 
 #[cfg(test)]
 mod tests {

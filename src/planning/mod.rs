@@ -3,11 +3,12 @@
 
 pub mod astar;
 
-use crate::cache::MapMatrix;
 use crate::grid::{Action, CameraState};
+use crate::matrix::MapMatrix;
 use anyhow::{Result, bail};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::fmt::Write;
 
 /// One expert path, as `experts.json` stores it (field names are a stable interface).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -101,5 +102,56 @@ pub fn summarise(paths: &[ExpertPath]) -> ExpertSummary {
         mean_map_gain: paths.iter().map(|p| p.map.last().unwrap_or(&0.0) - p.map.first().unwrap_or(&0.0)).sum::<f64>()
             / n,
         share_at_endpoint: paths.iter().filter(|p| p.actions.len() == 1).count() as f64 / n,
+    }
+}
+
+/// One scenario's matrix as text: a longitude x latitude table per distance, Algorithm 1's
+/// endpoints starred.
+pub fn matrix_table(matrix: &MapMatrix, scenario: &str) -> Result<String> {
+    let m = matrix.flat(scenario)?;
+    let g = &matrix.grid;
+    let mut out = String::new();
+    let best = astar::endpoints(&m, astar::N_ENDPOINTS);
+    let _ = writeln!(
+        out,
+        "{scenario} ({}): per-image mAP@0.5, rows latitude, columns longitude; * = one of the {} endpoints",
+        matrix.split_of(scenario),
+        best.len()
+    );
+    for k in 0..g.n_scale() {
+        let _ = writeln!(out, "\ndistance {} m", g.distances_m[k]);
+        let _ = write!(out, "{:>8}", "lat\\lon");
+        for lon in &g.longitudes_deg {
+            let _ = write!(out, "{:>8}", format!("{lon}"));
+        }
+        let _ = writeln!(out);
+        for lat in (0..g.n_lat()).rev() {
+            let _ = write!(out, "{:>8}", format!("{}", g.latitudes_deg[lat]));
+            for lon in 0..g.n_lon() {
+                let i = g.index_of(CameraState::new(lon, lat, k)).expect("on the grid");
+                let mark = if best.contains(&i) { "*" } else { " " };
+                let _ = write!(out, "{:>7.3}{mark}", m[i]);
+            }
+            let _ = writeln!(out);
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::ViewGrid;
+    use std::collections::BTreeMap;
+
+    #[test]
+    fn the_matrix_table_shows_every_distance_and_stars_the_endpoints() {
+        let grid = ViewGrid::quarter_hemisphere();
+        let flat: Vec<f64> = (0..grid.len()).map(|i| i as f64 / grid.len() as f64).collect();
+        let m = MapMatrix::from_flat(grid.clone(), BTreeMap::from([("a".to_string(), flat)]));
+        let t = matrix_table(&m, "a").unwrap();
+        assert!(t.contains("distance 80 m"), "{t}");
+        assert_eq!(t.matches('*').count(), astar::N_ENDPOINTS + 1, "{t}"); // + the legend's
+        assert!(matrix_table(&m, "b").is_err());
     }
 }

@@ -5,7 +5,7 @@
 
 use super::net::{HISTORY, PolicyInput};
 use crate::cache::FeatureCache;
-use crate::cache::store::LevelShape;
+use crate::cache::LevelShape;
 use crate::grid::{Action, CameraState, ViewGrid};
 use anyhow::{Result, ensure};
 use burn::tensor::{Device, Tensor, TensorData};

@@ -6,3 +6,36 @@ pub mod input;
 pub mod net;
 
 pub use net::{Policy, PolicyHeads, PolicyInput};
+
+use crate::artifacts::PolicyFiles;
+use crate::config::ExperimentConfig;
+use crate::grid::ViewGrid;
+use anyhow::Result;
+use burn::module::Module;
+use burn::tensor::Device;
+use input::FeatureTable;
+use std::path::Path;
+
+/// Loads the trained policy of folder `dir` for inputs shaped as `table` on `grid`, with the
+/// config it was trained with.
+pub fn load_policy(
+    dir: &Path,
+    table: &FeatureTable,
+    grid: &ViewGrid,
+    device: &Device,
+) -> Result<(Policy, ExperimentConfig)> {
+    let files = PolicyFiles::new(dir);
+    let cfg = ExperimentConfig::load(&files.config())?;
+    let levels = table.level_channels.len();
+    let hint = if levels > 1 {
+        format!(
+            " (a {levels}-level policy has an encoder branch per level; one trained before that layout must be retrained)"
+        )
+    } else {
+        String::new()
+    };
+    let policy = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), device)
+        .try_load_file(files.weights())
+        .map_err(|e| anyhow::anyhow!("loading {}: {e:?}{hint}", files.weights().display()))?;
+    Ok((policy, cfg))
+}

@@ -17,10 +17,12 @@
 //! share its time, which Foxglove uses to pair an image with its annotations.
 
 pub mod foxglove;
+mod log;
 pub mod pose;
 mod read;
 mod write;
 
+pub use log::{EpisodeLog, LOGGED_SCORE, LoggedBox, LoggedEpisode, LoggedStep};
 pub use read::{ReadBack, decode_image, read_summary};
 pub use write::{RecordSummary, write_mcap};
 
@@ -117,7 +119,7 @@ pub struct QValues {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eval::episodes::{EpisodeLog, LoggedBox, LoggedEpisode, LoggedStep};
+    use super::{EpisodeLog, LoggedBox, LoggedEpisode, LoggedStep};
     use glam::{DQuat, DVec3};
     use std::collections::BTreeMap;
     use std::path::{Path, PathBuf};

@@ -7,10 +7,9 @@ use super::foxglove::{
 };
 use super::pose::camera_pose;
 use super::{
-    CAMERA_FRAME, DETECTIONS_TOPIC, EPISODE_GAP_NS, EPOCH_NS, GROUND_TRUTH_TOPIC, IMAGE_TOPIC, STEP_NS, STEP_TOPIC,
-    StepMessage, StepPose, TARGET_FRAME, TF_TOPIC, TOPICS,
+    CAMERA_FRAME, DETECTIONS_TOPIC, EPISODE_GAP_NS, EPOCH_NS, EpisodeLog, GROUND_TRUTH_TOPIC, IMAGE_TOPIC, LoggedBox,
+    LoggedStep, STEP_NS, STEP_TOPIC, StepMessage, StepPose, TARGET_FRAME, TF_TOPIC, TOPICS,
 };
-use crate::eval::episodes::{EpisodeLog, LoggedBox, LoggedStep};
 use crate::grid::Action;
 use anyhow::{Context, Result, bail, ensure};
 use base64::Engine as _;

@@ -1,8 +1,8 @@
 //! `map_per_step.png`: the test set's mAP@0.5 after t = 0..max steps, one line per policy
 //! (the paper's Fig. 8).
 
-use super::inputs::EvalResults;
 use super::plot::{FONT, policy_colour, save_png, white_canvas};
+use crate::eval::EvalResults;
 use anyhow::Result;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};

@@ -3,8 +3,8 @@
 //! by its per-image mAP@0.5 on a fixed 0..1 scale and labelled with its value.
 
 use super::plot::{FONT, colour_of, dark_text_on, save_png, white_canvas};
-use crate::cache::MapMatrix;
 use crate::grid::{CameraState, ViewGrid};
+use crate::matrix::MapMatrix;
 use anyhow::Result;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};

@@ -1,8 +1,10 @@
 //! The report's tables as markdown: policies (the paper's Table II), speed (Table III) and the
 //! ablations (Tables IV to VI), each beside the paper's own numbers.
 
-use super::inputs::{AblationTable, Cell, EvalResults};
 use super::paper;
+use crate::eval::EvalResults;
+use crate::study::{StudyRow, StudyTable};
+use serde_json::Value;
 use std::fmt::Write;
 
 /// A markdown table from a header and rows (cells are escaped).
@@ -189,7 +191,7 @@ pub fn study_title(study: &str) -> &'static str {
 }
 
 /// The column of `t` whose name (lowercase) matches one of `names` exactly or contains one.
-fn find_column<'a>(t: &'a AblationTable, names: &[&str]) -> Option<&'a str> {
+fn find_column<'a>(t: &'a StudyTable, names: &[&str]) -> Option<&'a str> {
     t.columns.iter().map(String::as_str).find(|c| {
         let c = c.to_lowercase();
         names.iter().any(|n| c == *n || c.contains(n))
@@ -198,19 +200,19 @@ fn find_column<'a>(t: &'a AblationTable, names: &[&str]) -> Option<&'a str> {
 
 /// One ablation study: our table (with the paper's matching entry beside each row where rows
 /// can be matched by their values) and the paper's table.
-pub fn ablation_section(study: &str, ours: Option<&AblationTable>, file: &str) -> String {
+pub fn ablation_section(study: &str, ours: Option<&StudyTable>, file: &str) -> String {
     let mut out = String::new();
     match ours {
         Some(t) => {
             let mut header = vec!["configuration".to_string()];
             header.extend(t.columns.iter().cloned());
-            let cell = |r: &super::inputs::AblationRow, c: &str| match r.values.get(c) {
-                Some(Cell::Number(v)) => fmt_number(*v),
-                Some(Cell::Text(s)) => s.clone(),
-                Some(Cell::Other(v)) => v.to_string(),
-                Some(Cell::Empty(())) | None => "–".to_string(),
+            let cell = |r: &StudyRow, c: &str| match r.values.get(c) {
+                Some(Value::Number(v)) => v.as_f64().map_or_else(|| v.to_string(), fmt_number),
+                Some(Value::String(s)) => s.clone(),
+                Some(Value::Null) | None => "–".to_string(),
+                Some(v) => v.to_string(),
             };
-            let number = |r: &super::inputs::AblationRow, c: Option<&str>| c.and_then(|c| r.values.get(c)?.number());
+            let number = |r: &StudyRow, c: Option<&str>| c.and_then(|c| r.values.get(c)?.as_f64());
             // The paper's entry of each row, where the study's key columns identify one.
             let extra: Option<(Vec<String>, Vec<Vec<String>>)> = match study {
                 "layers" => find_column(t, &["levels", "layers"]).map(|col| {
@@ -264,7 +266,7 @@ pub fn ablation_section(study: &str, ours: Option<&AblationTable>, file: &str) -
             }
             let _ = writeln!(out, "Ours (`{file}`):\n");
             out.push_str(&table(&header, &rows));
-            if let Some(note) = t.note.as_deref().filter(|n| !n.trim().is_empty()) {
+            if let Some(note) = Some(t.note.as_str()).filter(|n| !n.trim().is_empty()) {
                 let _ = writeln!(out, "\n_{}_", note.trim());
             }
         }

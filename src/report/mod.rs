@@ -9,23 +9,21 @@
 
 pub mod curves;
 pub mod heatmap;
-pub mod inputs;
 pub mod markdown;
 pub mod paper;
 pub mod plot;
 pub mod strips;
 
-use crate::cache::{MAP_MATRIX_FILE, MapMatrix};
-use crate::eval::episodes::EpisodeLog;
+use crate::artifacts::{MAKE_CACHE, MAKE_EVAL, RunDir, STUDIES};
+use crate::eval::EvalResults;
+use crate::matrix::MapMatrix;
+use crate::record::EpisodeLog;
+use crate::study::StudyTable;
 use anyhow::{Context, Result, bail};
-use inputs::{AblationTable, EvalResults, STUDIES};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
-/// File name of the report inside its folder.
-pub const REPORT_FILE: &str = "report.md";
-/// The figures' folder inside the report's folder.
-pub const FIGURES_DIR: &str = "figures";
+pub use crate::artifacts::{FIGURES_DIR, REPORT_FILE};
 /// Scenarios whose matrix is drawn.
 pub const MATRIX_SCENARIOS: usize = 2;
 
@@ -36,6 +34,13 @@ pub struct ReportSummary {
     pub markdown: PathBuf,
     /// The figures, in the order the report shows them.
     pub figures: Vec<PathBuf>,
+}
+
+impl ReportSummary {
+    /// The one-line summary `aod report` prints.
+    pub fn line(&self) -> String {
+        format!("report: {} figures; {}", self.figures.len(), self.markdown.display())
+    }
 }
 
 /// A figure of the report and its caption.
@@ -73,19 +78,19 @@ pub fn matrix_scenarios(matrix: &MapMatrix) -> Vec<String> {
 pub fn write_report(run: &Path, out: &Path, quiet: bool) -> Result<ReportSummary> {
     plot::register_fonts()?;
     // Inputs: all read and checked before anything is written.
-    let results_path = run.join("eval").join("results.json");
-    let results = EvalResults::load(&results_path)?;
-    let matrix_path = run.join("cache").join(MAP_MATRIX_FILE);
+    let layout = RunDir::new(run);
+    let results = EvalResults::load(&layout.eval().results())?;
+    let matrix_path = layout.cache().matrix();
     if !matrix_path.exists() {
-        bail!("{} is missing: run `aod cache` to make it", matrix_path.display());
+        bail!("{} is missing: run `{MAKE_CACHE}` to make it", matrix_path.display());
     }
     let matrix = MapMatrix::load(&matrix_path)
-        .with_context(|| format!("{} is invalid: make it again with `aod cache`", matrix_path.display()))?;
-    let episodes_path = run.join("eval").join("episodes.json");
+        .with_context(|| format!("{} is invalid: make it again with `{MAKE_CACHE}`", matrix_path.display()))?;
+    let episodes_path = layout.eval().episodes();
     let log: Option<EpisodeLog> = if episodes_path.exists() {
         Some(
             crate::fsutil::read_json_file(&episodes_path)
-                .with_context(|| format!("{} is invalid: make it again with `aod eval`", episodes_path.display()))?,
+                .with_context(|| format!("{} is invalid: make it again with `{MAKE_EVAL}`", episodes_path.display()))?,
         )
     } else {
         None
@@ -93,7 +98,7 @@ pub fn write_report(run: &Path, out: &Path, quiet: bool) -> Result<ReportSummary
     let mut ablations = Vec::new();
     for study in STUDIES {
         let rel = format!("ablate/{study}/table.json");
-        let table = AblationTable::load(&run.join(&rel), study)?;
+        let table = StudyTable::load(&layout.study(study).table(), study)?;
         ablations.push((study, rel, table));
     }
 
@@ -223,7 +228,7 @@ fn render(
     matrix_notes: &[String],
     log: Option<&EpisodeLog>,
     strip_note: Option<&str>,
-    ablations: &[(&str, String, Option<AblationTable>)],
+    ablations: &[(&str, String, Option<StudyTable>)],
 ) -> String {
     let mut md = String::new();
     let run_name = run.file_name().map_or_else(|| run.display().to_string(), |n| n.to_string_lossy().to_string());

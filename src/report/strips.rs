@@ -5,8 +5,8 @@
 //! draws the boxes and text on.
 
 use super::plot::{FONT, save_png};
-use crate::eval::episodes::{EpisodeLog, LoggedBox, LoggedEpisode};
 use crate::grid::Action;
+use crate::record::{EpisodeLog, LoggedBox, LoggedEpisode};
 use anyhow::Result;
 use image::{Rgb, RgbImage, imageops};
 use plotters::prelude::*;

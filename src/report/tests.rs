@@ -3,10 +3,11 @@
 
 use super::heatmap::HeatmapLayout;
 use super::*;
+use crate::artifacts::MAP_MATRIX_FILE;
 use crate::dataset::coco::SplitFile;
-use crate::eval::episodes::{LoggedBox, LoggedEpisode, LoggedStep};
 use crate::fsutil::write_json_atomic;
 use crate::grid::{Action, CameraState, ViewGrid};
+use crate::record::{LoggedBox, LoggedEpisode, LoggedStep};
 use serde_json::json;
 use std::collections::BTreeMap;
 
@@ -269,12 +270,12 @@ fn older_speed_forms_still_read() {
     let run = |speed: serde_json::Value| {
         let mut v = base.clone();
         v["speed"] = speed;
-        serde_json::from_value::<inputs::EvalResults>(v).unwrap().speed
+        serde_json::from_value::<crate::eval::EvalResults>(v).unwrap().speed
     };
     assert!(run(serde_json::Value::Null).is_empty());
     let one = run(json!({ "policy": "dqn", "runs": [] }));
     assert_eq!((one.len(), one[0].policy.as_str(), one[0].levels), (1, "dqn", None));
     assert_eq!(run(json!([{ "policy": "a", "levels": 5, "runs": [] }, { "policy": "b", "runs": [] }])).len(), 2);
-    let without: inputs::EvalResults = serde_json::from_value(base).unwrap();
+    let without: crate::eval::EvalResults = serde_json::from_value(base).unwrap();
     assert!(without.speed.is_empty());
 }

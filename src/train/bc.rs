@@ -89,42 +89,7 @@ pub fn expert_samples(
     Ok(out)
 }
 
-/// Files of a policy run folder (`runs/<exp>/policy-bc/`).
-pub struct PolicyFiles {
-    /// The folder.
-    pub dir: PathBuf,
-}
-
-impl PolicyFiles {
-    /// The files under `dir`.
-    pub fn new(dir: &Path) -> Self {
-        Self { dir: dir.to_path_buf() }
-    }
-    /// The weights (burnpack).
-    pub fn weights(&self) -> PathBuf {
-        self.dir.join("policy.bpk")
-    }
-    /// Adam's state, for `--resume`.
-    pub fn optimizer(&self) -> PathBuf {
-        self.dir.join("optimizer.bpk")
-    }
-    /// Progress, for `--resume`.
-    pub fn state(&self) -> PathBuf {
-        self.dir.join("state.json")
-    }
-    /// The per-step log.
-    pub fn log(&self) -> PathBuf {
-        self.dir.join("train_log.csv")
-    }
-    /// The resolved config.
-    pub fn config(&self) -> PathBuf {
-        self.dir.join("config.json")
-    }
-    /// Per-epoch figures and the final report.
-    pub fn metrics(&self) -> PathBuf {
-        self.dir.join("metrics.json")
-    }
-}
+pub use crate::artifacts::PolicyFiles;
 
 /// Loads the trained policy of folder `dir` for inputs shaped as `table` on `grid`, with the
 /// config it was trained with.
@@ -400,7 +365,7 @@ mod tests {
         // the better of its two nearest endpoints.
         let m = [0.1, 0.0, 0.9, 0.2];
         let flat = std::collections::BTreeMap::from([("s".to_string(), m.to_vec())]);
-        let mut matrix = crate::cache::MapMatrix::from_flat(grid.clone(), flat);
+        let mut matrix = crate::matrix::MapMatrix::from_flat(grid.clone(), flat);
         matrix.split = Some(crate::dataset::coco::SplitFile { train: vec!["s".into()], test: vec![] });
         let paths: Vec<ExpertPath> = crate::planning::plan_all(&matrix).unwrap();
         let samples = expert_samples(&paths, "train", &grid, &|n| (n == "s").then_some(0)).unwrap();

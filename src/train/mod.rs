@@ -1,10 +1,18 @@
 //! Training the policy: behaviour cloning on the A-star experts, then Double DQN over the
-//! cache environment.
+//! cache environment; the DCCL baseline; the data these stages read ([`RlData`]) and the
+//! stages themselves as `aod train` and `aod run` call them.
 
 pub mod bc;
+pub mod data;
 pub mod dqn;
 pub mod env;
 pub mod replay;
+mod stages;
+
+pub use data::{RlData, load_dataset};
+pub use stages::{
+    ExpertsOutcome, TrainOptions, bc_stage, dccl_config, dccl_stage, dqn_stage, experts_stage, read_experts,
+};
 
 use crate::grid::Action;
 use crate::policy::input::rows_tensor;

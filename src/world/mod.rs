@@ -178,22 +178,14 @@ pub struct Scene {
     pub texture_seed: u64,
 }
 
-/// Mixes several numbers into one well-spread 64-bit seed (SplitMix64 finaliser per part).
-pub fn mix_seed(parts: &[u64]) -> u64 {
-    let mut h: u64 = 0x9E37_79B9_7F4A_7C15;
-    for &p in parts {
-        h ^= p.wrapping_add(0x9E37_79B9_7F4A_7C15).wrapping_add(h << 6).wrapping_add(h >> 2);
-        h = splitmix(h);
-    }
-    h
-}
+pub(crate) use crate::seeds::{mix_seed, splitmix};
 
-/// SplitMix64's output function: a fast, well-mixing 64-bit hash.
-pub(crate) fn splitmix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+/// Built-in world presets (`dataset.preset`, `aod dataset generate --preset`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Preset {
+    /// CARLA-AOD-shaped: urban, town and rural scenarios, cars, vans, trucks and buses.
+    CarlaAod,
 }
 
 #[cfg(test)]
@@ -215,12 +207,5 @@ mod tests {
         assert!((max.y - min.y - 4.5).abs() < 1e-4 && (max.x - min.x - 1.8).abs() < 1e-4);
         assert!((max.z - 1.5).abs() < 1e-6 && min.z == 0.0);
         assert!(((min.x + max.x) / 2.0 - 10.0).abs() < 1e-4);
-    }
-
-    #[test]
-    fn seeds_mix_every_part() {
-        assert_ne!(mix_seed(&[1, 2]), mix_seed(&[2, 1]));
-        assert_ne!(mix_seed(&[0]), mix_seed(&[0, 0]));
-        assert_eq!(mix_seed(&[5, 6, 7]), mix_seed(&[5, 6, 7]));
     }
 }

@@ -2,8 +2,9 @@
 //! detector that `train.rs` trains (one training serves both files, to keep CI short).
 
 use crate::util::TestDir;
-use aod::cache::{FeatureCache, MapMatrix};
+use aod::cache::FeatureCache;
 use aod::grid::CameraState;
+use aod::matrix::MapMatrix;
 use aod::planning::ExpertPath;
 use serde_json::Value;
 

@@ -3,6 +3,7 @@
 
 mod cache;
 mod generate;
+mod layering;
 mod map;
 mod pipeline;
 mod policy;

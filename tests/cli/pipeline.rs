@@ -3,7 +3,7 @@
 //! without redoing the earlier stages and gives the same results as the uninterrupted one.
 
 use crate::util::TestDir;
-use serde_json::Value;
+use serde_json::{Value, json};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -74,6 +74,26 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
     assert!(out.contains("run: 10 stages (0 run, 10 up to date)"), "{out}");
 
+    // An output deleted by hand is not current: its stage runs again, and what reads it.
+    std::fs::remove_file(td.join("runs/smoke/report/report.md")).unwrap();
+    let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
+    assert!(out.contains("run: 10 stages (1 run, 9 up to date)"), "{out}");
+    assert!(td.join("runs/smoke/report/report.md").exists());
+
+    // An ablation table made after the report makes the report stale; the new one shows it.
+    let table = json!({
+        "study": "hparams",
+        "columns": ["gamma", "learning rate", "mAP", "gap closed"],
+        "rows": [{ "name": "gamma 0.98, lr 0.001", "values": { "gamma": 0.98, "learning rate": 0.001, "mAP": 0.5, "gap closed": null } }],
+        "note": "a hand-made table"
+    });
+    td.write("runs/smoke/ablate/hparams/table.json", serde_json::to_string(&table).unwrap());
+    let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
+    assert!(out.contains("run: 10 stages (1 run, 9 up to date)"), "the report: {out}");
+    let md = std::fs::read_to_string(td.join("runs/smoke/report/report.md")).unwrap();
+    assert!(md.contains("gamma 0.98, lr 0.001") && md.contains("a hand-made table"), "{md}");
+    std::fs::remove_dir_all(td.join("runs/smoke/ablate")).unwrap();
+
     // Killed during DQN (forced by --from), then run again: the stages before DQN are kept.
     let mut child = Command::new(env!("CARGO_BIN_EXE_aod"))
         .args(["--config", SMOKE, "-q", "run", "--from", "dqn"])
@@ -89,10 +109,29 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
         assert!(child.try_wait().unwrap().is_none(), "aod run ended before DQN started");
         std::thread::sleep(Duration::from_millis(20));
     }
+    // Killed once DQN has begun (its finished marker is gone; its start weights are written).
+    let marker = td.join("runs/smoke/policy-dqn/metrics.json");
+    while marker.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(600), "DQN never began");
+        assert!(child.try_wait().unwrap().is_none(), "aod run ended before DQN began");
+        std::thread::sleep(Duration::from_millis(20));
+    }
     std::thread::sleep(Duration::from_millis(300));
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(!td.join("runs/smoke/stages/dqn.json").exists(), "a killed stage is not stamped done");
+    // A killed DQN is never evaluated as `dqn`: its start weights are not a finished policy.
+    let out = td
+        .aod(&["--config", SMOKE, "-q", "eval", "--speed-episodes", "0", "--out", "eval-killed"])
+        .success()
+        .to_string();
+    assert!(!out.lines().any(|l| l.starts_with("dqn")), "{out}");
+    assert!(out.lines().any(|l| l.starts_with("bc")), "{out}");
+    td.aod(&["--config", SMOKE, "-q", "eval", "--policy", "dqn", "--out", "eval-killed"]).fails_with(&[
+        "policy `dqn` is not trained",
+        "not finished",
+        "aod train --stage dqn",
+    ]);
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
     // dqn, then eval and report that read it; dccl does not read dqn and stays.
     assert!(out.contains("run: 10 stages (3 run, 7 up to date)"), "{out}");

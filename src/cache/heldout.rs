@@ -10,31 +10,29 @@
 //! scenarios get theirs from the main detector. This is cross-fitting, as in k-fold
 //! cross-validation.
 //!
-//! `runs/<exp>/heldout/` holds the fold detectors (`fold-<i>/`, resumable like the main one)
+//! This is cache-level work (it builds an environment), so it lives beside the cache, not in
+//! `detector/`. `runs/<exp>/heldout/` holds the fold detectors (`fold-<i>/`, resumable like the main one)
 //! and the environment: `map_matrix.json` and `detections.json` for every scenario (the test
 //! scenarios' copied from the main cache) and `folds.json`, which names the cache they extend.
 //! The experts, behaviour cloning (through the experts), DQN, the DCCL-style baseline and the
 //! ablations learn from these; the policies still see the main detector's features and boxes,
 //! as when deployed, and `aod eval` reads only the main cache.
 
-use super::train::{DetectorFiles, evaluate_detector, gt_boxes, train_detector};
-use super::{decode_config, detect, levels::level_specs};
-use crate::cache::{DETECTIONS_FILE, FeatureCache, MAP_MATRIX_FILE, MapMatrix, scenario_images};
+use super::{FeatureCache, scenario_images};
+use crate::artifacts::{CacheFiles, HeldoutFiles, MAKE_HELDOUT, RunDir};
 use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
+use crate::detector::levels::level_specs;
+use crate::detector::train::{evaluate_detector, gt_boxes, train_detector};
+use crate::detector::{decode_config, detect};
+use crate::matrix::MapMatrix;
 use crate::metrics::coco::CocoResult;
 use crate::metrics::{IOU_50, ImageBoxes, image_map50, voc_map};
-use crate::world::mix_seed;
+use crate::seeds::{HELDOUT_FOLD, mix_seed};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-
-/// The folder of the held-out environment inside a run folder.
-pub const HELDOUT_DIR: &str = "heldout";
-/// The summary that marks the environment complete and names the cache it extends.
-pub const FOLDS_FILE: &str = "folds.json";
 
 /// Fold `i`'s scenarios: the training scenarios sorted by name, dealt round-robin into `k`
 /// folds (so each kind spreads over the folds as evenly as the names allow).
@@ -78,11 +76,6 @@ pub struct FoldsSummary {
     pub train_share_at_one: [f64; 2],
 }
 
-/// The held-out environment's folder of run folder `run`.
-pub fn heldout_dir(run: &Path) -> PathBuf {
-    run.join(HELDOUT_DIR)
-}
-
 /// Trains the fold detectors of `cfg.heldout.folds` (continuing finished or checkpointed ones
 /// when `resume`), then writes the held-out environment into `runs/<exp>/heldout/` beside the
 /// main cache `cache`. Needs `cfg.heldout.folds >= 2`.
@@ -104,11 +97,11 @@ pub fn train_folds(
             ds.split.train.len()
         );
     }
-    let run = cfg.run_dir();
-    let out = heldout_dir(&run);
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let main_matrix = MapMatrix::load(&cache.dir.join(MAP_MATRIX_FILE))?;
-    let main_dets: Vec<CocoResult> = crate::fsutil::read_json_file(&cache.dir.join(DETECTIONS_FILE))?;
+    let out = cfg.run().heldout();
+    std::fs::create_dir_all(&out.dir).with_context(|| format!("creating {}", out.dir.display()))?;
+    let main = CacheFiles::new(&cache.dir);
+    let main_matrix = MapMatrix::load(&main.matrix())?;
+    let main_dets: Vec<CocoResult> = crate::fsutil::read_json_file(&main.detections())?;
     let classes: Vec<&str> = ds.categories.iter().map(|c| c.name.as_str()).collect();
     let n_classes = classes.len();
     let specs = level_specs(ds.width as usize, ds.height as usize);
@@ -119,12 +112,12 @@ pub fn train_folds(
     for (i, heldout) in fold_scenarios(&ds.split.train, k).into_iter().enumerate() {
         let trained_on: Vec<String> = ds.split.train.iter().filter(|n| !heldout.contains(n)).cloned().collect();
         let mut fold_cfg = cfg.clone();
-        fold_cfg.seed = mix_seed(&[cfg.seed, 0xF01D, i as u64]);
+        fold_cfg.seed = mix_seed(&[cfg.seed, HELDOUT_FOLD, i as u64]);
         let mut fold_ds = ds.clone();
         fold_ds.split.train = trained_on.clone();
-        let files = DetectorFiles::new(&out.join(format!("fold-{i}")));
+        let files = out.fold(i);
         std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
-        crate::fsutil::write_json_atomic(&files.dir.join("classes.json"), &classes)?;
+        crate::fsutil::write_json_atomic(&files.classes(), &classes)?;
         if !quiet {
             eprintln!(
                 "fold {}/{k}: training on {} scenarios, holding out {}",
@@ -206,22 +199,54 @@ pub fn train_folds(
         train_share_at_one: [held_one, main_one],
     };
     // The summary last: it marks the environment complete.
-    let _ = std::fs::remove_file(out.join(FOLDS_FILE));
-    crate::fsutil::write_json_atomic(&out.join(MAP_MATRIX_FILE), &matrix)?;
-    crate::fsutil::write_json_atomic(&out.join(DETECTIONS_FILE), &results)?;
-    crate::fsutil::write_json_atomic(&out.join(FOLDS_FILE), &summary)?;
+    let _ = std::fs::remove_file(out.summary());
+    crate::fsutil::write_json_atomic(&out.matrix(), &matrix)?;
+    crate::fsutil::write_json_atomic(&out.detections(), &results)?;
+    crate::fsutil::write_json_atomic(&out.summary(), &summary)?;
     Ok(summary)
 }
 
-/// The folder of run `run`'s held-out environment (`map_matrix.json`, `detections.json`),
-/// checked through its `folds.json` against the main `cache` and `folds`.
-pub fn checked_heldout(run: &Path, cache: &FeatureCache, folds: usize) -> Result<PathBuf> {
-    let dir = heldout_dir(run);
-    let path = dir.join(FOLDS_FILE);
+/// `aod train --stage folds`: with `heldout.folds` off (0), nothing to do (`None`); else the
+/// fold detectors and the environment they give, beside the run's checked cache.
+pub fn heldout_stage(cfg: &ExperimentConfig, resume: bool, quiet: bool) -> Result<Option<FoldsSummary>> {
+    if cfg.heldout.folds == 0 {
+        return Ok(None);
+    }
+    let cache = super::checked_cache(cfg, 1)?;
+    let ds = Dataset::load(&cfg.dataset.dir).with_context(|| {
+        format!("invalid dataset {} (make it with `{}`)", cfg.dataset.dir.display(), crate::artifacts::MAKE_DATASET)
+    })?;
+    train_folds(cfg, &ds, &cache, resume, quiet).map(Some)
+}
+
+impl FoldsSummary {
+    /// The one-line summary `aod train --stage folds` prints, for a run of `seconds` into `path`.
+    pub fn summary(&self, seconds: f64, path: &std::path::Path) -> String {
+        let per_fold: Vec<String> =
+            self.folds.iter().map(|f| format!("{:.4} ({} held out)", f.test_map50, f.heldout.len())).collect();
+        format!(
+            "folds: {} detectors in {:.1} s, test mAP@0.5 {}; training scenarios' mean per-image mAP {:.4} held out (main detector {:.4}), images at 1.0 {:.1}% ({:.1}%); {}",
+            self.folds.len(),
+            seconds,
+            per_fold.join(", "),
+            self.train_mean_image_map[0],
+            self.train_mean_image_map[1],
+            100.0 * self.train_share_at_one[0],
+            100.0 * self.train_share_at_one[1],
+            path.display()
+        )
+    }
+}
+
+/// Run `run`'s held-out environment (`map_matrix.json`, `detections.json`), checked through
+/// its `folds.json` against the main `cache` and `folds`.
+pub fn checked_heldout(run: &RunDir, cache: &FeatureCache, folds: usize) -> Result<HeldoutFiles> {
+    let dir = run.heldout();
+    let path = dir.summary();
     if !path.exists() {
         bail!(
-            "heldout.folds is {folds} but there is no held-out environment at {} (make it with `aod train --stage folds`)",
-            dir.display()
+            "heldout.folds is {folds} but there is no held-out environment at {} (make it with `{MAKE_HELDOUT}`)",
+            dir.dir.display()
         );
     }
     let summary: FoldsSummary = crate::fsutil::read_json_file(&path)?;
@@ -229,7 +254,7 @@ pub fn checked_heldout(run: &Path, cache: &FeatureCache, folds: usize) -> Result
         || summary.dataset_checksum != cache.header.dataset_checksum
     {
         bail!(
-            "{} was made beside another cache (detector {}, dataset {}) than {} (detector {}, dataset {}); rerun `aod train --stage folds`",
+            "{} was made beside another cache (detector {}, dataset {}) than {} (detector {}, dataset {}); rerun `{MAKE_HELDOUT}`",
             path.display(),
             summary.detector_checksum,
             summary.dataset_checksum,
@@ -240,7 +265,7 @@ pub fn checked_heldout(run: &Path, cache: &FeatureCache, folds: usize) -> Result
     }
     if summary.folds.len() != folds {
         bail!(
-            "{} has {} folds but heldout.folds is {folds}; rerun `aod train --stage folds`",
+            "{} has {} folds but heldout.folds is {folds}; rerun `{MAKE_HELDOUT}`",
             path.display(),
             summary.folds.len()
         );

@@ -1,17 +1,15 @@
 //! The mAP matrix of Section III-D: `M[scenario][lon][lat][scale]` = mAP@0.5 of the frozen
 //! detector on that one image (the metric of `metrics::image_map50`; an image without ground
-//! truth scores 0). Saved as `map_matrix.json`, which A-star, the environment and the oracle read.
+//! truth scores 0). Saved as `map_matrix.json` in the cache folder (and in the held-out
+//! environment's), which A-star, the environment and the oracle read. It sits below `cache` and
+//! `planning`, which both use it.
 
 use crate::dataset::coco::SplitFile;
 use crate::grid::{CameraState, ViewGrid};
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::fmt::Write;
 use std::path::Path;
-
-/// File name of the matrix inside a cache folder.
-pub const MAP_MATRIX_FILE: &str = "map_matrix.json";
 
 /// `map_matrix.json` (field names are a stable interface).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -122,38 +120,6 @@ impl MapMatrix {
             _ => "unknown",
         }
     }
-
-    /// One scenario's matrix as text: a longitude x latitude table per distance.
-    pub fn table(&self, scenario: &str) -> Result<String> {
-        let m = self.flat(scenario)?;
-        let g = &self.grid;
-        let mut out = String::new();
-        let best = crate::planning::astar::endpoints(&m, crate::planning::astar::N_ENDPOINTS);
-        let _ = writeln!(
-            out,
-            "{scenario} ({}): per-image mAP@0.5, rows latitude, columns longitude; * = one of the {} endpoints",
-            self.split_of(scenario),
-            best.len()
-        );
-        for k in 0..g.n_scale() {
-            let _ = writeln!(out, "\ndistance {} m", g.distances_m[k]);
-            let _ = write!(out, "{:>8}", "lat\\lon");
-            for lon in &g.longitudes_deg {
-                let _ = write!(out, "{:>8}", format!("{lon}"));
-            }
-            let _ = writeln!(out);
-            for lat in (0..g.n_lat()).rev() {
-                let _ = write!(out, "{:>8}", format!("{}", g.latitudes_deg[lat]));
-                for lon in 0..g.n_lon() {
-                    let i = g.index_of(CameraState::new(lon, lat, k)).expect("on the grid");
-                    let mark = if best.contains(&i) { "*" } else { " " };
-                    let _ = write!(out, "{:>7.3}{mark}", m[i]);
-                }
-                let _ = writeln!(out);
-            }
-        }
-        Ok(out)
-    }
 }
 
 #[cfg(test)]
@@ -169,7 +135,6 @@ mod tests {
         let s = CameraState::new(3, 1, 2);
         assert_eq!(m.scenarios["a"][3][1][2], flat[grid.index_of(s).unwrap()]);
         m.check().unwrap();
-        assert!(m.table("a").unwrap().contains("distance 80 m"));
         assert!(m.flat("b").is_err());
 
         let mut bad = m.clone();

@@ -1,0 +1,156 @@
+//! `eval/results.json`: the one schema `aod eval` writes and `aod report` and `aod run` read
+//! (field names are a stable interface, README documents them), and the text table `aod eval`
+//! and `aod run` print. Unknown fields are ignored on reading, so a newer writer does not break
+//! an older reader; every error names the file and the command that makes it.
+
+use super::PolicyResult;
+use super::speed::SpeedReport;
+use crate::artifacts::MAKE_EVAL;
+use anyhow::{Result, bail};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// `results.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalResults {
+    /// The step cap of the evaluation.
+    pub max_steps: usize,
+    /// `test` (the dataset's test split) or `all` (every scenario of a `--dataset`).
+    pub split: String,
+    /// The dataset evaluated on.
+    pub dataset: PathBuf,
+    /// Episodes per policy.
+    pub episodes: usize,
+    /// The figures of every policy, by name.
+    pub policies: BTreeMap<String, PolicyResult>,
+    /// The order the tables list the policies in.
+    #[serde(default)]
+    pub order: Vec<String>,
+    /// The deployed loop's speed of every trained policy timed (empty when none was). Older
+    /// files hold one object or `null`; both are read.
+    #[serde(default, deserialize_with = "speed_list")]
+    pub speed: Vec<PolicySpeed>,
+}
+
+/// One trained policy's deployed-loop speed (`speed[i]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PolicySpeed {
+    /// The policy timed.
+    pub policy: String,
+    /// FPN levels the policy reads (absent in older files).
+    #[serde(default)]
+    pub levels: Option<usize>,
+    /// One run per thread count.
+    pub runs: Vec<SpeedReport>,
+}
+
+/// `speed` as a list, from a list, one object or `null`.
+fn speed_list<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<PolicySpeed>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Form {
+        Many(Vec<PolicySpeed>),
+        One(PolicySpeed),
+    }
+    Ok(match Option::<Form>::deserialize(d)? {
+        Some(Form::Many(v)) => v,
+        Some(Form::One(s)) => vec![s],
+        None => Vec::new(),
+    })
+}
+
+impl EvalResults {
+    /// Loads and checks `path`; errors say to run `aod eval`.
+    pub fn load(path: &Path) -> Result<Self> {
+        crate::artifacts::require(path, MAKE_EVAL)?;
+        let invalid = |reason: String| {
+            anyhow::anyhow!("{} is invalid ({reason}): make it again with `{MAKE_EVAL}`", path.display())
+        };
+        let r: EvalResults = crate::fsutil::read_json_file(path).map_err(|e| invalid(format!("{e:#}")))?;
+        r.check().map_err(|e| invalid(format!("{e:#}")))?;
+        Ok(r)
+    }
+
+    /// Checks that every policy has one mAP per step and that `order` names known policies.
+    pub fn check(&self) -> Result<()> {
+        if self.policies.is_empty() {
+            bail!("`policies` is empty");
+        }
+        for (name, p) in &self.policies {
+            if p.map_per_step.len() != self.max_steps + 1 {
+                bail!(
+                    "`policies.{name}.map_per_step` has {} values; max_steps = {} needs {}",
+                    p.map_per_step.len(),
+                    self.max_steps,
+                    self.max_steps + 1
+                );
+            }
+        }
+        if let Some(n) = self.order.iter().find(|n| !self.policies.contains_key(*n)) {
+            bail!("`order` names `{n}`, which is not in `policies`");
+        }
+        Ok(())
+    }
+
+    /// The policies in table order: `order`, then any it leaves out, by name.
+    pub fn ordered(&self) -> Vec<(&str, &PolicyResult)> {
+        let mut names: Vec<&str> = self.order.iter().map(String::as_str).collect();
+        names.extend(self.policies.keys().map(String::as_str).filter(|n| !self.order.iter().any(|o| o == n)));
+        names.into_iter().map(|n| (n, &self.policies[n])).collect()
+    }
+
+    /// The results as the text table `aod eval` prints: one line per policy in table order, the
+    /// mAP at t = 1..3 and at the step cap.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "{:<10} {:>8} {:>7} {:>6} {:>10} {:>20} {:>10}",
+            "policy", "mAP@0.5", "t=0", "steps", "gap closed", "better/same/worse", "steps/s"
+        );
+        let shown: Vec<usize> = (1..=self.max_steps).filter(|t| *t <= 3 || *t == self.max_steps).collect();
+        for t in &shown {
+            s.push_str(&format!(" {:>7}", format!("t={t}")));
+        }
+        s.push('\n');
+        for (name, r) in self.ordered() {
+            s.push_str(&format!(
+                "{:<10} {:>8.4} {:>7.4} {:>6.2} {:>10} {:>20} {:>10.0}",
+                name,
+                r.map,
+                r.map_per_step[0],
+                r.mean_steps,
+                r.gap_closed.map_or("-".into(), |g| format!("{g:.3}")),
+                format!("{:.2}/{:.2}/{:.2}", r.improved, r.same, r.worse),
+                r.steps_per_s
+            ));
+            for &t in &shown {
+                s.push_str(&format!(" {:>7.4}", r.map_per_step[t]));
+            }
+            s.push('\n');
+        }
+        s
+    }
+
+    /// One line per timed run of the deployed loop, as `aod eval` prints them.
+    pub fn speed_lines(&self) -> Vec<String> {
+        let mut lines = Vec::new();
+        for s in &self.speed {
+            let levels = s.levels.unwrap_or(1);
+            for r in &s.runs {
+                lines.push(format!(
+                    "deployed loop ({}, {} level{}, {} thread{}): {:.1} steps/s (detector {:.1} ms + policy {:.1} ms a step, {} steps)",
+                    s.policy,
+                    levels,
+                    if levels == 1 { "" } else { "s" },
+                    r.threads,
+                    if r.threads == 1 { "" } else { "s" },
+                    r.steps_per_s,
+                    r.detector_ms_per_step,
+                    r.policy_ms_per_step,
+                    r.steps
+                ));
+            }
+        }
+        lines
+    }
+}

@@ -1,0 +1,296 @@
+//! The evaluation stage (`aod eval`, and `aod run`'s eval): which policies, which cache, the
+//! checks that the policies can act on it, the rollouts of every policy side by side, the
+//! logged episodes (and their MCAP recording), the deployed loop's speed, and `results.json`,
+//! written last.
+
+use super::episodes::{EpisodeLog, log_episode};
+use super::results::{EvalResults, PolicySpeed};
+use super::speed::{deployed_speed, speed_starts};
+use super::{Chooser, PolicyResult, WorldData, fill_gap_closed, q_values_along, random_chooser, rollout, score};
+use crate::artifacts::{CacheFiles, EvalFiles, MAKE_DATASET, TrainedPolicy};
+use crate::cache::{CacheOutcome, FeatureCache, dataset_checksum, ensure_cache};
+use crate::config::{ExperimentConfig, PolicyConfig};
+use crate::dataset::Dataset;
+use crate::detector::trained::TrainedDetector;
+use crate::matrix::MapMatrix;
+use crate::policy::input::FeatureTable;
+use crate::policy::{Policy, load_policy};
+use crate::record::RecordSummary;
+use crate::seeds::{RANDOM_POLICY, mix_seed};
+use anyhow::{Context, Result, bail};
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+/// The baselines, always available.
+pub const BASELINES: [&str; 3] = ["original", "random", "oracle"];
+
+/// What to evaluate and where (the flags of `aod eval`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalOptions {
+    /// Moves an episode may take before it is stopped.
+    pub max_steps: usize,
+    /// The policies by name; `None`: the baselines and every finished trained policy.
+    pub policies: Option<Vec<String>>,
+    /// Another dataset of the same grid and classes (all its scenarios count as test).
+    pub dataset: Option<PathBuf>,
+    /// The eval folder; `None`: `runs/<exp>/eval`.
+    pub out: Option<PathBuf>,
+    /// Episodes of the deployed loop to time per thread count (0 = skip).
+    pub speed_episodes: usize,
+    /// Write the logged episodes of `record_policy` to this MCAP file.
+    pub record: Option<PathBuf>,
+    /// Episodes per test scenario to log.
+    pub record_episodes: usize,
+    /// The policy whose episodes go into the MCAP file; `None`: dqn if evaluated, else the last.
+    pub record_policy: Option<String>,
+}
+
+impl EvalOptions {
+    /// The protocol's defaults for a step cap of `max_steps`: every policy, the run's test
+    /// split, 16 timed episodes, 2 logged episodes per scenario, no recording.
+    pub fn new(max_steps: usize) -> Self {
+        Self {
+            max_steps,
+            policies: None,
+            dataset: None,
+            out: None,
+            speed_episodes: 16,
+            record: None,
+            record_episodes: 2,
+            record_policy: None,
+        }
+    }
+}
+
+/// What [`evaluate`] made.
+#[derive(Debug)]
+pub struct EvalOutput {
+    /// The results, as written.
+    pub results: EvalResults,
+    /// Where they were written.
+    pub path: PathBuf,
+    /// The cache built or found for `--dataset`, with its folder.
+    pub cache: Option<(PathBuf, CacheOutcome)>,
+    /// The MCAP recording: the policy recorded, what was written, and where.
+    pub recorded: Option<(String, RecordSummary, PathBuf)>,
+}
+
+impl EvalOutput {
+    /// What `aod eval` prints: the table, the deployed loop's speed, the recording, a summary line.
+    pub fn report(&self) -> String {
+        let r = &self.results;
+        let mut s = r.table();
+        for line in r.speed_lines() {
+            s.push_str(&line);
+            s.push('\n');
+        }
+        if let Some((policy, rec, path)) = &self.recorded {
+            s.push_str(&format!(
+                "record: {} episodes of {policy}, {} messages on {} channels, {:.1} MB; {}\n",
+                rec.episodes,
+                rec.messages,
+                rec.channels.len(),
+                rec.bytes as f64 / 1e6,
+                path.display()
+            ));
+        }
+        s.push_str(&format!(
+            "eval: {} policies, {} episodes each ({} split of {}), max {} steps; {}\n",
+            r.policies.len(),
+            r.episodes,
+            r.split,
+            r.dataset.display(),
+            r.max_steps,
+            self.path.display()
+        ));
+        s
+    }
+}
+
+/// Runs the evaluation protocol of `opts` for the run of `cfg`.
+pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Result<EvalOutput> {
+    let run = cfg.run();
+    let out = EvalFiles::new(&opts.out.clone().unwrap_or_else(|| run.eval().dir));
+    run.detector().require_finished()?;
+    let det = TrainedDetector::load(&run.detector().dir)?;
+
+    // Which policies: the baselines and every finished trained one, or the named ones.
+    let trained: Vec<TrainedPolicy> = TrainedPolicy::ALL.into_iter().filter(|&p| run.policy(p).is_finished()).collect();
+    let names: Vec<String> = match &opts.policies {
+        Some(list) => list.iter().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect(),
+        None => BASELINES.iter().map(|s| s.to_string()).chain(trained.iter().map(|p| p.name().to_string())).collect(),
+    };
+    for n in &names {
+        if BASELINES.contains(&n.as_str()) {
+            continue;
+        }
+        match TrainedPolicy::from_name(n) {
+            Some(p) => {
+                run.policy(p).require_finished(p.make_with()).with_context(|| format!("policy `{n}` is not trained"))?
+            }
+            None => bail!(
+                "unknown policy `{n}`: expected one of {}",
+                BASELINES
+                    .iter()
+                    .copied()
+                    .chain(TrainedPolicy::ALL.map(TrainedPolicy::name))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        }
+    }
+    // The inputs the evaluated trained policies read.
+    let mut policy_inputs: HashMap<TrainedPolicy, PolicyConfig> = HashMap::new();
+    for n in &names {
+        if let Some(p) = TrainedPolicy::from_name(n) {
+            policy_inputs.insert(p, ExperimentConfig::load(&run.policy(p).config())?.policy);
+        }
+    }
+    let levels_needed = policy_inputs.values().map(|p| p.feature_levels).max().unwrap_or(1);
+
+    // The dataset and its cache: the run's own, or one built for `--dataset`.
+    let mut built = None;
+    let (ds_dir, cache_files, split) = match &opts.dataset {
+        Some(d) => {
+            let name = d.file_name().map_or("dataset".into(), |n| n.to_string_lossy().to_string());
+            let files = out.dataset_cache(&name);
+            let levels = levels_needed.max(cfg.cache.levels);
+            let (_, outcome) = ensure_cache(d, &det, levels, cfg.cache.batch_size, &files.dir, false, quiet)?;
+            built = Some((files.dir.clone(), outcome));
+            (d.clone(), files, "all")
+        }
+        None => (cfg.dataset.dir.clone(), run.cache(), "test"),
+    };
+    let cache = FeatureCache::open(&cache_files.dir)?;
+    cache.verify(&det.checksum, &dataset_checksum(&ds_dir)?, levels_needed)?;
+    let matrix = MapMatrix::load(&cache_files.matrix())?;
+    let pb = crate::progress::bar(0, "validate", quiet);
+    let ds = Dataset::load_with_progress(&ds_dir, &pb)
+        .with_context(|| format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", ds_dir.display()))?;
+    pb.finish_and_clear();
+    check_cache_matches(&ds, &cache, &cache_files)?;
+    let grid = &ds.grid;
+    if !policy_inputs.is_empty() {
+        let own = FeatureCache::open(&run.cache().dir)?;
+        if own.header.grid != *grid || own.header.classes != cache.header.classes {
+            bail!(
+                "{} has another grid or other classes than the data the policies were trained on ({}); the policies cannot act on it",
+                ds_dir.display(),
+                cfg.dataset.dir.display()
+            );
+        }
+    }
+
+    let data = WorldData::load(&ds, &cache, &matrix, &cache_files.detections())?;
+    let n = grid.len();
+    let scenarios: Vec<usize> =
+        (0..ds.scenarios.len()).filter(|&k| split == "all" || ds.split.test.contains(&ds.scenarios[k].name)).collect();
+    if scenarios.is_empty() {
+        bail!("{} has no {split} scenarios to evaluate on", ds_dir.display());
+    }
+    let world = data.world(grid, ds.categories.len());
+
+    // Roll out every policy.
+    let device = crate::backend::device(cfg.detector.backend, cfg.seed);
+    let mut loaded: HashMap<String, (Policy, FeatureTable)> = HashMap::new();
+    for (&p, inputs) in &policy_inputs {
+        let table = FeatureTable::for_policy(&cache, inputs)?;
+        let (policy, _) = load_policy(&run.policy(p).dir, &table, grid, &device)?;
+        loaded.insert(p.name().to_string(), (policy, table));
+    }
+    let mut rows: Vec<(String, PolicyResult)> = Vec::new();
+    let mut logged = Vec::new();
+    let pb = crate::progress::bar(names.len() as u64, "eval", quiet);
+    for name in &names {
+        pb.set_message(name.clone());
+        let mut chooser = match name.as_str() {
+            "original" => Chooser::Original,
+            "random" => random_chooser(mix_seed(&[cfg.seed, RANDOM_POLICY])),
+            "oracle" => Chooser::Oracle,
+            other => {
+                let (policy, table) = &loaded[other];
+                Chooser::Network { policy, table, device: &device, embeddings: None }
+            }
+        };
+        let start = std::time::Instant::now();
+        let episodes = rollout(&world, &scenarios, &mut chooser, opts.max_steps);
+        rows.push((name.clone(), score(&world, &episodes, opts.max_steps, start.elapsed().as_secs_f64())));
+        // Log a few episodes per scenario, from starts spread over the grid.
+        let per = opts.record_episodes.min(n);
+        for (j, &k) in scenarios.iter().enumerate() {
+            for i in 0..per {
+                let e = &episodes[j * n + (i * n + n / 2) / per.max(1) % n];
+                debug_assert_eq!(e.start_record / n, k);
+                let q = loaded.get(name).map(|(p, table)| q_values_along(p, table, grid, e, &device));
+                logged.push(log_episode(&ds, &world, name, e, q.as_deref()));
+            }
+        }
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    fill_gap_closed(&mut rows);
+
+    // The deployed loop's speed of every trained policy, on the same starts.
+    let mut speed = Vec::new();
+    if opts.speed_episodes > 0 {
+        let starts = speed_starts(&scenarios, grid, opts.speed_episodes);
+        for name in names.iter().filter(|n| loaded.contains_key(*n)) {
+            let p = TrainedPolicy::from_name(name).expect("loaded policies are trained ones");
+            let inputs = &policy_inputs[&p];
+            let mut runs = Vec::new();
+            for threads in [1, 2] {
+                runs.push(deployed_speed(&ds, &det, &loaded[name].0, inputs, &starts, opts.max_steps, threads)?);
+            }
+            speed.push(PolicySpeed { policy: name.clone(), levels: Some(inputs.feature_levels), runs });
+        }
+    }
+
+    let results = EvalResults {
+        max_steps: opts.max_steps,
+        split: split.into(),
+        dataset: ds_dir.clone(),
+        episodes: rows.first().map_or(0, |(_, r)| r.episodes),
+        order: rows.iter().map(|(n, _)| n.clone()).collect(),
+        policies: rows.into_iter().collect(),
+        speed,
+    };
+    let log = EpisodeLog {
+        max_steps: opts.max_steps,
+        dataset: ds_dir.clone(),
+        image_size: [ds.width, ds.height],
+        classes: ds.categories.iter().map(|c| c.name.clone()).collect(),
+        episodes: logged,
+    };
+    // `results.json` last: it marks the evaluation done.
+    let _ = std::fs::remove_file(out.results());
+    crate::fsutil::write_json_atomic(&out.episodes(), &log)?;
+    let mut recorded = None;
+    if let Some(path) = &opts.record {
+        let policy = match &opts.record_policy {
+            Some(p) if results.policies.contains_key(p) => p.clone(),
+            Some(p) => bail!("--record-policy {p}: not among the evaluated policies ({})", results.order.join(", ")),
+            None if results.policies.contains_key("dqn") => "dqn".into(),
+            None => results.order.last().cloned().unwrap_or_default(),
+        };
+        let mut chosen = log.clone();
+        chosen.episodes.retain(|e| e.policy == policy);
+        let summary = crate::record::write_mcap(path, &chosen)?;
+        recorded = Some((policy, summary, path.clone()));
+    }
+    let path = out.results();
+    crate::fsutil::write_json_atomic(&path, &results)?;
+    Ok(EvalOutput { results, path, cache: built, recorded })
+}
+
+/// Checks that `cache` was built from `ds`'s scenarios, in order.
+fn check_cache_matches(ds: &Dataset, cache: &FeatureCache, files: &CacheFiles) -> Result<()> {
+    let names_in_ds: Vec<&str> = ds.scenarios.iter().map(|s| s.name.as_str()).collect();
+    if names_in_ds != cache.header.scenarios.iter().map(String::as_str).collect::<Vec<_>>() {
+        bail!(
+            "the cache in {} lists other scenarios than {}; rebuild it with `aod cache --force`",
+            files.dir.display(),
+            ds.root.display()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,221 @@
+//! `aod run`: every stage in order into `runs/<exp>/`, driven by one table ([`STAGES`]).
+//!
+//! Each stage has a fingerprint: its name and format number, the binary's build identity
+//! ([`BUILD_ID`]), the seed, the config sections it reads (for the report: the ablation tables
+//! that exist), and its upstream stages' fingerprints. A finished stage writes
+//! `stages/<stage>.json` with it. A stage is **current** when that stamp holds its fingerprint
+//! **and** every output it lists exists; a current stage is skipped. A stage whose upstream was
+//! remade in this invocation runs again, so deleting an output by hand remakes it and what
+//! reads it, and nothing else.
+//!
+//! Before a stage starts, `stages/<stage>.started.json` records the fingerprint too: after a
+//! kill, the detector and behaviour cloning resume from their last epoch checkpoint when it
+//! matches; the other stages start over (every stage writes its outputs under temporary names
+//! and renames them, and its finished marker last, so no later stage reads a half-written
+//! artifact, and the same seed gives the same numbers). `--from STAGE` reruns that stage and
+//! those after it.
+
+mod stages;
+
+pub use stages::{RunStage, STAGES, StageDef};
+
+use crate::artifacts::RunDir;
+use crate::config::ExperimentConfig;
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::time::Instant;
+
+/// The binary's build identity: a checksum of the sources it was built from (`build.rs`), so
+/// that a code change makes every stage of `aod run` stale.
+pub const BUILD_ID: &str = env!("AOD_BUILD_ID");
+
+/// `stages/<stage>.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Stamp {
+    stage: String,
+    fingerprint: String,
+    /// Wall time of the stage's last full run, in seconds.
+    seconds: f64,
+    /// The output was found in place (a dataset this run did not make), not made.
+    #[serde(default)]
+    found: bool,
+}
+
+/// What [`run_all`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSummary {
+    /// Stages run.
+    pub ran: Vec<RunStage>,
+    /// Stages skipped as current.
+    pub skipped: Vec<RunStage>,
+    /// Wall time in seconds.
+    pub seconds: f64,
+}
+
+/// The fingerprint of every stage of `table`, in order, for `cfg` and the run folder `run`.
+pub fn fingerprints(table: &[StageDef], cfg: &ExperimentConfig, run: &RunDir) -> Result<Vec<String>> {
+    let mut done: Vec<String> = Vec::with_capacity(table.len());
+    for def in table {
+        let up: Vec<&String> = def
+            .upstream
+            .iter()
+            .map(|u| table.iter().position(|d| d.stage == *u).map(|i| &done[i]).expect("upstream stages come first"))
+            .collect();
+        let mut key = json!({
+            "stage": def.stage.name(),
+            "format": def.format,
+            "build": BUILD_ID,
+            "seed": cfg.seed,
+            "up": up,
+            "reads": (def.reads)(cfg, run)?,
+        });
+        if let Some(tag) = (def.encoder_levels)(cfg).and_then(crate::policy::encoder::layout_tag) {
+            key["encoder"] = json!(tag);
+        }
+        done.push(crate::fsutil::fingerprint(&key));
+    }
+    Ok(done)
+}
+
+/// Whether `def`'s stamp in `run` holds `fingerprint` and all its outputs exist.
+pub fn is_current(def: &StageDef, cfg: &ExperimentConfig, run: &RunDir, fingerprint: &str) -> bool {
+    let stamped = read_stamp(&run.stamp(def.stage.name())).is_some_and(|s| s.fingerprint == fingerprint);
+    stamped && (def.outputs)(cfg, run).iter().all(|p| p.exists())
+}
+
+fn read_stamp(path: &std::path::Path) -> Option<Stamp> {
+    std::fs::read(path).ok().and_then(|b| serde_json::from_slice::<Stamp>(&b).ok())
+}
+
+/// Runs every stage of [`STAGES`] for `cfg` that is not current (and every one from `from` on).
+pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> Result<RunSummary> {
+    let run = cfg.run();
+    std::fs::create_dir_all(run.stages()).with_context(|| format!("creating {}", run.stages().display()))?;
+    // The effective config (seed and --out applied), for reference and for the stages' commands.
+    crate::fsutil::write_json_atomic(&run.config(), cfg)?;
+    let from = from.map(|s| STAGES.iter().position(|d| d.stage == s).expect("every stage is listed"));
+    let started = Instant::now();
+    let mut summary = RunSummary { ran: Vec::new(), skipped: Vec::new(), seconds: 0.0 };
+    let mut remade: Vec<RunStage> = Vec::new();
+    let fps = fingerprints(&STAGES, cfg, &run)?;
+    for (i, def) in STAGES.iter().enumerate() {
+        let name = def.stage.name();
+        let fp = &fps[i];
+        let label = format!("[{}/{}] {name}", i + 1, STAGES.len());
+        crate::progress::set_stage(&label);
+        // Forced by --from, or an input was remade in this invocation.
+        let forced = from.is_some_and(|f| i >= f) || def.upstream.iter().any(|s| remade.contains(s));
+        if is_current(def, cfg, &run, fp) && !forced {
+            if !quiet {
+                eprintln!("{label}: up to date, skipped");
+            }
+            summary.skipped.push(def.stage);
+            continue;
+        }
+        let (stamp_path, started_path) = (run.stamp(name), run.started_stamp(name));
+        // Whether this run made the stage's output before (a stamp, finished or started).
+        let ours = read_stamp(&stamp_path).is_some_and(|s| !s.found) || started_path.exists() || forced;
+        let resume = read_stamp(&started_path).is_some_and(|s| &s.fingerprint == fp);
+        let _ = std::fs::remove_file(&stamp_path);
+        let t0 = Instant::now();
+        let stamp = Stamp { stage: name.into(), fingerprint: fp.clone(), seconds: 0.0, found: false };
+        crate::fsutil::write_json_atomic(&started_path, &stamp)?;
+        if !quiet {
+            eprintln!("{label}{}", if resume { ": resuming" } else { "" });
+        }
+        let ctx = stages::StageContext { cfg, run: &run, resume, ours, quiet };
+        let found =
+            (def.run)(&ctx).with_context(|| format!("stage {name} of `aod run` failed; run it again to continue"))?;
+        let stamp = Stamp { seconds: t0.elapsed().as_secs_f64(), found, ..stamp };
+        crate::fsutil::write_json_atomic(&stamp_path, &stamp)?;
+        let _ = std::fs::remove_file(&started_path);
+        if !found {
+            remade.push(def.stage);
+        }
+        summary.ran.push(def.stage);
+    }
+    crate::progress::set_stage("");
+    summary.seconds = started.elapsed().as_secs_f64();
+    Ok(summary)
+}
+
+/// The stages that `stage` feeds, directly or through others, in table order.
+pub fn downstream(table: &[StageDef], stage: RunStage) -> Vec<RunStage> {
+    let mut out = vec![stage];
+    for def in table {
+        if def.upstream.iter().any(|u| out.contains(u)) && !out.contains(&def.stage) {
+            out.push(def.stage);
+        }
+    }
+    out.remove(0);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn bumping_a_stage_format_changes_its_fingerprint_and_its_dependents_only() {
+        let cfg = ExperimentConfig::default();
+        let run = RunDir::new(Path::new("no-such-run-folder"));
+        let before = fingerprints(&STAGES, &cfg, &run).unwrap();
+        for (i, def) in STAGES.iter().enumerate() {
+            let mut table = STAGES.to_vec();
+            table[i].format += 1;
+            let after = fingerprints(&table, &cfg, &run).unwrap();
+            let dependents = downstream(&STAGES, def.stage);
+            for (j, other) in STAGES.iter().enumerate() {
+                let changed = before[j] != after[j];
+                let expected = j == i || dependents.contains(&other.stage);
+                assert_eq!(changed, expected, "bumping {} changes {}: {changed}", def.stage.name(), other.stage.name());
+            }
+        }
+        // The cache feeds everything but the dataset and the detector.
+        let cache = downstream(&STAGES, RunStage::Cache);
+        assert_eq!(cache.len(), STAGES.len() - 3);
+        assert!(!cache.contains(&RunStage::Detector));
+    }
+
+    #[test]
+    fn a_config_section_changes_the_stages_that_read_it() {
+        let run = RunDir::new(Path::new("no-such-run-folder"));
+        let cfg = ExperimentConfig::default();
+        let mut other = cfg.clone();
+        other.dccl.step_cost += 0.1;
+        let (a, b) = (fingerprints(&STAGES, &cfg, &run).unwrap(), fingerprints(&STAGES, &other, &run).unwrap());
+        let changed: Vec<&str> =
+            STAGES.iter().zip(a.iter().zip(&b)).filter(|(_, (x, y))| x != y).map(|(d, _)| d.stage.name()).collect();
+        assert_eq!(changed, ["dccl", "eval", "report"]);
+    }
+
+    #[test]
+    fn multi_level_policies_carry_the_encoder_layout_in_their_fingerprint() {
+        let run = RunDir::new(Path::new("no-such-run-folder"));
+        let mut cfg = ExperimentConfig::default();
+        cfg.policy.feature_levels = 1;
+        let one = fingerprints(&STAGES, &cfg, &run).unwrap();
+        cfg.policy.feature_levels = 2;
+        let two = fingerprints(&STAGES, &cfg, &run).unwrap();
+        let bc = STAGES.iter().position(|d| d.stage == RunStage::Bc).unwrap();
+        assert_ne!(one[bc], two[bc]);
+        assert_eq!(one[..bc], two[..bc], "the stages before bc do not read the policy section");
+    }
+
+    #[test]
+    fn the_reports_fingerprint_covers_the_ablation_tables_that_exist() {
+        let root = tempfile::tempdir().unwrap();
+        let mut cfg = ExperimentConfig::default();
+        cfg.runs_dir = root.path().to_path_buf();
+        let run = cfg.run();
+        let report = STAGES.iter().position(|d| d.stage == RunStage::Report).unwrap();
+        let before = fingerprints(&STAGES, &cfg, &run).unwrap();
+        let table = run.study("hparams").table();
+        crate::fsutil::write_atomic(&table, b"{\"study\": \"hparams\"}").unwrap();
+        let after = fingerprints(&STAGES, &cfg, &run).unwrap();
+        assert_ne!(before[report], after[report]);
+        assert_eq!(before[..report], after[..report]);
+    }
+}

@@ -1,0 +1,292 @@
+//! The table of `aod run`'s stages: for each its name, upstream stages, the config sections it
+//! reads, its outputs, its format number and the library function that runs it. A new stage is
+//! one more row here.
+
+use crate::artifacts::{DatasetDir, RunDir, STUDIES, TrainedPolicy};
+use crate::cache::ensure_cache;
+use crate::config::ExperimentConfig;
+use crate::dataset::Dataset;
+use crate::detector::trained::TrainedDetector;
+use crate::eval::{EvalOptions, evaluate};
+use crate::train::TrainOptions;
+use anyhow::{Context, Result};
+use serde_json::{Value, json};
+use std::path::PathBuf;
+
+/// A stage of `aod run`, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum)]
+pub enum RunStage {
+    /// `aod dataset generate` (skipped when the dataset folder exists and this run did not make it).
+    Dataset,
+    /// `aod train --stage detector`.
+    Detector,
+    /// `aod cache`.
+    Cache,
+    /// `aod train --stage folds` (with `heldout.folds: 0`, nothing to do).
+    Folds,
+    /// `aod astar-experts`.
+    Experts,
+    /// `aod train --stage bc`.
+    Bc,
+    /// `aod train --stage dqn`.
+    Dqn,
+    /// `aod train --stage dccl`.
+    Dccl,
+    /// `aod eval --record runs/<exp>/eval/episodes.mcap`.
+    Eval,
+    /// `aod report`.
+    Report,
+}
+
+impl RunStage {
+    /// The stage's name (its stamp's file name).
+    pub fn name(self) -> &'static str {
+        match self {
+            RunStage::Dataset => "dataset",
+            RunStage::Detector => "detector",
+            RunStage::Cache => "cache",
+            RunStage::Folds => "folds",
+            RunStage::Experts => "experts",
+            RunStage::Bc => "bc",
+            RunStage::Dqn => "dqn",
+            RunStage::Dccl => "dccl",
+            RunStage::Eval => "eval",
+            RunStage::Report => "report",
+        }
+    }
+}
+
+/// What a stage's function gets.
+pub struct StageContext<'a> {
+    /// The effective config.
+    pub cfg: &'a ExperimentConfig,
+    /// The run folder.
+    pub run: &'a RunDir,
+    /// Continue from the stage's checkpoint (a started stamp with the same fingerprint).
+    pub resume: bool,
+    /// This run made the stage's output before (so it may replace it).
+    pub ours: bool,
+    /// No progress bars or informational output.
+    pub quiet: bool,
+}
+
+/// One row of the table.
+#[derive(Clone, Copy)]
+pub struct StageDef {
+    /// The stage.
+    pub stage: RunStage,
+    /// The stages whose outputs it reads (earlier in the table).
+    pub upstream: &'static [RunStage],
+    /// Bumped on any semantic change of the stage: it and every stage downstream run again.
+    pub format: u32,
+    /// What of the config (and of the run folder) its output depends on.
+    pub reads: fn(&ExperimentConfig, &RunDir) -> Result<Value>,
+    /// The FPN levels of the policy it trains, if any (its encoder layout joins the fingerprint).
+    pub encoder_levels: fn(&ExperimentConfig) -> Option<usize>,
+    /// Its outputs: the stage is current only when all exist.
+    pub outputs: fn(&ExperimentConfig, &RunDir) -> Vec<PathBuf>,
+    /// Runs it; true when its output was found in place instead of made.
+    pub run: fn(&StageContext) -> Result<bool>,
+}
+
+use RunStage::*;
+
+/// Every stage of `aod run`, in order.
+pub const STAGES: [StageDef; 10] = [
+    StageDef {
+        stage: Dataset,
+        upstream: &[],
+        format: 1,
+        reads: |cfg, _| Ok(json!({ "dataset": cfg.dataset })),
+        encoder_levels: |_| None,
+        outputs: |cfg, _| DatasetDir::new(&cfg.dataset.dir).json_files().to_vec(),
+        run: run_dataset,
+    },
+    StageDef {
+        stage: Detector,
+        upstream: &[Dataset],
+        format: 1,
+        reads: |cfg, _| Ok(json!({ "detector": cfg.detector })),
+        encoder_levels: |_| None,
+        outputs: |_, run| vec![run.detector().weights(), run.detector().metrics()],
+        run: |ctx| {
+            let o = crate::detector::detector_stage(ctx.cfg, None, ctx.resume, None, ctx.quiet)?;
+            println!("{}", o.summary());
+            Ok(false)
+        },
+    },
+    StageDef {
+        stage: Cache,
+        upstream: &[Detector, Dataset],
+        format: 1,
+        reads: |cfg, _| Ok(json!({ "cache": cfg.cache })),
+        encoder_levels: |_| None,
+        outputs: |_, run| {
+            let c = run.cache();
+            vec![c.header(), c.features(), c.matrix(), c.detections()]
+        },
+        run: run_cache,
+    },
+    StageDef {
+        stage: Folds,
+        upstream: &[Cache, Dataset],
+        format: 1,
+        reads: |cfg, _| Ok(json!({ "heldout": cfg.heldout, "detector": cfg.detector })),
+        encoder_levels: |_| None,
+        outputs: |cfg, run| {
+            let h = run.heldout();
+            if cfg.heldout.folds == 0 { Vec::new() } else { vec![h.summary(), h.matrix(), h.detections()] }
+        },
+        run: |ctx| {
+            let start = std::time::Instant::now();
+            match crate::cache::heldout::heldout_stage(ctx.cfg, ctx.resume, ctx.quiet)? {
+                None => {
+                    println!("folds: heldout.folds is 0, so the policies learn from the main cache; nothing to train")
+                }
+                Some(s) => println!("{}", s.summary(start.elapsed().as_secs_f64(), &ctx.run.heldout().summary())),
+            }
+            Ok(false)
+        },
+    },
+    StageDef {
+        stage: Experts,
+        upstream: &[Folds, Cache, Dataset],
+        format: 1,
+        reads: |cfg, _| Ok(json!({ "environment": cfg.environment })),
+        encoder_levels: |_| None,
+        outputs: |_, run| vec![run.experts()],
+        run: |ctx| {
+            println!("{}", crate::train::experts_stage(ctx.cfg, None, None, ctx.quiet)?.line());
+            Ok(false)
+        },
+    },
+    StageDef {
+        stage: Bc,
+        upstream: &[Experts, Cache],
+        format: 1,
+        reads: |cfg, _| Ok(json!({ "policy": cfg.policy, "bc": cfg.bc })),
+        encoder_levels: |cfg| Some(cfg.policy.feature_levels),
+        outputs: |_, run| policy_outputs(run, TrainedPolicy::Bc),
+        run: |ctx| {
+            let opts = TrainOptions { resume: ctx.resume, ..TrainOptions::default() };
+            let (report, metrics) = crate::train::bc_stage(ctx.cfg, &opts, ctx.quiet)?;
+            println!("{}", report.summary(&metrics));
+            Ok(false)
+        },
+    },
+    StageDef {
+        stage: Dqn,
+        upstream: &[Folds, Bc, Cache],
+        format: 1,
+        reads: |cfg, _| Ok(json!({ "dqn": cfg.dqn, "environment": cfg.environment })),
+        encoder_levels: |cfg| Some(cfg.policy.feature_levels),
+        outputs: |_, run| policy_outputs(run, TrainedPolicy::Dqn),
+        run: |ctx| {
+            let (report, metrics) = crate::train::dqn_stage(ctx.cfg, &TrainOptions::default(), ctx.quiet)?;
+            println!("{}", report.summary("dqn", &metrics));
+            Ok(false)
+        },
+    },
+    StageDef {
+        stage: Dccl,
+        upstream: &[Folds, Cache],
+        format: 1,
+        reads: |cfg, _| Ok(json!({ "dccl": cfg.dccl, "dqn": cfg.dqn, "environment": cfg.environment })),
+        encoder_levels: |cfg| Some(cfg.dccl.feature_levels),
+        outputs: |_, run| policy_outputs(run, TrainedPolicy::Dccl),
+        run: |ctx| {
+            let (report, metrics) = crate::train::dccl_stage(ctx.cfg, &TrainOptions::default(), ctx.quiet)?;
+            println!("{}", report.summary("dccl", &metrics));
+            Ok(false)
+        },
+    },
+    StageDef {
+        stage: Eval,
+        upstream: &[Dccl, Dqn, Bc, Cache],
+        format: 1,
+        reads: |cfg, _| {
+            let o = eval_options(cfg, None);
+            Ok(json!({
+                "max_steps": o.max_steps,
+                "speed_episodes": o.speed_episodes,
+                "record_episodes": o.record_episodes,
+            }))
+        },
+        encoder_levels: |_| None,
+        outputs: |_, run| {
+            let e = run.eval();
+            vec![e.results(), e.episodes(), e.mcap()]
+        },
+        run: |ctx| {
+            let out = evaluate(ctx.cfg, &eval_options(ctx.cfg, Some(ctx.run)), ctx.quiet)?;
+            print!("{}", out.report());
+            Ok(false)
+        },
+    },
+    StageDef {
+        stage: Report,
+        upstream: &[Eval, Cache],
+        format: 1,
+        reads: |_, run| {
+            // The ablation tables the report shows: one made after the report makes it stale.
+            let mut tables = serde_json::Map::new();
+            for study in STUDIES {
+                let path = run.study(study).table();
+                if path.exists() {
+                    tables.insert(study.into(), json!(crate::fsutil::checksum_files(&[path])?));
+                }
+            }
+            Ok(json!({ "ablations": tables }))
+        },
+        encoder_levels: |_| None,
+        outputs: |_, run| vec![run.report().markdown()],
+        run: |ctx| {
+            let report = ctx.run.report();
+            let s = crate::report::write_report(&ctx.run.dir, &report.dir, ctx.quiet)?;
+            println!("{}", s.line());
+            Ok(false)
+        },
+    },
+];
+
+/// A trained policy's outputs: its finished marker and weights.
+fn policy_outputs(run: &RunDir, p: TrainedPolicy) -> Vec<PathBuf> {
+    let files = run.policy(p);
+    vec![files.metrics(), files.weights()]
+}
+
+/// The evaluation `aod run` makes: the protocol's defaults at the DQN step cap, recorded to
+/// `eval/episodes.mcap` (`run` given).
+fn eval_options(cfg: &ExperimentConfig, run: Option<&RunDir>) -> EvalOptions {
+    EvalOptions { record: run.map(|r| r.eval().mcap()), ..EvalOptions::new(cfg.dqn.max_steps) }
+}
+
+/// The dataset stage: rendered unless a dataset this run did not make is in place.
+fn run_dataset(ctx: &StageContext) -> Result<bool> {
+    let dir = &ctx.cfg.dataset.dir;
+    if dir.exists() && !ctx.ours {
+        // Not made by this run (the stamp is absent): the user's data, or an older run's.
+        Dataset::load(dir).with_context(|| format!("the dataset at {} does not load", dir.display()))?;
+        if !ctx.quiet {
+            eprintln!(
+                "using the dataset found at {} (not regenerated; `aod run --from dataset` would replace it)",
+                dir.display()
+            );
+        }
+        return Ok(true);
+    }
+    let report = crate::dataset::generate::generate_dataset(ctx.cfg, dir, true, ctx.quiet)?;
+    println!("{}", report.summary());
+    Ok(false)
+}
+
+/// The cache stage: always rebuilt when it runs (its inputs changed or it was stale).
+fn run_cache(ctx: &StageContext) -> Result<bool> {
+    let (cfg, run) = (ctx.cfg, ctx.run);
+    let det = TrainedDetector::load(&run.detector().dir)?;
+    let out = run.cache().dir;
+    let (_, outcome) =
+        ensure_cache(&cfg.dataset.dir, &det, cfg.cache.levels, cfg.cache.batch_size, &out, true, ctx.quiet)?;
+    outcome.print(&out);
+    Ok(false)
+}

@@ -1,0 +1,96 @@
+//! `ablate/<study>/table.json` and `table.md`: the one schema of an ablation table, written by
+//! `aod ablate` and read by `aod report` (field names are a stable interface; unknown fields
+//! are ignored on reading).
+
+use crate::artifacts::make_study;
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// `table.json` (field names are a stable interface; `aod report` reads it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StudyTable {
+    /// `layers`, `components` or `hparams`.
+    pub study: String,
+    /// Column names, in order.
+    pub columns: Vec<String>,
+    /// The rows, in order.
+    pub rows: Vec<StudyRow>,
+    /// What the rows were trained with (absent in older files).
+    #[serde(default)]
+    pub note: String,
+}
+
+/// One row: its name and a value per column (numbers, strings, or `null` for no value).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StudyRow {
+    /// The row's label.
+    pub name: String,
+    /// Column name to value.
+    pub values: BTreeMap<String, Value>,
+}
+
+impl StudyTable {
+    /// Loads `path`, the table of `study`; `Ok(None)` when the file does not exist.
+    pub fn load(path: &Path, study: &str) -> Result<Option<Self>> {
+        if !path.exists() {
+            return Ok(None);
+        }
+        let t: StudyTable = crate::fsutil::read_json_file(path)
+            .with_context(|| format!("{} is invalid: make it again with `{}`", path.display(), make_study(study)))?;
+        Ok(Some(t))
+    }
+
+    /// The table as markdown, as `table.md` holds it.
+    pub fn markdown(&self) -> String {
+        let t = self;
+        let mut s = format!("| row | {} |\n|---|{}\n", t.columns.join(" | "), "---|".repeat(t.columns.len()));
+        for r in &t.rows {
+            let cells: Vec<String> = t
+                .columns
+                .iter()
+                .map(|c| match r.values.get(c) {
+                    Some(Value::Number(n)) => {
+                        let x = n.as_f64().unwrap_or(f64::NAN);
+                        if n.is_f64() && c != "learning rate" && c != "gamma" {
+                            format!("{x:.4}")
+                        } else {
+                            n.to_string()
+                        }
+                    }
+                    Some(Value::String(v)) => v.clone(),
+                    _ => "-".into(),
+                })
+                .collect();
+            s.push_str(&format!("| {} | {} |\n", r.name, cells.join(" | ")));
+        }
+        s.push_str(&format!("\n{}\n", t.note));
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_markdown_table_has_a_line_per_row_and_dashes_for_missing_values() {
+        let row = |name: &str, map: Value| StudyRow {
+            name: name.into(),
+            values: [("mAP".to_string(), map), ("levels".to_string(), Value::from(2))].into_iter().collect(),
+        };
+        let t = StudyTable {
+            study: "layers".into(),
+            columns: vec!["levels".into(), "mAP".into()],
+            rows: vec![row("a", Value::from(0.65432)), row("b", Value::Null)],
+            note: "budget".into(),
+        };
+        let md = t.markdown();
+        assert!(md.contains("| row | levels | mAP |"), "{md}");
+        assert!(md.contains("| a | 2 | 0.6543 |"), "{md}");
+        assert!(md.contains("| b | 2 | - |"), "{md}");
+        assert!(md.trim_end().ends_with("budget"));
+    }
+}

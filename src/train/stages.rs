@@ -1,0 +1,210 @@
+//! The training stages as `aod train` and `aod run` call them: behaviour cloning, Double DQN
+//! from behaviour cloning, and the DCCL baseline. Each reads the run's artifacts, trains, and
+//! writes `metrics.json` last (the finished marker) into its folder.
+
+use super::bc::{BcReport, expert_samples, train_bc};
+use super::data::RlData;
+use super::dqn::{DqnReport, RlSpec, train_dqn};
+use crate::artifacts::{MAKE_EXPERTS, PolicyFiles, TrainedPolicy};
+use crate::cache::checked_cache;
+use crate::config::{ExperimentConfig, PolicyConfig};
+use crate::planning::ExpertPath;
+use crate::policy::input::FeatureTable;
+use crate::policy::{Policy, load_policy};
+use crate::seeds::{DCCL_DEVICE, DQN_DEVICE, mix_seed};
+use anyhow::Result;
+use std::path::{Path, PathBuf};
+
+/// Where and how long a training stage runs (the flags of `aod train`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TrainOptions {
+    /// The stage's folder; `None`: the run folder's.
+    pub out: Option<PathBuf>,
+    /// Continue from the last checkpoint (detector and behaviour cloning).
+    pub resume: bool,
+    /// Stop after this many optimizer steps.
+    pub max_steps: Option<usize>,
+}
+
+impl TrainOptions {
+    /// The folder of `policy`'s stage.
+    fn policy_files(&self, cfg: &ExperimentConfig, policy: TrainedPolicy) -> PolicyFiles {
+        self.out.as_deref().map_or_else(|| cfg.run().policy(policy), PolicyFiles::new)
+    }
+}
+
+/// The expert paths of the run's `experts.json`, read and checked.
+pub fn read_experts(path: &Path) -> Result<Vec<ExpertPath>> {
+    crate::artifacts::require(path, MAKE_EXPERTS)?;
+    crate::fsutil::read_json_file(path)
+}
+
+/// `aod train --stage bc`: the cache (checked against the detector and dataset), the experts,
+/// behaviour cloning; returns the report and the metrics file.
+pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(BcReport, PathBuf)> {
+    let cache = checked_cache(cfg, cfg.policy.feature_levels)?;
+    let experts = read_experts(&cfg.run().experts())?;
+    let table = FeatureTable::for_policy(&cache, &cfg.policy)?;
+    let grid = &cache.header.grid;
+    let pos = |name: &str| cache.header.scenarios.iter().position(|s| s == name);
+    let train = expert_samples(&experts, "train", grid, &pos)?;
+    let test = expert_samples(&experts, "test", grid, &pos)?;
+    let files = opts.policy_files(cfg, TrainedPolicy::Bc);
+    let (_, report) = train_bc(cfg, &table, grid, &train, &test, &files, opts.resume, opts.max_steps, quiet)?;
+    crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
+    Ok((report, files.metrics()))
+}
+
+/// `aod train --stage dqn`: Double DQN from the finished behaviour-cloning policy over the
+/// environment; returns the report and the metrics file.
+pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(DqnReport, PathBuf)> {
+    let bc = cfg.run().policy(TrainedPolicy::Bc);
+    bc.require_finished(TrainedPolicy::Bc.make_with())?;
+    // The policy keeps the inputs it was cloned with.
+    let mut cfg = cfg.clone();
+    cfg.policy = ExperimentConfig::load(&bc.config())?.policy;
+    let rl = RlData::load(&cfg, cfg.policy.feature_levels, quiet)?;
+    let table = FeatureTable::for_policy(&rl.cache, &cfg.policy)?;
+    let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DQN_DEVICE]));
+    let (start, _) = load_policy(&bc.dir, &table, &rl.cache.header.grid, &device)?;
+    let inputs = rl.inputs(&table);
+    let files = opts.policy_files(&cfg, TrainedPolicy::Dqn);
+    let spec = RlSpec::paper(&cfg, &inputs.world);
+    let (_, report) = train_dqn(&cfg, start, &spec, &inputs, &files, opts.max_steps, quiet)?;
+    crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
+    Ok((report, files.metrics()))
+}
+
+/// The config a DCCL-style policy trains with: `dccl`'s levels, no boxes or camera state, and
+/// `dccl`'s updates and encoder setting in the `dqn` section (the one the checkpoint records).
+pub fn dccl_config(cfg: &ExperimentConfig) -> ExperimentConfig {
+    let mut c = cfg.clone();
+    c.policy = PolicyConfig { feature_levels: cfg.dccl.feature_levels, boxes_input: false, camera_input: false };
+    c.dqn.updates = cfg.dccl.updates;
+    c.dqn.finetune_encoder = cfg.dccl.finetune_encoder;
+    c
+}
+
+/// `aod train --stage dccl`: the DCCL-style baseline, DQN from a fresh policy; returns the
+/// report and the metrics file.
+pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(DqnReport, PathBuf)> {
+    let cfg = dccl_config(cfg);
+    let rl = RlData::load(&cfg, cfg.policy.feature_levels, quiet)?;
+    let table = FeatureTable::for_policy(&rl.cache, &cfg.policy)?;
+    let grid = &rl.cache.header.grid;
+    let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DCCL_DEVICE]));
+    let start = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), &device);
+    let inputs = rl.inputs(&table);
+    let files = opts.policy_files(&cfg, TrainedPolicy::Dccl);
+    let spec = RlSpec::dccl(&cfg, &inputs.world);
+    let (_, report) = train_dqn(&cfg, start, &spec, &inputs, &files, opts.max_steps, quiet)?;
+    crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
+    Ok((report, files.metrics()))
+}
+
+impl DqnReport {
+    /// The one-line summary of a DQN run of `stage` (`dqn`, `dccl`) whose figures are in `metrics`.
+    pub fn summary(&self, stage: &str, metrics: &Path) -> String {
+        format!(
+            "{stage}: {} updates ({} environment steps, encoder {}, reward {}), {:.1} updates/s, {:.1} s; validation {} {:.4} -> best {:.4} at update {}; {}",
+            self.updates,
+            self.env_steps,
+            if self.finetune_encoder { "fine-tuned" } else { "frozen" },
+            self.reward,
+            self.updates_per_s,
+            self.seconds,
+            self.validation_metric,
+            self.start_validation_map,
+            self.best_validation_map,
+            self.best_update,
+            metrics.display()
+        )
+    }
+}
+
+impl BcReport {
+    /// The one-line summary of a behaviour-cloning run whose figures are in `metrics`.
+    pub fn summary(&self, metrics: &Path) -> String {
+        let last = self.epochs.last().copied();
+        format!(
+            "bc: {} epochs on {} expert steps ({} test), {:.1} samples/s, {:.1} s; test expert-action accuracy {}; {}",
+            self.epochs_trained,
+            self.n_train_samples,
+            self.n_test_samples,
+            self.samples_per_s,
+            self.seconds,
+            last.map_or("n/a".into(), |e| format!("{:.3} (train {:.3})", e.test_accuracy, e.train_accuracy)),
+            metrics.display()
+        )
+    }
+}
+
+/// What [`experts_stage`] made.
+#[derive(Debug, Clone)]
+pub struct ExpertsOutcome {
+    /// The summary of the paths.
+    pub summary: crate::planning::ExpertSummary,
+    /// Scenarios planned over.
+    pub scenarios: usize,
+    /// What the matrix holds (`environment.metric`'s label, or `m` for a `--matrix` file).
+    pub metric: String,
+    /// Planning time in seconds.
+    pub seconds: f64,
+    /// The file written.
+    pub path: PathBuf,
+}
+
+impl ExpertsOutcome {
+    /// The one-line summary `aod astar-experts` prints.
+    pub fn line(&self) -> String {
+        let s = &self.summary;
+        format!(
+            "experts: {} paths over {} scenarios in {:.3} s; mean {:.2} moves, mean {} gain {:.4}, {:.1}% of starts already at an endpoint; {}",
+            s.n_paths,
+            self.scenarios,
+            self.seconds,
+            s.mean_moves,
+            self.metric,
+            s.mean_map_gain,
+            100.0 * s.share_at_endpoint,
+            self.path.display()
+        )
+    }
+}
+
+/// `aod astar-experts`: Algorithm 1 from every start state of every scenario over the
+/// environment's matrix (scored by `environment.metric`, the held-out environment's with
+/// `heldout.folds` on), or over the matrix file `matrix`; into `out` (default
+/// `runs/<exp>/experts.json`).
+pub fn experts_stage(
+    cfg: &ExperimentConfig,
+    matrix: Option<&Path>,
+    out: Option<PathBuf>,
+    quiet: bool,
+) -> Result<ExpertsOutcome> {
+    let (matrix, metric) = match matrix {
+        Some(path) => {
+            if !path.exists() {
+                anyhow::bail!(
+                    "no mAP matrix at {} (build the cache's with `{}`, or leave out --matrix)",
+                    path.display(),
+                    crate::artifacts::MAKE_CACHE
+                );
+            }
+            (crate::matrix::MapMatrix::load(path)?, "m".to_string())
+        }
+        None => (RlData::load(cfg, 1, quiet)?.environment_matrix(cfg), cfg.environment.metric.label().to_string()),
+    };
+    let start = std::time::Instant::now();
+    let paths = crate::planning::plan_all(&matrix)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let path = out.unwrap_or_else(|| cfg.run().experts());
+    crate::fsutil::write_json_atomic(&path, &paths)?;
+    Ok(ExpertsOutcome {
+        summary: crate::planning::summarise(&paths),
+        scenarios: matrix.scenarios.len(),
+        metric,
+        seconds,
+        path,
+    })
+}
