@@ -102,30 +102,41 @@ fn require_finished(dir: &Path, marker: &Path, started: &[PathBuf], make_with: &
     Err(ArtifactError::Missing { path: dir.to_path_buf(), make_with: make_with.into() })
 }
 
-/// A dataset folder: `images/`, `annotations.json`, `grid.json`, `split.json`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DatasetDir {
-    /// The folder.
-    pub dir: PathBuf,
+/// A folder type: a struct holding the folder and one accessor per file in it.
+macro_rules! folder {
+    ($(#[$doc:meta])* $name:ident { $($(#[$fdoc:meta])* $file:ident => $path:expr,)* }) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, PartialEq)]
+        pub struct $name {
+            /// The folder.
+            pub dir: PathBuf,
+        }
+
+        impl $name {
+            /// The files under `dir`.
+            pub fn new(dir: &Path) -> Self {
+                Self { dir: dir.to_path_buf() }
+            }
+            $($(#[$fdoc])* pub fn $file(&self) -> PathBuf {
+                self.dir.join($path)
+            })*
+        }
+    };
+}
+
+folder! {
+    /// A dataset folder: `images/`, `annotations.json`, `grid.json`, `split.json`.
+    DatasetDir {
+        /// `annotations.json`.
+        annotations => ANNOTATIONS_FILE,
+        /// `grid.json`.
+        grid => GRID_FILE,
+        /// `split.json`.
+        split => SPLIT_FILE,
+    }
 }
 
 impl DatasetDir {
-    /// The dataset in `dir`.
-    pub fn new(dir: &Path) -> Self {
-        Self { dir: dir.to_path_buf() }
-    }
-    /// `annotations.json`.
-    pub fn annotations(&self) -> PathBuf {
-        self.dir.join(ANNOTATIONS_FILE)
-    }
-    /// `grid.json`.
-    pub fn grid(&self) -> PathBuf {
-        self.dir.join(GRID_FILE)
-    }
-    /// `split.json`.
-    pub fn split(&self) -> PathBuf {
-        self.dir.join(SPLIT_FILE)
-    }
     /// The three JSON files, in checksum order.
     pub fn json_files(&self) -> [PathBuf; 3] {
         [self.annotations(), self.grid(), self.split()]
@@ -135,50 +146,29 @@ impl DatasetDir {
 /// The command that makes a dataset.
 pub const MAKE_DATASET: &str = "aod dataset generate";
 
-/// A detector's training folder (`runs/<exp>/detector/`, or a held-out fold's).
-#[derive(Debug, Clone, PartialEq)]
-pub struct DetectorFiles {
-    /// The folder.
-    pub dir: PathBuf,
+folder! {
+    /// A detector's training folder (`runs/<exp>/detector/`, or a held-out fold's).
+    DetectorFiles {
+        /// The deployed weights (burnpack): the moving average when `ema_decay` is on.
+        weights => "model.bpk",
+        /// The optimizer's own weights when `ema_decay` is on (what `--resume` continues from).
+        live_weights => "live.bpk",
+        /// Adam's state, for `--resume`.
+        optimizer => "optimizer.bpk",
+        /// Progress of the run, for `--resume`.
+        state => "state.json",
+        /// The per-step loss log.
+        log => "train_log.csv",
+        /// The resolved config the weights were trained with.
+        config => "config.json",
+        /// The class names, in class-index order.
+        classes => "classes.json",
+        /// The training report and the test figures: written last, the finished marker.
+        metrics => METRICS_FILE,
+    }
 }
 
 impl DetectorFiles {
-    /// The files under `dir`.
-    pub fn new(dir: &Path) -> Self {
-        Self { dir: dir.to_path_buf() }
-    }
-    /// The deployed weights (burnpack): the moving average when `ema_decay` is on.
-    pub fn weights(&self) -> PathBuf {
-        self.dir.join("model.bpk")
-    }
-    /// The optimizer's own weights when `ema_decay` is on (what `--resume` continues from).
-    pub fn live_weights(&self) -> PathBuf {
-        self.dir.join("live.bpk")
-    }
-    /// Adam's state, for `--resume`.
-    pub fn optimizer(&self) -> PathBuf {
-        self.dir.join("optimizer.bpk")
-    }
-    /// Progress of the run, for `--resume`.
-    pub fn state(&self) -> PathBuf {
-        self.dir.join("state.json")
-    }
-    /// The per-step loss log.
-    pub fn log(&self) -> PathBuf {
-        self.dir.join("train_log.csv")
-    }
-    /// The resolved config the weights were trained with.
-    pub fn config(&self) -> PathBuf {
-        self.dir.join("config.json")
-    }
-    /// The class names, in class-index order.
-    pub fn classes(&self) -> PathBuf {
-        self.dir.join("classes.json")
-    }
-    /// The training report and the test figures: written last, the finished marker.
-    pub fn metrics(&self) -> PathBuf {
-        self.dir.join(METRICS_FILE)
-    }
     /// `Ok` when the detector finished training and evaluation.
     pub fn require_finished(&self) -> Result<(), ArtifactError> {
         require_finished(&self.dir, &self.metrics(), &[self.weights(), self.state()], MAKE_DETECTOR)
@@ -188,42 +178,25 @@ impl DetectorFiles {
 /// The command that trains the detector.
 pub const MAKE_DETECTOR: &str = "aod train --stage detector";
 
-/// A policy's training folder (`runs/<exp>/policy-<name>/`, or an ablation row's).
-#[derive(Debug, Clone, PartialEq)]
-pub struct PolicyFiles {
-    /// The folder.
-    pub dir: PathBuf,
+folder! {
+    /// A policy's training folder (`runs/<exp>/policy-<name>/`, or an ablation row's).
+    PolicyFiles {
+        /// The weights (burnpack).
+        weights => "policy.bpk",
+        /// Adam's state, for `--resume`.
+        optimizer => "optimizer.bpk",
+        /// Progress, for `--resume`.
+        state => "state.json",
+        /// The per-step log.
+        log => "train_log.csv",
+        /// The resolved config.
+        config => "config.json",
+        /// Per-epoch figures and the final report: written last, the finished marker.
+        metrics => METRICS_FILE,
+    }
 }
 
 impl PolicyFiles {
-    /// The files under `dir`.
-    pub fn new(dir: &Path) -> Self {
-        Self { dir: dir.to_path_buf() }
-    }
-    /// The weights (burnpack).
-    pub fn weights(&self) -> PathBuf {
-        self.dir.join("policy.bpk")
-    }
-    /// Adam's state, for `--resume`.
-    pub fn optimizer(&self) -> PathBuf {
-        self.dir.join("optimizer.bpk")
-    }
-    /// Progress, for `--resume`.
-    pub fn state(&self) -> PathBuf {
-        self.dir.join("state.json")
-    }
-    /// The per-step log.
-    pub fn log(&self) -> PathBuf {
-        self.dir.join("train_log.csv")
-    }
-    /// The resolved config.
-    pub fn config(&self) -> PathBuf {
-        self.dir.join("config.json")
-    }
-    /// Per-epoch figures and the final report: written last, the finished marker.
-    pub fn metrics(&self) -> PathBuf {
-        self.dir.join(METRICS_FILE)
-    }
     /// Whether the policy finished training (its weights are the stage's result).
     pub fn is_finished(&self) -> bool {
         self.metrics().exists() && self.weights().exists()
@@ -276,66 +249,41 @@ impl TrainedPolicy {
     }
 }
 
-/// A cache folder (`runs/<exp>/cache/`, or one `aod eval --dataset` builds).
-#[derive(Debug, Clone, PartialEq)]
-pub struct CacheFiles {
-    /// The folder.
-    pub dir: PathBuf,
-}
-
-impl CacheFiles {
-    /// The files under `dir`.
-    pub fn new(dir: &Path) -> Self {
-        Self { dir: dir.to_path_buf() }
-    }
-    /// The header, written last.
-    pub fn header(&self) -> PathBuf {
-        self.dir.join(CACHE_HEADER_FILE)
-    }
-    /// The records.
-    pub fn features(&self) -> PathBuf {
-        self.dir.join(CACHE_FEATURES_FILE)
-    }
-    /// The detections.
-    pub fn detections(&self) -> PathBuf {
-        self.dir.join(DETECTIONS_FILE)
-    }
-    /// The mAP matrix.
-    pub fn matrix(&self) -> PathBuf {
-        self.dir.join(MAP_MATRIX_FILE)
-    }
-    /// The build statistics.
-    pub fn stats(&self) -> PathBuf {
-        self.dir.join(CACHE_STATS_FILE)
+folder! {
+    /// A cache folder (`runs/<exp>/cache/`, or one `aod eval --dataset` builds).
+    CacheFiles {
+        /// The header, written last.
+        header => CACHE_HEADER_FILE,
+        /// The records.
+        features => CACHE_FEATURES_FILE,
+        /// The detections.
+        detections => DETECTIONS_FILE,
+        /// The mAP matrix.
+        matrix => MAP_MATRIX_FILE,
+        /// The build statistics.
+        stats => CACHE_STATS_FILE,
     }
 }
 
 /// The command that builds the cache.
 pub const MAKE_CACHE: &str = "aod cache";
 
-/// The held-out environment (`runs/<exp>/heldout/`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct HeldoutFiles {
-    /// The folder.
-    pub dir: PathBuf,
+folder! {
+    /// The held-out environment (`runs/<exp>/heldout/`).
+    HeldoutFiles {
+        /// The environment's mAP matrix.
+        matrix => MAP_MATRIX_FILE,
+        /// The environment's detections.
+        detections => DETECTIONS_FILE,
+        /// `folds.json`, written last.
+        summary => FOLDS_FILE,
+    }
 }
 
 impl HeldoutFiles {
     /// Fold `i`'s detector folder.
     pub fn fold(&self, i: usize) -> DetectorFiles {
         DetectorFiles::new(&self.dir.join(format!("fold-{i}")))
-    }
-    /// The environment's mAP matrix.
-    pub fn matrix(&self) -> PathBuf {
-        self.dir.join(MAP_MATRIX_FILE)
-    }
-    /// The environment's detections.
-    pub fn detections(&self) -> PathBuf {
-        self.dir.join(DETECTIONS_FILE)
-    }
-    /// `folds.json`, written last.
-    pub fn summary(&self) -> PathBuf {
-        self.dir.join(FOLDS_FILE)
     }
 }
 
@@ -346,78 +294,46 @@ pub const MAKE_EXPERTS: &str = "aod astar-experts";
 /// The command that evaluates.
 pub const MAKE_EVAL: &str = "aod eval";
 
-/// An evaluation folder (`runs/<exp>/eval/`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct EvalFiles {
-    /// The folder.
-    pub dir: PathBuf,
+folder! {
+    /// An evaluation folder (`runs/<exp>/eval/`).
+    EvalFiles {
+        /// `results.json`, written last.
+        results => RESULTS_FILE,
+        /// `episodes.json`.
+        episodes => EPISODES_FILE,
+        /// The MCAP recording `aod run` asks for.
+        mcap => EPISODES_MCAP_FILE,
+    }
 }
 
 impl EvalFiles {
-    /// The files under `dir`.
-    pub fn new(dir: &Path) -> Self {
-        Self { dir: dir.to_path_buf() }
-    }
-    /// `results.json`, written last.
-    pub fn results(&self) -> PathBuf {
-        self.dir.join(RESULTS_FILE)
-    }
-    /// `episodes.json`.
-    pub fn episodes(&self) -> PathBuf {
-        self.dir.join(EPISODES_FILE)
-    }
-    /// The MCAP recording `aod run` asks for.
-    pub fn mcap(&self) -> PathBuf {
-        self.dir.join(EPISODES_MCAP_FILE)
-    }
     /// The cache built for `aod eval --dataset` of the dataset named `name`.
     pub fn dataset_cache(&self, name: &str) -> CacheFiles {
         CacheFiles::new(&self.dir.join(format!("cache-{name}")))
     }
 }
 
-/// A report folder (`runs/<exp>/report/`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ReportFiles {
-    /// The folder.
-    pub dir: PathBuf,
-}
-
-impl ReportFiles {
-    /// The files under `dir`.
-    pub fn new(dir: &Path) -> Self {
-        Self { dir: dir.to_path_buf() }
-    }
-    /// `report.md`, written last.
-    pub fn markdown(&self) -> PathBuf {
-        self.dir.join(REPORT_FILE)
-    }
-    /// The figures' folder.
-    pub fn figures(&self) -> PathBuf {
-        self.dir.join(FIGURES_DIR)
+folder! {
+    /// A report folder (`runs/<exp>/report/`).
+    ReportFiles {
+        /// `report.md`, written last.
+        markdown => REPORT_FILE,
+        /// The figures' folder.
+        figures => FIGURES_DIR,
     }
 }
 
-/// An ablation study's folder (`runs/<exp>/ablate/<study>/`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct StudyFiles {
-    /// The folder.
-    pub dir: PathBuf,
+folder! {
+    /// An ablation study's folder (`runs/<exp>/ablate/<study>/`).
+    StudyFiles {
+        /// `table.json`, the table's data.
+        table => "table.json",
+        /// `table.md`, the table as markdown.
+        markdown => "table.md",
+    }
 }
 
 impl StudyFiles {
-    /// The files under `dir`.
-    pub fn new(dir: &Path) -> Self {
-        Self { dir: dir.to_path_buf() }
-    }
-    /// `table.json`, the table's data.
-    pub fn table(&self) -> PathBuf {
-        self.dir.join("table.json")
-    }
-    /// `table.md`, the table as markdown.
-    pub fn markdown(&self) -> PathBuf {
-        self.dir.join("table.md")
-    }
     /// Row `key`'s folder.
     pub fn row(&self, key: &str) -> PathBuf {
         self.dir.join("rows").join(key)
@@ -479,7 +395,7 @@ impl RunDir {
     }
     /// The held-out environment.
     pub fn heldout(&self) -> HeldoutFiles {
-        HeldoutFiles { dir: self.dir.join("heldout") }
+        HeldoutFiles::new(&self.dir.join("heldout"))
     }
     /// The expert paths.
     pub fn experts(&self) -> PathBuf {

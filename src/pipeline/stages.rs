@@ -167,12 +167,7 @@ pub const STAGES: [StageDef; 10] = [
         reads: |cfg, _| Ok(json!({ "policy": cfg.policy, "bc": cfg.bc })),
         encoder_levels: |cfg| Some(cfg.policy.feature_levels),
         outputs: |_, run| policy_outputs(run, TrainedPolicy::Bc),
-        run: |ctx| {
-            let opts = TrainOptions { resume: ctx.resume, ..TrainOptions::default() };
-            let (report, metrics) = crate::train::bc_stage(ctx.cfg, &opts, ctx.quiet)?;
-            println!("{}", report.summary(&metrics));
-            Ok(false)
-        },
+        run: |ctx| run_policy(ctx, TrainedPolicy::Bc),
     },
     StageDef {
         stage: Dqn,
@@ -181,11 +176,7 @@ pub const STAGES: [StageDef; 10] = [
         reads: |cfg, _| Ok(json!({ "dqn": cfg.dqn, "environment": cfg.environment })),
         encoder_levels: |cfg| Some(cfg.policy.feature_levels),
         outputs: |_, run| policy_outputs(run, TrainedPolicy::Dqn),
-        run: |ctx| {
-            let (report, metrics) = crate::train::dqn_stage(ctx.cfg, &TrainOptions::default(), ctx.quiet)?;
-            println!("{}", report.summary("dqn", &metrics));
-            Ok(false)
-        },
+        run: |ctx| run_policy(ctx, TrainedPolicy::Dqn),
     },
     StageDef {
         stage: Dccl,
@@ -194,11 +185,7 @@ pub const STAGES: [StageDef; 10] = [
         reads: |cfg, _| Ok(json!({ "dccl": cfg.dccl, "dqn": cfg.dqn, "environment": cfg.environment })),
         encoder_levels: |cfg| Some(cfg.dccl.feature_levels),
         outputs: |_, run| policy_outputs(run, TrainedPolicy::Dccl),
-        run: |ctx| {
-            let (report, metrics) = crate::train::dccl_stage(ctx.cfg, &TrainOptions::default(), ctx.quiet)?;
-            println!("{}", report.summary("dccl", &metrics));
-            Ok(false)
-        },
+        run: |ctx| run_policy(ctx, TrainedPolicy::Dccl),
     },
     StageDef {
         stage: Eval,
@@ -253,6 +240,24 @@ pub const STAGES: [StageDef; 10] = [
 fn policy_outputs(run: &RunDir, p: TrainedPolicy) -> Vec<PathBuf> {
     let files = run.policy(p);
     vec![files.metrics(), files.weights()]
+}
+
+/// A policy stage: behaviour cloning resumes after a kill; the RL stages start over.
+fn run_policy(ctx: &StageContext, p: TrainedPolicy) -> Result<bool> {
+    let line = match p {
+        TrainedPolicy::Bc => {
+            let opts = TrainOptions { resume: ctx.resume, ..TrainOptions::default() };
+            let (report, metrics) = crate::train::bc_stage(ctx.cfg, &opts, ctx.quiet)?;
+            report.summary(&metrics)
+        }
+        TrainedPolicy::Dqn | TrainedPolicy::Dccl => {
+            let stage = if p == TrainedPolicy::Dqn { crate::train::dqn_stage } else { crate::train::dccl_stage };
+            let (report, metrics) = stage(ctx.cfg, &TrainOptions::default(), ctx.quiet)?;
+            report.summary(p.name(), &metrics)
+        }
+    };
+    println!("{line}");
+    Ok(false)
 }
 
 /// The evaluation `aod run` makes: the protocol's defaults at the DQN step cap, recorded to

@@ -8,6 +8,7 @@ use super::dqn::{DqnReport, RlSpec, train_dqn};
 use crate::artifacts::{MAKE_EXPERTS, PolicyFiles, TrainedPolicy};
 use crate::cache::checked_cache;
 use crate::config::{ExperimentConfig, PolicyConfig};
+use crate::eval::EvalWorld;
 use crate::planning::ExpertPath;
 use crate::policy::input::FeatureTable;
 use crate::policy::{Policy, load_policy};
@@ -67,10 +68,25 @@ pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Re
     let table = FeatureTable::for_policy(&rl.cache, &cfg.policy)?;
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DQN_DEVICE]));
     let (start, _) = load_policy(&bc.dir, &table, &rl.cache.header.grid, &device)?;
-    let inputs = rl.inputs(&table);
-    let files = opts.policy_files(&cfg, TrainedPolicy::Dqn);
-    let spec = RlSpec::paper(&cfg, &inputs.world);
-    let (_, report) = train_dqn(&cfg, start, &spec, &inputs, &files, opts.max_steps, quiet)?;
+    rl_stage(&cfg, &rl, &table, start, RlSpec::paper, &opts.policy_files(&cfg, TrainedPolicy::Dqn), opts, quiet)
+}
+
+/// Double DQN of `start` over `rl`'s environment with the reward and loss `spec` gives, into
+/// `files`; `metrics.json` last.
+#[allow(clippy::too_many_arguments)]
+fn rl_stage(
+    cfg: &ExperimentConfig,
+    rl: &RlData,
+    table: &FeatureTable,
+    start: Policy,
+    spec: fn(&ExperimentConfig, &EvalWorld) -> RlSpec,
+    files: &PolicyFiles,
+    opts: &TrainOptions,
+    quiet: bool,
+) -> Result<(DqnReport, PathBuf)> {
+    let inputs = rl.inputs(table);
+    let spec = spec(cfg, &inputs.world);
+    let (_, report) = train_dqn(cfg, start, &spec, &inputs, files, opts.max_steps, quiet)?;
     crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
     Ok((report, files.metrics()))
 }
@@ -94,12 +110,7 @@ pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> R
     let grid = &rl.cache.header.grid;
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DCCL_DEVICE]));
     let start = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), &device);
-    let inputs = rl.inputs(&table);
-    let files = opts.policy_files(&cfg, TrainedPolicy::Dccl);
-    let spec = RlSpec::dccl(&cfg, &inputs.world);
-    let (_, report) = train_dqn(&cfg, start, &spec, &inputs, &files, opts.max_steps, quiet)?;
-    crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
-    Ok((report, files.metrics()))
+    rl_stage(&cfg, &rl, &table, start, RlSpec::dccl, &opts.policy_files(&cfg, TrainedPolicy::Dccl), opts, quiet)
 }
 
 impl DqnReport {
