@@ -3,7 +3,7 @@
 //!
 //! The library holds every stage; the `aod` binary is a thin shell over [`run`].
 
-// Layered bottom to top: a module uses only the modules of the groups above its own (the
+// Layered bottom to top: a module uses only the modules listed before it (the
 // `layering` test checks it). The CLI comes last: nothing below `commands` knows it.
 
 // Plumbing: run-folder layout, files, seeds, progress, logging.
@@ -17,17 +17,17 @@ pub mod seeds;
 pub mod backend;
 pub mod grid;
 
-// Worlds (below the config: a preset names one), the experiment config.
+// Worlds (a preset names one) and metrics (the environment's is one), below the config.
 pub mod world;
+
+pub mod metrics;
 
 pub mod config;
 
-// Images, datasets, metrics.
+// Images, datasets, the mAP matrix.
 pub mod render;
 
 pub mod dataset;
-
-pub mod metrics;
 
 pub mod matrix;
 

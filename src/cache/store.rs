@@ -7,7 +7,7 @@
 //! `r % n_states` ([`ViewGrid::index_of`]). Inside a record: D_t (`box_values` floats), then
 //! each level's `[channels, height, width]` map in row-major order.
 
-use crate::artifacts::{CACHE_FEATURES_FILE as FEATURES_FILE, CACHE_HEADER_FILE as HEADER_FILE};
+use crate::artifacts::{CACHE_FEATURES_FILE as FEATURES_FILE, CACHE_HEADER_FILE as HEADER_FILE, MAKE_CACHE};
 use crate::grid::{CameraState, ViewGrid};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
@@ -31,14 +31,14 @@ pub const BOX_VALUES: usize = TOP_BOXES * VALUES_PER_BOX;
 #[derive(Debug, thiserror::Error)]
 pub enum CacheError {
     /// No cache in the folder.
-    #[error("no feature cache in {dir} (build it with `aod cache`)")]
+    #[error("no feature cache in {dir} (build it with `{MAKE_CACHE}`)")]
     Missing {
         /// The folder.
         dir: PathBuf,
     },
     /// The cache was built from something else than what it is used with.
     #[error(
-        "the feature cache in {dir} was built with {what} {cached}, but the current one is {current}; rebuild it with `aod cache --force`"
+        "the feature cache in {dir} was built with {what} {cached}, but the current one is {current}; rebuild it with `{MAKE_CACHE} --force`"
     )]
     Mismatch {
         /// The folder.

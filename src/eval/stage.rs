@@ -7,7 +7,7 @@ use super::episodes::{EpisodeLog, log_episode};
 use super::results::{EvalResults, PolicySpeed};
 use super::speed::{deployed_speed, speed_starts};
 use super::{Chooser, PolicyResult, WorldData, fill_gap_closed, q_values_along, random_chooser, rollout, score};
-use crate::artifacts::{CacheFiles, EvalFiles, MAKE_DATASET, TrainedPolicy};
+use crate::artifacts::{CacheFiles, EvalFiles, MAKE_CACHE, MAKE_DATASET, TrainedPolicy};
 use crate::cache::{CacheOutcome, FeatureCache, dataset_checksum, ensure_cache};
 use crate::config::{ExperimentConfig, PolicyConfig};
 use crate::dataset::Dataset;
@@ -287,7 +287,7 @@ fn check_cache_matches(ds: &Dataset, cache: &FeatureCache, files: &CacheFiles) -
     let names_in_ds: Vec<&str> = ds.scenarios.iter().map(|s| s.name.as_str()).collect();
     if names_in_ds != cache.header.scenarios.iter().map(String::as_str).collect::<Vec<_>>() {
         bail!(
-            "the cache in {} lists other scenarios than {}; rebuild it with `aod cache --force`",
+            "the cache in {} lists other scenarios than {}; rebuild it with `{MAKE_CACHE} --force`",
             files.dir.display(),
             ds.root.display()
         );

@@ -105,9 +105,10 @@ impl FeatureTable {
         let h = &cache.header;
         ensure!(
             levels >= 1 && levels <= h.levels.len(),
-            "the cache in {} has {} level(s); {levels} requested (rebuild it with `aod cache --levels {levels}`)",
+            "the cache in {} has {} level(s); {levels} requested (rebuild it with `{} --levels {levels}`)",
             cache.dir.display(),
-            h.levels.len()
+            h.levels.len(),
+            crate::artifacts::MAKE_CACHE
         );
         let (height, width) = (h.levels[0].height, h.levels[0].width);
         let level_channels: Vec<usize> = h.levels[..levels].iter().map(|l| l.channels).collect();
