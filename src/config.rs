@@ -214,7 +214,7 @@ pub struct BcConfig {
 
 impl Default for BcConfig {
     fn default() -> Self {
-        Self { epochs: 6, batch_size: 16, learning_rate: 1e-3, weight_decay: 0.01 }
+        Self { epochs: 3, batch_size: 16, learning_rate: 1e-3, weight_decay: 0.01 }
     }
 }
 
@@ -472,165 +472,231 @@ impl ExperimentConfig {
         self.runs_dir.join(&self.name)
     }
 
-    /// Checks every value the code relies on.
+    /// Checks every value the code relies on, section by section; the first bad value is
+    /// reported.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.name.is_empty() || self.name.contains(['/', '\\']) {
             return Err(ConfigError::new("name", format!("{:?}", self.name), "a non-empty name without slashes"));
         }
-        let d = &self.dataset;
-        if !(1..=99).contains(&d.scenarios_per_kind) {
-            return Err(ConfigError::new("dataset.scenarios_per_kind", d.scenarios_per_kind, "1 to 99"));
-        }
-        if !(d.train_fraction > 0.0 && d.train_fraction < 1.0) {
-            return Err(ConfigError::new(
-                "dataset.train_fraction",
-                d.train_fraction,
-                "a share strictly between 0 and 1",
-            ));
-        }
-        d.grid.validate().map_err(|e| ConfigError::new("dataset.grid", e, "a valid view grid"))?;
-        let r = &d.render;
-        for (field, v) in [("dataset.render.width", r.width), ("dataset.render.height", r.height)] {
+        self.dataset.validate()?;
+        self.cache.validate()?;
+        self.policy.validate()?;
+        self.dccl.validate()?;
+        self.ablate.validate()?;
+        self.bc.validate()?;
+        self.dqn.validate()?;
+        self.heldout.validate()?;
+        self.detector.validate()
+    }
+}
+
+/// `v` must be at least 1.
+fn at_least_one(field: &str, v: usize) -> Result<(), ConfigError> {
+    if v == 0 {
+        return Err(ConfigError::new(field, v, "at least 1"));
+    }
+    Ok(())
+}
+
+/// `v` must be a finite number above 0.
+fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
+    if !(v.is_finite() && v > 0.0) {
+        return Err(ConfigError::new(field, v, "a positive number"));
+    }
+    Ok(())
+}
+
+/// `v` must be a finite number at or above 0.
+fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
+    if !(v.is_finite() && v >= 0.0) {
+        return Err(ConfigError::new(field, v, "a non-negative number"));
+    }
+    Ok(())
+}
+
+/// `v` must be a share in [0, 1] (NaN is not).
+fn share(field: &str, v: f64) -> Result<(), ConfigError> {
+    in_range(field, v, 0.0..=1.0, "a share in [0, 1]")
+}
+
+/// `v` must lie in `range` (NaN lies in none); `expected` describes the range in the error.
+fn in_range<T: PartialOrd + std::fmt::Display>(
+    field: &str,
+    v: T,
+    range: impl std::ops::RangeBounds<T>,
+    expected: &str,
+) -> Result<(), ConfigError> {
+    if !range.contains(&v) {
+        return Err(ConfigError::new(field, v, expected));
+    }
+    Ok(())
+}
+
+/// `v` must be a count of FPN levels, 1 to 5.
+fn fpn_levels(field: &str, v: usize) -> Result<(), ConfigError> {
+    in_range(field, v, 1..=crate::detector::levels::N_LEVELS, "1 to 5 FPN levels")
+}
+
+impl DatasetConfig {
+    /// Checks the `dataset` section, its grid and its render settings.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        use std::ops::Bound::Excluded;
+        in_range("dataset.scenarios_per_kind", self.scenarios_per_kind, 1..=99, "1 to 99")?;
+        in_range(
+            "dataset.train_fraction",
+            self.train_fraction,
+            (Excluded(0.0), Excluded(1.0)),
+            "a share strictly between 0 and 1",
+        )?;
+        self.grid.validate().map_err(|e| ConfigError::new("dataset.grid", e, "a valid view grid"))?;
+        self.render.validate()
+    }
+}
+
+impl RenderConfig {
+    /// Checks the `dataset.render` section.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        use std::ops::Bound::Excluded;
+        for (field, v) in [("dataset.render.width", self.width), ("dataset.render.height", self.height)] {
             if v == 0 || v % 32 != 0 || v > 4096 {
                 return Err(ConfigError::new(field, v, "a positive multiple of 32 up to 4096 pixels"));
             }
         }
-        let rendered = r.width as u64 * r.height as u64 * (r.supersample as u64).pow(2);
+        let rendered = self.width as u64 * self.height as u64 * (self.supersample as u64).pow(2);
         if rendered > MAX_RENDERED_PIXELS {
             return Err(ConfigError::new(
                 "dataset.render",
-                format!("{} x {} at supersample {}", r.width, r.height, r.supersample),
+                format!("{} x {} at supersample {}", self.width, self.height, self.supersample),
                 "at most 16,777,216 rendered pixels per image (width x height x supersample^2)",
             ));
         }
-        if !(r.hfov_deg > 1.0 && r.hfov_deg < 170.0) {
-            return Err(ConfigError::new("dataset.render.hfov_deg", r.hfov_deg, "degrees in (1, 170)"));
+        in_range("dataset.render.hfov_deg", self.hfov_deg, (Excluded(1.0), Excluded(170.0)), "degrees in (1, 170)")?;
+        in_range("dataset.render.supersample", self.supersample, 1..=4, "1 to 4")?;
+        in_range("dataset.render.noise_sigma", self.noise_sigma, 0.0..=64.0, "grey levels in [0, 64]")?;
+        in_range("dataset.render.shadow_map_size", self.shadow_map_size, 64..=8192, "64 to 8192 texels")
+    }
+}
+
+impl CacheConfig {
+    /// Checks the `cache` section.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        fpn_levels("cache.levels", self.levels)?;
+        at_least_one("cache.batch_size", self.batch_size)
+    }
+}
+
+impl PolicyConfig {
+    /// Checks the `policy` section.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        fpn_levels("policy.feature_levels", self.feature_levels)
+    }
+}
+
+impl DcclConfig {
+    /// Checks the `dccl` section.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        fpn_levels("dccl.feature_levels", self.feature_levels)?;
+        in_range("dccl.score_threshold", self.score_threshold, 0.0..=1.0, "a score in [0, 1]")?;
+        non_negative("dccl.step_cost", self.step_cost)
+    }
+}
+
+impl AblateConfig {
+    /// Checks the `ablate` section: non-empty lists of discounts in [0, 1] and positive rates.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.gammas.is_empty() || self.gammas.iter().any(|g| !(0.0..=1.0).contains(g)) {
+            return Err(ConfigError::new("ablate.gammas", format!("{:?}", self.gammas), "discounts in [0, 1]"));
         }
-        if !(1..=4).contains(&r.supersample) {
-            return Err(ConfigError::new("dataset.render.supersample", r.supersample, "1 to 4"));
-        }
-        if !(r.noise_sigma >= 0.0 && r.noise_sigma <= 64.0) {
-            return Err(ConfigError::new("dataset.render.noise_sigma", r.noise_sigma, "grey levels in [0, 64]"));
-        }
-        if !(1..=crate::detector::levels::N_LEVELS).contains(&self.cache.levels) {
-            return Err(ConfigError::new("cache.levels", self.cache.levels, "1 to 5 FPN levels"));
-        }
-        if self.cache.batch_size == 0 {
-            return Err(ConfigError::new("cache.batch_size", self.cache.batch_size, "at least 1"));
-        }
-        if !(1..=crate::detector::levels::N_LEVELS).contains(&self.policy.feature_levels) {
-            return Err(ConfigError::new("policy.feature_levels", self.policy.feature_levels, "1 to 5 FPN levels"));
-        }
-        let c = &self.dccl;
-        if !(1..=crate::detector::levels::N_LEVELS).contains(&c.feature_levels) {
-            return Err(ConfigError::new("dccl.feature_levels", c.feature_levels, "1 to 5 FPN levels"));
-        }
-        if !(c.score_threshold.is_finite() && (0.0..=1.0).contains(&c.score_threshold)) {
-            return Err(ConfigError::new("dccl.score_threshold", c.score_threshold, "a score in [0, 1]"));
-        }
-        if !(c.step_cost.is_finite() && c.step_cost >= 0.0) {
-            return Err(ConfigError::new("dccl.step_cost", c.step_cost, "a non-negative number"));
-        }
-        let a = &self.ablate;
-        if a.gammas.is_empty() || a.gammas.iter().any(|g| !(0.0..=1.0).contains(g)) {
-            return Err(ConfigError::new("ablate.gammas", format!("{:?}", a.gammas), "discounts in [0, 1]"));
-        }
-        if a.learning_rates.is_empty() || a.learning_rates.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
+        if self.learning_rates.is_empty() || self.learning_rates.iter().any(|l| !(l.is_finite() && *l > 0.0)) {
             return Err(ConfigError::new(
                 "ablate.learning_rates",
-                format!("{:?}", a.learning_rates),
+                format!("{:?}", self.learning_rates),
                 "positive learning rates",
             ));
         }
-        if self.bc.batch_size == 0 {
-            return Err(ConfigError::new("bc.batch_size", self.bc.batch_size, "at least 1"));
-        }
-        if !(self.bc.learning_rate.is_finite() && self.bc.learning_rate > 0.0) {
-            return Err(ConfigError::new("bc.learning_rate", self.bc.learning_rate, "a positive number"));
-        }
-        if !(self.bc.weight_decay.is_finite() && self.bc.weight_decay >= 0.0) {
-            return Err(ConfigError::new("bc.weight_decay", self.bc.weight_decay, "a non-negative number"));
-        }
-        let q = &self.dqn;
+        Ok(())
+    }
+}
+
+impl BcConfig {
+    /// Checks the `bc` section.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        at_least_one("bc.batch_size", self.batch_size)?;
+        positive("bc.learning_rate", self.learning_rate)?;
+        non_negative("bc.weight_decay", self.weight_decay)
+    }
+}
+
+impl DqnConfig {
+    /// Checks the `dqn` section.
+    pub fn validate(&self) -> Result<(), ConfigError> {
         for (field, v) in [
-            ("dqn.n_envs", q.n_envs),
-            ("dqn.batch_size", q.batch_size),
-            ("dqn.target_every_steps", q.target_every_steps),
-            ("dqn.replay_capacity", q.replay_capacity),
-            ("dqn.max_steps", q.max_steps),
-            ("dqn.eval_every_steps", q.eval_every_steps),
+            ("dqn.n_envs", self.n_envs),
+            ("dqn.batch_size", self.batch_size),
+            ("dqn.target_every_steps", self.target_every_steps),
+            ("dqn.replay_capacity", self.replay_capacity),
+            ("dqn.max_steps", self.max_steps),
+            ("dqn.eval_every_steps", self.eval_every_steps),
         ] {
-            if v == 0 {
-                return Err(ConfigError::new(field, v, "at least 1"));
-            }
+            at_least_one(field, v)?;
         }
-        if !(q.gamma >= 0.0 && q.gamma <= 1.0) {
-            return Err(ConfigError::new("dqn.gamma", q.gamma, "a discount in [0, 1]"));
-        }
-        if !(q.learning_rate.is_finite() && q.learning_rate > 0.0) {
-            return Err(ConfigError::new("dqn.learning_rate", q.learning_rate, "a positive number"));
-        }
+        in_range("dqn.gamma", self.gamma, 0.0..=1.0, "a discount in [0, 1]")?;
+        positive("dqn.learning_rate", self.learning_rate)?;
         for (field, v) in [
-            ("dqn.epsilon_start", q.epsilon_start),
-            ("dqn.epsilon_end", q.epsilon_end),
-            ("dqn.epsilon_decay_fraction", q.epsilon_decay_fraction),
-            ("dqn.validation_fraction", q.validation_fraction),
+            ("dqn.epsilon_start", self.epsilon_start),
+            ("dqn.epsilon_end", self.epsilon_end),
+            ("dqn.epsilon_decay_fraction", self.epsilon_decay_fraction),
+            ("dqn.validation_fraction", self.validation_fraction),
         ] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(ConfigError::new(field, v, "a share in [0, 1]"));
-            }
+            share(field, v)?;
         }
-        if !(q.alpha.is_finite() && q.alpha >= 0.0 && q.weight_decay.is_finite() && q.weight_decay >= 0.0) {
-            return Err(ConfigError::new("dqn.alpha / dqn.weight_decay", q.alpha, "non-negative numbers"));
+        non_negative("dqn.alpha", self.alpha)?;
+        non_negative("dqn.weight_decay", self.weight_decay)
+    }
+}
+
+impl HeldoutConfig {
+    /// Checks the `heldout` section: 0 folds (off) or at least 2.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.folds == 1 {
+            return Err(ConfigError::new("heldout.folds", self.folds, "0 (off) or at least 2 folds"));
         }
-        if self.heldout.folds == 1 {
-            return Err(ConfigError::new("heldout.folds", 1, "0 (off) or at least 2 folds"));
-        }
-        let det = &self.detector;
-        if det.backbone_channels.contains(&0) || det.fpn_channels == 0 || det.group_norm_groups == 0 {
+        Ok(())
+    }
+}
+
+impl DetectorConfig {
+    /// Checks the `detector` section.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.backbone_channels.contains(&0) || self.fpn_channels == 0 || self.group_norm_groups == 0 {
             return Err(ConfigError::new("detector", "a zero width", "positive channel and group counts"));
         }
-        if !det.fpn_channels.is_multiple_of(det.group_norm_groups) {
+        if !self.fpn_channels.is_multiple_of(self.group_norm_groups) {
             return Err(ConfigError::new(
                 "detector.group_norm_groups",
-                det.group_norm_groups,
+                self.group_norm_groups,
                 "a divisor of detector.fpn_channels",
             ));
         }
-        if det.batch_size == 0 {
-            return Err(ConfigError::new("detector.batch_size", det.batch_size, "at least 1"));
-        }
-        if !(0.0..1.0).contains(&det.ema_decay) {
-            return Err(ConfigError::new(
-                "detector.ema_decay",
-                det.ema_decay,
-                "a decay in [0, 1) (0 = no moving average)",
-            ));
+        at_least_one("detector.batch_size", self.batch_size)?;
+        in_range("detector.ema_decay", self.ema_decay, 0.0..1.0, "a decay in [0, 1) (0 = no moving average)")?;
+        for (field, v) in [
+            ("detector.learning_rate", self.learning_rate),
+            ("detector.score_threshold", self.score_threshold),
+            ("detector.nms_iou", self.nms_iou),
+            ("detector.center_sampling_radius", self.center_sampling_radius),
+            ("detector.regression_range_scale", self.regression_range_scale),
+        ] {
+            positive(field, v)?;
         }
         for (field, v) in [
-            ("detector.learning_rate", det.learning_rate),
-            ("detector.score_threshold", det.score_threshold),
-            ("detector.nms_iou", det.nms_iou),
-            ("detector.center_sampling_radius", det.center_sampling_radius),
-            ("detector.regression_range_scale", det.regression_range_scale),
+            ("detector.hflip_probability", self.hflip_probability),
+            ("detector.focal_alpha", self.focal_alpha),
+            ("detector.final_lr_fraction", self.final_lr_fraction),
+            ("detector.scale_jitter", self.scale_jitter),
+            ("detector.channel_shuffle_probability", self.channel_shuffle_probability),
         ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(ConfigError::new(field, v, "a positive number"));
-            }
-        }
-        for (field, v) in [
-            ("detector.hflip_probability", det.hflip_probability),
-            ("detector.focal_alpha", det.focal_alpha),
-            ("detector.final_lr_fraction", det.final_lr_fraction),
-            ("detector.scale_jitter", det.scale_jitter),
-            ("detector.channel_shuffle_probability", det.channel_shuffle_probability),
-        ] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(ConfigError::new(field, v, "a share in [0, 1]"));
-            }
-        }
-        if !(64..=8192).contains(&r.shadow_map_size) {
-            return Err(ConfigError::new("dataset.render.shadow_map_size", r.shadow_map_size, "64 to 8192 texels"));
+            share(field, v)?;
         }
         Ok(())
     }
@@ -652,11 +718,94 @@ mod tests {
     fn shipped_configs_load() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
         let full = ExperimentConfig::load(&root.join("configs/default.json")).unwrap();
-        assert_eq!(full, ExperimentConfig { ..full.clone() });
         assert_eq!(full.dataset.scenarios_per_kind, 6);
         let smoke = ExperimentConfig::load(&root.join("configs/smoke.json")).unwrap();
         assert_eq!(smoke.dataset.grid.len(), 120);
         assert!(smoke.dataset.scenarios_per_kind < full.dataset.scenarios_per_kind);
+    }
+
+    #[test]
+    fn default_json_spells_out_the_code_defaults() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let file = ExperimentConfig::load(&root.join("configs/default.json")).unwrap();
+        let code = ExperimentConfig::default();
+        // Every field agrees, none is an exception: the file's name (`default`), dataset dir
+        // and runs dir are the code's defaults too. Destructured, so a new field does not
+        // compile here until it is compared as well.
+        let ExperimentConfig {
+            name,
+            seed,
+            runs_dir,
+            dataset,
+            detector,
+            cache,
+            heldout,
+            environment,
+            policy,
+            bc,
+            dqn,
+            dccl,
+            ablate,
+        } = file;
+        assert_eq!(name, code.name);
+        assert_eq!(seed, code.seed);
+        assert_eq!(runs_dir, code.runs_dir);
+        assert_eq!(dataset, code.dataset);
+        assert_eq!(detector, code.detector);
+        assert_eq!(cache, code.cache);
+        assert_eq!(heldout, code.heldout);
+        assert_eq!(environment, code.environment);
+        assert_eq!(policy, code.policy);
+        assert_eq!(bc, code.bc);
+        assert_eq!(dqn, code.dqn);
+        assert_eq!(dccl, code.dccl);
+        assert_eq!(ablate, code.ablate);
+        // README's number.
+        assert_eq!(bc.epochs, 3);
+    }
+
+    #[test]
+    fn dqn_alpha_and_weight_decay_are_checked_separately() {
+        let mut c = ExperimentConfig::default();
+        c.dqn.weight_decay = -0.5;
+        let err = c.validate().unwrap_err();
+        assert_eq!(err, ConfigError::new("dqn.weight_decay", -0.5, "a non-negative number"));
+        assert_eq!(err.to_string(), "config field `dqn.weight_decay` = -0.5: expected a non-negative number");
+        c.dqn.weight_decay = 0.01;
+        c.dqn.alpha = f64::NAN;
+        assert_eq!(c.validate().unwrap_err(), ConfigError::new("dqn.alpha", "NaN", "a non-negative number"));
+    }
+
+    #[test]
+    fn section_checks_keep_their_messages() {
+        // A change that spoils one field, and the message (after `config field `) it must give.
+        type Spoil = fn(&mut ExperimentConfig);
+        let cases: [(Spoil, &str); 10] = [
+            (|c| c.dataset.scenarios_per_kind = 0, "`dataset.scenarios_per_kind` = 0: expected 1 to 99"),
+            (
+                |c| c.dataset.train_fraction = 1.0,
+                "`dataset.train_fraction` = 1: expected a share strictly between 0 and 1",
+            ),
+            (|c| c.dataset.render.hfov_deg = 170.0, "`dataset.render.hfov_deg` = 170: expected degrees in (1, 170)"),
+            (
+                |c| c.dataset.render.shadow_map_size = 32,
+                "`dataset.render.shadow_map_size` = 32: expected 64 to 8192 texels",
+            ),
+            (|c| c.cache.levels = 6, "`cache.levels` = 6: expected 1 to 5 FPN levels"),
+            (|c| c.dccl.score_threshold = f64::INFINITY, "`dccl.score_threshold` = inf: expected a score in [0, 1]"),
+            (|c| c.bc.batch_size = 0, "`bc.batch_size` = 0: expected at least 1"),
+            (|c| c.dqn.gamma = 1.5, "`dqn.gamma` = 1.5: expected a discount in [0, 1]"),
+            (
+                |c| c.detector.ema_decay = 1.0,
+                "`detector.ema_decay` = 1: expected a decay in [0, 1) (0 = no moving average)",
+            ),
+            (|c| c.detector.nms_iou = 0.0, "`detector.nms_iou` = 0: expected a positive number"),
+        ];
+        for (spoil, message) in cases {
+            let mut c = ExperimentConfig::default();
+            spoil(&mut c);
+            assert_eq!(c.validate().unwrap_err().to_string(), format!("config field {message}"));
+        }
     }
 
     #[test]
