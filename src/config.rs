@@ -548,7 +548,7 @@ fn in_range<T: PartialOrd + std::fmt::Display>(
 
 /// `v` must be a count of FPN levels, 1 to 5.
 fn fpn_levels(field: &str, v: usize) -> Result<(), ConfigError> {
-    in_range(field, v, 1..=crate::detector::levels::N_LEVELS, "1 to 5 FPN levels")
+    in_range(field, v, 1..=FPN_LEVELS, "1 to 5 FPN levels")
 }
 
 impl DatasetConfig {

@@ -17,9 +17,10 @@ mod town;
 mod urban;
 mod vehicles;
 
+use crate::seeds::mix_seed;
 use crate::world::ground::{Ground, Patch, Road, Terrain};
 use crate::world::mesh::{Frame2, MeshBuilder};
-use crate::world::{Lighting, ScenarioKind, Scene, Vehicle, VehicleClass, mix_seed};
+use crate::world::{Lighting, ScenarioKind, Scene, Vehicle, VehicleClass};
 use glam::{Vec2, Vec3};
 use props::Prop;
 use rand::rngs::StdRng;
