@@ -259,7 +259,7 @@ pub enum CacheOutcome {
     /// The cache was built.
     Built {
         /// Its header.
-        header: CacheHeader,
+        header: Box<CacheHeader>,
         /// What the build measured.
         stats: CacheStats,
     },
@@ -333,7 +333,7 @@ pub fn ensure_cache(
     let staging = crate::fsutil::StagingDir::new(out, true)?;
     let (header, matrix, stats) = build_cache(&ds, det, levels, batch_size, staging.path(), quiet)?;
     staging.commit()?;
-    Ok((matrix, CacheOutcome::Built { header, stats }))
+    Ok((matrix, CacheOutcome::Built { header: Box::new(header), stats }))
 }
 
 #[cfg(test)]

@@ -207,8 +207,7 @@ mod tests {
     #[test]
     fn the_reports_fingerprint_covers_the_ablation_tables_that_exist() {
         let root = tempfile::tempdir().unwrap();
-        let mut cfg = ExperimentConfig::default();
-        cfg.runs_dir = root.path().to_path_buf();
+        let cfg = ExperimentConfig { runs_dir: root.path().to_path_buf(), ..ExperimentConfig::default() };
         let run = cfg.run();
         let report = STAGES.iter().position(|d| d.stage == RunStage::Report).unwrap();
         let before = fingerprints(&STAGES, &cfg, &run).unwrap();
