@@ -22,6 +22,7 @@ pub mod record;
 pub mod render;
 pub mod report;
 pub mod train;
+pub mod training;
 pub mod world;
 
 use cli::{Cli, Command, DatasetCommand};

@@ -17,6 +17,10 @@ use crate::config::ExperimentConfig;
 use crate::dataset::{Dataset, ImageEntry};
 use crate::grid::CameraState;
 use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, image_map50, voc_map};
+use crate::training::{
+    Cell, MetricsLog, check_finite, clear_finished_marker, load_module, load_optimizer, save_module_atomic,
+    save_optimizer_atomic,
+};
 use crate::world::mix_seed;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
@@ -28,7 +32,6 @@ use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Files of a detector run folder.
@@ -228,6 +231,7 @@ pub fn train_detector(
     quiet: bool,
 ) -> Result<(Fcos, TrainReport)> {
     let d = &cfg.detector;
+    clear_finished_marker(&files.metrics())?; // a killed run must not look finished
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
     let device = crate::backend::training_device(d.backend, cfg.seed);
     let n_classes = ds.categories.len();
@@ -241,13 +245,9 @@ pub fn train_detector(
     let mut optim = adam.init();
     let mut ema = (d.ema_decay > 0.0).then(|| WeightEma::new(d.ema_decay));
     let mut state = TrainState { epochs_done: 0, steps: 0, last_epoch_loss: f64::NAN, ema_updates: 0 };
-    if resume && files.state().exists() {
-        let text =
-            std::fs::read_to_string(files.state()).with_context(|| format!("reading {}", files.state().display()))?;
-        state = serde_json::from_str(&text).with_context(|| format!("parsing {}", files.state().display()))?;
-        let load = |m: Fcos, path: PathBuf| {
-            m.try_load_file(&path).map_err(|e| anyhow::anyhow!("loading {}: {e:?}", path.display()))
-        };
+    let log_header = ["epoch", "step", "loss", "cls", "bbox", "centerness", "seconds"];
+    let mut log = if resume && files.state().exists() {
+        state = crate::fsutil::read_json_file(&files.state())?;
         if let Some(ema) = &mut ema {
             if !files.live_weights().exists() {
                 bail!(
@@ -257,19 +257,18 @@ pub fn train_detector(
                     files.live_weights().display()
                 );
             }
-            let average = load(model.clone(), files.weights())?;
+            let average = load_module(model.clone(), &files.weights())?;
             ema.resume(&average.valid(), state.ema_updates);
-            model = load(model, files.live_weights())?;
+            model = load_module(model, &files.live_weights())?;
         } else {
-            model = load(model, files.weights())?;
+            model = load_module(model, &files.weights())?;
         }
-        optim = optim
-            .load(files.optimizer())
-            .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.optimizer().display()))?;
+        optim = load_optimizer(optim, &files.optimizer())?;
+        // Rows a killed run logged after this checkpoint are dropped.
+        MetricsLog::resume(&files.log(), &log_header, "step", state.steps)?
     } else {
-        std::fs::write(files.log(), "epoch,step,loss,cls,bbox,centerness,seconds\n")
-            .with_context(|| format!("writing {}", files.log().display()))?;
-    }
+        MetricsLog::create(&files.log(), &log_header)?
+    };
     crate::fsutil::write_json_atomic(&files.config(), cfg)?;
 
     let samples = load_samples(ds, &ds.split.train)?;
@@ -280,7 +279,6 @@ pub fn train_detector(
     let total = (d.epochs.saturating_sub(state.epochs_done) * steps_per_epoch).min(max_steps.unwrap_or(usize::MAX));
     let pb = crate::progress::bar(total as u64, "detector", quiet);
     let start = std::time::Instant::now();
-    let mut log = std::fs::OpenOptions::new().append(true).open(files.log()).context("opening the training log")?;
     // A finished run that is resumed trains nothing and reports its last epoch's loss.
     let (mut trained, mut taken, mut last_loss) = (0usize, 0usize, state.last_epoch_loss);
     'epochs: for epoch in state.epochs_done..d.epochs {
@@ -328,15 +326,14 @@ pub fn train_detector(
                 loss.bbox.clone().into_scalar(),
                 loss.centerness.clone().into_scalar(),
             ];
-            if !parts[0].is_finite() {
-                bail!(
-                    "the loss became {} at epoch {epoch}, step {}; the last good checkpoint (after {} epochs) is kept in {}",
-                    parts[0],
+            check_finite(parts[0], |loss| {
+                format!(
+                    "the loss became {loss} at epoch {epoch}, step {}; the last good checkpoint (after {} epochs) is kept in {}",
                     state.steps + count,
                     state.epochs_done,
                     files.dir.display()
-                );
-            }
+                )
+            })?;
             let grads = GradientsParams::from_grads(loss.total.backward(), &model);
             let lr = learning_rate_at(
                 state.steps + count,
@@ -353,16 +350,16 @@ pub fn train_detector(
             sum += parts[0] as f64;
             count += 1;
             let step = state.steps + count;
-            writeln!(
-                log,
-                "{epoch},{step},{},{},{},{},{:.1}",
-                parts[0],
-                parts[1],
-                parts[2],
-                parts[3],
-                start.elapsed().as_secs_f64()
-            )
-            .context("writing the training log")?;
+            let seconds = Cell::fixed(start.elapsed().as_secs_f64(), 1);
+            log.row(&[
+                epoch.into(),
+                step.into(),
+                parts[0].into(),
+                parts[1].into(),
+                parts[2].into(),
+                parts[3].into(),
+                seconds,
+            ])?;
             pb.set_message(format!("loss {:.3}", sum / count as f64));
             pb.inc(1);
             trained += batch.len();
@@ -370,20 +367,13 @@ pub fn train_detector(
         last_loss = sum / count.max(1) as f64;
         // Checkpoint: weights (the live ones too with a moving average), optimizer, then the
         // state that says they are complete.
-        let save = |m: Fcos, to: PathBuf| -> Result<()> {
-            let tmp = files.dir.join(format!(".{}.tmp", to.file_name().and_then(|n| n.to_str()).unwrap_or("weights")));
-            m.save_file(&tmp).map_err(|e| anyhow::anyhow!("saving {}: {e:?}", to.display()))?;
-            std::fs::rename(&tmp, &to).with_context(|| format!("renaming {} into place", to.display()))
-        };
         if let Some(ema) = &ema {
-            save(model.clone(), files.live_weights())?;
-            save(ema.apply(model.valid()), files.weights())?;
+            save_module_atomic(model.clone(), &files.live_weights())?;
+            save_module_atomic(ema.apply(model.valid()), &files.weights())?;
         } else {
-            save(model.clone(), files.weights())?;
+            save_module_atomic(model.clone(), &files.weights())?;
         }
-        let tmp_o = files.dir.join(".optimizer.bpk.tmp");
-        optim.save(&tmp_o).map_err(|e| anyhow::anyhow!("saving the optimizer: {e:?}"))?;
-        std::fs::rename(&tmp_o, files.optimizer()).context("renaming the optimizer state into place")?;
+        save_optimizer_atomic(&optim, &files.optimizer())?;
         state = TrainState {
             epochs_done: epoch + 1,
             steps: state.steps + count,

@@ -5,7 +5,6 @@ use super::model::Fcos;
 use super::train::DetectorFiles;
 use crate::config::ExperimentConfig;
 use anyhow::{Context, Result, bail};
-use burn::module::Module;
 use burn::tensor::Device;
 use std::path::Path;
 
@@ -38,9 +37,8 @@ impl TrainedDetector {
         )
         .with_context(|| format!("parsing {}: expected a list of class names", classes_file.display()))?;
         let device = crate::backend::device(config.detector.backend, config.seed);
-        let model = Fcos::new(&config.detector, classes.len(), &device)
-            .try_load_file(files.weights())
-            .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.weights().display()))?;
+        let model =
+            crate::training::load_module(Fcos::new(&config.detector, classes.len(), &device), &files.weights())?;
         let checksum = crate::fsutil::checksum_files(&[files.weights()])?;
         Ok(Self { model, config, classes, device, checksum })
     }

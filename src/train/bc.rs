@@ -14,6 +14,10 @@ use crate::grid::{Action, ViewGrid};
 use crate::planning::{ExpertPath, triple_state};
 use crate::policy::input::{FeatureTable, Observation, batch_input, mask_tensor};
 use crate::policy::net::{HISTORY, Policy};
+use crate::training::{
+    Cell, MetricsLog, check_finite, clear_finished_marker, load_module, load_module_hinted, load_optimizer,
+    save_module_atomic, save_optimizer_atomic,
+};
 use crate::world::mix_seed;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
@@ -24,7 +28,6 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// One behaviour-cloning sample: an expert step.
@@ -144,9 +147,8 @@ pub fn load_policy(
     } else {
         String::new()
     };
-    let policy = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), device)
-        .try_load_file(files.weights())
-        .map_err(|e| anyhow::anyhow!("loading {}: {e:?}{hint}", files.weights().display()))?;
+    let policy = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), device);
+    let policy = load_module_hinted(policy, &files.weights(), &hint)?;
     Ok((policy, cfg))
 }
 
@@ -247,6 +249,7 @@ pub fn train_bc(
     if train.is_empty() {
         bail!("no expert steps in the training split: nothing to clone");
     }
+    clear_finished_marker(&files.metrics())?; // a killed run must not look finished
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, 0xBC]));
     let plain = crate::backend::device(cfg.detector.backend, cfg.seed);
@@ -254,25 +257,22 @@ pub fn train_bc(
     let mut policy = Policy::new(&table.level_channels, table.box_values, camera_values, &device);
     let mut optim = AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(b.weight_decay as f32))).init();
     let mut state = BcState { epochs_done: 0, steps: 0, epochs: Vec::new() };
-    if resume && files.state().exists() {
+    let log_header = ["epoch", "step", "loss", "bc_loss", "prediction_loss", "accuracy", "seconds"];
+    let mut log = if resume && files.state().exists() {
         state = crate::fsutil::read_json_file(&files.state())?;
-        policy = policy
-            .try_load_file(files.weights())
-            .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.weights().display()))?;
-        optim = optim
-            .load(files.optimizer())
-            .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.optimizer().display()))?;
+        policy = load_module(policy, &files.weights())?;
+        optim = load_optimizer(optim, &files.optimizer())?;
+        // Rows a killed run logged after this checkpoint are dropped.
+        MetricsLog::resume(&files.log(), &log_header, "step", state.steps)?
     } else {
-        std::fs::write(files.log(), "epoch,step,loss,bc_loss,prediction_loss,accuracy,seconds\n")
-            .with_context(|| format!("writing {}", files.log().display()))?;
-    }
+        MetricsLog::create(&files.log(), &log_header)?
+    };
     crate::fsutil::write_json_atomic(&files.config(), cfg)?;
 
     let steps_per_epoch = train.len().div_ceil(b.batch_size);
     let total = (b.epochs.saturating_sub(state.epochs_done) * steps_per_epoch).min(max_steps.unwrap_or(usize::MAX));
     let pb = crate::progress::bar(total as u64, "bc", quiet);
     let start = std::time::Instant::now();
-    let mut log = std::fs::OpenOptions::new().append(true).open(files.log()).context("opening the training log")?;
     let (mut taken, mut seen) = (0usize, 0usize);
     'epochs: for epoch in state.epochs_done..b.epochs {
         let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, 0xBC, epoch as u64]));
@@ -299,14 +299,13 @@ pub fn train_bc(
             let l_p = cross_entropy(policy.predict_action(enc_now, enc_next), targets);
             let loss = l_bc.clone() + l_p.clone();
             let parts: [f32; 3] = [loss.clone().into_scalar(), l_bc.into_scalar(), l_p.into_scalar()];
-            if !parts[0].is_finite() {
-                bail!(
-                    "the BC loss became {} at epoch {epoch}; the last good checkpoint (after {} epochs) is kept in {}",
-                    parts[0],
+            check_finite(parts[0], |loss| {
+                format!(
+                    "the BC loss became {loss} at epoch {epoch}; the last good checkpoint (after {} epochs) is kept in {}",
                     state.epochs_done,
                     files.dir.display()
-                );
-            }
+                )
+            })?;
             let grads = GradientsParams::from_grads(loss.backward(), &policy);
             policy = optim.step(b.learning_rate, policy, grads);
             for (s, a) in samples.iter().zip(row_argmax(logits.inner())) {
@@ -320,16 +319,17 @@ pub fn train_bc(
             taken += 1;
             seen += nb;
             let step = state.steps + count;
-            writeln!(
-                log,
-                "{epoch},{step},{},{},{},{:.4},{:.1}",
-                parts[0],
-                parts[1],
-                parts[2],
-                hits as f64 / n as f64,
-                start.elapsed().as_secs_f64()
-            )
-            .context("writing the training log")?;
+            let (accuracy, seconds) =
+                (Cell::fixed(hits as f64 / n as f64, 4), Cell::fixed(start.elapsed().as_secs_f64(), 1));
+            log.row(&[
+                epoch.into(),
+                step.into(),
+                parts[0].into(),
+                parts[1].into(),
+                parts[2].into(),
+                accuracy,
+                seconds,
+            ])?;
             pb.set_message(format!("loss {:.3} acc {:.2}", sums[0] / count as f64, hits as f64 / n as f64));
             pb.inc(1);
         }
@@ -345,12 +345,8 @@ pub fn train_bc(
             test_prediction_accuracy,
         };
         // Checkpoint: weights, optimizer, then the state that says they are complete.
-        let tmp_w = files.dir.join(".policy.bpk.tmp");
-        policy.clone().save_file(&tmp_w).map_err(|e| anyhow::anyhow!("saving the policy: {e:?}"))?;
-        std::fs::rename(&tmp_w, files.weights()).context("renaming the policy into place")?;
-        let tmp_o = files.dir.join(".optimizer.bpk.tmp");
-        optim.save(&tmp_o).map_err(|e| anyhow::anyhow!("saving the optimizer: {e:?}"))?;
-        std::fs::rename(&tmp_o, files.optimizer()).context("renaming the optimizer state into place")?;
+        save_module_atomic(policy.clone(), &files.weights())?;
+        save_optimizer_atomic(&optim, &files.optimizer())?;
         state.epochs_done = epoch + 1;
         state.steps += count;
         state.epochs.push(figures);

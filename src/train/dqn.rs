@@ -31,6 +31,7 @@ use crate::policy::input::{
     FeatureTable, Observation, batch_input, embedding_tensor, mask_tensor, masked_argmax, rows_tensor, side_input,
 };
 use crate::policy::{Policy, PolicyHeads};
+use crate::training::{Cell, MetricsLog, check_finite, clear_finished_marker, load_module, save_module_atomic};
 use crate::world::mix_seed;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
@@ -40,7 +41,6 @@ use burn::tensor::{Device, Tensor};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
-use std::io::Write;
 
 /// What the DQN stage reads besides its config.
 pub struct DqnInputs<'a> {
@@ -252,6 +252,22 @@ pub fn double_dqn_targets(
         .collect()
 }
 
+/// The columns of a DQN run's `train_log.csv`, a row every 100 updates and at each evaluation
+/// (the mAPs are empty at the rows without one).
+const LOG_COLUMNS: [&str; 11] = [
+    "update",
+    "env_steps",
+    "epsilon",
+    "loss",
+    "td_loss",
+    "prediction_loss",
+    "mean_max_q",
+    "episode_return",
+    "validation_map",
+    "test_map",
+    "seconds",
+];
+
 /// The settings of one DQN run.
 struct Run<'a> {
     cfg: &'a ExperimentConfig,
@@ -276,6 +292,7 @@ fn run_dqn<M: QModel>(
     if inputs.train.is_empty() {
         bail!("no training scenarios left for DQN after holding out the validation slice");
     }
+    clear_finished_marker(&files.metrics())?; // a killed run must not look finished
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
     crate::fsutil::write_json_atomic(&files.config(), cfg)?;
     let device = online.devices().into_iter().next().context("the policy has parameters")?;
@@ -295,12 +312,8 @@ fn run_dqn<M: QModel>(
     // NOTE: the BC start is not a candidate: BC was trained on the validation scenarios' experts
     // too, so its validation mAP is inflated; the stage keeps the best DQN checkpoint.
     let mut best = (f64::NAN, 0usize);
-    to_policy(&online.valid()).save_file(files.weights()).map_err(|e| anyhow::anyhow!("saving the policy: {e:?}"))?;
-    let mut log = std::fs::File::create(files.log()).with_context(|| format!("writing {}", files.log().display()))?;
-    writeln!(
-        log,
-        "update,env_steps,epsilon,loss,td_loss,prediction_loss,mean_max_q,episode_return,validation_map,test_map,seconds"
-    )?;
+    save_module_atomic(to_policy(&online.valid()), &files.weights())?;
+    let mut log = MetricsLog::create(&files.log(), &LOG_COLUMNS)?;
 
     let total = q.updates.min(max_updates.unwrap_or(usize::MAX));
     let pb = crate::progress::bar(total as u64, "dqn", quiet);
@@ -375,13 +388,12 @@ fn run_dqn<M: QModel>(
         let td = (q_sa - y).powi_scalar(2).mean().mul_scalar(0.5).reshape([1]);
         let loss = td.clone() + l_p.clone();
         let parts: [f32; 3] = [loss.clone().into_scalar(), td.into_scalar(), l_p.into_scalar()];
-        if !parts[0].is_finite() {
-            bail!(
-                "the DQN loss became {} at update {update}; the best checkpoint is kept in {}",
-                parts[0],
+        check_finite(parts[0], |loss| {
+            format!(
+                "the DQN loss became {loss} at update {update}; the best checkpoint is kept in {}",
                 files.dir.display()
-            );
-        }
+            )
+        })?;
         let masked = q_all.clone().inner() + mask_tensor(grid, &now, plain);
         let max_q: f32 = masked.max_dim(1).mean().into_scalar();
         let grads = GradientsParams::from_grads(loss.backward(), &online);
@@ -396,34 +408,42 @@ fn run_dqn<M: QModel>(
         // Log; every eval_every_steps also the validation (and test) mAP, keeping the best.
         let evaluate = update % q.eval_every_steps == 0 || update == total;
         if update % 100 == 0 || evaluate {
-            let (mut val, mut test) = (f64::NAN, f64::NAN);
+            // Not measured at this row: an empty cell in the log.
+            let (mut val, mut test) = (None, None);
             if evaluate {
                 let eval = to_policy(&online.valid());
-                val = protocol_map(&eval, inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
-                test = protocol_map(&eval, inputs, emb, &inputs.test, q.max_steps, ImageMetric::Map50, plain);
-                if val > best.0 || best.0.is_nan() {
-                    best = (val, update);
-                    let tmp = files.dir.join(".policy.bpk.tmp");
-                    eval.save_file(&tmp).map_err(|e| anyhow::anyhow!("saving the policy: {e:?}"))?;
-                    std::fs::rename(&tmp, files.weights()).context("renaming the policy into place")?;
+                let v = protocol_map(&eval, inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
+                let t = protocol_map(&eval, inputs, emb, &inputs.test, q.max_steps, ImageMetric::Map50, plain);
+                if v > best.0 || best.0.is_nan() {
+                    best = (v, update);
+                    save_module_atomic(eval, &files.weights())?;
                 }
                 let line = format!(
-                    "update {update}: validation mAP {val:.4} (best {:.4} at {}), test mAP {test:.4}",
+                    "update {update}: validation mAP {v:.4} (best {:.4} at {}), test mAP {t:.4}",
                     best.0, best.1
                 );
-                if pb.is_hidden() { log::info!("{line}") } else { pb.println(line) }
+                if pb.is_hidden() {
+                    log::info!("{line}")
+                } else {
+                    pb.println(line)
+                }
+                (val, test) = (Some(v), Some(t));
             }
             let c = counted.max(1) as f64;
-            let ret = if returns.is_empty() { f64::NAN } else { returns.iter().sum::<f64>() / returns.len() as f64 };
-            writeln!(
-                log,
-                "{update},{env_steps},{epsilon:.4},{},{},{},{},{ret},{val},{test},{:.1}",
-                sums[0] / c,
-                sums[1] / c,
-                sums[2] / c,
-                sums[3] / c,
-                started.elapsed().as_secs_f64()
-            )?;
+            let ret = (!returns.is_empty()).then(|| returns.iter().sum::<f64>() / returns.len() as f64);
+            log.row(&[
+                update.into(),
+                env_steps.into(),
+                Cell::fixed(epsilon, 4),
+                (sums[0] / c).into(),
+                (sums[1] / c).into(),
+                (sums[2] / c).into(),
+                (sums[3] / c).into(),
+                ret.into(),
+                val.into(),
+                test.into(),
+                Cell::fixed(started.elapsed().as_secs_f64(), 1),
+            ])?;
             pb.set_message(format!("loss {:.3} Q {:.2}", sums[0] / c, sums[3] / c));
             (sums, counted) = ([0.0; 4], 0);
             returns.clear();
@@ -432,10 +452,9 @@ fn run_dqn<M: QModel>(
     }
     pb.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
-    let best_policy =
-        Policy::new(&inputs.table.level_channels, inputs.table.box_values, grid.n_views() + grid.n_scale(), plain)
-            .try_load_file(files.weights())
-            .map_err(|e| anyhow::anyhow!("loading {}: {e:?}", files.weights().display()))?;
+    let fresh =
+        Policy::new(&inputs.table.level_channels, inputs.table.box_values, grid.n_views() + grid.n_scale(), plain);
+    let best_policy = load_module(fresh, &files.weights())?;
     let report = DqnReport {
         updates: total,
         env_steps,

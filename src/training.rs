@@ -1,0 +1,338 @@
+//! What the three training loops (the detector, behaviour cloning and Double DQN) share about
+//! their run folder: atomic checkpoints of burn records, loading them back with one error
+//! wording, the stop on a non-finite loss, the CSV log, and the finished marker.
+//!
+//! The loops themselves stay written out in full in their own files; this module only holds
+//! the file handling they would otherwise each repeat. It sits below the stages: it knows burn,
+//! files and CSV, and nothing of detectors, policies or configs.
+//!
+//! - Checkpoints: [`save_module_atomic`] and [`save_optimizer_atomic`] write beside the final
+//!   path under a temporary name, then rename, so a kill never leaves a half-written `.bpk`.
+//! - Resume: [`load_module`] and [`load_optimizer`] say `loading {path}: {burn's error}`.
+//! - The finished marker: a stage's caller writes `metrics.json` once training and evaluation
+//!   are done. Each loop calls [`clear_finished_marker`] before it writes anything, so a run
+//!   killed half-way never looks finished (to `aod ablate`, say, which reuses finished folders).
+//! - [`MetricsLog`]: `train_log.csv`, a header then one row per step (or per logged update);
+//!   a value not measured at a row is an empty cell. Resumed, it drops the rows a killed run
+//!   logged after its last checkpoint, so the log has each step once.
+
+use anyhow::{Context, Result, bail};
+use burn::module::Module;
+use burn::optim::ModuleOptimizer;
+use std::fmt::Debug;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+/// Removes the finished marker `metrics` (the stage's `metrics.json`) if present. A training
+/// loop calls it before it writes its first file: until the caller writes the marker again
+/// after training, the folder reads as unfinished.
+pub fn clear_finished_marker(metrics: &Path) -> Result<()> {
+    match std::fs::remove_file(metrics) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(e).with_context(|| format!("removing the finished marker {}", metrics.display()))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// The temporary name `path` is written under: `.{file name}.tmp` in the same folder, so the
+/// rename into place stays on one file system.
+fn temporary_path(path: &Path) -> PathBuf {
+    let name = path.file_name().map_or_else(|| "checkpoint".into(), |n| n.to_string_lossy());
+    path.with_file_name(format!(".{name}.tmp"))
+}
+
+/// Writes `path` atomically: `save` writes the temporary path it is given, which is then
+/// renamed to `path`. A failed save leaves no temporary file behind.
+pub fn save_atomic_with<E: Debug>(path: &Path, save: impl FnOnce(&Path) -> Result<(), E>) -> Result<()> {
+    let tmp = temporary_path(path);
+    if let Err(e) = save(&tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        bail!("saving {}: {e:?}", path.display());
+    }
+    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} into place", path.display()))
+}
+
+/// Saves `module`'s weights (burnpack) to `path` atomically.
+pub fn save_module_atomic<M: Module>(module: M, path: &Path) -> Result<()> {
+    save_atomic_with(path, |tmp| module.save_file(tmp))
+}
+
+/// Saves the optimizer's state (burnpack) to `path` atomically.
+pub fn save_optimizer_atomic(optim: &ModuleOptimizer, path: &Path) -> Result<()> {
+    save_atomic_with(path, |tmp| optim.save(tmp))
+}
+
+/// Loads `path`'s weights into `module` (built with the same architecture).
+pub fn load_module<M: Module>(module: M, path: &Path) -> Result<M> {
+    load_module_hinted(module, path, "")
+}
+
+/// [`load_module`] with `hint` appended to the error (what a mismatch likely means).
+pub fn load_module_hinted<M: Module>(module: M, path: &Path, hint: &str) -> Result<M> {
+    module.try_load_file(path).map_err(|e| anyhow::anyhow!("loading {}: {e:?}{hint}", path.display()))
+}
+
+/// Loads the optimizer state of `path` into `optim`.
+pub fn load_optimizer(optim: ModuleOptimizer, path: &Path) -> Result<ModuleOptimizer> {
+    optim.load(path).map_err(|e| anyhow::anyhow!("loading {}: {e:?}", path.display()))
+}
+
+/// Stops training when `loss` is NaN or infinite, with the message `message(loss)` (which
+/// should say where the last good checkpoint is).
+pub fn check_finite(loss: f32, message: impl FnOnce(f32) -> String) -> Result<()> {
+    if !loss.is_finite() {
+        bail!(message(loss));
+    }
+    Ok(())
+}
+
+/// One cell of a [`MetricsLog`] row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cell(String);
+
+impl Cell {
+    /// `value` with `decimals` digits after the point (seconds, accuracies).
+    pub fn fixed(value: f64, decimals: usize) -> Self {
+        if value.is_nan() { Self::empty() } else { Self(format!("{value:.decimals$}")) }
+    }
+
+    /// A value not measured at this row.
+    pub fn empty() -> Self {
+        Self(String::new())
+    }
+}
+
+impl From<usize> for Cell {
+    fn from(v: usize) -> Self {
+        Self(v.to_string())
+    }
+}
+
+impl From<f32> for Cell {
+    /// Rust's shortest round-trip form; NaN (not measured) is an empty cell.
+    fn from(v: f32) -> Self {
+        if v.is_nan() { Self::empty() } else { Self(v.to_string()) }
+    }
+}
+
+impl From<f64> for Cell {
+    /// Rust's shortest round-trip form; NaN (not measured) is an empty cell.
+    fn from(v: f64) -> Self {
+        if v.is_nan() { Self::empty() } else { Self(v.to_string()) }
+    }
+}
+
+impl<T: Into<Cell>> From<Option<T>> for Cell {
+    /// `None` (not measured at this row) is an empty cell.
+    fn from(v: Option<T>) -> Self {
+        v.map_or_else(Self::empty, Into::into)
+    }
+}
+
+/// A training log in CSV: a header row, then rows of numbers, flushed as each is written so
+/// the log of a killed run is readable. A value not measured at a row is an empty cell.
+pub struct MetricsLog {
+    writer: csv::Writer<File>,
+    path: PathBuf,
+    width: usize,
+}
+
+impl MetricsLog {
+    /// Starts the log `path` afresh with `header`, replacing any older one.
+    pub fn create(path: &Path, header: &[&str]) -> Result<Self> {
+        let file = File::create(path).with_context(|| format!("writing {}", path.display()))?;
+        let mut log = Self::over(file, path, header.len());
+        log.write(header.iter().copied())?;
+        Ok(log)
+    }
+
+    /// Continues the log `path` of a run resumed from a checkpoint that covers the steps up to
+    /// `last_step`: rows whose `step_column` is above it (logged after the checkpoint by a run
+    /// that was then killed), or that were cut short, are dropped and new rows are appended.
+    /// A missing log is started afresh; one with another header is an error.
+    pub fn resume(path: &Path, header: &[&str], step_column: &str, last_step: usize) -> Result<Self> {
+        if !path.exists() {
+            return Self::create(path, header);
+        }
+        let step = header.iter().position(|&h| h == step_column).expect("the step column is in the header");
+        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        let mut reader = csv::ReaderBuilder::new().has_headers(false).from_reader(bytes.as_slice());
+        let mut record = csv::StringRecord::new();
+        let found = reader.read_record(&mut record).with_context(|| format!("reading {}", path.display()))?;
+        if !found || record.iter().ne(header.iter().copied()) {
+            bail!(
+                "{}: the header is not `{}`; it was written by another version: train from the start",
+                path.display(),
+                header.join(",")
+            );
+        }
+        // Keep complete rows (ending in a newline) up to the checkpoint's step; cut at the first other.
+        let mut keep = reader.position().byte();
+        if !bytes[..keep as usize].ends_with(b"\n") {
+            return Self::create(path, header); // the header itself was cut short
+        }
+        while let Ok(true) = reader.read_record(&mut record) {
+            let end = reader.position().byte();
+            let complete = bytes.get(end as usize - 1) == Some(&b'\n');
+            let covered = record.get(step).and_then(|s| s.parse::<usize>().ok()).is_some_and(|s| s <= last_step);
+            if !(complete && covered) {
+                break;
+            }
+            keep = end;
+        }
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(path)
+            .with_context(|| format!("opening {} to append", path.display()))?;
+        file.set_len(keep).with_context(|| format!("truncating {}", path.display()))?;
+        Ok(Self::over(file, path, header.len()))
+    }
+
+    fn over(file: File, path: &Path, width: usize) -> Self {
+        // NOTE: the header is written by hand, so the writer keeps no header state of its own.
+        let writer = csv::WriterBuilder::new().has_headers(false).from_writer(file);
+        Self { writer, path: path.to_path_buf(), width }
+    }
+
+    /// Appends one row (as many cells as the header has columns) and flushes it to the file.
+    pub fn row(&mut self, cells: &[Cell]) -> Result<()> {
+        assert_eq!(cells.len(), self.width, "a row of {} has one cell per column", self.path.display());
+        self.write(cells.iter().map(|c| c.0.as_str()))
+    }
+
+    fn write<'a>(&mut self, fields: impl IntoIterator<Item = &'a str>) -> Result<()> {
+        self.writer.write_record(fields).with_context(|| format!("writing {}", self.path.display()))?;
+        self.writer.flush().with_context(|| format!("writing {}", self.path.display()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut n: Vec<String> =
+            std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        n.sort();
+        n
+    }
+
+    #[test]
+    fn an_atomic_save_leaves_only_the_final_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("weights.bpk");
+        save_atomic_with(&path, |tmp| std::fs::write(tmp, b"one")).unwrap();
+        save_atomic_with(&path, |tmp| std::fs::write(tmp, b"two")).unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"two");
+        assert_eq!(names(dir.path()), ["weights.bpk"]);
+        // A failed save keeps the last good file and leaves no temporary one.
+        let err = save_atomic_with(&path, |tmp| {
+            std::fs::write(tmp, b"half").unwrap();
+            Err("disk full")
+        })
+        .unwrap_err();
+        assert_eq!(err.to_string(), format!("saving {}: \"disk full\"", path.display()));
+        assert_eq!(std::fs::read(&path).unwrap(), b"two");
+        assert_eq!(names(dir.path()), ["weights.bpk"]);
+    }
+
+    #[test]
+    fn a_module_and_an_optimizer_save_atomically_and_load_back() {
+        use burn::nn::{Initializer, Linear, LinearConfig};
+        use burn::tensor::{Device, Tensor};
+        // Constant weights: no draw from the device's random generator other tests seed.
+        let dev = Device::flex().autodiff();
+        let linear = |value| LinearConfig::new(3, 2).with_initializer(Initializer::Constant { value }).init(&dev);
+        // One Adam step, so the optimizer has state to save.
+        let mut model: Linear = linear(0.5);
+        let mut optim = burn::optim::AdamConfig::new().init();
+        let loss = model.forward(Tensor::<2>::ones([4, 3], &dev)).sum();
+        let grads = burn::optim::GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(1e-2, model, grads);
+        let dir = tempfile::tempdir().unwrap();
+        let (w, o) = (dir.path().join("model.bpk"), dir.path().join("optimizer.bpk"));
+        save_module_atomic(model.clone(), &w).unwrap();
+        save_optimizer_atomic(&optim, &o).unwrap();
+        assert_eq!(names(dir.path()), ["model.bpk", "optimizer.bpk"]);
+        let loaded = load_module(linear(0.1), &w).unwrap();
+        assert_eq!(loaded.weight.val().into_data(), model.weight.val().into_data());
+        let reloaded = load_optimizer(burn::optim::AdamConfig::new().init(), &o).unwrap();
+        let again = dir.path().join("again.bpk");
+        save_optimizer_atomic(&reloaded, &again).unwrap();
+        assert_eq!(std::fs::read(&again).unwrap(), std::fs::read(&o).unwrap());
+        // One wording for every load error, with the hint appended.
+        let missing = dir.path().join("missing.bpk");
+        let err = load_module_hinted(linear(0.0), &missing, " (hint)").unwrap_err().to_string();
+        assert!(err.starts_with(&format!("loading {}: ", missing.display())), "{err}");
+        assert!(err.ends_with(" (hint)"), "{err}");
+        let Err(err) = load_optimizer(burn::optim::AdamConfig::new().init(), &missing) else {
+            panic!("{} does not exist", missing.display())
+        };
+        let err = err.to_string();
+        assert!(err.starts_with(&format!("loading {}: ", missing.display())), "{err}");
+    }
+
+    #[test]
+    fn check_finite_rejects_nan_and_inf() {
+        check_finite(0.5, |l| format!("the loss became {l}")).unwrap();
+        check_finite(0.0, |l| format!("the loss became {l}")).unwrap();
+        let msg = |l: f32| format!("the loss became {l} at step 3");
+        assert_eq!(check_finite(f32::NAN, msg).unwrap_err().to_string(), "the loss became NaN at step 3");
+        assert_eq!(check_finite(f32::INFINITY, msg).unwrap_err().to_string(), "the loss became inf at step 3");
+        assert!(check_finite(f32::NEG_INFINITY, msg).is_err());
+    }
+
+    #[test]
+    fn the_log_has_a_header_and_empty_cells_for_values_not_measured() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("train_log.csv");
+        let mut log = MetricsLog::create(&path, &["update", "loss", "validation_map", "seconds"]).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "update,loss,validation_map,seconds\n");
+        log.row(&[100usize.into(), 0.25f32.into(), None::<f64>.into(), Cell::fixed(1.26, 1)]).unwrap();
+        log.row(&[200usize.into(), 0.125f32.into(), Some(0.5f64).into(), Cell::fixed(2.0, 1)]).unwrap();
+        // NaN means not measured too: never the text NaN.
+        log.row(&[300usize.into(), f32::NAN.into(), f64::NAN.into(), Cell::fixed(f64::NAN, 1)]).unwrap();
+        // Flushed row by row: readable before the log is dropped.
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            "update,loss,validation_map,seconds\n100,0.25,,1.3\n200,0.125,0.5,2.0\n300,,,\n"
+        );
+    }
+
+    #[test]
+    fn resuming_drops_the_rows_after_the_checkpoint_and_appends() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("train_log.csv");
+        let header = ["epoch", "step", "loss"];
+        // A killed run: steps 1 to 4 logged, checkpoint after step 2, the last row cut short.
+        std::fs::write(&path, "epoch,step,loss\n0,1,0.9\n0,2,0.8\n1,3,0.7\n1,4,0.6\n1,5,0.").unwrap();
+        let mut log = MetricsLog::resume(&path, &header, "step", 2).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "epoch,step,loss\n0,1,0.9\n0,2,0.8\n");
+        log.row(&[1usize.into(), 3usize.into(), 0.75f32.into()]).unwrap();
+        drop(log);
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "epoch,step,loss\n0,1,0.9\n0,2,0.8\n1,3,0.75\n");
+        // A complete log of a finished run keeps every row; a cut last row is dropped even if covered.
+        MetricsLog::resume(&path, &header, "step", 3).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap().lines().count(), 4);
+        std::fs::write(&path, "epoch,step,loss\n0,1,0.9\n0,2,0.8").unwrap();
+        MetricsLog::resume(&path, &header, "step", 2).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "epoch,step,loss\n0,1,0.9\n");
+        // Another header is refused; a missing log starts afresh.
+        std::fs::write(&path, "epoch,step,cost\n").unwrap();
+        assert!(MetricsLog::resume(&path, &header, "step", 0).is_err());
+        std::fs::remove_file(&path).unwrap();
+        MetricsLog::resume(&path, &header, "step", 0).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "epoch,step,loss\n");
+    }
+
+    #[test]
+    fn clearing_the_finished_marker_removes_it_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let marker = dir.path().join("metrics.json");
+        std::fs::write(&marker, "{}").unwrap();
+        clear_finished_marker(&marker).unwrap();
+        assert!(!marker.exists());
+        clear_finished_marker(&marker).unwrap();
+    }
+}
