@@ -6,12 +6,13 @@
 // Layered bottom to top: a module uses only the modules listed before it (the
 // `layering` test checks it). The CLI comes last: nothing below `commands` knows it.
 
-// Plumbing: run-folder layout, files, seeds, progress, logging.
+// Plumbing: run-folder layout, files, seeds, progress, logging, the training-run helpers.
 pub mod artifacts;
 pub mod fsutil;
 pub mod logging;
 pub mod progress;
 pub mod seeds;
+pub mod training;
 
 // The view space and the compute device.
 pub mod backend;
