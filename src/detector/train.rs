@@ -17,11 +17,11 @@ use crate::config::ExperimentConfig;
 use crate::dataset::{Dataset, ImageEntry};
 use crate::grid::CameraState;
 use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, image_map50, voc_map};
+use crate::seeds::{DETECTOR_EPOCH, mix_seed};
 use crate::training::{
     Cell, MetricsLog, check_finite, clear_finished_marker, load_module, load_optimizer, save_module_atomic,
     save_optimizer_atomic,
 };
-use crate::world::mix_seed;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
@@ -32,7 +32,6 @@ use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
 
 pub use crate::artifacts::DetectorFiles;
 
@@ -244,7 +243,7 @@ pub fn train_detector(
     let (mut trained, mut taken, mut last_loss) = (0usize, 0usize, state.last_epoch_loss);
     'epochs: for epoch in state.epochs_done..d.epochs {
         // Seeded per epoch: a resumed run draws the same batches and augmentations.
-        let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, 0xDE7, epoch as u64]));
+        let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, DETECTOR_EPOCH, epoch as u64]));
         let mut order: Vec<usize> = (0..samples.len()).collect();
         order.shuffle(&mut rng);
         let (mut sum, mut count) = (0.0f64, 0usize);
@@ -422,8 +421,7 @@ pub fn evaluate_detector(cfg: &ExperimentConfig, ds: &Dataset, model: &Fcos, qui
         let m: Vec<f64> =
             views.iter().zip(&samples).filter(|(_, s)| &s.1 == name).map(|(v, _)| image_map50(*v, n_classes)).collect();
         if !m.is_empty() {
-            let best = m.iter().copied().fold(f64::MIN, f64::max);
-            gains.push(best - m.iter().sum::<f64>() / m.len() as f64);
+            gains.push(crate::metrics::best_minus_mean(&m));
         }
     }
     Ok(DetectorMetrics {

@@ -2,9 +2,9 @@
 //! its class names and a checksum of its weights (what a cache records it was built by).
 
 use super::model::Fcos;
-use super::train::DetectorFiles;
+use crate::artifacts::DetectorFiles;
 use crate::config::ExperimentConfig;
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use burn::tensor::Device;
 use std::path::Path;
 
@@ -23,15 +23,13 @@ pub struct TrainedDetector {
 }
 
 impl TrainedDetector {
-    /// Loads the detector of folder `dir` (`runs/<exp>/detector`).
+    /// Loads the finished detector of folder `dir` (`runs/<exp>/detector`).
     pub fn load(dir: &Path) -> Result<Self> {
         let files = DetectorFiles::new(dir);
-        if !files.weights().exists() {
-            bail!("no trained detector in {} (train one with `aod train --stage detector`)", dir.display());
-        }
+        files.require_finished()?;
         // The architecture the weights were trained with, not the current config's.
         let config = ExperimentConfig::load(&files.config())?;
-        let classes_file = dir.join("classes.json");
+        let classes_file = files.classes();
         let classes: Vec<String> = serde_json::from_str(
             &std::fs::read_to_string(&classes_file).with_context(|| format!("reading {}", classes_file.display()))?,
         )

@@ -11,7 +11,6 @@ use crate::artifacts::PolicyFiles;
 use crate::config::ExperimentConfig;
 use crate::grid::ViewGrid;
 use anyhow::Result;
-use burn::module::Module;
 use burn::tensor::Device;
 use input::FeatureTable;
 use std::path::Path;
@@ -34,8 +33,7 @@ pub fn load_policy(
     } else {
         String::new()
     };
-    let policy = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), device)
-        .try_load_file(files.weights())
-        .map_err(|e| anyhow::anyhow!("loading {}: {e:?}{hint}", files.weights().display()))?;
+    let policy = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), device);
+    let policy = crate::training::load_module_hinted(policy, &files.weights(), &hint)?;
     Ok((policy, cfg))
 }

@@ -14,11 +14,11 @@ use crate::grid::{Action, ViewGrid};
 use crate::planning::{ExpertPath, triple_state};
 use crate::policy::input::{FeatureTable, Observation, batch_input, mask_tensor};
 use crate::policy::net::{HISTORY, Policy};
+use crate::seeds::{BC, mix_seed};
 use crate::training::{
-    Cell, MetricsLog, check_finite, clear_finished_marker, load_module, load_module_hinted, load_optimizer,
-    save_module_atomic, save_optimizer_atomic,
+    Cell, MetricsLog, check_finite, clear_finished_marker, load_module, load_optimizer, save_module_atomic,
+    save_optimizer_atomic,
 };
-use crate::world::mix_seed;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
@@ -28,7 +28,6 @@ use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
 
 /// One behaviour-cloning sample: an expert step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,28 +93,7 @@ pub fn expert_samples(
 
 pub use crate::artifacts::PolicyFiles;
 
-/// Loads the trained policy of folder `dir` for inputs shaped as `table` on `grid`, with the
-/// config it was trained with.
-pub fn load_policy(
-    dir: &Path,
-    table: &FeatureTable,
-    grid: &ViewGrid,
-    device: &Device,
-) -> Result<(Policy, ExperimentConfig)> {
-    let files = PolicyFiles::new(dir);
-    let cfg = ExperimentConfig::load(&files.config())?;
-    let levels = table.level_channels.len();
-    let hint = if levels > 1 {
-        format!(
-            " (a {levels}-level policy has an encoder branch per level; one trained before that layout must be retrained)"
-        )
-    } else {
-        String::new()
-    };
-    let policy = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), device);
-    let policy = load_module_hinted(policy, &files.weights(), &hint)?;
-    Ok((policy, cfg))
-}
+pub use crate::policy::load_policy;
 
 /// Progress saved with every checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -216,7 +194,7 @@ pub fn train_bc(
     }
     clear_finished_marker(&files.metrics())?; // a killed run must not look finished
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
-    let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, 0xBC]));
+    let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, BC]));
     let plain = crate::backend::device(cfg.detector.backend, cfg.seed);
     let camera_values = grid.n_views() + grid.n_scale();
     let mut policy = Policy::new(&table.level_channels, table.box_values, camera_values, &device);
@@ -240,7 +218,7 @@ pub fn train_bc(
     let start = std::time::Instant::now();
     let (mut taken, mut seen) = (0usize, 0usize);
     'epochs: for epoch in state.epochs_done..b.epochs {
-        let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, 0xBC, epoch as u64]));
+        let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, BC, epoch as u64]));
         let mut order: Vec<usize> = (0..train.len()).collect();
         order.shuffle(&mut rng);
         let (mut sums, mut hits, mut count, mut n) = ([0.0f64; 3], 0usize, 0usize, 0usize);

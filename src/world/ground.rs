@@ -296,7 +296,7 @@ fn surface_colour(s: Surface, n: f32, fine: f32) -> Vec3 {
 pub fn hash2(seed: u64, x: i64, y: i64) -> f32 {
     // One finaliser round over odd-multiplied coordinates: texture noise is evaluated tens of
     // times per pixel, so this is the renderer's hottest function.
-    let h = super::splitmix(
+    let h = crate::seeds::splitmix(
         seed ^ (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F),
     );
     (h >> 40) as f32 / (1u64 << 24) as f32

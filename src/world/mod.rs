@@ -178,8 +178,6 @@ pub struct Scene {
     pub texture_seed: u64,
 }
 
-pub(crate) use crate::seeds::{mix_seed, splitmix};
-
 /// Built-in world presets (`dataset.preset`, `aod dataset generate --preset`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
