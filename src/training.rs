@@ -257,10 +257,18 @@ mod tests {
         assert_eq!(names(dir.path()), ["model.bpk", "optimizer.bpk"]);
         let loaded = load_module(linear(0.1), &w).unwrap();
         assert_eq!(loaded.weight.val().into_data(), model.weight.val().into_data());
-        let reloaded = load_optimizer(burn::optim::AdamConfig::new().init(), &o).unwrap();
-        let again = dir.path().join("again.bpk");
-        save_optimizer_atomic(&reloaded, &again).unwrap();
-        assert_eq!(std::fs::read(&again).unwrap(), std::fs::read(&o).unwrap());
+        // The reloaded Adam state steps as the original does (the file's tensor order is not
+        // fixed, so its bytes are not compared).
+        let mut reloaded = load_optimizer(burn::optim::AdamConfig::new().init(), &o).unwrap();
+        let step = |optim: &mut ModuleOptimizer, m: Linear| {
+            let loss = m.forward(Tensor::<2>::ones([4, 3], &dev)).sum();
+            let grads = burn::optim::GradientsParams::from_grads(loss.backward(), &m);
+            optim.step(1e-2, m, grads).weight.val().into_data()
+        };
+        let fresh = step(&mut burn::optim::AdamConfig::new().init(), model.clone());
+        let (a, b) = (step(&mut optim, model.clone()), step(&mut reloaded, model.clone()));
+        assert_eq!(a, b, "the reloaded state continues the run");
+        assert_ne!(a, fresh, "the state matters: a fresh Adam steps differently");
         // One wording for every load error, with the hint appended.
         let missing = dir.path().join("missing.bpk");
         let err = load_module_hinted(linear(0.0), &missing, " (hint)").unwrap_err().to_string();
