@@ -106,7 +106,7 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 10)]
     pub max_steps: usize,
     /// Policies to evaluate, comma-separated (original, random, oracle, dccl, bc, dqn); default:
-    /// the baselines and every trained policy.
+    /// the baselines and every trained policy whose training finished.
     #[arg(long, value_delimiter = ',')]
     pub policy: Option<Vec<String>>,
     /// Evaluate on another dataset of the same grid and classes (all its scenarios count as
