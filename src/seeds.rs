@@ -10,8 +10,8 @@ pub const HELDOUT_FOLD: u64 = 0xF01D;
 pub const BC: u64 = 0xBC;
 /// Double DQN from behaviour cloning: the training device.
 pub const DQN_DEVICE: u64 = 0xD9;
-/// Double DQN: the exploration and replay draws (mixed with [`DQN_DEVICE`] and 1).
-pub const DQN_DRAWS: [u64; 2] = [DQN_DEVICE, 1];
+/// Double DQN: the exploration and replay draws, mixed after [`DQN_DEVICE`].
+pub const DQN_DRAWS: u64 = 1;
 /// The DCCL baseline: the training device (a fresh policy's initialisation).
 pub const DCCL_DEVICE: u64 = 0xDC;
 /// An RL-only ablation row: the training device (a fresh policy's initialisation).

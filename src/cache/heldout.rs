@@ -206,36 +206,53 @@ pub fn train_folds(
     Ok(summary)
 }
 
-/// `aod train --stage folds`: with `heldout.folds` off (0), nothing to do (`None`); else the
-/// fold detectors and the environment they give, beside the run's checked cache.
-pub fn heldout_stage(cfg: &ExperimentConfig, resume: bool, quiet: bool) -> Result<Option<FoldsSummary>> {
+/// What [`heldout_stage`] made.
+#[derive(Debug, Clone)]
+pub struct HeldoutOutcome {
+    /// The environment's summary; `None` with `heldout.folds` off (nothing to train).
+    pub summary: Option<FoldsSummary>,
+    /// Wall time in seconds.
+    pub seconds: f64,
+    /// `folds.json`.
+    pub path: std::path::PathBuf,
+}
+
+impl HeldoutOutcome {
+    /// The one-line summary `aod train --stage folds` prints.
+    pub fn line(&self) -> String {
+        let Some(s) = &self.summary else {
+            return "folds: heldout.folds is 0, so the policies learn from the main cache; nothing to train".into();
+        };
+        let per_fold: Vec<String> =
+            s.folds.iter().map(|f| format!("{:.4} ({} held out)", f.test_map50, f.heldout.len())).collect();
+        format!(
+            "folds: {} detectors in {:.1} s, test mAP@0.5 {}; training scenarios' mean per-image mAP {:.4} held out (main detector {:.4}), images at 1.0 {:.1}% ({:.1}%); {}",
+            s.folds.len(),
+            self.seconds,
+            per_fold.join(", "),
+            s.train_mean_image_map[0],
+            s.train_mean_image_map[1],
+            100.0 * s.train_share_at_one[0],
+            100.0 * s.train_share_at_one[1],
+            self.path.display()
+        )
+    }
+}
+
+/// `aod train --stage folds`: with `heldout.folds` off (0), nothing to do; else the fold
+/// detectors and the environment they give, beside the run's checked cache.
+pub fn heldout_stage(cfg: &ExperimentConfig, resume: bool, quiet: bool) -> Result<HeldoutOutcome> {
+    let start = std::time::Instant::now();
+    let path = cfg.run().heldout().summary();
     if cfg.heldout.folds == 0 {
-        return Ok(None);
+        return Ok(HeldoutOutcome { summary: None, seconds: 0.0, path });
     }
     let cache = super::checked_cache(cfg, 1)?;
     let ds = Dataset::load(&cfg.dataset.dir).with_context(|| {
         format!("invalid dataset {} (make it with `{}`)", cfg.dataset.dir.display(), crate::artifacts::MAKE_DATASET)
     })?;
-    train_folds(cfg, &ds, &cache, resume, quiet).map(Some)
-}
-
-impl FoldsSummary {
-    /// The one-line summary `aod train --stage folds` prints, for a run of `seconds` into `path`.
-    pub fn summary(&self, seconds: f64, path: &std::path::Path) -> String {
-        let per_fold: Vec<String> =
-            self.folds.iter().map(|f| format!("{:.4} ({} held out)", f.test_map50, f.heldout.len())).collect();
-        format!(
-            "folds: {} detectors in {:.1} s, test mAP@0.5 {}; training scenarios' mean per-image mAP {:.4} held out (main detector {:.4}), images at 1.0 {:.1}% ({:.1}%); {}",
-            self.folds.len(),
-            seconds,
-            per_fold.join(", "),
-            self.train_mean_image_map[0],
-            self.train_mean_image_map[1],
-            100.0 * self.train_share_at_one[0],
-            100.0 * self.train_share_at_one[1],
-            path.display()
-        )
-    }
+    let summary = train_folds(cfg, &ds, &cache, resume, quiet)?;
+    Ok(HeldoutOutcome { summary: Some(summary), seconds: start.elapsed().as_secs_f64(), path })
 }
 
 /// Run `run`'s held-out environment (`map_matrix.json`, `detections.json`), checked through

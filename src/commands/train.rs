@@ -24,13 +24,7 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
             if cfg.heldout.folds > 0 && (args.out.is_some() || args.max_steps.is_some()) {
                 bail!("--out and --max-steps do not apply to --stage folds (it writes runs/<experiment>/heldout/)");
             }
-            let start = std::time::Instant::now();
-            match crate::cache::heldout::heldout_stage(&cfg, args.resume, quiet)? {
-                None => {
-                    println!("folds: heldout.folds is 0, so the policies learn from the main cache; nothing to train")
-                }
-                Some(s) => println!("{}", s.summary(start.elapsed().as_secs_f64(), &cfg.run().heldout().summary())),
-            }
+            println!("{}", crate::cache::heldout::heldout_stage(&cfg, args.resume, quiet)?.line());
         }
         Stage::Bc => {
             let (report, metrics) = crate::train::bc_stage(&cfg, &opts, quiet)?;

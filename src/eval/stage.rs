@@ -111,7 +111,6 @@ impl EvalOutput {
 pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Result<EvalOutput> {
     let run = cfg.run();
     let out = EvalFiles::new(&opts.out.clone().unwrap_or_else(|| run.eval().dir));
-    run.detector().require_finished()?;
     let det = TrainedDetector::load(&run.detector().dir)?;
 
     // Which policies: the baselines and every finished trained one, or the named ones.

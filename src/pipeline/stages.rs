@@ -138,13 +138,7 @@ pub const STAGES: [StageDef; 10] = [
             if cfg.heldout.folds == 0 { Vec::new() } else { vec![h.summary(), h.matrix(), h.detections()] }
         },
         run: |ctx| {
-            let start = std::time::Instant::now();
-            match crate::cache::heldout::heldout_stage(ctx.cfg, ctx.resume, ctx.quiet)? {
-                None => {
-                    println!("folds: heldout.folds is 0, so the policies learn from the main cache; nothing to train")
-                }
-                Some(s) => println!("{}", s.summary(start.elapsed().as_secs_f64(), &ctx.run.heldout().summary())),
-            }
+            println!("{}", crate::cache::heldout::heldout_stage(ctx.cfg, ctx.resume, ctx.quiet)?.line());
             Ok(false)
         },
     },

@@ -73,7 +73,6 @@ pub fn run_study(
     let (plans, columns, note) = plans(cfg, &base, study);
     let levels = plans.iter().map(|p| p.cfg.policy.feature_levels).max().unwrap_or(1);
     let rl = RlData::load(cfg, levels, quiet)?;
-    run.detector().require_finished()?;
     let det = TrainedDetector::load(&run.detector().dir)?;
     let started = std::time::Instant::now();
     let mut rows = Vec::new();
@@ -90,7 +89,8 @@ pub fn run_study(
         let fingerprint = crate::fsutil::fingerprint(&(&plan.cfg, &what, ROW_FORMAT));
         if !force && row_path.exists() {
             let f: RowFile = crate::fsutil::read_json_file(&row_path)?;
-            if f.fingerprint == fingerprint && f.config == plan.cfg && f.what == what {
+            // The fingerprint covers the row's config and recipe.
+            if f.fingerprint == fingerprint {
                 rows.push(f.row);
                 kept += 1;
                 continue;

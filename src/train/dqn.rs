@@ -31,7 +31,7 @@ use crate::policy::input::{
     FeatureTable, Observation, batch_input, embedding_tensor, mask_tensor, masked_argmax, rows_tensor, side_input,
 };
 use crate::policy::{Policy, PolicyHeads};
-use crate::seeds::{DQN_DRAWS, mix_seed};
+use crate::seeds::{DQN_DEVICE, DQN_DRAWS, mix_seed};
 use crate::training::{Cell, MetricsLog, check_finite, clear_finished_marker, load_module, save_module_atomic};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
@@ -296,7 +296,7 @@ fn run_dqn<M: QModel>(
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
     crate::fsutil::write_json_atomic(&files.config(), cfg)?;
     let device = online.devices().into_iter().next().context("the policy has parameters")?;
-    let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, DQN_DRAWS[0], DQN_DRAWS[1]]));
+    let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, DQN_DEVICE, DQN_DRAWS]));
     let grid = inputs.grid;
     let env = ViewEnv { grid, matrix: &spec.signal, max_steps: q.max_steps, reward: spec.reward };
     let mut online = online;
