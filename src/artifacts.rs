@@ -163,6 +163,8 @@ folder! {
         config => "config.json",
         /// The class names, in class-index order.
         classes => "classes.json",
+        /// What the weights were trained from ([`crate::provenance`]), written before `metrics.json`.
+        made_from => "made_from.json",
         /// The training report and the test figures: written last, the finished marker.
         metrics => METRICS_FILE,
     }
@@ -191,6 +193,8 @@ folder! {
         log => "train_log.csv",
         /// The resolved config.
         config => "config.json",
+        /// What the weights were trained from ([`crate::provenance`]), written before `metrics.json`.
+        made_from => "made_from.json",
         /// Per-epoch figures and the final report: written last, the finished marker.
         metrics => METRICS_FILE,
     }

@@ -53,21 +53,27 @@ pub fn read_json_file<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> 
     })
 }
 
-/// FNV-1a (64 bit) over the bytes of `paths` in order, as 16 hex digits: a fingerprint that
-/// tells two detectors or datasets apart (not a cryptographic hash).
-pub fn checksum_files(paths: &[PathBuf]) -> Result<String> {
-    let mut h = Fnv::default();
-    for p in paths {
-        h.feed(&std::fs::read(p).with_context(|| format!("reading {}", p.display()))?);
-    }
-    Ok(h.hex())
+/// Hex digits kept of a BLAKE3 digest: 128 bits, ample to tell contents apart.
+const DIGEST_HEX: usize = 32;
+
+fn hex(hash: &blake3::Hash) -> String {
+    hash.to_hex()[..DIGEST_HEX].to_string()
 }
 
-/// FNV-1a (64 bit) of `bytes`, as 16 hex digits (the same fingerprint as [`checksum_files`]).
+/// BLAKE3 over the bytes of `paths` in order, each framed by its length (so `["ab", ""]` and
+/// `["a", "b"]` differ), as 32 hex digits: a content fingerprint that tells two detectors or
+/// datasets apart.
+pub fn checksum_files(paths: &[PathBuf]) -> Result<String> {
+    let mut h = blake3::Hasher::new();
+    for p in paths {
+        h.update(digest_file(p)?.as_bytes());
+    }
+    Ok(hex(&h.finalize()))
+}
+
+/// BLAKE3 of `bytes`, as 32 hex digits.
 pub fn checksum_bytes(bytes: &[u8]) -> String {
-    let mut h = Fnv::default();
-    h.feed(bytes);
-    h.hex()
+    hex(&blake3::hash(bytes))
 }
 
 /// The fingerprint of `value`: [`checksum_bytes`] of its compact JSON. `aod run`'s stage
@@ -76,26 +82,60 @@ pub fn fingerprint<T: serde::Serialize + ?Sized>(value: &T) -> String {
     checksum_bytes(&serde_json::to_vec(value).expect("fingerprinted values serialise"))
 }
 
-/// A running FNV-1a (64 bit) hash.
-struct Fnv(u64);
-
-impl Default for Fnv {
-    fn default() -> Self {
-        Self(0xcbf2_9ce4_8422_2325)
-    }
+/// BLAKE3 of the file `path`'s length and bytes, as 32 hex digits (read streaming).
+pub fn digest_file(path: &Path) -> Result<String> {
+    let mut f = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    let len = f.metadata().with_context(|| format!("reading {}", path.display()))?.len();
+    let mut h = blake3::Hasher::new();
+    h.update(&len.to_le_bytes());
+    h.update_reader(&mut f).with_context(|| format!("reading {}", path.display()))?;
+    Ok(hex(&h.finalize()))
 }
 
-impl Fnv {
-    fn feed(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 ^= u64::from(b);
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+/// The files under `dir`, recursively, as paths relative to it in sorted order, leaving out
+/// hidden names (`.aod` markers, locks, temporary and staging files).
+pub fn list_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    fn walk(root: &Path, rel: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+        let here = root.join(rel);
+        for e in std::fs::read_dir(&here).with_context(|| format!("reading {}", here.display()))? {
+            let e = e.with_context(|| format!("reading {}", here.display()))?;
+            let name = e.file_name();
+            if name.to_string_lossy().starts_with('.') {
+                continue;
+            }
+            let rel = rel.join(&name);
+            if e.file_type().with_context(|| format!("reading {}", root.join(&rel).display()))?.is_dir() {
+                walk(root, &rel, out)?;
+            } else {
+                out.push(rel);
+            }
         }
+        Ok(())
     }
+    let mut out = Vec::new();
+    walk(dir, Path::new(""), &mut out)?;
+    out.sort();
+    Ok(out)
+}
 
-    fn hex(&self) -> String {
-        format!("{:016x}", self.0)
+/// The content digest of `path`: of a file, [`digest_file`]; of a folder, BLAKE3 over every
+/// file's relative name and digest ([`list_files`], hashed in parallel), so that editing,
+/// adding, removing or renaming any file changes it. 32 hex digits.
+pub fn digest_path(path: &Path) -> Result<String> {
+    use rayon::prelude::*;
+    if !path.is_dir() {
+        return digest_file(path);
     }
+    let files = list_files(path)?;
+    let digests: Vec<String> = files.par_iter().map(|rel| digest_file(&path.join(rel))).collect::<Result<_>>()?;
+    let mut h = blake3::Hasher::new();
+    for (rel, d) in files.iter().zip(&digests) {
+        let name = rel.to_string_lossy().replace('\\', "/");
+        h.update(&(name.len() as u64).to_le_bytes());
+        h.update(name.as_bytes());
+        h.update(d.as_bytes());
+    }
+    Ok(hex(&h.finalize()))
 }
 
 /// A folder being built under a temporary name beside `target`; [`StagingDir::commit`]
@@ -172,13 +212,45 @@ mod tests {
     fn checksums_tell_contents_apart() {
         let root = tempfile::tempdir().unwrap();
         let (a, b) = (root.path().join("a"), root.path().join("b"));
-        std::fs::write(&a, "").unwrap();
-        // FNV-1a 64 of no bytes is its offset basis.
-        assert_eq!(checksum_files(std::slice::from_ref(&a)).unwrap(), "cbf29ce484222325");
+        std::fs::write(&a, "ab").unwrap();
+        std::fs::write(&b, "").unwrap();
+        let ab_empty = checksum_files(&[a.clone(), b.clone()]).unwrap();
+        assert_eq!(ab_empty.len(), 32);
+        // Framed by length: "ab" + "" is not "a" + "b".
         std::fs::write(&a, "a").unwrap();
-        assert_eq!(checksum_files(std::slice::from_ref(&a)).unwrap(), "af63dc4c8601ec8c");
         std::fs::write(&b, "b").unwrap();
+        assert_ne!(checksum_files(&[a.clone(), b.clone()]).unwrap(), ab_empty);
         assert_ne!(checksum_files(&[a.clone(), b.clone()]).unwrap(), checksum_files(&[b, a]).unwrap());
+        assert_eq!(checksum_bytes(b""), "af1349b9f5f9a1a6a0404dea36dcc949");
+    }
+
+    #[test]
+    fn a_folder_digest_sees_every_file_but_hidden_ones() {
+        let root = tempfile::tempdir().unwrap();
+        let d = root.path();
+        std::fs::create_dir_all(d.join("images/s1")).unwrap();
+        std::fs::write(d.join("annotations.json"), "{}").unwrap();
+        std::fs::write(d.join("images/s1/a.png"), [1u8, 2, 3]).unwrap();
+        std::fs::write(d.join("images/s1/b.png"), [4u8]).unwrap();
+        assert_eq!(list_files(d).unwrap().len(), 3);
+        let before = digest_path(d).unwrap();
+        // Markers, locks and staging files do not count.
+        std::fs::write(d.join(".aod.json"), "{}").unwrap();
+        std::fs::create_dir(d.join(".aod-staging-x")).unwrap();
+        assert_eq!(digest_path(d).unwrap(), before);
+        // Same bytes, swapped between two images.
+        std::fs::write(d.join("images/s1/a.png"), [4u8]).unwrap();
+        std::fs::write(d.join("images/s1/b.png"), [1u8, 2, 3]).unwrap();
+        assert_ne!(digest_path(d).unwrap(), before);
+        std::fs::write(d.join("images/s1/a.png"), [1u8, 2, 3]).unwrap();
+        std::fs::write(d.join("images/s1/b.png"), [4u8]).unwrap();
+        assert_eq!(digest_path(d).unwrap(), before);
+        std::fs::remove_file(d.join("images/s1/b.png")).unwrap();
+        assert_ne!(digest_path(d).unwrap(), before);
+        assert_eq!(
+            digest_path(&d.join("annotations.json")).unwrap(),
+            digest_file(&d.join("annotations.json")).unwrap()
+        );
     }
 
     #[test]

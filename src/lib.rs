@@ -11,6 +11,7 @@ pub mod artifacts;
 pub mod fsutil;
 pub mod logging;
 pub mod progress;
+pub mod provenance;
 pub mod seeds;
 pub mod training;
 

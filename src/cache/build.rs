@@ -5,7 +5,7 @@
 use super::store::{
     BOX_VALUES, CacheHeader, CacheRecord, CacheWriter, DTYPE, FORMAT, FeatureCache, LevelShape, TOP_BOXES, VERSION,
 };
-use crate::artifacts::{CacheFiles, DatasetDir, MAKE_DATASET};
+use crate::artifacts::{CacheFiles, MAKE_DATASET};
 use crate::config::ExperimentConfig;
 use crate::dataset::{Dataset, ImageEntry, Scenario};
 use crate::detector::levels::level_specs;
@@ -22,12 +22,7 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 
-/// Checksum of a dataset folder's annotations, grid and split (the images are named by the
-/// annotations; re-rendering them with other settings changes the annotations too).
-pub fn dataset_checksum(root: &Path) -> Result<String> {
-    crate::fsutil::checksum_files(&DatasetDir::new(root).json_files())
-        .with_context(|| format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", root.display()))
-}
+pub use crate::provenance::dataset_digest as dataset_checksum;
 
 /// D_t: the top [`TOP_BOXES`] detections (highest score first) as (centre x, centre y, width,
 /// height, score), positions and sizes over the image size, clamped to [0, 1], zero-padded to
@@ -138,6 +133,7 @@ pub fn build_cache(
         scenarios: ds.scenarios.iter().map(|s| s.name.clone()).collect(),
         levels: LevelShape::of_levels(&specs, levels, det.config.detector.fpn_channels),
         box_values: BOX_VALUES,
+        files: BTreeMap::new(),
     };
     let mut writer = CacheWriter::create(dir, header.clone())?;
     let dc = decode_config(&det.config.detector);
@@ -177,7 +173,6 @@ pub fn build_cache(
         flat.insert(sc.name.clone(), m);
     }
     pb.finish_and_clear();
-    let header = writer.finish()?;
 
     // Detections in the COCO results format, for `aod map` and other tools.
     let ids: Vec<u64> = ds.scenarios.iter().flat_map(|s| s.images.iter().map(|e| e.id)).collect();
@@ -236,6 +231,10 @@ pub fn build_cache(
         mean_best_minus_mean_view_map: gains.iter().sum::<f64>() / gains.len().max(1) as f64,
     };
     crate::fsutil::write_json_atomic(&files.stats(), &stats)?;
+    // The header last, with the digest of every file: the marker of a finished cache.
+    let names = [files.matrix(), files.detections(), files.stats()]
+        .map(|p| p.file_name().expect("cache files have names").to_string_lossy().into_owned());
+    let header = writer.finish(&names.iter().map(String::as_str).collect::<Vec<_>>())?;
     Ok((header, matrix, stats))
 }
 
@@ -245,7 +244,7 @@ pub fn checked_cache(cfg: &ExperimentConfig, levels: usize) -> Result<FeatureCac
     let det = run.detector();
     det.require_finished()?;
     let cache = FeatureCache::open(&run.cache().dir)?;
-    let det_sum = crate::fsutil::checksum_files(&[det.weights()])?;
+    let det_sum = crate::provenance::check(&det.dir, &[], crate::artifacts::MAKE_DETECTOR)?.weights;
     let ds_sum = dataset_checksum(&cfg.dataset.dir)?;
     cache.verify(&det_sum, &ds_sum, levels)?;
     Ok(cache)

@@ -68,6 +68,12 @@ pub struct FoldsSummary {
     pub detector_checksum: String,
     /// The dataset's checksum.
     pub dataset_checksum: String,
+    /// The identity of the main cache it was made beside ([`crate::cache::CacheHeader::id`]).
+    #[serde(default)]
+    pub cache: String,
+    /// The content digest of the environment's mAP matrix and detections, by file name.
+    #[serde(default)]
+    pub files: BTreeMap<String, String>,
     /// One report per fold.
     pub folds: Vec<FoldReport>,
     /// Over the training scenarios, the mean per-image mAP: held out, and from the main detector.
@@ -128,6 +134,7 @@ pub fn train_folds(
         }
         let (model, report) = train_detector(&fold_cfg, &fold_ds, &files, resume, None, quiet)?;
         let metrics = evaluate_detector(&fold_cfg, ds, &model, quiet)?;
+        crate::provenance::record(&files.dir, &files.weights(), &[("dataset", cache.header.dataset_checksum.clone())])?;
         crate::fsutil::write_json_atomic(&files.metrics(), &serde_json::json!({ "train": report, "test": metrics }))?;
 
         // Detect on the fold's own scenarios, as the cache does.
@@ -191,19 +198,37 @@ pub fn train_folds(
     matrix.dataset_checksum = Some(cache.header.dataset_checksum.clone());
     let (held_mean, held_one) = stats(&|n| matrix.flat(n))?;
     let (main_mean, main_one) = stats(&|n| main_matrix.flat(n))?;
-    let summary = FoldsSummary {
-        detector_checksum: cache.header.detector_checksum.clone(),
-        dataset_checksum: cache.header.dataset_checksum.clone(),
-        folds: reports,
-        train_mean_image_map: [held_mean, main_mean],
-        train_share_at_one: [held_one, main_one],
-    };
     // The summary last: it marks the environment complete.
     let _ = std::fs::remove_file(out.summary());
     crate::fsutil::write_json_atomic(&out.matrix(), &matrix)?;
     crate::fsutil::write_json_atomic(&out.detections(), &results)?;
+    let mut files = BTreeMap::new();
+    for p in [out.matrix(), out.detections()] {
+        files.insert(file_name(&p), crate::fsutil::digest_file(&p)?);
+    }
+    let summary = FoldsSummary {
+        detector_checksum: cache.header.detector_checksum.clone(),
+        dataset_checksum: cache.header.dataset_checksum.clone(),
+        cache: cache.header.id(),
+        files,
+        folds: reports,
+        train_mean_image_map: [held_mean, main_mean],
+        train_share_at_one: [held_one, main_one],
+    };
     crate::fsutil::write_json_atomic(&out.summary(), &summary)?;
     Ok(summary)
+}
+
+/// A path's file name, as a key of a digest table.
+fn file_name(p: &std::path::Path) -> String {
+    p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+}
+
+/// The identity of the held-out environment in `run` (the fingerprint of its `folds.json`,
+/// which holds its files' digests), or `none` when there is none.
+pub fn heldout_id(run: &RunDir) -> String {
+    crate::fsutil::read_json_file::<FoldsSummary>(&run.heldout().summary())
+        .map_or_else(|_| "none".to_string(), |s| crate::fsutil::fingerprint(&s))
 }
 
 /// What [`heldout_stage`] made.
@@ -267,18 +292,25 @@ pub fn checked_heldout(run: &RunDir, cache: &FeatureCache, folds: usize) -> Resu
         );
     }
     let summary: FoldsSummary = crate::fsutil::read_json_file(&path)?;
-    if summary.detector_checksum != cache.header.detector_checksum
-        || summary.dataset_checksum != cache.header.dataset_checksum
-    {
+    if summary.cache != cache.header.id() {
         bail!(
-            "{} was made beside another cache (detector {}, dataset {}) than {} (detector {}, dataset {}); rerun `{MAKE_HELDOUT}`",
+            "{} was made beside another cache ({}) than the one in {} ({}): the detector, the dataset or the cache changed since; rerun `{MAKE_HELDOUT}`",
             path.display(),
-            summary.detector_checksum,
-            summary.dataset_checksum,
+            if summary.cache.is_empty() { "unrecorded" } else { &summary.cache },
             cache.dir.display(),
-            cache.header.detector_checksum,
-            cache.header.dataset_checksum
+            cache.header.id()
         );
+    }
+    for p in [dir.matrix(), dir.detections()] {
+        let want = summary.files.get(&file_name(&p)).map_or("none", String::as_str);
+        let got = crate::fsutil::digest_file(&p).with_context(|| format!("rerun `{MAKE_HELDOUT}`"))?;
+        if got != want {
+            bail!(
+                "{}: its content (digest {got}) is not what {} recorded ({want}): it changed after the held-out environment was made; rerun `{MAKE_HELDOUT}`",
+                p.display(),
+                path.display()
+            );
+        }
     }
     if summary.folds.len() != folds {
         bail!(

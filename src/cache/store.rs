@@ -10,14 +10,15 @@
 use crate::artifacts::{CACHE_FEATURES_FILE as FEATURES_FILE, CACHE_HEADER_FILE as HEADER_FILE, MAKE_CACHE};
 use crate::grid::{CameraState, ViewGrid};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 /// The `format` field of every header.
 pub const FORMAT: &str = "aod-feature-cache";
-/// The header version this code reads and writes.
-pub const VERSION: u32 = 1;
+/// The header version this code reads and writes (2: the files' content digests).
+pub const VERSION: u32 = 2;
 /// The only element type: IEEE f32, little-endian.
 pub const DTYPE: &str = "f32-le";
 /// Boxes in D_t.
@@ -103,7 +104,7 @@ pub struct CacheHeader {
     pub dtype: String,
     /// Checksum of the detector weights the features come from.
     pub detector_checksum: String,
-    /// Checksum of the dataset's annotations, grid and split.
+    /// Content checksum of the dataset folder (its JSON files and images).
     pub dataset_checksum: String,
     /// The dataset folder the cache was built from (informative).
     pub dataset_dir: PathBuf,
@@ -121,6 +122,9 @@ pub struct CacheHeader {
     pub levels: Vec<LevelShape>,
     /// Floats of D_t at the start of every record.
     pub box_values: usize,
+    /// The content digest ([`crate::fsutil::digest_file`]) of every other file of the folder
+    /// (`features.bin`, the mAP matrix, the detections, the statistics), checked on open.
+    pub files: BTreeMap<String, String>,
 }
 
 impl CacheHeader {
@@ -145,6 +149,59 @@ impl CacheHeader {
         Some(scenario * self.grid.len() + self.grid.index_of(state)?)
     }
 
+    /// The cache's identity: the fingerprint of its header, which holds the digest of every
+    /// file, so a later artifact that records it was made from exactly this cache.
+    pub fn id(&self) -> String {
+        crate::fsutil::fingerprint(self)
+    }
+
+    /// Reads and checks the header in `dir` (format, version, sizes), without the records.
+    pub fn read(dir: &Path) -> Result<Self, CacheError> {
+        let header_path = dir.join(HEADER_FILE);
+        if !header_path.exists() {
+            return Err(CacheError::Missing { dir: dir.to_path_buf() });
+        }
+        let corrupt = |message: String| CacheError::Corrupt { file: header_path.clone(), message };
+        let raw: serde_json::Value =
+            crate::fsutil::read_json_file(&header_path).map_err(|e| corrupt(format!("{e:#}")))?;
+        let version = raw.get("version").and_then(serde_json::Value::as_u64);
+        if raw.get("format").and_then(serde_json::Value::as_str) != Some(FORMAT) || version != Some(u64::from(VERSION))
+        {
+            return Err(corrupt(format!(
+                "format {} version {}: expected {FORMAT} version {VERSION} (made by another aod version?); rebuild it with `{MAKE_CACHE} --force`",
+                raw.get("format").unwrap_or(&serde_json::Value::Null),
+                raw.get("version").unwrap_or(&serde_json::Value::Null)
+            )));
+        }
+        let header: CacheHeader = crate::fsutil::read_json_file(&header_path).map_err(|e| corrupt(format!("{e:#}")))?;
+        if header.dtype != DTYPE {
+            return Err(corrupt(format!("dtype {}: expected {DTYPE}", header.dtype)));
+        }
+        if header.box_values != BOX_VALUES || header.levels.is_empty() {
+            return Err(corrupt(format!("expected {BOX_VALUES} box values and at least one level")));
+        }
+        if !header.files.contains_key(FEATURES_FILE) {
+            return Err(corrupt(format!("`files` lacks {FEATURES_FILE}'s digest")));
+        }
+        Ok(header)
+    }
+
+    /// Checks that the file `name` of the cache in `dir` has the content the header recorded.
+    pub fn verify_file(&self, dir: &Path, name: &str) -> Result<(), CacheError> {
+        let path = dir.join(name);
+        let corrupt = |message: String| CacheError::Corrupt { file: path.clone(), message };
+        let Some(want) = self.files.get(name) else {
+            return Err(corrupt(format!("{HEADER_FILE} records no digest for it")));
+        };
+        let got = crate::fsutil::digest_file(&path).map_err(|e| corrupt(format!("{e:#}")))?;
+        if &got != want {
+            return Err(corrupt(format!(
+                "its content (digest {got}) is not what {HEADER_FILE} recorded ({want}): it changed after the cache was built; rebuild it with `{MAKE_CACHE} --force`"
+            )));
+        }
+        Ok(())
+    }
+
     /// Float offset of level `l` inside a record.
     fn level_offset(&self, l: usize) -> usize {
         self.box_values + self.levels[..l].iter().map(LevelShape::len).sum::<usize>()
@@ -167,6 +224,8 @@ pub struct CacheWriter {
     header: CacheHeader,
     file: BufWriter<File>,
     written: usize,
+    /// The digest of `features.bin`, computed as it is written.
+    hasher: blake3::Hasher,
 }
 
 impl CacheWriter {
@@ -174,7 +233,10 @@ impl CacheWriter {
     pub fn create(dir: &Path, header: CacheHeader) -> anyhow::Result<Self> {
         let path = dir.join(FEATURES_FILE);
         let file = File::create(&path).map_err(|e| anyhow::anyhow!("creating {}: {e}", path.display()))?;
-        Ok(Self { dir: dir.to_path_buf(), header, file: BufWriter::with_capacity(1 << 20, file), written: 0 })
+        // The same digest as `fsutil::digest_file`: the length, then the bytes.
+        let mut hasher = blake3::Hasher::new();
+        hasher.update(&(header.n_records() as u64 * header.record_bytes()).to_le_bytes());
+        Ok(Self { dir: dir.to_path_buf(), header, file: BufWriter::with_capacity(1 << 20, file), written: 0, hasher })
     }
 
     /// Appends the next record (in record order).
@@ -189,15 +251,28 @@ impl CacheWriter {
             assert_eq!(map.len(), self.header.levels[l].len(), "level {l} size");
         }
         for v in record.boxes.iter().chain(record.levels.iter().flatten()) {
+            anyhow::ensure!(
+                v.is_finite(),
+                "cache record {} holds a non-finite value ({v}): the detector diverged",
+                self.written
+            );
             bytes.extend_from_slice(&v.to_le_bytes());
         }
+        self.hasher.update(&bytes);
         self.file.write_all(&bytes).map_err(|e| anyhow::anyhow!("writing {}: {e}", FEATURES_FILE))?;
         self.written += 1;
         Ok(())
     }
 
-    /// Flushes the records and writes the header; checks that every record was written.
-    pub fn finish(mut self) -> anyhow::Result<CacheHeader> {
+    /// The header being written (its `files` are filled in by [`CacheWriter::finish`]).
+    pub fn header(&self) -> &CacheHeader {
+        &self.header
+    }
+
+    /// Flushes the records and writes the header last, with the digest of `features.bin` and
+    /// of each file of `others` (already written in the folder); checks that every record was
+    /// written.
+    pub fn finish(mut self, others: &[&str]) -> anyhow::Result<CacheHeader> {
         anyhow::ensure!(
             self.written == self.header.n_records(),
             "wrote {} cache records, expected {}",
@@ -205,6 +280,11 @@ impl CacheWriter {
             self.header.n_records()
         );
         self.file.flush().map_err(|e| anyhow::anyhow!("writing {}: {e}", FEATURES_FILE))?;
+        let digest = self.hasher.finalize().to_hex()[..32].to_string();
+        self.header.files.insert(FEATURES_FILE.into(), digest);
+        for name in others {
+            self.header.files.insert((*name).into(), crate::fsutil::digest_file(&self.dir.join(name))?);
+        }
         crate::fsutil::write_json_atomic(&self.dir.join(HEADER_FILE), &self.header)?;
         Ok(self.header)
     }
@@ -221,27 +301,12 @@ pub struct FeatureCache {
 }
 
 impl FeatureCache {
-    /// Opens the cache in `dir`, checking the header and the size of the records file.
+    /// Opens the cache in `dir`, checking the header, the size of the records file and the
+    /// content of every file against the digests the header recorded (a changed byte anywhere
+    /// is refused, naming the file).
     pub fn open(dir: &Path) -> Result<Self, CacheError> {
-        let header_path = dir.join(HEADER_FILE);
-        if !header_path.exists() {
-            return Err(CacheError::Missing { dir: dir.to_path_buf() });
-        }
+        let header = CacheHeader::read(dir)?;
         let corrupt = |file: &Path, message: String| CacheError::Corrupt { file: file.to_path_buf(), message };
-        let header: CacheHeader =
-            crate::fsutil::read_json_file(&header_path).map_err(|e| corrupt(&header_path, format!("{e:#}")))?;
-        if header.format != FORMAT || header.version != VERSION || header.dtype != DTYPE {
-            return Err(corrupt(
-                &header_path,
-                format!(
-                    "format {} version {} dtype {}: expected {FORMAT} version {VERSION} dtype {DTYPE}",
-                    header.format, header.version, header.dtype
-                ),
-            ));
-        }
-        if header.box_values != BOX_VALUES || header.levels.is_empty() {
-            return Err(corrupt(&header_path, format!("expected {BOX_VALUES} box values and at least one level")));
-        }
         let path = dir.join(FEATURES_FILE);
         let file = File::open(&path).map_err(|e| corrupt(&path, e.to_string()))?;
         let len = file.metadata().map_err(|e| corrupt(&path, e.to_string()))?.len();
@@ -255,6 +320,9 @@ impl FeatureCache {
                     header.record_bytes()
                 ),
             ));
+        }
+        for name in header.files.keys() {
+            header.verify_file(dir, name)?;
         }
         Ok(Self { dir: dir.to_path_buf(), header, file })
     }
@@ -296,8 +364,19 @@ impl FeatureCache {
         let mut f = &self.file;
         f.seek(SeekFrom::Start(at))
             .and_then(|_| f.read_exact(&mut bytes))
-            .map_err(|e| CacheError::Corrupt { file: path, message: format!("reading record {r}: {e}") })?;
-        Ok(bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect())
+            .map_err(|e| CacheError::Corrupt { file: path.clone(), message: format!("reading record {r}: {e}") })?;
+        let floats: Vec<f32> = bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        if let Some(k) = floats.iter().position(|v| !v.is_finite()) {
+            return Err(CacheError::Corrupt {
+                file: path,
+                message: format!(
+                    "record {r} holds a non-finite value ({}) at float {}; rebuild it with `{MAKE_CACHE} --force`",
+                    floats[k],
+                    offset + k
+                ),
+            });
+        }
+        Ok(floats)
     }
 
     /// D_t of record `r`.
@@ -350,6 +429,7 @@ mod tests {
                 .map(|&(stride, channels, height, width)| LevelShape { stride, channels, height, width })
                 .collect(),
             box_values: BOX_VALUES,
+            files: BTreeMap::new(),
         }
     }
 
@@ -379,9 +459,15 @@ mod tests {
         for r in &records {
             w.push(r).unwrap();
         }
-        w.finish().unwrap();
+        let done = w.finish(&[]).unwrap();
         let c = FeatureCache::open(dir.path()).unwrap();
-        assert_eq!(c.header, h);
+        assert_eq!(c.header, done);
+        assert_eq!(done.files.len(), 1);
+        assert_eq!(
+            done.files[FEATURES_FILE],
+            crate::fsutil::digest_file(&dir.path().join(FEATURES_FILE)).unwrap(),
+            "the digest computed while writing is the file's"
+        );
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         for (r, want) in records.iter().enumerate().rev() {
             let got = c.read_record(r).unwrap();
@@ -404,14 +490,15 @@ mod tests {
         let mut w = CacheWriter::create(dir.path(), h.clone()).unwrap();
         // A writer that stops early leaves no header: the folder is not a cache.
         w.push(&record(&h, 0)).unwrap();
-        assert!(w.finish().is_err());
+        assert!(w.finish(&[]).is_err());
         assert!(matches!(FeatureCache::open(dir.path()), Err(CacheError::Missing { .. })));
 
         let mut w = CacheWriter::create(dir.path(), h.clone()).unwrap();
         for r in 0..h.n_records() {
             w.push(&record(&h, r)).unwrap();
         }
-        w.finish().unwrap();
+        std::fs::write(dir.path().join("map_matrix.json"), "{}").unwrap();
+        w.finish(&["map_matrix.json"]).unwrap();
         let c = FeatureCache::open(dir.path()).unwrap();
         c.verify("d1", "s1", 1).unwrap();
         let e = c.verify("d2", "s1", 1).unwrap_err();
@@ -430,5 +517,44 @@ mod tests {
         h2.version = 99;
         crate::fsutil::write_json_atomic(&dir.path().join(HEADER_FILE), &h2).unwrap();
         assert!(FeatureCache::open(dir.path()).unwrap_err().to_string().contains("version 99"));
+    }
+
+    #[test]
+    fn changed_bytes_and_non_finite_values_are_found() {
+        let dir = tempfile::tempdir().unwrap();
+        let h = header(2);
+        let mut w = CacheWriter::create(dir.path(), h.clone()).unwrap();
+        for r in 0..h.n_records() {
+            w.push(&record(&h, r)).unwrap();
+        }
+        std::fs::write(dir.path().join("map_matrix.json"), "{\"a\": 0.5}").unwrap();
+        w.finish(&["map_matrix.json"]).unwrap();
+        FeatureCache::open(dir.path()).unwrap();
+        // One byte of the records, same size: refused on open, naming the file.
+        let path = dir.path().join(FEATURES_FILE);
+        let good = std::fs::read(&path).unwrap();
+        let mut bad = good.clone();
+        bad[good.len() / 2] ^= 0x40;
+        std::fs::write(&path, &bad).unwrap();
+        let e = FeatureCache::open(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("features.bin") && e.contains("changed after the cache was built"), "{e}");
+        std::fs::write(&path, &good).unwrap();
+        // An edited matrix value.
+        std::fs::write(dir.path().join("map_matrix.json"), "{\"a\": 0.6}").unwrap();
+        let e = FeatureCache::open(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("map_matrix.json") && e.contains("aod cache --force"), "{e}");
+        std::fs::write(dir.path().join("map_matrix.json"), "{\"a\": 0.5}").unwrap();
+        let c = FeatureCache::open(dir.path()).unwrap();
+        // NaN bytes behind a matching digest (a header edited by hand) are still refused on read.
+        let mut nan = good.clone();
+        nan[..4].copy_from_slice(&f32::NAN.to_le_bytes());
+        std::fs::write(&path, &nan).unwrap();
+        let e = c.read_boxes(0).unwrap_err().to_string();
+        assert!(e.contains("non-finite"), "{e}");
+        // The writer refuses non-finite values.
+        let mut w = CacheWriter::create(dir.path(), h.clone()).unwrap();
+        let mut r0 = record(&h, 0);
+        r0.levels[1][3] = f32::INFINITY;
+        assert!(w.push(&r0).unwrap_err().to_string().contains("non-finite"));
     }
 }

@@ -52,6 +52,8 @@ pub fn detector_stage(
     crate::fsutil::write_json_atomic(&files.classes(), &classes)?;
     let (model, train) = train_detector(cfg, &ds, &files, resume, max_steps, quiet)?;
     let test = evaluate_detector(cfg, &ds, &model, quiet)?;
+    let dataset = crate::provenance::dataset_digest(&cfg.dataset.dir)?;
+    crate::provenance::record(&files.dir, &files.weights(), &[("dataset", dataset)])?;
     crate::fsutil::write_json_atomic(&files.metrics(), &serde_json::json!({ "train": train, "test": test }))?;
     Ok(DetectorOutcome { train, test, metrics: files.metrics() })
 }

@@ -37,7 +37,8 @@ impl TrainedDetector {
         let device = crate::backend::device(config.detector.backend, config.seed);
         let model =
             crate::training::load_module(Fcos::new(&config.detector, classes.len(), &device), &files.weights())?;
-        let checksum = crate::fsutil::checksum_files(&[files.weights()])?;
+        // The weights as training finished them (a changed or swapped file is refused).
+        let checksum = crate::provenance::check(dir, &[], crate::artifacts::MAKE_DETECTOR)?.weights;
         Ok(Self { model, config, classes, device, checksum })
     }
 

@@ -162,6 +162,7 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     };
     let cache = FeatureCache::open(&cache_files.dir)?;
     cache.verify(&det.checksum, &dataset_checksum(&ds_dir)?, levels_needed)?;
+    // Its files were checked against the header's digests when it was opened.
     let matrix = MapMatrix::load(&cache_files.matrix())?;
     let pb = crate::progress::bar(0, "validate", quiet);
     let ds = Dataset::load_with_progress(&ds_dir, &pb)
@@ -192,9 +193,12 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     // Roll out every policy.
     let device = crate::backend::device(cfg.detector.backend, cfg.seed);
     let mut loaded: HashMap<String, (Policy, FeatureTable)> = HashMap::new();
+    // The policies were trained on the run's own cache.
+    let own_id =
+        if policy_inputs.is_empty() { String::new() } else { crate::cache::CacheHeader::read(&run.cache().dir)?.id() };
     for (&p, inputs) in &policy_inputs {
         let table = FeatureTable::for_policy(&cache, inputs)?;
-        let (policy, _) = load_policy(&run.policy(p).dir, &table, grid, &device)?;
+        let (policy, _) = load_policy(&run.policy(p).dir, &table, grid, &device, &[("cache", &own_id)], p.make_with())?;
         loaded.insert(p.name().to_string(), (policy, table));
     }
     let mut rows: Vec<(String, PolicyResult)> = Vec::new();

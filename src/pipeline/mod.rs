@@ -2,11 +2,13 @@
 //!
 //! Each stage has a fingerprint: its name and format number, the binary's build identity
 //! ([`BUILD_ID`]), the seed, the config sections it reads (for the report: the ablation tables
-//! that exist), and its upstream stages' fingerprints. A finished stage writes
-//! `stages/<stage>.json` with it. A stage is **current** when that stamp holds its fingerprint
-//! **and** every output it lists exists; a current stage is skipped. A stage whose upstream was
-//! remade in this invocation runs again, so deleting an output by hand remakes it and what
-//! reads it, and nothing else.
+//! that exist), its upstream stages' fingerprints, and the content digests of their outputs. A
+//! finished stage writes `stages/<stage>.json` with its fingerprint and the content digest
+//! ([`crate::fsutil::digest_path`], BLAKE3) of every output it lists. A stage is **current**
+//! when that stamp holds its fingerprint **and** every output exists with the recorded
+//! content; a current stage is skipped. So deleting or editing any artifact, image or
+//! annotation reruns its stage, and then exactly the stages that read what changed: a stage
+//! whose rerun gives the same bytes (a dataset rendered again) leaves its readers current.
 //!
 //! Before a stage starts, `stages/<stage>.started.json` records the fingerprint too: after a
 //! kill, the detector and behaviour cloning resume from their last epoch checkpoint when it
@@ -24,6 +26,8 @@ use crate::config::ExperimentConfig;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// The binary's build identity: a checksum of the sources it was built from (`build.rs`), so
@@ -40,6 +44,9 @@ struct Stamp {
     /// The output was found in place (a dataset this run did not make), not made.
     #[serde(default)]
     found: bool,
+    /// The content digest of every output, by path.
+    #[serde(default)]
+    outputs: BTreeMap<String, String>,
 }
 
 /// What [`run_all`] did.
@@ -53,35 +60,63 @@ pub struct RunSummary {
     pub seconds: f64,
 }
 
-/// The fingerprint of every stage of `table`, in order, for `cfg` and the run folder `run`.
+/// The fingerprint of stage `i` of `table` for `cfg` in `run`, given the fingerprints `done`
+/// of the stages before it; it covers the output digests its upstream stages' stamps record.
+fn fingerprint_of(
+    table: &[StageDef],
+    i: usize,
+    done: &[String],
+    cfg: &ExperimentConfig,
+    run: &RunDir,
+) -> Result<String> {
+    let def = &table[i];
+    let at = |u: &RunStage| table.iter().position(|d| d.stage == *u).expect("upstream stages come first");
+    let up: Vec<&String> = def.upstream.iter().map(|u| &done[at(u)]).collect();
+    let inputs: Vec<BTreeMap<String, String>> =
+        def.upstream.iter().map(|u| read_stamp(&run.stamp(u.name())).map(|s| s.outputs).unwrap_or_default()).collect();
+    let mut key = json!({
+        "stage": def.stage.name(),
+        "format": def.format,
+        "build": BUILD_ID,
+        "seed": cfg.seed,
+        "up": up,
+        "inputs": inputs,
+        "reads": (def.reads)(cfg, run)?,
+    });
+    if let Some(tag) = (def.encoder_levels)(cfg).and_then(crate::policy::encoder::layout_tag) {
+        key["encoder"] = json!(tag);
+    }
+    Ok(crate::fsutil::fingerprint(&key))
+}
+
+/// The fingerprint of every stage of `table`, in order, for `cfg` and the run folder `run`, as
+/// the stamps on disk stand.
 pub fn fingerprints(table: &[StageDef], cfg: &ExperimentConfig, run: &RunDir) -> Result<Vec<String>> {
     let mut done: Vec<String> = Vec::with_capacity(table.len());
-    for def in table {
-        let up: Vec<&String> = def
-            .upstream
-            .iter()
-            .map(|u| table.iter().position(|d| d.stage == *u).map(|i| &done[i]).expect("upstream stages come first"))
-            .collect();
-        let mut key = json!({
-            "stage": def.stage.name(),
-            "format": def.format,
-            "build": BUILD_ID,
-            "seed": cfg.seed,
-            "up": up,
-            "reads": (def.reads)(cfg, run)?,
-        });
-        if let Some(tag) = (def.encoder_levels)(cfg).and_then(crate::policy::encoder::layout_tag) {
-            key["encoder"] = json!(tag);
-        }
-        done.push(crate::fsutil::fingerprint(&key));
+    for i in 0..table.len() {
+        let fp = fingerprint_of(table, i, &done, cfg, run)?;
+        done.push(fp);
     }
     Ok(done)
 }
 
-/// Whether `def`'s stamp in `run` holds `fingerprint` and all its outputs exist.
+/// The content digest of every output of `def`, by path; `None` when one is missing.
+fn output_digests(def: &StageDef, cfg: &ExperimentConfig, run: &RunDir) -> Option<BTreeMap<String, String>> {
+    let outputs: Vec<PathBuf> = (def.outputs)(cfg, run);
+    outputs
+        .iter()
+        .map(|p| {
+            let d = p.exists().then(|| crate::fsutil::digest_path(p).ok()).flatten()?;
+            Some((p.display().to_string(), d))
+        })
+        .collect()
+}
+
+/// Whether `def`'s stamp in `run` holds `fingerprint` and all its outputs exist with the
+/// content it recorded.
 pub fn is_current(def: &StageDef, cfg: &ExperimentConfig, run: &RunDir, fingerprint: &str) -> bool {
-    let stamped = read_stamp(&run.stamp(def.stage.name())).is_some_and(|s| s.fingerprint == fingerprint);
-    stamped && (def.outputs)(cfg, run).iter().all(|p| p.exists())
+    let Some(stamp) = read_stamp(&run.stamp(def.stage.name())) else { return false };
+    stamp.fingerprint == fingerprint && output_digests(def, cfg, run).is_some_and(|d| d == stamp.outputs)
 }
 
 fn read_stamp(path: &std::path::Path) -> Option<Stamp> {
@@ -97,15 +132,16 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> R
     let from = from.map(|s| STAGES.iter().position(|d| d.stage == s).expect("every stage is listed"));
     let started = Instant::now();
     let mut summary = RunSummary { ran: Vec::new(), skipped: Vec::new(), seconds: 0.0 };
-    let mut remade: Vec<RunStage> = Vec::new();
-    let fps = fingerprints(&STAGES, cfg, &run)?;
+    let mut fps: Vec<String> = Vec::with_capacity(STAGES.len());
     for (i, def) in STAGES.iter().enumerate() {
         let name = def.stage.name();
+        // After the stages before it ran or were found current: their stamps are final.
+        fps.push(fingerprint_of(&STAGES, i, &fps, cfg, &run)?);
         let fp = &fps[i];
         let label = format!("[{}/{}] {name}", i + 1, STAGES.len());
         crate::progress::set_stage(&label);
-        // Forced by --from, or an input was remade in this invocation.
-        let forced = from.is_some_and(|f| i >= f) || def.upstream.iter().any(|s| remade.contains(s));
+        // Forced by --from (a changed input changes the fingerprint).
+        let forced = from.is_some_and(|f| i >= f);
         if is_current(def, cfg, &run, fp) && !forced {
             if !quiet {
                 eprintln!("{label}: up to date, skipped");
@@ -119,7 +155,8 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> R
         let resume = read_stamp(&started_path).is_some_and(|s| &s.fingerprint == fp);
         let _ = std::fs::remove_file(&stamp_path);
         let t0 = Instant::now();
-        let stamp = Stamp { stage: name.into(), fingerprint: fp.clone(), seconds: 0.0, found: false };
+        let stamp =
+            Stamp { stage: name.into(), fingerprint: fp.clone(), seconds: 0.0, found: false, outputs: BTreeMap::new() };
         crate::fsutil::write_json_atomic(&started_path, &stamp)?;
         if !quiet {
             eprintln!("{label}{}", if resume { ": resuming" } else { "" });
@@ -127,12 +164,12 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> R
         let ctx = stages::StageContext { cfg, run: &run, resume, ours, quiet };
         let found =
             (def.run)(&ctx).with_context(|| format!("stage {name} of `aod run` failed; run it again to continue"))?;
-        let stamp = Stamp { seconds: t0.elapsed().as_secs_f64(), found, ..stamp };
+        let outputs = output_digests(def, cfg, &run).with_context(|| {
+            format!("stage {name} of `aod run` finished without all its outputs: {:?}", (def.outputs)(cfg, &run))
+        })?;
+        let stamp = Stamp { seconds: t0.elapsed().as_secs_f64(), found, outputs, ..stamp };
         crate::fsutil::write_json_atomic(&stamp_path, &stamp)?;
         let _ = std::fs::remove_file(&started_path);
-        if !found {
-            remade.push(def.stage);
-        }
         summary.ran.push(def.stage);
     }
     crate::progress::set_stage("");

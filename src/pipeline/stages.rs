@@ -99,7 +99,8 @@ pub const STAGES: [StageDef; 10] = [
         format: 1,
         reads: |cfg, _| Ok(json!({ "dataset": cfg.dataset })),
         encoder_levels: |_| None,
-        outputs: |cfg, _| DatasetDir::new(&cfg.dataset.dir).json_files().to_vec(),
+        // The whole folder: its JSON files and its images.
+        outputs: |cfg, _| vec![DatasetDir::new(&cfg.dataset.dir).dir],
         run: run_dataset,
     },
     StageDef {
@@ -108,7 +109,10 @@ pub const STAGES: [StageDef; 10] = [
         format: 1,
         reads: |cfg, _| Ok(json!({ "detector": cfg.detector })),
         encoder_levels: |_| None,
-        outputs: |_, run| vec![run.detector().weights(), run.detector().metrics()],
+        outputs: |_, run| {
+            let d = run.detector();
+            vec![d.weights(), d.config(), d.classes(), d.made_from(), d.metrics()]
+        },
         run: |ctx| {
             let o = crate::detector::detector_stage(ctx.cfg, None, ctx.resume, None, ctx.quiet)?;
             println!("{}", o.summary());
@@ -121,10 +125,8 @@ pub const STAGES: [StageDef; 10] = [
         format: 1,
         reads: |cfg, _| Ok(json!({ "cache": cfg.cache })),
         encoder_levels: |_| None,
-        outputs: |_, run| {
-            let c = run.cache();
-            vec![c.header(), c.features(), c.matrix(), c.detections()]
-        },
+        // The whole folder: the header, the records, the matrix, the detections, the statistics.
+        outputs: |_, run| vec![run.cache().dir],
         run: run_cache,
     },
     StageDef {
@@ -220,7 +222,8 @@ pub const STAGES: [StageDef; 10] = [
             Ok(json!({ "ablations": tables }))
         },
         encoder_levels: |_| None,
-        outputs: |_, run| vec![run.report().markdown()],
+        // The markdown and its figures.
+        outputs: |_, run| vec![run.report().dir],
         run: |ctx| {
             let report = ctx.run.report();
             let s = crate::report::write_report(&ctx.run.dir, &report.dir, ctx.quiet)?;
@@ -230,10 +233,11 @@ pub const STAGES: [StageDef; 10] = [
     },
 ];
 
-/// A trained policy's outputs: its finished marker and weights.
+/// A trained policy's outputs: what a reader of it reads (its weights, config and provenance)
+/// and its finished marker.
 fn policy_outputs(run: &RunDir, p: TrainedPolicy) -> Vec<PathBuf> {
     let files = run.policy(p);
-    vec![files.metrics(), files.weights()]
+    vec![files.weights(), files.config(), files.made_from(), files.metrics()]
 }
 
 /// A policy stage: behaviour cloning resumes after a kill; the RL stages start over.

@@ -16,14 +16,19 @@ use input::FeatureTable;
 use std::path::Path;
 
 /// Loads the trained policy of folder `dir` for inputs shaped as `table` on `grid`, with the
-/// config it was trained with.
+/// config it was trained with. Its weights must be the ones its training finished with, made
+/// from the inputs `made_from` names (`("cache", id)`); else the error names `make_with`.
 pub fn load_policy(
     dir: &Path,
     table: &FeatureTable,
     grid: &ViewGrid,
     device: &Device,
+    made_from: &[(&str, &str)],
+    make_with: &str,
 ) -> Result<(Policy, ExperimentConfig)> {
     let files = PolicyFiles::new(dir);
+    // The weights as training finished them, trained on the inputs in use now.
+    crate::provenance::check(dir, made_from, make_with)?;
     let cfg = ExperimentConfig::load(&files.config())?;
     let levels = table.level_channels.len();
     let hint = if levels > 1 {

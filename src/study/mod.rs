@@ -74,6 +74,7 @@ pub fn run_study(
     let levels = plans.iter().map(|p| p.cfg.policy.feature_levels).max().unwrap_or(1);
     let rl = RlData::load(cfg, levels, quiet)?;
     let det = TrainedDetector::load(&run.detector().dir)?;
+    let inputs = (rl.cache.header.id(), crate::fsutil::digest_file(&run.experts()).unwrap_or_default());
     let started = std::time::Instant::now();
     let mut rows = Vec::new();
     let (mut made, mut kept) = (0, 0);
@@ -86,7 +87,8 @@ pub fn run_study(
         // NOTE: rows made before `environment.metric` existed read back with its default; the
         // tag keeps them from passing for rows of this environment.
         what.push_str(&format!(", environment {}", plan.cfg.environment.metric.label()));
-        let fingerprint = crate::fsutil::fingerprint(&(&plan.cfg, &what, ROW_FORMAT));
+        // And the artifacts it is made from: the cache and the experts.
+        let fingerprint = crate::fsutil::fingerprint(&(&plan.cfg, &what, ROW_FORMAT, &inputs));
         if !force && row_path.exists() {
             let f: RowFile = crate::fsutil::read_json_file(&row_path)?;
             // The fingerprint covers the row's config and recipe.
@@ -178,6 +180,7 @@ fn shared_bc(
     quiet: bool,
 ) -> Result<Policy> {
     let grid = &rl.cache.header.grid;
+    let cache_id = rl.cache.header.id();
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, BC]));
     // The run's own BC policy serves when it was trained with the same settings.
     let own = cfg.run().policy(TrainedPolicy::Bc);
@@ -185,21 +188,35 @@ fn shared_bc(
         && let Ok(c) = ExperimentConfig::load(&own.config())
         && (c.bc == cfg.bc && c.policy == cfg.policy && c.seed == cfg.seed)
     {
-        return Ok(load_policy(&own.dir, table, grid, &device)?.0);
+        return Ok(load_policy(
+            &own.dir,
+            table,
+            grid,
+            &device,
+            &[("cache", &cache_id)],
+            TrainedPolicy::Bc.make_with(),
+        )?
+        .0);
     }
     // The experts it imitates count too: another environment (`heldout`) plans other paths; and
     // a multi-level policy's encoder layout (not a BC policy of the earlier layout).
-    let experts = read_experts(experts_path)?;
+    let experts = read_experts(experts_path, cfg, &rl.cache)?;
     let experts_sum = crate::fsutil::checksum_files(&[experts_path.to_path_buf()])?;
     let layout = crate::policy::encoder::layout_tag(cfg.policy.feature_levels);
-    let shared = files.shared_bc(&crate::fsutil::fingerprint(&(&cfg.bc, &cfg.policy, cfg.seed, experts_sum, layout)));
+    let shared = files.shared_bc(&crate::fsutil::fingerprint(&(&cfg.bc, &cfg.policy, cfg.seed, &experts_sum, layout)));
+    let remake = "aod ablate (with --force)";
     if shared.is_finished() {
-        return Ok(load_policy(&shared.dir, table, grid, &device)?.0);
+        return Ok(load_policy(&shared.dir, table, grid, &device, &[("cache", &cache_id)], remake)?.0);
     }
     let pos = |name: &str| rl.cache.header.scenarios.iter().position(|s| s == name);
     let train = expert_samples(&experts, "train", grid, &pos)?;
     let test = expert_samples(&experts, "test", grid, &pos)?;
     let (_, report) = train_bc(cfg, table, grid, &train, &test, &shared, false, None, quiet)?;
+    crate::provenance::record(
+        &shared.dir,
+        &shared.weights(),
+        &[("cache", cache_id.clone()), ("experts", experts_sum)],
+    )?;
     crate::fsutil::write_json_atomic(&shared.metrics(), &report)?;
-    Ok(load_policy(&shared.dir, table, grid, &device)?.0)
+    Ok(load_policy(&shared.dir, table, grid, &device, &[("cache", &cache_id)], remake)?.0)
 }

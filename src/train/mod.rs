@@ -11,7 +11,8 @@ mod stages;
 
 pub use data::{RlData, load_dataset};
 pub use stages::{
-    ExpertsOutcome, TrainOptions, bc_stage, dccl_config, dccl_stage, dqn_stage, experts_stage, read_experts,
+    ExpertsFile, ExpertsOutcome, TrainOptions, bc_stage, dccl_config, dccl_stage, dqn_stage, experts_stage,
+    read_experts,
 };
 
 use crate::grid::Action;

@@ -6,14 +6,18 @@ use super::bc::{BcReport, expert_samples, train_bc};
 use super::data::RlData;
 use super::dqn::{DqnReport, RlSpec, train_dqn};
 use crate::artifacts::{MAKE_EXPERTS, PolicyFiles, TrainedPolicy};
+use crate::cache::FeatureCache;
 use crate::cache::checked_cache;
+use crate::cache::heldout::heldout_id;
 use crate::config::{ExperimentConfig, PolicyConfig};
 use crate::eval::EvalWorld;
 use crate::planning::ExpertPath;
 use crate::policy::input::FeatureTable;
 use crate::policy::{Policy, load_policy};
 use crate::seeds::{DCCL_DEVICE, DQN_DEVICE, mix_seed};
-use anyhow::Result;
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// Where and how long a training stage runs (the flags of `aod train`).
@@ -34,17 +38,51 @@ impl TrainOptions {
     }
 }
 
-/// The expert paths of the run's `experts.json`, read and checked.
-pub fn read_experts(path: &Path) -> Result<Vec<ExpertPath>> {
+/// `experts.json`: the paths, and what they were planned over.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExpertsFile {
+    /// What the paths were planned over: the run's `cache` and `heldout` environment (their
+    /// identities) and the `metric`, or a `matrix` file (its digest) given to `--matrix`.
+    pub made_from: BTreeMap<String, String>,
+    /// One path per start state of every scenario.
+    pub paths: Vec<ExpertPath>,
+}
+
+/// What experts planned over the run's environment for `cfg`, with `cache`, are made from.
+pub fn experts_made_from(cfg: &ExperimentConfig, cache: &FeatureCache) -> BTreeMap<String, String> {
+    let heldout = if cfg.heldout.folds > 0 { heldout_id(&cfg.run()) } else { "none".to_string() };
+    BTreeMap::from([
+        ("cache".to_string(), cache.header.id()),
+        ("heldout".to_string(), heldout),
+        ("metric".to_string(), cfg.environment.metric.label().to_string()),
+    ])
+}
+
+/// The expert paths of `path` (the run's `experts.json`), read and checked against what they
+/// must be planned over now (the run's cache, held-out environment and metric): experts made
+/// before the split, the detector or the metric changed are refused.
+pub fn read_experts(path: &Path, cfg: &ExperimentConfig, cache: &FeatureCache) -> Result<Vec<ExpertPath>> {
     crate::artifacts::require(path, MAKE_EXPERTS)?;
-    crate::fsutil::read_json_file(path)
+    let file: ExpertsFile = crate::fsutil::read_json_file(path).with_context(|| {
+        format!("{} is not an experts file of this aod version: make it again with `{MAKE_EXPERTS}`", path.display())
+    })?;
+    let want = experts_made_from(cfg, cache);
+    if let Some((k, v)) = want.iter().find(|(k, v)| file.made_from.get(*k) != Some(v)) {
+        bail!(
+            "{} was planned over another {k} ({}) than the run's now ({v}): make it again with `{MAKE_EXPERTS}`",
+            path.display(),
+            file.made_from.get(k).map_or("none recorded", String::as_str)
+        );
+    }
+    Ok(file.paths)
 }
 
 /// `aod train --stage bc`: the cache (checked against the detector and dataset), the experts,
 /// behaviour cloning; returns the report and the metrics file.
 pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(BcReport, PathBuf)> {
     let cache = checked_cache(cfg, cfg.policy.feature_levels)?;
-    let experts = read_experts(&cfg.run().experts())?;
+    let experts = read_experts(&cfg.run().experts(), cfg, &cache)?;
     let table = FeatureTable::for_policy(&cache, &cfg.policy)?;
     let grid = &cache.header.grid;
     let pos = |name: &str| cache.header.scenarios.iter().position(|s| s == name);
@@ -52,6 +90,8 @@ pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Res
     let test = expert_samples(&experts, "test", grid, &pos)?;
     let files = opts.policy_files(cfg, TrainedPolicy::Bc);
     let (_, report) = train_bc(cfg, &table, grid, &train, &test, &files, opts.resume, opts.max_steps, quiet)?;
+    let experts = crate::fsutil::digest_file(&cfg.run().experts())?;
+    crate::provenance::record(&files.dir, &files.weights(), &[("cache", cache.header.id()), ("experts", experts)])?;
     crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
     Ok((report, files.metrics()))
 }
@@ -67,8 +107,12 @@ pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Re
     let rl = RlData::load(&cfg, cfg.policy.feature_levels, quiet)?;
     let table = FeatureTable::for_policy(&rl.cache, &cfg.policy)?;
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DQN_DEVICE]));
-    let (start, _) = load_policy(&bc.dir, &table, &rl.cache.header.grid, &device)?;
-    rl_stage(&cfg, &rl, &table, start, RlSpec::paper, &opts.policy_files(&cfg, TrainedPolicy::Dqn), opts, quiet)
+    let cache_id = rl.cache.header.id();
+    let make_bc = TrainedPolicy::Bc.make_with();
+    let (start, _) = load_policy(&bc.dir, &table, &rl.cache.header.grid, &device, &[("cache", &cache_id)], make_bc)?;
+    let start_digest = crate::provenance::check(&bc.dir, &[], make_bc)?.weights;
+    let files = opts.policy_files(&cfg, TrainedPolicy::Dqn);
+    rl_stage(&cfg, &rl, &table, start, RlSpec::paper, &files, opts, Some(start_digest), quiet)
 }
 
 /// Double DQN of `start` over `rl`'s environment with the reward and loss `spec` gives, into
@@ -82,11 +126,16 @@ fn rl_stage(
     spec: fn(&ExperimentConfig, &EvalWorld) -> RlSpec,
     files: &PolicyFiles,
     opts: &TrainOptions,
+    start_digest: Option<String>,
     quiet: bool,
 ) -> Result<(DqnReport, PathBuf)> {
     let inputs = rl.inputs(table);
     let spec = spec(cfg, &inputs.world);
     let (_, report) = train_dqn(cfg, start, &spec, &inputs, files, opts.max_steps, quiet)?;
+    let heldout = if cfg.heldout.folds > 0 { heldout_id(&cfg.run()) } else { "none".to_string() };
+    let mut made_from = vec![("cache", rl.cache.header.id()), ("heldout", heldout)];
+    made_from.extend(start_digest.map(|d| ("start", d)));
+    crate::provenance::record(&files.dir, &files.weights(), &made_from)?;
     crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
     Ok((report, files.metrics()))
 }
@@ -110,7 +159,7 @@ pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> R
     let grid = &rl.cache.header.grid;
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DCCL_DEVICE]));
     let start = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), &device);
-    rl_stage(&cfg, &rl, &table, start, RlSpec::dccl, &opts.policy_files(&cfg, TrainedPolicy::Dccl), opts, quiet)
+    rl_stage(&cfg, &rl, &table, start, RlSpec::dccl, &opts.policy_files(&cfg, TrainedPolicy::Dccl), opts, None, quiet)
 }
 
 impl DqnReport {
@@ -193,7 +242,7 @@ pub fn experts_stage(
     out: Option<PathBuf>,
     quiet: bool,
 ) -> Result<ExpertsOutcome> {
-    let (matrix, metric) = match matrix {
+    let (matrix, metric, made_from) = match matrix {
         Some(path) => {
             if !path.exists() {
                 anyhow::bail!(
@@ -202,20 +251,19 @@ pub fn experts_stage(
                     crate::artifacts::MAKE_CACHE
                 );
             }
-            (crate::matrix::MapMatrix::load(path)?, "m".to_string())
+            let made_from = BTreeMap::from([("matrix".to_string(), crate::fsutil::digest_file(path)?)]);
+            (crate::matrix::MapMatrix::load(path)?, "m".to_string(), made_from)
         }
-        None => (RlData::load(cfg, 1, quiet)?.environment_matrix(cfg), cfg.environment.metric.label().to_string()),
+        None => {
+            let rl = RlData::load(cfg, 1, quiet)?;
+            (rl.environment_matrix(cfg), cfg.environment.metric.label().to_string(), experts_made_from(cfg, &rl.cache))
+        }
     };
     let start = std::time::Instant::now();
     let paths = crate::planning::plan_all(&matrix)?;
     let seconds = start.elapsed().as_secs_f64();
     let path = out.unwrap_or_else(|| cfg.run().experts());
-    crate::fsutil::write_json_atomic(&path, &paths)?;
-    Ok(ExpertsOutcome {
-        summary: crate::planning::summarise(&paths),
-        scenarios: matrix.scenarios.len(),
-        metric,
-        seconds,
-        path,
-    })
+    let summary = crate::planning::summarise(&paths);
+    crate::fsutil::write_json_atomic(&path, &ExpertsFile { made_from, paths })?;
+    Ok(ExpertsOutcome { summary, scenarios: matrix.scenarios.len(), metric, seconds, path })
 }

@@ -62,8 +62,12 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
     // Experts from every start state; each replays to its endpoint and ends with stop.
     let out = td.aod(&["--config", config, "astar-experts"]).success().to_string();
     assert!(out.contains("experts: 360 paths over 3 scenarios"), "{out}");
-    let paths: Vec<ExpertPath> =
+    let file: aod::train::ExpertsFile =
         serde_json::from_slice(&std::fs::read(td.join("runs/smoke/experts.json")).unwrap()).unwrap();
+    let paths: Vec<ExpertPath> = file.paths;
+    for key in ["cache", "heldout", "metric"] {
+        assert!(file.made_from.contains_key(key), "experts.json's made_from lacks {key}");
+    }
     assert_eq!(paths.len(), 360);
     let g = &matrix.grid;
     for p in &paths {
@@ -76,9 +80,9 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
         assert!(p.map.last().unwrap() >= p.map.first().unwrap(), "an endpoint is among the best states");
         assert!(p.split == "train" || p.split == "test");
     }
-    let raw: Vec<Value> = serde_json::from_slice(&std::fs::read(td.join("runs/smoke/experts.json")).unwrap()).unwrap();
+    let raw: Value = serde_json::from_slice(&std::fs::read(td.join("runs/smoke/experts.json")).unwrap()).unwrap();
     for key in ["scenario", "start", "endpoint", "states", "actions", "map"] {
-        assert!(raw[0].get(key).is_some(), "experts.json lacks {key}");
+        assert!(raw["paths"][0].get(key).is_some(), "experts.json lacks {key}");
     }
     // The default environment metric is mAP@[.5:.95]: the paths' m is not M (mAP@0.5), which
     // `--matrix` plans over instead.
