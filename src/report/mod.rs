@@ -84,6 +84,9 @@ pub fn write_report(run: &Path, out: &Path, quiet: bool) -> Result<ReportSummary
     if !matrix_path.exists() {
         bail!("{} is missing: run `{MAKE_CACHE}` to make it", matrix_path.display());
     }
+    // The cache's matrix as the cache recorded it (an edited value is refused).
+    let cache_dir = layout.cache().dir;
+    crate::cache::CacheHeader::read(&cache_dir)?.verify_file(&cache_dir, crate::artifacts::MAP_MATRIX_FILE)?;
     let matrix = MapMatrix::load(&matrix_path)
         .with_context(|| format!("{} is invalid: make it again with `{MAKE_CACHE}`", matrix_path.display()))?;
     let episodes_path = layout.eval().episodes();

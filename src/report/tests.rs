@@ -57,6 +57,10 @@ fn image_name(s: CameraState) -> String {
 }
 
 /// Writes the run folder under `root` and returns its path.
+fn ds_dir(root: &Path) -> PathBuf {
+    root.join("ds")
+}
+
 fn make_run(root: &Path) -> PathBuf {
     let run = root.join("run");
     let results = json!({
@@ -88,6 +92,29 @@ fn make_run(root: &Path) -> PathBuf {
     let mut matrix = MapMatrix::from_flat(g.clone(), flat);
     matrix.split = Some(SplitFile { train: vec!["a".into()], test: vec!["b".into()] });
     write_json_atomic(&run.join("cache").join(MAP_MATRIX_FILE), &matrix).unwrap();
+    // The cache's header, which records the matrix's digest (one tiny level of zeros).
+    let header = crate::cache::CacheHeader {
+        format: crate::cache::FORMAT.into(),
+        version: 2,
+        dtype: "f32-le".into(),
+        detector_checksum: "d".into(),
+        dataset_checksum: "s".into(),
+        dataset_dir: ds_dir(root),
+        grid: g.clone(),
+        classes: vec!["car".into()],
+        image_width: 64,
+        image_height: 48,
+        scenarios: vec!["a".into(), "b".into()],
+        levels: vec![crate::cache::LevelShape { stride: 8, channels: 1, height: 1, width: 1 }],
+        box_values: crate::cache::BOX_VALUES,
+        files: BTreeMap::new(),
+    };
+    let mut w = crate::cache::CacheWriter::create(&run.join("cache"), header.clone()).unwrap();
+    let zeros = crate::cache::CacheRecord { boxes: vec![0.0; crate::cache::BOX_VALUES], levels: vec![vec![0.0]] };
+    for _ in 0..header.n_records() {
+        w.push(&zeros).unwrap();
+    }
+    w.finish(&[MAP_MATRIX_FILE]).unwrap();
 
     // Small PNGs for every view of `b`, a different grey-blue per view.
     let ds = root.join("ds");
@@ -278,4 +305,15 @@ fn older_speed_forms_still_read() {
     assert_eq!(run(json!([{ "policy": "a", "levels": 5, "runs": [] }, { "policy": "b", "runs": [] }])).len(), 2);
     let without: crate::eval::EvalResults = serde_json::from_value(base).unwrap();
     assert!(without.speed.is_empty());
+}
+
+#[test]
+fn an_edited_matrix_is_refused() {
+    let root = tempfile::tempdir().unwrap();
+    let run = make_run(root.path());
+    let path = run.join("cache").join(MAP_MATRIX_FILE);
+    let text = std::fs::read_to_string(&path).unwrap().replacen("1.0", "0.0", 1);
+    std::fs::write(&path, text).unwrap();
+    let err = format!("{:#}", write_report(&run, &run.join("report"), true).unwrap_err());
+    assert!(err.contains("map_matrix.json") && err.contains("changed after the cache was built"), "{err}");
 }

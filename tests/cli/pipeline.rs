@@ -80,6 +80,43 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     assert!(out.contains("run: 10 stages (1 run, 9 up to date)"), "{out}");
     assert!(td.join("runs/smoke/report/report.md").exists());
 
+    // Deleted weights: the stage that makes them runs again, and what reads them.
+    std::fs::remove_file(td.join("runs/smoke/policy-dqn/policy.bpk")).unwrap();
+    let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
+    assert!(out.contains("run: 10 stages (3 run, 7 up to date)"), "dqn, eval, report: {out}");
+    assert_eq!(figures(&td), first, "the remade DQN gives the same results");
+
+    // Changed bytes in the cache's records (same size): the cache is built again; the same
+    // detector gives the same bytes, so what reads it stays current.
+    let features = td.join("runs/smoke/cache/features.bin");
+    let good = std::fs::read(&features).unwrap();
+    let mut bad = good.clone();
+    for b in &mut bad[good.len() / 3..good.len() / 3 + 4096] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&features, &bad).unwrap();
+    td.aod(&["--config", SMOKE, "-q", "train", "--stage", "bc", "--out", "bc-x"]).fails_with(&[
+        "features.bin",
+        "changed after the cache was built",
+        "aod cache --force",
+    ]);
+    let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
+    assert!(out.contains("run: 10 stages (1 run, 9 up to date)"), "the cache only: {out}");
+    assert_eq!(std::fs::read(&features).unwrap(), good);
+
+    // Two images of the dataset this run made swapped: it is rendered again, with the same
+    // pixels, so nothing else runs.
+    let images = td.join("datasets/smoke/images");
+    let scenario = std::fs::read_dir(&images).unwrap().next().unwrap().unwrap().path();
+    let mut views: Vec<_> = std::fs::read_dir(&scenario).unwrap().map(|e| e.unwrap().path()).collect();
+    views.sort();
+    let (a, b) = (std::fs::read(&views[0]).unwrap(), std::fs::read(&views[1]).unwrap());
+    std::fs::write(&views[0], &b).unwrap();
+    std::fs::write(&views[1], &a).unwrap();
+    let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
+    assert!(out.contains("run: 10 stages (1 run, 9 up to date)"), "the dataset only: {out}");
+    assert_eq!(std::fs::read(&views[0]).unwrap(), a);
+
     // An ablation table made after the report makes the report stale; the new one shows it.
     let table = json!({
         "study": "hparams",
