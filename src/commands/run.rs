@@ -20,11 +20,12 @@ pub fn run(global: &GlobalArgs, args: &RunArgs) -> Result<()> {
     let results = run.eval().results();
     print!("{}", EvalResults::load(&results)?.table());
     println!(
-        "run: {} stages ({} run, {} up to date) in {:.1} s; results {}, report {}",
+        "run: {} stages ({} run, {} up to date) in {:.1} s (content checks {:.1} s); results {}, report {}",
         STAGES.len(),
         s.ran.len(),
         s.skipped.len(),
         s.seconds,
+        s.check_seconds,
         results.display(),
         run.report().markdown().display()
     );

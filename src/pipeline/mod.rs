@@ -58,6 +58,8 @@ pub struct RunSummary {
     pub skipped: Vec<RunStage>,
     /// Wall time in seconds.
     pub seconds: f64,
+    /// Of which spent hashing outputs to check them (the content digests).
+    pub check_seconds: f64,
 }
 
 /// The fingerprint of stage `i` of `table` for `cfg` in `run`, given the fingerprints `done`
@@ -131,7 +133,7 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> R
     crate::fsutil::write_json_atomic(&run.config(), cfg)?;
     let from = from.map(|s| STAGES.iter().position(|d| d.stage == s).expect("every stage is listed"));
     let started = Instant::now();
-    let mut summary = RunSummary { ran: Vec::new(), skipped: Vec::new(), seconds: 0.0 };
+    let mut summary = RunSummary { ran: Vec::new(), skipped: Vec::new(), seconds: 0.0, check_seconds: 0.0 };
     let mut fps: Vec<String> = Vec::with_capacity(STAGES.len());
     for (i, def) in STAGES.iter().enumerate() {
         let name = def.stage.name();
@@ -142,7 +144,10 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> R
         crate::progress::set_stage(&label);
         // Forced by --from (a changed input changes the fingerprint).
         let forced = from.is_some_and(|f| i >= f);
-        if is_current(def, cfg, &run, fp) && !forced {
+        let t_check = Instant::now();
+        let current = !forced && is_current(def, cfg, &run, fp);
+        summary.check_seconds += t_check.elapsed().as_secs_f64();
+        if current {
             if !quiet {
                 eprintln!("{label}: up to date, skipped");
             }
@@ -164,9 +169,11 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> R
         let ctx = stages::StageContext { cfg, run: &run, resume, ours, quiet };
         let found =
             (def.run)(&ctx).with_context(|| format!("stage {name} of `aod run` failed; run it again to continue"))?;
+        let t_check = Instant::now();
         let outputs = output_digests(def, cfg, &run).with_context(|| {
             format!("stage {name} of `aod run` finished without all its outputs: {:?}", (def.outputs)(cfg, &run))
         })?;
+        summary.check_seconds += t_check.elapsed().as_secs_f64();
         let stamp = Stamp { seconds: t0.elapsed().as_secs_f64(), found, outputs, ..stamp };
         crate::fsutil::write_json_atomic(&stamp_path, &stamp)?;
         let _ = std::fs::remove_file(&started_path);
