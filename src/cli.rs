@@ -72,6 +72,10 @@ pub struct RunArgs {
     /// The run folder; defaults to `runs/<experiment>` (its last component becomes the experiment name).
     #[arg(long, short)]
     pub out: Option<PathBuf>,
+    /// Write into a run folder aod did not mark as its own (one an older aod made), replacing
+    /// what is in the places of the stages' outputs; the dataset is never replaced.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `aod report`
@@ -80,6 +84,9 @@ pub struct ReportArgs {
     /// The report folder; defaults to `runs/<experiment>/report`.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
+    /// Replace what is at --out though aod did not make it there (never a run folder, a dataset or a file).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `aod ablate`
@@ -94,7 +101,8 @@ pub struct AblateArgs {
     /// The study's folder; defaults to `runs/<experiment>/ablate/<study>`.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
-    /// Remake every row, even those already made with the same config.
+    /// Remake every row, even those already made with the same config; and replace what is at
+    /// --out though aod did not make it there (never a run folder, a dataset or a file).
     #[arg(long)]
     pub force: bool,
 }
@@ -128,6 +136,10 @@ pub struct EvalArgs {
     /// The policy whose episodes go into the MCAP file; default: dqn if evaluated, else the last policy.
     #[arg(long)]
     pub record_policy: Option<String>,
+    /// Replace what is at --out (or --record) though aod did not make it there (never a run
+    /// folder, a dataset or a file where a folder goes).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `aod cache`
@@ -145,7 +157,8 @@ pub struct CacheArgs {
     /// The cache folder; defaults to `runs/<experiment>/cache`.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
-    /// Rebuild even if the cache is current (same detector, dataset and levels).
+    /// Rebuild even if the cache is current (same detector, dataset and levels); and replace
+    /// what is at --out though it is not a cache aod made (never a run folder, a dataset or a file).
     #[arg(long)]
     pub force: bool,
     /// Print this scenario's mAP matrix as a table (longitude x latitude, one block per distance).
@@ -164,6 +177,9 @@ pub struct AstarArgs {
     /// Output file; defaults to `runs/<experiment>/experts.json`.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
+    /// Replace an existing --out file that is not inside a folder aod made.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// The trainable stages.
@@ -201,6 +217,9 @@ pub struct TrainArgs {
     /// Stop after this many optimizer steps (for quick checks; the detector's and bc's epoch in progress is not checkpointed).
     #[arg(long)]
     pub max_steps: Option<usize>,
+    /// Replace what is at the stage's folder though aod did not make it there (never a run folder, a dataset or a file).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `aod detect`
@@ -215,6 +234,9 @@ pub struct DetectArgs {
     /// The detector folder; defaults to `runs/<experiment>/detector`.
     #[arg(long)]
     pub detector: Option<PathBuf>,
+    /// Replace an existing --out file that is not inside a folder aod made.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `aod map`
@@ -235,6 +257,9 @@ pub struct MapArgs {
     /// Also write the figures as JSON to this file.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
+    /// Replace an existing --out file that is not inside a folder aod made.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `aod dataset ...`
@@ -265,7 +290,8 @@ pub struct GenerateArgs {
     /// Output folder; overrides the config's `dataset.dir`.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
-    /// Replace the output folder if it exists.
+    /// Replace the output folder if it exists (never a run folder or a file; a folder that is not
+    /// a dataset only if it holds no run folder or dataset).
     #[arg(long)]
     pub force: bool,
 }
@@ -281,6 +307,9 @@ pub struct InspectArgs {
     /// Print the statistics as JSON instead of tables.
     #[arg(long)]
     pub json: bool,
+    /// Replace an existing --out file that is not inside a folder aod made.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `aod dataset preview`
@@ -294,4 +323,7 @@ pub struct PreviewArgs {
     /// Output PNG; defaults to `runs/<experiment>/preview/<scenario>.png`.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
+    /// Replace an existing --out file that is not inside a folder aod made.
+    #[arg(long)]
+    pub force: bool,
 }

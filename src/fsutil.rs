@@ -19,7 +19,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     use std::io::Write;
     let parent = parent_dir(path)?;
     let mut tmp = tempfile::Builder::new()
-        .prefix(".aod-")
+        .prefix(&format!(".aod-{}-", name_of(path)))
         .suffix(".tmp")
         .tempfile_in(&parent)
         .with_context(|| format!("creating a temporary file in {}", parent.display()))?;
@@ -98,25 +98,38 @@ impl Fnv {
     }
 }
 
-/// A folder being built under a temporary name beside `target`; [`StagingDir::commit`]
-/// renames it into place. Dropped without commit, it is removed.
+/// The file name of `path`, for temporary names beside it.
+fn name_of(path: &Path) -> String {
+    path.file_name().map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned())
+}
+
+/// A folder being built under a temporary name beside `target` (`.aod-staging-<name>-*`);
+/// [`StagingDir::commit`] renames it into place. Dropped without commit, it is removed.
+///
+/// Whether an existing `target` may be replaced is the caller's decision (`crate::outputs`
+/// checks what it is first); a file is never replaced or moved aside.
 pub struct StagingDir {
     tmp: Option<tempfile::TempDir>,
     target: PathBuf,
+    replace: bool,
 }
 
 impl StagingDir {
-    /// Starts a staging folder for `target`. Fails if `target` exists, unless `replace`.
+    /// Starts a staging folder for `target`. Fails if `target` is a file, or a folder unless
+    /// `replace`.
     pub fn new(target: &Path, replace: bool) -> Result<Self> {
+        if target.exists() && !target.is_dir() {
+            bail!("{} is a file, not a folder: choose another output", target.display());
+        }
         if target.exists() && !replace {
             bail!("{} already exists; pass --force to replace it", target.display());
         }
         let parent = parent_dir(target)?;
         let tmp = tempfile::Builder::new()
-            .prefix(".aod-staging-")
+            .prefix(&format!(".aod-staging-{}-", name_of(target)))
             .tempdir_in(&parent)
             .with_context(|| format!("creating a staging folder in {}", parent.display()))?;
-        Ok(Self { tmp: Some(tmp), target: target.to_path_buf() })
+        Ok(Self { tmp: Some(tmp), target: target.to_path_buf(), replace })
     }
 
     /// The staging folder, to write into.
@@ -124,23 +137,33 @@ impl StagingDir {
         self.tmp.as_ref().expect("staging folder is live until commit").path()
     }
 
-    /// Moves the finished folder to its target, replacing an older one.
+    /// Moves the finished folder to its target, replacing an older folder when `new` allowed it.
     pub fn commit(mut self) -> Result<PathBuf> {
+        let target = self.target.clone();
+        if target.exists() && !target.is_dir() {
+            bail!("{} is a file, not a folder: it is left as it is", target.display());
+        }
+        if target.exists() && !self.replace {
+            bail!("{} appeared while it was being made; it is left as it is", target.display());
+        }
         let tmp = self.tmp.take().expect("commit is called once").keep();
-        if self.target.exists() {
-            // Move the old folder aside first so the target is never half old, half new.
-            let old = self.target.with_extension("old.tmp");
-            if old.exists() {
-                std::fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
-            }
-            std::fs::rename(&self.target, &old)
-                .with_context(|| format!("moving the old {} aside", self.target.display()))?;
-            std::fs::rename(&tmp, &self.target).with_context(|| format!("renaming into {}", self.target.display()))?;
+        if target.exists() {
+            // Move the old folder aside first (under a temporary name of ours, never one a
+            // user's file may have) so the target is never half old, half new.
+            let parent = parent_dir(&target)?;
+            let old = tempfile::Builder::new()
+                .prefix(&format!(".aod-old-{}-", name_of(&target)))
+                .tempdir_in(&parent)
+                .with_context(|| format!("creating a temporary folder in {}", parent.display()))?
+                .keep();
+            let aside = old.join("old");
+            std::fs::rename(&target, &aside).with_context(|| format!("moving the old {} aside", target.display()))?;
+            std::fs::rename(&tmp, &target).with_context(|| format!("renaming into {}", target.display()))?;
             std::fs::remove_dir_all(&old).with_context(|| format!("removing {}", old.display()))?;
         } else {
-            std::fs::rename(&tmp, &self.target).with_context(|| format!("renaming into {}", self.target.display()))?;
+            std::fs::rename(&tmp, &target).with_context(|| format!("renaming into {}", target.display()))?;
         }
-        Ok(self.target.clone())
+        Ok(target)
     }
 }
 
@@ -166,6 +189,15 @@ mod tests {
         drop(StagingDir::new(&root.path().join("other"), false).unwrap());
         let names: Vec<_> = std::fs::read_dir(root.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(names, vec![std::ffi::OsString::from("data")]);
+        // A file target is refused before any work, and left as it is.
+        let file = root.path().join("notes.txt");
+        std::fs::write(&file, "mine").unwrap();
+        assert!(StagingDir::new(&file, true).is_err());
+        let s = StagingDir::new(&root.path().join("late"), false).unwrap();
+        std::fs::write(root.path().join("late"), "appeared").unwrap();
+        assert!(s.commit().is_err());
+        assert_eq!(std::fs::read_to_string(&file).unwrap(), "mine");
+        assert_eq!(std::fs::read_to_string(root.path().join("late")).unwrap(), "appeared");
     }
 
     #[test]

@@ -5,7 +5,7 @@
 use super::store::{
     BOX_VALUES, CacheHeader, CacheRecord, CacheWriter, DTYPE, FORMAT, FeatureCache, LevelShape, TOP_BOXES, VERSION,
 };
-use crate::artifacts::{CacheFiles, DatasetDir, MAKE_DATASET};
+use crate::artifacts::{CacheFiles, DatasetDir, MAKE_CACHE, MAKE_DATASET};
 use crate::config::ExperimentConfig;
 use crate::dataset::{Dataset, ImageEntry, Scenario};
 use crate::detector::levels::level_specs;
@@ -15,6 +15,7 @@ use crate::detector::{decode_config, detect};
 use crate::matrix::MapMatrix;
 use crate::metrics::coco::CocoResult;
 use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, best_minus_mean, image_map50, voc_map};
+use crate::outputs::{Claim, Kind, Marker, claim_output_dir};
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -307,7 +308,9 @@ impl CacheOutcome {
 
 /// Builds the cache of the dataset in `ds_dir` with `det` into `out` (under a staging name,
 /// renamed at the end), unless a cache made by the same detector from the same dataset with
-/// the same levels is there (and not `force`); returns its mAP matrix and what was done.
+/// the same levels is there (and not `force`); returns its mAP matrix and what was done. What
+/// is at `out` is checked first (`crate::outputs`): `force` also replaces a folder that is not
+/// a cache (never a run folder, a dataset or a file). Holds the writer's lock.
 pub fn ensure_cache(
     ds_dir: &Path,
     det: &TrainedDetector,
@@ -317,9 +320,12 @@ pub fn ensure_cache(
     force: bool,
     quiet: bool,
 ) -> Result<(MapMatrix, CacheOutcome)> {
+    let _lock = crate::outputs::lock_enclosing(out)?;
+    let claim = claim_output_dir(out, Kind::Cache, MAKE_CACHE, force)?;
     let ds_sum = dataset_checksum(ds_dir)?;
     let files = CacheFiles::new(out);
     let current = !force
+        && matches!(claim, Claim::Ours(_))
         && FeatureCache::open(out)
             .is_ok_and(|c| c.header.levels.len() == levels && c.verify(&det.checksum, &ds_sum, levels).is_ok())
         && files.matrix().exists();
@@ -331,6 +337,7 @@ pub fn ensure_cache(
         .with_context(|| format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", ds_dir.display()))?;
     pb.finish_and_clear();
     let staging = crate::fsutil::StagingDir::new(out, true)?;
+    Marker::new(Kind::Cache, MAKE_CACHE).write(staging.path())?;
     let (header, matrix, stats) = build_cache(&ds, det, levels, batch_size, staging.path(), quiet)?;
     staging.commit()?;
     Ok((matrix, CacheOutcome::Built { header: Box::new(header), stats }))

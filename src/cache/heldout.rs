@@ -28,6 +28,7 @@ use crate::detector::{decode_config, detect};
 use crate::matrix::MapMatrix;
 use crate::metrics::coco::CocoResult;
 use crate::metrics::{IOU_50, ImageBoxes, image_map50, voc_map};
+use crate::outputs::Kind;
 use crate::seeds::{HELDOUT_FOLD, mix_seed};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
@@ -241,12 +242,14 @@ impl HeldoutOutcome {
 
 /// `aod train --stage folds`: with `heldout.folds` off (0), nothing to do; else the fold
 /// detectors and the environment they give, beside the run's checked cache.
-pub fn heldout_stage(cfg: &ExperimentConfig, resume: bool, quiet: bool) -> Result<HeldoutOutcome> {
+pub fn heldout_stage(cfg: &ExperimentConfig, resume: bool, force: bool, quiet: bool) -> Result<HeldoutOutcome> {
     let start = std::time::Instant::now();
     let path = cfg.run().heldout().summary();
     if cfg.heldout.folds == 0 {
         return Ok(HeldoutOutcome { summary: None, seconds: 0.0, path });
     }
+    let dir = cfg.run().heldout().dir;
+    let _lock = crate::outputs::begin_output_dir(&dir, Kind::Heldout, MAKE_HELDOUT, &cfg.run(), force)?;
     let cache = super::checked_cache(cfg, 1)?;
     let ds = Dataset::load(&cfg.dataset.dir).with_context(|| {
         format!("invalid dataset {} (make it with `{}`)", cfg.dataset.dir.display(), crate::artifacts::MAKE_DATASET)

@@ -7,7 +7,8 @@ use anyhow::Result;
 /// Runs `aod astar-experts`.
 pub fn run(global: &GlobalArgs, args: &AstarArgs) -> Result<()> {
     let cfg = super::load_config(global)?;
-    let outcome = crate::train::experts_stage(&cfg, args.matrix.as_deref(), args.out.clone(), global.quiet)?;
+    let outcome =
+        crate::train::experts_stage(&cfg, args.matrix.as_deref(), args.out.clone(), args.force, global.quiet)?;
     println!("{}", outcome.line());
     Ok(())
 }

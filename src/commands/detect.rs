@@ -10,6 +10,9 @@ use anyhow::{Context, Result, bail};
 /// Runs `aod detect`.
 pub fn run(global: &GlobalArgs, args: &DetectArgs) -> Result<()> {
     let cfg = super::load_config(global)?;
+    if let Some(out) = &args.out {
+        crate::outputs::claim_output_file(out, args.force)?;
+    }
     let dir = args.detector.clone().unwrap_or_else(|| cfg.run().detector().dir);
     let det = TrainedDetector::load(&dir)?;
     let image =

@@ -16,6 +16,7 @@ pub fn options(args: &EvalArgs) -> EvalOptions {
         record: args.record.clone(),
         record_episodes: args.record_episodes,
         record_policy: args.record_policy.clone(),
+        force: args.force,
     }
 }
 

@@ -2,6 +2,7 @@
 
 use crate::cli::{GenerateArgs, GlobalArgs};
 use crate::dataset::generate::generate_dataset;
+use crate::outputs::{Kind, Marker};
 use anyhow::Result;
 
 /// Runs `aod dataset generate`.
@@ -11,6 +12,7 @@ pub fn run(global: &GlobalArgs, args: &GenerateArgs) -> Result<()> {
         cfg.dataset.preset = p;
     }
     let out = args.out.clone().unwrap_or_else(|| cfg.dataset.dir.clone());
-    println!("{}", generate_dataset(&cfg, &out, args.force, global.quiet)?.summary());
+    let marker = Marker::new(Kind::Dataset, "aod dataset generate");
+    println!("{}", generate_dataset(&cfg, &out, args.force, &marker, global.quiet)?.summary());
     Ok(())
 }

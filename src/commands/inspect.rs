@@ -22,6 +22,9 @@ pub fn run(global: &GlobalArgs, args: &InspectArgs) -> Result<()> {
         Some(dir) => dir.clone(),
         None => super::load_config(global)?.dataset.dir,
     };
+    if let Some(out) = &args.out {
+        crate::outputs::claim_output_file(out, args.force)?;
+    }
     let pb = crate::progress::bar(0, "decoding", global.quiet);
     let ds = Dataset::load_with_progress(&dir, &pb).with_context(|| format!("invalid dataset {}", dir.display()))?;
     let stats = dataset_stats(&ds);

@@ -7,6 +7,9 @@ use anyhow::{Context, Result};
 
 /// Runs `aod map`.
 pub fn run(_global: &GlobalArgs, args: &MapArgs) -> Result<()> {
+    if let Some(path) = &args.out {
+        crate::outputs::claim_output_file(path, args.force)?;
+    }
     let gt: GtFile = read_coco_json(&args.gt, "ground truth")?;
     let dets: Vec<CocoResult> = read_coco_json(&args.detections, "detections")?;
     let out = map_report(&gt, &dets, args.per_image)

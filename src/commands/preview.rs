@@ -27,11 +27,16 @@ pub fn run(global: &GlobalArgs, args: &PreviewArgs) -> Result<()> {
             let cfg = super::load_config(global)?;
             let out = match out {
                 Some(out) => out.clone(),
-                None => default_out(&cfg, &args.scenario)?,
+                None => {
+                    // The default lies in the run folder: made (or checked) as one.
+                    crate::outputs::prepare_run_dir(&cfg.run(), "aod dataset preview", args.force)?;
+                    default_out(&cfg, &args.scenario)?
+                }
             };
             (dir.clone().unwrap_or(cfg.dataset.dir), out)
         }
     };
+    crate::outputs::claim_output_file(&out, args.force)?;
     let ds = Dataset::load(&dir).with_context(|| format!("invalid dataset {}", dir.display()))?;
     let Some(scenario) = ds.scenario(&args.scenario) else {
         let names: Vec<&str> = ds.scenarios.iter().map(|s| s.name.as_str()).collect();

@@ -7,6 +7,6 @@ use anyhow::Result;
 pub fn run(global: &GlobalArgs, args: &ReportArgs) -> Result<()> {
     let run = super::load_config(global)?.run();
     let out = args.out.clone().unwrap_or_else(|| run.report().dir);
-    println!("{}", crate::report::write_report(&run.dir, &out, global.quiet)?.line());
+    println!("{}", crate::report::write_report(&run.dir, &out, args.force, global.quiet)?.line());
     Ok(())
 }

@@ -15,7 +15,7 @@ pub fn run(global: &GlobalArgs, args: &RunArgs) -> Result<()> {
         cfg.runs_dir = out.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
         cfg.validate()?;
     }
-    let s = run_all(&cfg, args.from, global.quiet)?;
+    let s = run_all(&cfg, args.from, args.force, global.quiet)?;
     let run = cfg.run();
     let results = run.eval().results();
     print!("{}", EvalResults::load(&results)?.table());

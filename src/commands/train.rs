@@ -11,20 +11,22 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
     if let Some(b) = args.backend {
         cfg.detector.backend = b;
     }
-    let opts = TrainOptions { out: args.out.clone(), resume: args.resume, max_steps: args.max_steps };
+    let opts =
+        TrainOptions { out: args.out.clone(), resume: args.resume, max_steps: args.max_steps, force: args.force };
     let quiet = global.quiet;
     match args.stage {
         Stage::Detector => {
             println!(
                 "{}",
-                crate::detector::detector_stage(&cfg, opts.out, opts.resume, opts.max_steps, quiet)?.summary()
+                crate::detector::detector_stage(&cfg, opts.out, opts.resume, opts.max_steps, opts.force, quiet)?
+                    .summary()
             )
         }
         Stage::Folds => {
             if cfg.heldout.folds > 0 && (args.out.is_some() || args.max_steps.is_some()) {
                 bail!("--out and --max-steps do not apply to --stage folds (it writes runs/<experiment>/heldout/)");
             }
-            println!("{}", crate::cache::heldout::heldout_stage(&cfg, args.resume, quiet)?.line());
+            println!("{}", crate::cache::heldout::heldout_stage(&cfg, args.resume, args.force, quiet)?.line());
         }
         Stage::Bc => {
             let (report, metrics) = crate::train::bc_stage(&cfg, &opts, quiet)?;

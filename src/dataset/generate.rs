@@ -7,6 +7,7 @@ use super::split::split_scenarios;
 use super::write::DatasetWriter;
 use crate::config::{ExperimentConfig, RenderConfig};
 use crate::grid::{CameraState, ViewGrid};
+use crate::outputs::{Claim, Kind, Marker, WriterLock, claim_output_dir};
 use crate::render::{ObjectLabel, Renderer};
 use crate::seeds::{RENDER_VIEW, SPLIT, mix_seed};
 use crate::world::{Scene, VehicleClass, carla};
@@ -125,11 +126,26 @@ pub fn build_screened_scene(
     }
 }
 
-/// Renders the preset named in `cfg` into `out` (replacing it if `replace`).
-pub fn generate_dataset(cfg: &ExperimentConfig, out: &Path, replace: bool, quiet: bool) -> Result<GenerateReport> {
+/// Renders the preset named in `cfg` into `out`, marked with `marker` (what made it). An
+/// existing dataset is replaced only if `replace`; anything else only as `crate::outputs`
+/// allows. Holds the dataset's lock while it writes.
+pub fn generate_dataset(
+    cfg: &ExperimentConfig,
+    out: &Path,
+    replace: bool,
+    marker: &Marker,
+    quiet: bool,
+) -> Result<GenerateReport> {
     let start = Instant::now();
     let d = &cfg.dataset;
-    let writer = DatasetWriter::create(out, replace)?;
+    // Checked before the lock too, so that a refused path gets no lock file beside it.
+    claim_output_dir(out, Kind::Dataset, &marker.made_by, replace)?;
+    let _lock = WriterLock::acquire(out)?;
+    let replace = match claim_output_dir(out, Kind::Dataset, &marker.made_by, replace)? {
+        Claim::Absent | Claim::Forced => true,
+        Claim::Ours(_) => replace,
+    };
+    let writer = DatasetWriter::create(out, replace, marker)?;
     let list = carla::scenario_list(d.scenarios_per_kind);
     let cameras = camera_positions(&d.grid, &d.render);
 

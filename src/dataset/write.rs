@@ -4,6 +4,7 @@
 use super::coco::{ANNOTATIONS_FILE, CocoFile, GRID_FILE, SPLIT_FILE, SplitFile, image_file_name};
 use crate::fsutil::{StagingDir, write_json_atomic};
 use crate::grid::{CameraState, ViewGrid};
+use crate::outputs::Marker;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 
@@ -13,9 +14,12 @@ pub struct DatasetWriter {
 }
 
 impl DatasetWriter {
-    /// Starts writing a dataset that will become `target`; fails if it exists, unless `replace`.
-    pub fn create(target: &std::path::Path, replace: bool) -> Result<Self> {
-        Ok(Self { staging: StagingDir::new(target, replace)? })
+    /// Starts writing a dataset that will become `target`, marked with `marker`; fails if it
+    /// exists, unless `replace` (the caller has checked what it is, see `crate::outputs`).
+    pub fn create(target: &std::path::Path, replace: bool, marker: &Marker) -> Result<Self> {
+        let staging = StagingDir::new(target, replace)?;
+        marker.write(staging.path())?;
+        Ok(Self { staging })
     }
 
     /// Encodes one image as PNG at its place in the format and returns its relative file name.
@@ -55,7 +59,8 @@ mod tests {
         let grid = ViewGrid::quarter_hemisphere();
         let root = tempfile::tempdir().unwrap();
         let target = root.path().join("ds");
-        let writer = DatasetWriter::create(&target, false).unwrap();
+        let writer =
+            DatasetWriter::create(&target, false, &Marker::new(crate::outputs::Kind::Dataset, "test")).unwrap();
         let (mut images, mut annotations) = (Vec::new(), Vec::new());
         for (i, s) in grid.states().enumerate() {
             let shade = (i * 5) as u8;

@@ -3,9 +3,10 @@
 //! last (the finished marker).
 
 use super::train::{DetectorMetrics, TrainReport, evaluate_detector, train_detector};
-use crate::artifacts::{DetectorFiles, MAKE_DATASET};
+use crate::artifacts::{DetectorFiles, MAKE_DATASET, MAKE_DETECTOR};
 use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
+use crate::outputs::Kind;
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 
@@ -38,16 +39,20 @@ impl DetectorOutcome {
 }
 
 /// Trains and evaluates the detector of `cfg` into `out` (default `runs/<exp>/detector`).
+/// What is at `out` is checked first (`force` replaces a folder that is not a detector's, see
+/// [`crate::outputs`]); the writer's lock is held throughout.
 pub fn detector_stage(
     cfg: &ExperimentConfig,
     out: Option<PathBuf>,
     resume: bool,
     max_steps: Option<usize>,
+    force: bool,
     quiet: bool,
 ) -> Result<DetectorOutcome> {
+    let files = out.as_deref().map_or_else(|| cfg.run().detector(), DetectorFiles::new);
+    let _lock = crate::outputs::begin_output_dir(&files.dir, Kind::Detector, MAKE_DETECTOR, &cfg.run(), force)?;
     let ds = Dataset::load(&cfg.dataset.dir)
         .with_context(|| format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", cfg.dataset.dir.display()))?;
-    let files = out.as_deref().map_or_else(|| cfg.run().detector(), DetectorFiles::new);
     let classes: Vec<&str> = ds.categories.iter().map(|c| c.name.as_str()).collect();
     crate::fsutil::write_json_atomic(&files.classes(), &classes)?;
     let (model, train) = train_detector(cfg, &ds, &files, resume, max_steps, quiet)?;

@@ -43,6 +43,8 @@ pub struct EvalOptions {
     pub record_episodes: usize,
     /// The policy whose episodes go into the MCAP file; `None`: dqn if evaluated, else the last.
     pub record_policy: Option<String>,
+    /// Replace what is at the eval folder (or the MCAP file) though aod did not make it.
+    pub force: bool,
 }
 
 impl EvalOptions {
@@ -58,6 +60,7 @@ impl EvalOptions {
             record: None,
             record_episodes: 2,
             record_policy: None,
+            force: false,
         }
     }
 }
@@ -111,6 +114,10 @@ impl EvalOutput {
 pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Result<EvalOutput> {
     let run = cfg.run();
     let out = EvalFiles::new(&opts.out.clone().unwrap_or_else(|| run.eval().dir));
+    let _lock = crate::outputs::begin_output_dir(&out.dir, crate::outputs::Kind::Eval, "aod eval", &run, opts.force)?;
+    if let Some(record) = &opts.record {
+        crate::outputs::claim_output_file(record, opts.force)?;
+    }
     let det = TrainedDetector::load(&run.detector().dir)?;
 
     // Which policies: the baselines and every finished trained one, or the named ones.

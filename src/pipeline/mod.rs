@@ -88,9 +88,13 @@ fn read_stamp(path: &std::path::Path) -> Option<Stamp> {
     std::fs::read(path).ok().and_then(|b| serde_json::from_slice::<Stamp>(&b).ok())
 }
 
-/// Runs every stage of [`STAGES`] for `cfg` that is not current (and every one from `from` on).
-pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> Result<RunSummary> {
+/// Runs every stage of [`STAGES`] for `cfg` that is not current (and every one from `from` on),
+/// holding the run folder's lock; `force` lets the stages replace what aod did not make in their
+/// places (never a dataset: see the dataset stage).
+pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, force: bool, quiet: bool) -> Result<RunSummary> {
     let run = cfg.run();
+    let _lock = crate::outputs::WriterLock::acquire(&run.dir)?;
+    crate::outputs::prepare_run_dir(&run, "aod run", force)?;
     std::fs::create_dir_all(run.stages()).with_context(|| format!("creating {}", run.stages().display()))?;
     // The effective config (seed and --out applied), for reference and for the stages' commands.
     crate::fsutil::write_json_atomic(&run.config(), cfg)?;
@@ -114,8 +118,6 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> R
             continue;
         }
         let (stamp_path, started_path) = (run.stamp(name), run.started_stamp(name));
-        // Whether this run made the stage's output before (a stamp, finished or started).
-        let ours = read_stamp(&stamp_path).is_some_and(|s| !s.found) || started_path.exists() || forced;
         let resume = read_stamp(&started_path).is_some_and(|s| &s.fingerprint == fp);
         let _ = std::fs::remove_file(&stamp_path);
         let t0 = Instant::now();
@@ -124,7 +126,7 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> R
         if !quiet {
             eprintln!("{label}{}", if resume { ": resuming" } else { "" });
         }
-        let ctx = stages::StageContext { cfg, run: &run, resume, ours, quiet };
+        let ctx = stages::StageContext { cfg, run: &run, resume, fingerprint: fp, forced, force, quiet };
         let found =
             (def.run)(&ctx).with_context(|| format!("stage {name} of `aod run` failed; run it again to continue"))?;
         let stamp = Stamp { seconds: t0.elapsed().as_secs_f64(), found, ..stamp };

@@ -8,6 +8,7 @@ use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
 use crate::detector::trained::TrainedDetector;
 use crate::eval::{EvalOptions, evaluate};
+use crate::outputs::{Claim, Kind, Marker, WriterLock, claim_output_dir};
 use crate::train::TrainOptions;
 use anyhow::{Context, Result};
 use serde_json::{Value, json};
@@ -16,7 +17,7 @@ use std::path::PathBuf;
 /// A stage of `aod run`, in order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum)]
 pub enum RunStage {
-    /// `aod dataset generate` (skipped when the dataset folder exists and this run did not make it).
+    /// `aod dataset generate` (a dataset that `aod run` did not make is used as found).
     Dataset,
     /// `aod train --stage detector`.
     Detector,
@@ -64,8 +65,12 @@ pub struct StageContext<'a> {
     pub run: &'a RunDir,
     /// Continue from the stage's checkpoint (a started stamp with the same fingerprint).
     pub resume: bool,
-    /// This run made the stage's output before (so it may replace it).
-    pub ours: bool,
+    /// The stage's fingerprint.
+    pub fingerprint: &'a str,
+    /// Run because of `--from` (or an input remade in this invocation), not because it is stale.
+    pub forced: bool,
+    /// `aod run --force`: replace what is in the place of a stage's output though aod did not make it.
+    pub force: bool,
     /// No progress bars or informational output.
     pub quiet: bool,
 }
@@ -110,7 +115,7 @@ pub const STAGES: [StageDef; 10] = [
         encoder_levels: |_| None,
         outputs: |_, run| vec![run.detector().weights(), run.detector().metrics()],
         run: |ctx| {
-            let o = crate::detector::detector_stage(ctx.cfg, None, ctx.resume, None, ctx.quiet)?;
+            let o = crate::detector::detector_stage(ctx.cfg, None, ctx.resume, None, ctx.force, ctx.quiet)?;
             println!("{}", o.summary());
             Ok(false)
         },
@@ -138,7 +143,7 @@ pub const STAGES: [StageDef; 10] = [
             if cfg.heldout.folds == 0 { Vec::new() } else { vec![h.summary(), h.matrix(), h.detections()] }
         },
         run: |ctx| {
-            println!("{}", crate::cache::heldout::heldout_stage(ctx.cfg, ctx.resume, ctx.quiet)?.line());
+            println!("{}", crate::cache::heldout::heldout_stage(ctx.cfg, ctx.resume, ctx.force, ctx.quiet)?.line());
             Ok(false)
         },
     },
@@ -150,7 +155,7 @@ pub const STAGES: [StageDef; 10] = [
         encoder_levels: |_| None,
         outputs: |_, run| vec![run.experts()],
         run: |ctx| {
-            println!("{}", crate::train::experts_stage(ctx.cfg, None, None, ctx.quiet)?.line());
+            println!("{}", crate::train::experts_stage(ctx.cfg, None, None, ctx.force, ctx.quiet)?.line());
             Ok(false)
         },
     },
@@ -199,7 +204,8 @@ pub const STAGES: [StageDef; 10] = [
             vec![e.results(), e.episodes(), e.mcap()]
         },
         run: |ctx| {
-            let out = evaluate(ctx.cfg, &eval_options(ctx.cfg, Some(ctx.run)), ctx.quiet)?;
+            let opts = EvalOptions { force: ctx.force, ..eval_options(ctx.cfg, Some(ctx.run)) };
+            let out = evaluate(ctx.cfg, &opts, ctx.quiet)?;
             print!("{}", out.report());
             Ok(false)
         },
@@ -223,7 +229,7 @@ pub const STAGES: [StageDef; 10] = [
         outputs: |_, run| vec![run.report().markdown()],
         run: |ctx| {
             let report = ctx.run.report();
-            let s = crate::report::write_report(&ctx.run.dir, &report.dir, ctx.quiet)?;
+            let s = crate::report::write_report(&ctx.run.dir, &report.dir, ctx.force, ctx.quiet)?;
             println!("{}", s.line());
             Ok(false)
         },
@@ -240,13 +246,14 @@ fn policy_outputs(run: &RunDir, p: TrainedPolicy) -> Vec<PathBuf> {
 fn run_policy(ctx: &StageContext, p: TrainedPolicy) -> Result<bool> {
     let line = match p {
         TrainedPolicy::Bc => {
-            let opts = TrainOptions { resume: ctx.resume, ..TrainOptions::default() };
+            let opts = TrainOptions { resume: ctx.resume, force: ctx.force, ..TrainOptions::default() };
             let (report, metrics) = crate::train::bc_stage(ctx.cfg, &opts, ctx.quiet)?;
             report.summary(&metrics)
         }
         TrainedPolicy::Dqn | TrainedPolicy::Dccl => {
             let stage = if p == TrainedPolicy::Dqn { crate::train::dqn_stage } else { crate::train::dccl_stage };
-            let (report, metrics) = stage(ctx.cfg, &TrainOptions::default(), ctx.quiet)?;
+            let (report, metrics) =
+                stage(ctx.cfg, &TrainOptions { force: ctx.force, ..TrainOptions::default() }, ctx.quiet)?;
             report.summary(p.name(), &metrics)
         }
     };
@@ -260,21 +267,51 @@ fn eval_options(cfg: &ExperimentConfig, run: Option<&RunDir>) -> EvalOptions {
     EvalOptions { record: run.map(|r| r.eval().mcap()), ..EvalOptions::new(cfg.dqn.max_steps) }
 }
 
-/// The dataset stage: rendered unless a dataset this run did not make is in place.
+/// The dataset stage. The folder's marker decides: none there, or one that says `aod run` made
+/// it with another fingerprint (or `--from dataset`, or it no longer loads): rendered; made by
+/// `aod run` with this fingerprint: kept; anything else (made by `aod dataset generate`, a
+/// user's folder, an older version's dataset): used as found, never regenerated.
 fn run_dataset(ctx: &StageContext) -> Result<bool> {
     let dir = &ctx.cfg.dataset.dir;
-    if dir.exists() && !ctx.ours {
-        // Not made by this run (the stamp is absent): the user's data, or an older run's.
-        Dataset::load(dir).with_context(|| format!("the dataset at {} does not load", dir.display()))?;
+    let _lock = WriterLock::acquire(dir)?;
+    let marker = Marker::new(Kind::Dataset, "aod run").with_fingerprint(ctx.fingerprint);
+    let regenerate = match claim_output_dir(dir, Kind::Dataset, "aod run", false) {
+        Ok(Claim::Absent) => true,
+        Ok(Claim::Ours(m)) if m.made_by == "aod run" => {
+            ctx.forced || m.fingerprint.as_deref() != Some(ctx.fingerprint) || Dataset::load(dir).is_err()
+        }
+        // Made by `aod dataset generate`.
+        Ok(_) => false,
+        // A folder without a marker: the user's, or an older version's dataset.
+        Err(_) if dir.is_dir() && Marker::read(dir).is_none() => false,
+        Err(e) => return Err(e),
+    };
+    if !regenerate {
+        let ours = Marker::read(dir).is_some_and(|m| m.made_by == "aod run");
+        if ours {
+            if !ctx.quiet {
+                eprintln!("using the dataset at {}, which `aod run` made with this config", dir.display());
+            }
+            return Ok(true);
+        }
+        Dataset::load(dir).with_context(|| {
+            format!(
+                "the dataset at {} does not load; `aod run` did not make it, so it never replaces it: fix it, \
+                 point `dataset.dir` elsewhere, or remake it with `aod dataset generate --force --out {}`",
+                dir.display(),
+                dir.display()
+            )
+        })?;
         if !ctx.quiet {
             eprintln!(
-                "using the dataset found at {} (not regenerated; `aod run --from dataset` would replace it)",
+                "using the dataset found at {} (`aod run` did not make it, so it never regenerates it; \
+                 `aod dataset generate --force` remakes it)",
                 dir.display()
             );
         }
         return Ok(true);
     }
-    let report = crate::dataset::generate::generate_dataset(ctx.cfg, dir, true, ctx.quiet)?;
+    let report = crate::dataset::generate::generate_dataset(ctx.cfg, dir, true, &marker, ctx.quiet)?;
     println!("{}", report.summary());
     Ok(false)
 }
@@ -282,8 +319,10 @@ fn run_dataset(ctx: &StageContext) -> Result<bool> {
 /// The cache stage: always rebuilt when it runs (its inputs changed or it was stale).
 fn run_cache(ctx: &StageContext) -> Result<bool> {
     let (cfg, run) = (ctx.cfg, ctx.run);
-    let det = TrainedDetector::load(&run.detector().dir)?;
     let out = run.cache().dir;
+    // Always rebuilt here; what is in its place is replaced only if it is a cache (or --force).
+    crate::outputs::claim_output_dir(&out, Kind::Cache, crate::artifacts::MAKE_CACHE, ctx.force)?;
+    let det = TrainedDetector::load(&run.detector().dir)?;
     let (_, outcome) =
         ensure_cache(&cfg.dataset.dir, &det, cfg.cache.levels, cfg.cache.batch_size, &out, true, ctx.quiet)?;
     outcome.print(&out);

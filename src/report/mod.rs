@@ -75,7 +75,7 @@ pub fn matrix_scenarios(matrix: &MapMatrix) -> Vec<String> {
 /// Writes the report of `run` into `out` (normally `run/report`). Errors name the missing or
 /// invalid input file and the command that makes it (`results.json`: `aod eval`;
 /// `map_matrix.json`: `aod cache`).
-pub fn write_report(run: &Path, out: &Path, quiet: bool) -> Result<ReportSummary> {
+pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<ReportSummary> {
     plot::register_fonts()?;
     // Inputs: all read and checked before anything is written.
     let layout = RunDir::new(run);
@@ -102,6 +102,8 @@ pub fn write_report(run: &Path, out: &Path, quiet: bool) -> Result<ReportSummary
         ablations.push((study, rel, table));
     }
 
+    // What is at `out` is checked (`force` replaces what is not a report aod made).
+    let _lock = crate::outputs::begin_output_dir(out, crate::outputs::Kind::Report, "aod report", &layout, force)?;
     let fig_dir = out.join(FIGURES_DIR);
     let scenarios = matrix_scenarios(&matrix);
     let policy = log.as_ref().and_then(strips::pick_policy).map(str::to_string);

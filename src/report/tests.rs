@@ -7,6 +7,7 @@ use crate::artifacts::MAP_MATRIX_FILE;
 use crate::dataset::coco::SplitFile;
 use crate::fsutil::write_json_atomic;
 use crate::grid::{Action, CameraState, ViewGrid};
+use crate::outputs::{Kind, Marker};
 use crate::record::{LoggedBox, LoggedEpisode, LoggedStep};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -142,6 +143,8 @@ fn make_run(root: &Path) -> PathBuf {
         "note": "Table VI."
     });
     write_json_atomic(&run.join("ablate/components/table.json"), &components).unwrap();
+    // What aod run marks its folder with (the report goes into a run folder aod made).
+    Marker::new(Kind::Run, "aod run").write(&run).unwrap();
     run
 }
 
@@ -156,9 +159,10 @@ fn report_shows_every_policy_figure_and_table() {
     let out = run.join("report");
     // A figure of an earlier report that this one does not make.
     std::fs::create_dir_all(out.join(FIGURES_DIR)).unwrap();
+    Marker::new(Kind::Report, "aod report").write(&out).unwrap();
     std::fs::write(out.join(FIGURES_DIR).join("trajectories_old.png"), b"stale").unwrap();
 
-    let summary = write_report(&run, &out, true).unwrap();
+    let summary = write_report(&run, &out, false, true).unwrap();
     assert_eq!(summary.markdown, out.join(REPORT_FILE));
     let names: Vec<String> =
         summary.figures.iter().map(|p| p.file_name().unwrap().to_string_lossy().to_string()).collect();
@@ -217,8 +221,8 @@ fn reports_are_deterministic() {
     let root = tempfile::tempdir().unwrap();
     let run = make_run(root.path());
     let (a, b) = (root.path().join("a"), root.path().join("b"));
-    let sa = write_report(&run, &a, true).unwrap();
-    let sb = write_report(&run, &b, true).unwrap();
+    let sa = write_report(&run, &a, false, true).unwrap();
+    let sb = write_report(&run, &b, false, true).unwrap();
     for (x, y) in sa.figures.iter().chain([&sa.markdown]).zip(sb.figures.iter().chain([&sb.markdown])) {
         assert_eq!(std::fs::read(x).unwrap(), std::fs::read(y).unwrap(), "{} differs", x.display());
     }
@@ -237,16 +241,16 @@ fn missing_inputs_name_the_file_and_the_command() {
     let root = tempfile::tempdir().unwrap();
     let run = make_run(root.path());
     std::fs::remove_file(run.join("cache").join(MAP_MATRIX_FILE)).unwrap();
-    let err = format!("{:#}", write_report(&run, &run.join("report"), true).unwrap_err());
+    let err = format!("{:#}", write_report(&run, &run.join("report"), false, true).unwrap_err());
     assert!(err.contains("map_matrix.json") && err.contains("`aod cache`"), "{err}");
 
     std::fs::remove_file(run.join("eval/results.json")).unwrap();
-    let err = format!("{:#}", write_report(&run, &run.join("report"), true).unwrap_err());
+    let err = format!("{:#}", write_report(&run, &run.join("report"), false, true).unwrap_err());
     assert!(err.contains("results.json") && err.contains("`aod eval`"), "{err}");
     assert!(!run.join("report").exists(), "nothing is written on error");
 
     std::fs::write(run.join("eval/results.json"), "{\"max_steps\": 3}").unwrap();
-    let err = format!("{:#}", write_report(&run, &run.join("report"), true).unwrap_err());
+    let err = format!("{:#}", write_report(&run, &run.join("report"), false, true).unwrap_err());
     assert!(err.contains("results.json is invalid") && err.contains("`aod eval`"), "{err}");
 }
 
@@ -255,7 +259,7 @@ fn without_episodes_the_report_says_what_makes_them() {
     let root = tempfile::tempdir().unwrap();
     let run = make_run(root.path());
     std::fs::remove_file(run.join("eval/episodes.json")).unwrap();
-    let s = write_report(&run, &run.join("report"), true).unwrap();
+    let s = write_report(&run, &run.join("report"), false, true).unwrap();
     assert_eq!(s.figures.len(), 2);
     let md = std::fs::read_to_string(&s.markdown).unwrap();
     assert!(md.contains("`eval/episodes.json` is missing; `aod eval` makes it"));

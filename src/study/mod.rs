@@ -69,6 +69,8 @@ pub fn run_study(
 ) -> Result<StudyOutcome> {
     let run = cfg.run();
     let files = out.as_deref().map_or_else(|| run.study(study.name()), StudyFiles::new);
+    let made_by = crate::artifacts::make_study(study.name());
+    let _lock = crate::outputs::begin_output_dir(&files.dir, crate::outputs::Kind::Study, &made_by, &run, force)?;
     let base = row_base(cfg);
     let (plans, columns, note) = plans(cfg, &base, study);
     let levels = plans.iter().map(|p| p.cfg.policy.feature_levels).max().unwrap_or(1);

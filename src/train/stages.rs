@@ -9,6 +9,7 @@ use crate::artifacts::{MAKE_EXPERTS, PolicyFiles, TrainedPolicy};
 use crate::cache::checked_cache;
 use crate::config::{ExperimentConfig, PolicyConfig};
 use crate::eval::EvalWorld;
+use crate::outputs::{Kind, WriterLock};
 use crate::planning::ExpertPath;
 use crate::policy::input::FeatureTable;
 use crate::policy::{Policy, load_policy};
@@ -25,12 +26,22 @@ pub struct TrainOptions {
     pub resume: bool,
     /// Stop after this many optimizer steps.
     pub max_steps: Option<usize>,
+    /// Replace what is at the stage's folder though it is not a policy folder aod made.
+    pub force: bool,
 }
 
 impl TrainOptions {
     /// The folder of `policy`'s stage.
     fn policy_files(&self, cfg: &ExperimentConfig, policy: TrainedPolicy) -> PolicyFiles {
         self.out.as_deref().map_or_else(|| cfg.run().policy(policy), PolicyFiles::new)
+    }
+
+    /// `policy`'s folder checked, made and locked (see [`crate::outputs`]); hold the lock while writing.
+    fn begin(&self, cfg: &ExperimentConfig, policy: TrainedPolicy) -> Result<(PolicyFiles, WriterLock)> {
+        let files = self.policy_files(cfg, policy);
+        let lock =
+            crate::outputs::begin_output_dir(&files.dir, Kind::Policy, policy.make_with(), &cfg.run(), self.force)?;
+        Ok((files, lock))
     }
 }
 
@@ -50,7 +61,7 @@ pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Res
     let pos = |name: &str| cache.header.scenarios.iter().position(|s| s == name);
     let train = expert_samples(&experts, "train", grid, &pos)?;
     let test = expert_samples(&experts, "test", grid, &pos)?;
-    let files = opts.policy_files(cfg, TrainedPolicy::Bc);
+    let (files, _lock) = opts.begin(cfg, TrainedPolicy::Bc)?;
     let (_, report) = train_bc(cfg, &table, grid, &train, &test, &files, opts.resume, opts.max_steps, quiet)?;
     crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
     Ok((report, files.metrics()))
@@ -68,7 +79,8 @@ pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Re
     let table = FeatureTable::for_policy(&rl.cache, &cfg.policy)?;
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DQN_DEVICE]));
     let (start, _) = load_policy(&bc.dir, &table, &rl.cache.header.grid, &device)?;
-    rl_stage(&cfg, &rl, &table, start, RlSpec::paper, &opts.policy_files(&cfg, TrainedPolicy::Dqn), opts, quiet)
+    let (files, _lock) = opts.begin(&cfg, TrainedPolicy::Dqn)?;
+    rl_stage(&cfg, &rl, &table, start, RlSpec::paper, &files, opts, quiet)
 }
 
 /// Double DQN of `start` over `rl`'s environment with the reward and loss `spec` gives, into
@@ -110,7 +122,8 @@ pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> R
     let grid = &rl.cache.header.grid;
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DCCL_DEVICE]));
     let start = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), &device);
-    rl_stage(&cfg, &rl, &table, start, RlSpec::dccl, &opts.policy_files(&cfg, TrainedPolicy::Dccl), opts, quiet)
+    let (files, _lock) = opts.begin(&cfg, TrainedPolicy::Dccl)?;
+    rl_stage(&cfg, &rl, &table, start, RlSpec::dccl, &files, opts, quiet)
 }
 
 impl DqnReport {
@@ -187,12 +200,21 @@ impl ExpertsOutcome {
 /// environment's matrix (scored by `environment.metric`, the held-out environment's with
 /// `heldout.folds` on), or over the matrix file `matrix`; into `out` (default
 /// `runs/<exp>/experts.json`).
+/// An existing output file is replaced only inside a folder aod made, or with `force` (see
+/// [`crate::outputs::claim_output_file`]).
 pub fn experts_stage(
     cfg: &ExperimentConfig,
     matrix: Option<&Path>,
     out: Option<PathBuf>,
+    force: bool,
     quiet: bool,
 ) -> Result<ExpertsOutcome> {
+    let path = out.unwrap_or_else(|| cfg.run().experts());
+    let _lock = crate::outputs::lock_for(&path, &cfg.run())?;
+    if path.starts_with(&cfg.run().dir) {
+        crate::outputs::prepare_run_dir(&cfg.run(), MAKE_EXPERTS, force)?;
+    }
+    crate::outputs::claim_output_file(&path, force)?;
     let (matrix, metric) = match matrix {
         Some(path) => {
             if !path.exists() {
@@ -209,7 +231,6 @@ pub fn experts_stage(
     let start = std::time::Instant::now();
     let paths = crate::planning::plan_all(&matrix)?;
     let seconds = start.elapsed().as_secs_f64();
-    let path = out.unwrap_or_else(|| cfg.run().experts());
     crate::fsutil::write_json_atomic(&path, &paths)?;
     Ok(ExpertsOutcome {
         summary: crate::planning::summarise(&paths),
