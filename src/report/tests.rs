@@ -226,14 +226,14 @@ fn reports_are_deterministic() {
     for (x, y) in sa.figures.iter().chain([&sa.markdown]).zip(sb.figures.iter().chain([&sb.markdown])) {
         assert_eq!(std::fs::read(x).unwrap(), std::fs::read(y).unwrap(), "{} differs", x.display());
     }
-    // Nothing but the report and its figures is left behind (no temporary files).
+    // Nothing but the report, its figures and its marker is left behind (no temporary files).
     let mut files: Vec<String> = std::fs::read_dir(a.join(FIGURES_DIR))
         .unwrap()
         .chain(std::fs::read_dir(&a).unwrap())
         .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
         .collect();
     files.sort();
-    assert_eq!(files, ["figures", "map_per_step.png", "matrix_b.png", "report.md", "trajectories_dqn.png"]);
+    assert_eq!(files, [".aod.json", "figures", "map_per_step.png", "matrix_b.png", "report.md", "trajectories_dqn.png"]);
 }
 
 #[test]

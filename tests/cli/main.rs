@@ -7,6 +7,7 @@ mod layering;
 mod map;
 mod pipeline;
 mod policy;
+mod safety;
 mod train;
 mod util;
 

@@ -95,7 +95,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     std::fs::remove_dir_all(td.join("runs/smoke/ablate")).unwrap();
 
     // Killed during DQN (forced by --from), then run again: the stages before DQN are kept.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_aod"))
+    let mut child = Command::new(crate::util::aod_bin())
         .args(["--config", SMOKE, "-q", "run", "--from", "dqn"])
         .current_dir(td.path())
         .stdout(Stdio::null())

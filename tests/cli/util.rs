@@ -22,6 +22,12 @@ pub struct Run {
     pub stderr: String,
 }
 
+/// The `aod` binary under test: `AOD_BIN` if set (a copy of this build's binary, when several
+/// worktrees share one target folder), else the one cargo built for these tests.
+pub fn aod_bin() -> PathBuf {
+    std::env::var_os("AOD_BIN").map_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_aod")), PathBuf::from)
+}
+
 impl TestDir {
     /// A fresh, empty folder.
     pub fn new() -> Self {
@@ -52,7 +58,7 @@ impl TestDir {
 
     /// Runs `aod` with `args` and extra environment variables in this folder.
     pub fn aod_env(&self, env: &[(&str, &str)], args: &[&str]) -> Run {
-        let out = Command::new(env!("CARGO_BIN_EXE_aod"))
+        let out = Command::new(aod_bin())
             .args(args)
             .current_dir(self.path())
             .env_remove("RUST_LOG")
