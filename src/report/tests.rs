@@ -233,7 +233,10 @@ fn reports_are_deterministic() {
         .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
         .collect();
     files.sort();
-    assert_eq!(files, [".aod.json", "figures", "map_per_step.png", "matrix_b.png", "report.md", "trajectories_dqn.png"]);
+    assert_eq!(
+        files,
+        [".aod.json", "figures", "map_per_step.png", "matrix_b.png", "report.md", "trajectories_dqn.png"]
+    );
 }
 
 #[test]

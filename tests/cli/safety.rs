@@ -151,10 +151,9 @@ fn a_run_folder_aod_did_not_make_needs_force_and_single_files_outside_aod_folder
     // `aod map --out` onto a file of the user's: only with --force.
     td.write("gt.json", json!({"images": [], "annotations": [], "categories": []}).to_string());
     td.write("dets.json", "[]");
-    td.aod(&["map", "--gt", "gt.json", "--detections", "dets.json", "--out", "notes.txt"]).fails_with(&[
-        "notes.txt exists and was not made by aod (it is not inside a folder aod made): \
-         choose another --out or pass --force to replace it",
-    ]);
+    td.aod(&["map", "--gt", "gt.json", "--detections", "dets.json", "--out", "notes.txt"])
+        .fails_with(&["notes.txt exists and was not made by aod (it is not inside a folder aod made): \
+         choose another --out or pass --force to replace it"]);
     assert_eq!(std::fs::read_to_string(td.join("notes.txt")).unwrap(), "my notes");
     td.aod(&["map", "--gt", "gt.json", "--detections", "dets.json", "--out", "notes"])
         .fails_with(&["notes is a folder: aod never replaces a folder with a file"]);
