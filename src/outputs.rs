@@ -491,7 +491,7 @@ fn remove_leftovers_inside(dir: &Path) -> Result<()> {
 }
 
 fn remove_entry(path: &Path) -> Result<()> {
-    log::info!("removing {}, left by a stopped command", path.display());
+    log::warn!("removing {}, left by a stopped command", path.display());
     let r =
         if path.is_dir() && !path.is_symlink() { std::fs::remove_dir_all(path) } else { std::fs::remove_file(path) };
     r.with_context(|| format!("removing the leftover {}", path.display()))

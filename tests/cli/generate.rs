@@ -41,12 +41,12 @@ fn smoke_benchmark_is_deterministic_valid_and_poses_an_active_problem() {
     td.aod_env(&[("RAYON_NUM_THREADS", "1")], &["--config", SMOKE, "-q", "dataset", "generate", "--out", "b"])
         .success();
     let (a, b) = (files(&td.join("a")), files(&td.join("b")));
-    assert_eq!(a.len(), 360 + 3, "360 PNGs + annotations, grid, split");
+    assert_eq!(a.len(), 360 + 4, "360 PNGs + annotations, grid, split and the .aod.json marker");
     assert!(a == b, "the same config and seed must give identical files, on any number of threads");
-    // Nothing but the two datasets is left in the folder (no staging leftovers).
+    // Nothing but the two datasets and their lock files is left in the folder (no staging leftovers).
     let mut names: Vec<_> = std::fs::read_dir(td.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
     names.sort();
-    assert_eq!(names, ["a", "b"]);
+    assert_eq!(names, [".a.aod.lock", ".b.aod.lock", "a", "b"]);
 
     // The written dataset loads and validates; its statistics show the active problem.
     let stats: Value = serde_json::from_str(td.aod(&["dataset", "inspect", "a", "--json"]).success()).unwrap();

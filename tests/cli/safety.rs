@@ -234,3 +234,28 @@ fn one_writer_at_a_time_a_killed_writers_lock_and_staging_folder_are_taken_over(
         .fails_with(&["ds already exists; pass --force to replace it"]);
     td.aod(&["--config", "tiny.json", "-q", "dataset", "generate", "--force", "--out", "ds"]).success();
 }
+
+#[test]
+fn a_stage_command_cannot_write_into_a_run_folder_that_aod_run_is_writing() {
+    let td = TestDir::new();
+    let mut run = Command::new(aod_bin())
+        .args(["--config", SMOKE, "-q", "run"])
+        .current_dir(td.path())
+        .env("RAYON_NUM_THREADS", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for_holder(&td.join("runs/.smoke.aod.lock"), run.id());
+    td.aod(&["--config", SMOKE, "-q", "train", "--stage", "detector"])
+        .fails_with(&[&format!("runs/smoke is in use by process {} (`", run.id()), "run`, since "]);
+    td.aod(&["--config", SMOKE, "-q", "run"]).fails_with(&[&format!("runs/smoke is in use by process {}", run.id())]);
+    assert!(run.try_wait().unwrap().is_none(), "aod run is still at its first stage");
+    run.kill().unwrap();
+    run.wait().unwrap();
+    // The lock died with it: the stage command now gets past the lock (to the dataset the
+    // killed run never finished).
+    td.aod(&["--config", SMOKE, "-q", "train", "--stage", "detector"]).fails_with(&["datasets/smoke"]);
+    let marker: Value = serde_json::from_slice(&std::fs::read(td.join("runs/smoke/.aod.json")).unwrap()).unwrap();
+    assert_eq!(marker["kind"], "run");
+}
