@@ -125,9 +125,13 @@ fn read_stamp(path: &std::path::Path) -> Option<Stamp> {
     std::fs::read(path).ok().and_then(|b| serde_json::from_slice::<Stamp>(&b).ok())
 }
 
-/// Runs every stage of [`STAGES`] for `cfg` that is not current (and every one from `from` on).
-pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> Result<RunSummary> {
+/// Runs every stage of [`STAGES`] for `cfg` that is not current (and every one from `from` on),
+/// holding the run folder's lock; `force` lets the stages replace what aod did not make in their
+/// places (never a dataset: see the dataset stage).
+pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, force: bool, quiet: bool) -> Result<RunSummary> {
     let run = cfg.run();
+    let _lock = crate::outputs::WriterLock::acquire(&run.dir)?;
+    crate::outputs::prepare_run_dir(&run, "aod run", force)?;
     std::fs::create_dir_all(run.stages()).with_context(|| format!("creating {}", run.stages().display()))?;
     // The effective config (seed and --out applied), for reference and for the stages' commands.
     crate::fsutil::write_json_atomic(&run.config(), cfg)?;
@@ -155,8 +159,6 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> R
             continue;
         }
         let (stamp_path, started_path) = (run.stamp(name), run.started_stamp(name));
-        // Whether this run made the stage's output before (a stamp, finished or started).
-        let ours = read_stamp(&stamp_path).is_some_and(|s| !s.found) || started_path.exists() || forced;
         let resume = read_stamp(&started_path).is_some_and(|s| &s.fingerprint == fp);
         let _ = std::fs::remove_file(&stamp_path);
         let t0 = Instant::now();
@@ -166,7 +168,7 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, quiet: bool) -> R
         if !quiet {
             eprintln!("{label}{}", if resume { ": resuming" } else { "" });
         }
-        let ctx = stages::StageContext { cfg, run: &run, resume, ours, quiet };
+        let ctx = stages::StageContext { cfg, run: &run, resume, fingerprint: fp, forced, force, quiet };
         let found =
             (def.run)(&ctx).with_context(|| format!("stage {name} of `aod run` failed; run it again to continue"))?;
         let t_check = Instant::now();
@@ -200,6 +202,43 @@ pub fn downstream(table: &[StageDef], stage: RunStage) -> Vec<RunStage> {
 mod tests {
     use super::*;
     use std::path::Path;
+
+    #[test]
+    fn an_edited_or_deleted_output_makes_its_stage_stale_and_its_readers_fingerprints_change() {
+        let root = tempfile::tempdir().unwrap();
+        let mut cfg = ExperimentConfig { runs_dir: root.path().join("runs"), ..ExperimentConfig::default() };
+        cfg.dataset.dir = root.path().join("ds");
+        let ds = &cfg.dataset.dir;
+        std::fs::create_dir_all(ds.join("images/a")).unwrap();
+        for f in ["annotations.json", "grid.json", "split.json"] {
+            std::fs::write(ds.join(f), "{}").unwrap();
+        }
+        std::fs::write(ds.join("images/a/0_0_0.png"), [1u8, 2]).unwrap();
+        std::fs::write(ds.join("images/a/0_0_1.png"), [3u8]).unwrap();
+        let run = cfg.run();
+        std::fs::create_dir_all(run.stages()).unwrap();
+        let def = &STAGES[0];
+        assert_eq!(def.stage, RunStage::Dataset);
+        let fp = fingerprints(&STAGES, &cfg, &run).unwrap();
+        let outputs = output_digests(def, &cfg, &run).unwrap();
+        let stamp = Stamp { stage: "dataset".into(), fingerprint: fp[0].clone(), seconds: 0.0, found: false, outputs };
+        crate::fsutil::write_json_atomic(&run.stamp("dataset"), &stamp).unwrap();
+        assert!(is_current(def, &cfg, &run, &fp[0]));
+        // The detector's fingerprint covers the dataset's recorded content.
+        let with_stamp = fingerprints(&STAGES, &cfg, &run).unwrap();
+        assert_eq!(with_stamp[0], fp[0]);
+        assert_ne!(with_stamp[1], fp[1]);
+        // Two images' bytes swapped: stale; swapped back: current.
+        std::fs::write(ds.join("images/a/0_0_0.png"), [3u8]).unwrap();
+        std::fs::write(ds.join("images/a/0_0_1.png"), [1u8, 2]).unwrap();
+        assert!(!is_current(def, &cfg, &run, &fp[0]));
+        std::fs::write(ds.join("images/a/0_0_0.png"), [1u8, 2]).unwrap();
+        std::fs::write(ds.join("images/a/0_0_1.png"), [3u8]).unwrap();
+        assert!(is_current(def, &cfg, &run, &fp[0]));
+        // An annotation file deleted: stale.
+        std::fs::remove_file(ds.join("split.json")).unwrap();
+        assert!(!is_current(def, &cfg, &run, &fp[0]));
+    }
 
     #[test]
     fn bumping_a_stage_format_changes_its_fingerprint_and_its_dependents_only() {

@@ -11,6 +11,7 @@ use crate::cache::checked_cache;
 use crate::cache::heldout::heldout_id;
 use crate::config::{ExperimentConfig, PolicyConfig};
 use crate::eval::EvalWorld;
+use crate::outputs::{Kind, WriterLock};
 use crate::planning::ExpertPath;
 use crate::policy::input::FeatureTable;
 use crate::policy::{Policy, load_policy};
@@ -29,12 +30,22 @@ pub struct TrainOptions {
     pub resume: bool,
     /// Stop after this many optimizer steps.
     pub max_steps: Option<usize>,
+    /// Replace what is at the stage's folder though it is not a policy folder aod made.
+    pub force: bool,
 }
 
 impl TrainOptions {
     /// The folder of `policy`'s stage.
     fn policy_files(&self, cfg: &ExperimentConfig, policy: TrainedPolicy) -> PolicyFiles {
         self.out.as_deref().map_or_else(|| cfg.run().policy(policy), PolicyFiles::new)
+    }
+
+    /// `policy`'s folder checked, made and locked (see [`crate::outputs`]); hold the lock while writing.
+    fn begin(&self, cfg: &ExperimentConfig, policy: TrainedPolicy) -> Result<(PolicyFiles, WriterLock)> {
+        let files = self.policy_files(cfg, policy);
+        let lock =
+            crate::outputs::begin_output_dir(&files.dir, Kind::Policy, policy.make_with(), &cfg.run(), self.force)?;
+        Ok((files, lock))
     }
 }
 
@@ -88,7 +99,7 @@ pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Res
     let pos = |name: &str| cache.header.scenarios.iter().position(|s| s == name);
     let train = expert_samples(&experts, "train", grid, &pos)?;
     let test = expert_samples(&experts, "test", grid, &pos)?;
-    let files = opts.policy_files(cfg, TrainedPolicy::Bc);
+    let (files, _lock) = opts.begin(cfg, TrainedPolicy::Bc)?;
     let (_, report) = train_bc(cfg, &table, grid, &train, &test, &files, opts.resume, opts.max_steps, quiet)?;
     let experts = crate::fsutil::digest_file(&cfg.run().experts())?;
     crate::provenance::record(&files.dir, &files.weights(), &[("cache", cache.header.id()), ("experts", experts)])?;
@@ -111,7 +122,7 @@ pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Re
     let make_bc = TrainedPolicy::Bc.make_with();
     let (start, _) = load_policy(&bc.dir, &table, &rl.cache.header.grid, &device, &[("cache", &cache_id)], make_bc)?;
     let start_digest = crate::provenance::check(&bc.dir, &[], make_bc)?.weights;
-    let files = opts.policy_files(&cfg, TrainedPolicy::Dqn);
+    let (files, _lock) = opts.begin(&cfg, TrainedPolicy::Dqn)?;
     rl_stage(&cfg, &rl, &table, start, RlSpec::paper, &files, opts, Some(start_digest), quiet)
 }
 
@@ -159,7 +170,8 @@ pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> R
     let grid = &rl.cache.header.grid;
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DCCL_DEVICE]));
     let start = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), &device);
-    rl_stage(&cfg, &rl, &table, start, RlSpec::dccl, &opts.policy_files(&cfg, TrainedPolicy::Dccl), opts, None, quiet)
+    let (files, _lock) = opts.begin(&cfg, TrainedPolicy::Dccl)?;
+    rl_stage(&cfg, &rl, &table, start, RlSpec::dccl, &files, opts, None, quiet)
 }
 
 impl DqnReport {
@@ -236,12 +248,21 @@ impl ExpertsOutcome {
 /// environment's matrix (scored by `environment.metric`, the held-out environment's with
 /// `heldout.folds` on), or over the matrix file `matrix`; into `out` (default
 /// `runs/<exp>/experts.json`).
+/// An existing output file is replaced only inside a folder aod made, or with `force` (see
+/// [`crate::outputs::claim_output_file`]).
 pub fn experts_stage(
     cfg: &ExperimentConfig,
     matrix: Option<&Path>,
     out: Option<PathBuf>,
+    force: bool,
     quiet: bool,
 ) -> Result<ExpertsOutcome> {
+    let path = out.unwrap_or_else(|| cfg.run().experts());
+    let _lock = crate::outputs::lock_for(&path, &cfg.run())?;
+    if path.starts_with(&cfg.run().dir) {
+        crate::outputs::prepare_run_dir(&cfg.run(), MAKE_EXPERTS, force)?;
+    }
+    crate::outputs::claim_output_file(&path, force)?;
     let (matrix, metric, made_from) = match matrix {
         Some(path) => {
             if !path.exists() {
@@ -262,7 +283,6 @@ pub fn experts_stage(
     let start = std::time::Instant::now();
     let paths = crate::planning::plan_all(&matrix)?;
     let seconds = start.elapsed().as_secs_f64();
-    let path = out.unwrap_or_else(|| cfg.run().experts());
     let summary = crate::planning::summarise(&paths);
     crate::fsutil::write_json_atomic(&path, &ExpertsFile { made_from, paths })?;
     Ok(ExpertsOutcome { summary, scenarios: matrix.scenarios.len(), metric, seconds, path })

@@ -104,8 +104,9 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     assert!(out.contains("run: 10 stages (1 run, 9 up to date)"), "the cache only: {out}");
     assert_eq!(std::fs::read(&features).unwrap(), good);
 
-    // Two images of the dataset this run made swapped: it is rendered again, with the same
-    // pixels, so nothing else runs.
+    // Two images of the dataset swapped: what was made from it is stale and refused by the
+    // stage commands, naming the dataset; swapped back, everything is current again. (`aod run`
+    // reruns every stage after such an edit: see the unit tests of `pipeline`.)
     let images = td.join("datasets/smoke/images");
     let scenario = std::fs::read_dir(&images).unwrap().next().unwrap().unwrap().path();
     let mut views: Vec<_> = std::fs::read_dir(&scenario).unwrap().map(|e| e.unwrap().path()).collect();
@@ -113,9 +114,12 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     let (a, b) = (std::fs::read(&views[0]).unwrap(), std::fs::read(&views[1]).unwrap());
     std::fs::write(&views[0], &b).unwrap();
     std::fs::write(&views[1], &a).unwrap();
+    td.aod(&["--config", SMOKE, "-q", "train", "--stage", "bc", "--out", "bc-x"])
+        .fails_with(&["built with dataset", "aod cache --force"]);
+    std::fs::write(&views[0], &a).unwrap();
+    std::fs::write(&views[1], &b).unwrap();
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
-    assert!(out.contains("run: 10 stages (1 run, 9 up to date)"), "the dataset only: {out}");
-    assert_eq!(std::fs::read(&views[0]).unwrap(), a);
+    assert!(out.contains("run: 10 stages (0 run, 10 up to date)"), "{out}");
 
     // An ablation table made after the report makes the report stale; the new one shows it.
     let table = json!({
@@ -132,7 +136,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     std::fs::remove_dir_all(td.join("runs/smoke/ablate")).unwrap();
 
     // Killed during DQN (forced by --from), then run again: the stages before DQN are kept.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_aod"))
+    let mut child = Command::new(crate::util::aod_bin())
         .args(["--config", SMOKE, "-q", "run", "--from", "dqn"])
         .current_dir(td.path())
         .stdout(Stdio::null())
