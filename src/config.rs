@@ -716,6 +716,26 @@ impl DetectorConfig {
     }
 }
 
+/// Resuming a training run.
+impl ExperimentConfig {
+    /// Refuses to resume the training folder `dir` when this config differs from its
+    /// `config.json` (the one its checkpoint was made with) in a setting `rules` does not
+    /// free; the error names each such setting with both values.
+    pub fn check_resume(&self, dir: &Path, rules: &crate::training::ResumeRules) -> Result<()> {
+        let path = dir.join("config.json");
+        if !path.exists() {
+            anyhow::bail!(
+                "cannot resume {}: {} is missing, so the settings of its checkpoint are unknown; start over without --resume",
+                dir.display(),
+                path.display()
+            );
+        }
+        let saved = Self::load(&path).with_context(|| format!("cannot resume {}", dir.display()))?;
+        let json = |c: &Self| serde_json::to_value(c).context("the config as JSON");
+        crate::training::check_resume_config(dir, &json(&saved)?, &json(self)?, rules)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

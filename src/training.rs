@@ -15,10 +15,17 @@
 //! - [`MetricsLog`]: `train_log.csv`, a header then one row per step (or per logged update);
 //!   a value not measured at a row is an empty cell. Resumed, it drops the rows a killed run
 //!   logged after its last checkpoint, so the log has each step once.
+//! - The resumed config: [`check_resume_config`] compares the config a checkpoint was made
+//!   with (its folder's `config.json`) with the current one, field by field, and refuses a
+//!   difference in a setting that changes the result, naming the field. Each loop says which
+//!   fields may differ ([`ResumeRules`]); everything else must be equal.
+//! - [`tensor_digest`]: a weights file's tensors (names, dtypes, shapes, data) as one BLAKE3
+//!   digest, the same for the same weights whatever the file's parameter ids and tensor order.
 
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::ModuleOptimizer;
+use serde_json::Value;
 use std::fmt::Debug;
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -85,6 +92,154 @@ pub fn check_finite(loss: f32, message: impl FnOnce(f32) -> String) -> Result<()
         bail!(message(loss));
     }
     Ok(())
+}
+
+/// The fields of a stage's config that may differ between the checkpoint a run resumes from
+/// and the current config. Every other field must be equal: a difference would give weights
+/// that neither config makes. A rule names a dotted path (`dqn`, `detector.nms_iou`); a section
+/// frees everything under it. Settings that are not in the config (`-q`, `-v`, progress bars,
+/// `--out`) never matter.
+#[derive(Debug, Clone, Copy)]
+pub struct ResumeRules {
+    /// Sections and fields the stage's weights do not depend on (other stages' settings, where
+    /// the run folder is, settings applied after training).
+    pub free: &'static [&'static str],
+    /// Numbers that may grow but not shrink: the epoch count, so that a resumed run can train
+    /// longer.
+    pub may_grow: &'static [&'static str],
+}
+
+impl ResumeRules {
+    fn covers(rules: &[&str], path: &str) -> bool {
+        rules.iter().any(|r| {
+            path.strip_prefix(r).is_some_and(|rest| rest.is_empty() || rest.starts_with('.') || rest.starts_with('['))
+        })
+    }
+}
+
+/// One setting whose value differs between the checkpoint's config and the current one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigChange {
+    /// Its dotted path, with `[i]` for an array element (`bc.learning_rate`,
+    /// `detector.backbone_channels[2]`).
+    pub path: String,
+    /// Its value when the checkpoint was made (`None`: absent).
+    pub was: Option<Value>,
+    /// Its value now (`None`: absent).
+    pub now: Option<Value>,
+    /// It may grow, and shrank.
+    pub grow_only: bool,
+}
+
+impl std::fmt::Display for ConfigChange {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let show = |v: &Option<Value>| v.as_ref().map_or_else(|| "absent".to_string(), Value::to_string);
+        write!(f, "{} was {} when the checkpoint was made and is {} now", self.path, show(&self.was), show(&self.now))?;
+        if self.grow_only {
+            write!(f, " (it may grow, not shrink)")?;
+        }
+        Ok(())
+    }
+}
+
+impl ConfigChange {
+    fn shrinks(&self) -> bool {
+        match (&self.was, &self.now) {
+            (Some(Value::Number(a)), Some(Value::Number(b))) => b.as_f64().zip(a.as_f64()).is_some_and(|(b, a)| b < a),
+            _ => false,
+        }
+    }
+}
+
+/// The settings that differ between `saved` (the checkpoint's config as JSON) and `current`,
+/// in key order, leaving out what `rules` allows: a free path, or a
+/// may-grow number that grew. Objects are compared key by key and arrays of one length element
+/// by element, so a change is named down to its field.
+pub fn config_changes(saved: &Value, current: &Value, rules: &ResumeRules) -> Vec<ConfigChange> {
+    fn walk(path: &str, was: Option<&Value>, now: Option<&Value>, rules: &ResumeRules, out: &mut Vec<ConfigChange>) {
+        if ResumeRules::covers(rules.free, path) && !path.is_empty() {
+            return;
+        }
+        let join = |key: &str| if path.is_empty() { key.to_string() } else { format!("{path}.{key}") };
+        match (was, now) {
+            (Some(Value::Object(a)), Some(Value::Object(b))) => {
+                for (key, va) in a {
+                    walk(&join(key), Some(va), b.get(key), rules, out);
+                }
+                for (key, vb) in b.iter().filter(|(k, _)| !a.contains_key(*k)) {
+                    walk(&join(key), None, Some(vb), rules, out);
+                }
+            }
+            (Some(Value::Array(a)), Some(Value::Array(b))) if a.len() == b.len() => {
+                for (i, (va, vb)) in a.iter().zip(b).enumerate() {
+                    walk(&format!("{path}[{i}]"), Some(va), Some(vb), rules, out);
+                }
+            }
+            (a, b) if a != b => {
+                let mut change =
+                    ConfigChange { path: path.to_string(), was: a.cloned(), now: b.cloned(), grow_only: false };
+                let numbers = matches!((a, b), (Some(Value::Number(_)), Some(Value::Number(_))));
+                if ResumeRules::covers(rules.may_grow, path) && numbers {
+                    if !change.shrinks() {
+                        return;
+                    }
+                    change.grow_only = true;
+                }
+                out.push(change);
+            }
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk("", Some(saved), Some(current), rules, &mut out);
+    out
+}
+
+/// Refuses to resume `dir` when `current` (the config now, as JSON) differs from `saved` (the
+/// one the checkpoint was made with) in a setting `rules` does not allow to differ; the error
+/// names every such setting with both values.
+pub fn check_resume_config(dir: &Path, saved: &Value, current: &Value, rules: &ResumeRules) -> Result<()> {
+    let changes = config_changes(saved, current, rules);
+    if changes.is_empty() {
+        return Ok(());
+    }
+    let list: Vec<String> = changes.iter().map(ToString::to_string).collect();
+    bail!(
+        "cannot resume {}: {}; start over without --resume or restore the {}",
+        dir.display(),
+        list.join("; "),
+        if changes.len() == 1 { "setting" } else { "settings" }
+    )
+}
+
+/// A BLAKE3 digest (hex) of the tensors of the burnpack file `path`: each tensor's name, dtype,
+/// shape and data, in name order. Two files with the same weights have the same digest even
+/// though burn writes a fresh random parameter id into each (so their bytes differ), and
+/// whatever order the tensors were written in. The file's metadata (burn's version) is left out.
+pub fn tensor_digest(path: &Path) -> Result<String> {
+    let reader =
+        burn_pack::Reader::from_file_exact(path).map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+    let mut tensors = reader.into_tensors().map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+    tensors.sort_by(|a, b| a.name.cmp(&b.name));
+    let mut hasher = blake3::Hasher::new();
+    hasher.update(&(tensors.len() as u64).to_le_bytes());
+    for t in tensors {
+        let (name, dtype, shape, _param_id, bytes) =
+            t.into_parts().map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+        // Every part length-prefixed, so no two different tensor lists hash the same bytes.
+        let dtype = format!("{dtype:?}");
+        for part in [name.as_bytes(), dtype.as_bytes()] {
+            hasher.update(&(part.len() as u64).to_le_bytes());
+            hasher.update(part);
+        }
+        hasher.update(&(shape.len() as u64).to_le_bytes());
+        for &d in shape.iter() {
+            hasher.update(&(d as u64).to_le_bytes());
+        }
+        hasher.update(&(bytes.len() as u64).to_le_bytes());
+        hasher.update(&bytes);
+    }
+    Ok(hasher.finalize().to_hex().to_string())
 }
 
 /// One cell of a [`MetricsLog`] row.
@@ -206,6 +361,9 @@ impl MetricsLog {
         self.writer.flush().with_context(|| format!("writing {}", self.path.display()))
     }
 }
+
+#[cfg(test)]
+mod resume_tests;
 
 #[cfg(test)]
 mod tests {

@@ -23,7 +23,7 @@ use crate::artifacts::{CacheFiles, HeldoutFiles, MAKE_HELDOUT, RunDir};
 use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
 use crate::detector::levels::level_specs;
-use crate::detector::train::{evaluate_detector, gt_boxes, train_detector};
+use crate::detector::train::{FOLD_RESUME, evaluate_detector, gt_boxes, train_detector};
 use crate::detector::{decode_config, detect};
 use crate::matrix::MapMatrix;
 use crate::metrics::coco::CocoResult;
@@ -126,7 +126,7 @@ pub fn train_folds(
                 heldout.join(", ")
             );
         }
-        let (model, report) = train_detector(&fold_cfg, &fold_ds, &files, resume, None, quiet)?;
+        let (model, report) = train_detector(&fold_cfg, &fold_ds, &files, resume.then_some(&FOLD_RESUME), None, quiet)?;
         let metrics = evaluate_detector(&fold_cfg, ds, &model, quiet)?;
         crate::fsutil::write_json_atomic(&files.metrics(), &serde_json::json!({ "train": report, "test": metrics }))?;
 

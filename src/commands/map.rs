@@ -1,29 +1,23 @@
 //! `aod map`: evaluate detections in the COCO results format against COCO-style ground truth.
 
 use crate::cli::{GlobalArgs, MapArgs};
-use crate::metrics::report::{map_report, read_coco_json};
-use crate::metrics::{CocoResult, GtFile};
-use anyhow::{Context, Result};
+use crate::metrics::report::map_files;
+use anyhow::Result;
 
 /// Runs `aod map`.
 pub fn run(_global: &GlobalArgs, args: &MapArgs) -> Result<()> {
-    let gt: GtFile = read_coco_json(&args.gt, "ground truth")?;
-    let dets: Vec<CocoResult> = read_coco_json(&args.detections, "detections")?;
-    let out = map_report(&gt, &dets, args.per_image)
-        .with_context(|| format!("evaluating {} against {}", args.detections.display(), args.gt.display()))?;
+    let run = map_files(&args.gt, &args.detections, args.per_image)?;
+    let out = &run.output;
     if let Some(path) = &args.out {
-        crate::fsutil::write_json_atomic(path, &out)?;
+        crate::fsutil::write_json_atomic(path, out)?;
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        println!("{}", serde_json::to_string_pretty(out)?);
     } else {
         print!("{}", out.tables());
         println!(
             "{} images, {} detections: mAP@0.5 {:.4}, COCO mAP {:.4}",
-            gt.images.len(),
-            dets.len(),
-            out.map50,
-            out.coco.map
+            run.n_images, run.n_detections, out.map50, out.coco.map
         );
     }
     Ok(())

@@ -50,7 +50,8 @@ pub fn detector_stage(
     let files = out.as_deref().map_or_else(|| cfg.run().detector(), DetectorFiles::new);
     let classes: Vec<&str> = ds.categories.iter().map(|c| c.name.as_str()).collect();
     crate::fsutil::write_json_atomic(&files.classes(), &classes)?;
-    let (model, train) = train_detector(cfg, &ds, &files, resume, max_steps, quiet)?;
+    let (model, train) =
+        train_detector(cfg, &ds, &files, resume.then_some(&super::train::DETECTOR_RESUME), max_steps, quiet)?;
     let test = evaluate_detector(cfg, &ds, &model, quiet)?;
     crate::fsutil::write_json_atomic(&files.metrics(), &serde_json::json!({ "train": train, "test": test }))?;
     Ok(DetectorOutcome { train, test, metrics: files.metrics() })

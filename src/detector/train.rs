@@ -19,8 +19,8 @@ use crate::grid::CameraState;
 use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, image_map50, voc_map};
 use crate::seeds::{DETECTOR_EPOCH, mix_seed};
 use crate::training::{
-    Cell, MetricsLog, check_finite, clear_finished_marker, load_module, load_optimizer, save_module_atomic,
-    save_optimizer_atomic,
+    Cell, MetricsLog, ResumeRules, check_finite, clear_finished_marker, load_module, load_optimizer,
+    save_module_atomic, save_optimizer_atomic,
 };
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
@@ -180,17 +180,73 @@ pub struct TrainReport {
     pub images_per_s: f64,
 }
 
+/// What a resumed detector run's config may change ([`ExperimentConfig::check_resume`]): the
+/// other stages' sections, where the run folder is, and the decode settings, which apply after
+/// training (the test figures are computed afresh). `detector.epochs` may grow to train longer;
+/// NOTE: the learning-rate schedule spans the new total, so the epochs before the checkpoint
+/// followed the shorter one, and the weights are not those of an uninterrupted longer run. The
+/// backend is compared too: another backend's arithmetic differs in the last bits.
+pub const DETECTOR_RESUME: ResumeRules = ResumeRules {
+    free: &[
+        "name",
+        "runs_dir",
+        "cache",
+        "heldout",
+        "environment",
+        "policy",
+        "bc",
+        "dqn",
+        "dccl",
+        "ablate",
+        "detector.score_threshold",
+        "detector.top_k_per_level",
+        "detector.nms_iou",
+        "detector.max_detections",
+    ],
+    may_grow: &["detector.epochs"],
+};
+
+/// [`DETECTOR_RESUME`] for a held-out fold's detector: `heldout.folds` decides which
+/// scenarios the fold trains on, so it must not change.
+pub const FOLD_RESUME: ResumeRules = ResumeRules {
+    free: &[
+        "name",
+        "runs_dir",
+        "cache",
+        "environment",
+        "policy",
+        "bc",
+        "dqn",
+        "dccl",
+        "ablate",
+        "detector.score_threshold",
+        "detector.top_k_per_level",
+        "detector.nms_iou",
+        "detector.max_detections",
+    ],
+    may_grow: &["detector.epochs"],
+};
+
 /// Trains the detector described by `cfg.detector` on `ds`'s training scenarios into `files`,
-/// continuing from the last checkpoint when `resume`. `max_steps` stops early (tests).
+/// continuing from the last checkpoint when `resume` gives the rules the current config must
+/// meet against the checkpoint's. `max_steps` stops early (tests).
 pub fn train_detector(
     cfg: &ExperimentConfig,
     ds: &Dataset,
     files: &DetectorFiles,
-    resume: bool,
+    resume: Option<&ResumeRules>,
     max_steps: Option<usize>,
     quiet: bool,
 ) -> Result<(Fcos, TrainReport)> {
     let d = &cfg.detector;
+    let resume = match resume {
+        // Checked before anything is written: a refused resume leaves the folder as it was.
+        Some(rules) if files.state().exists() => {
+            cfg.check_resume(&files.dir, rules)?;
+            true
+        }
+        _ => false,
+    };
     clear_finished_marker(&files.metrics())?; // a killed run must not look finished
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
     let device = crate::backend::training_device(d.backend, cfg.seed);
@@ -206,7 +262,7 @@ pub fn train_detector(
     let mut ema = (d.ema_decay > 0.0).then(|| WeightEma::new(d.ema_decay));
     let mut state = TrainState { epochs_done: 0, steps: 0, last_epoch_loss: f64::NAN, ema_updates: 0 };
     let log_header = ["epoch", "step", "loss", "cls", "bbox", "centerness", "seconds"];
-    let mut log = if resume && files.state().exists() {
+    let mut log = if resume {
         state = crate::fsutil::read_json_file(&files.state())?;
         if let Some(ema) = &mut ema {
             if !files.live_weights().exists() {

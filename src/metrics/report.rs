@@ -66,6 +66,27 @@ pub fn read_coco_json<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -
     })
 }
 
+/// What [`map_files`] read and found.
+#[derive(Debug, Clone)]
+pub struct MapRun {
+    /// Images of the ground truth.
+    pub n_images: usize,
+    /// Detections read.
+    pub n_detections: usize,
+    /// The figures.
+    pub output: MapOutput,
+}
+
+/// `aod map`: reads the ground truth `gt` and the detections `detections` (COCO results
+/// format) and evaluates them; every error names the file it comes from.
+pub fn map_files(gt: &Path, detections: &Path, per_image: bool) -> Result<MapRun> {
+    let truth: GtFile = read_coco_json(gt, "ground truth")?;
+    let dets: Vec<CocoResult> = read_coco_json(detections, "detections")?;
+    let output = map_report(&truth, &dets, per_image)
+        .with_context(|| format!("evaluating {} against {}", detections.display(), gt.display()))?;
+    Ok(MapRun { n_images: truth.images.len(), n_detections: dets.len(), output })
+}
+
 /// Evaluates `dets` against `gt`: the figures `aod map` reports.
 pub fn map_report(gt: &GtFile, dets: &[CocoResult], per_image: bool) -> Result<MapOutput> {
     let set = EvalSet::new(gt, dets)?;

@@ -16,8 +16,8 @@ use crate::policy::input::{FeatureTable, Observation, batch_input, mask_tensor};
 use crate::policy::net::{HISTORY, Policy};
 use crate::seeds::{BC, mix_seed};
 use crate::training::{
-    Cell, MetricsLog, check_finite, clear_finished_marker, load_module, load_optimizer, save_module_atomic,
-    save_optimizer_atomic,
+    Cell, MetricsLog, ResumeRules, check_finite, clear_finished_marker, load_module, load_optimizer,
+    save_module_atomic, save_optimizer_atomic,
 };
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
@@ -175,6 +175,15 @@ pub struct BcReport {
     pub epochs: Vec<BcEpoch>,
 }
 
+/// What a resumed behaviour-cloning run's config may change ([`ExperimentConfig::check_resume`]):
+/// the later stages' sections and where the run folder is. Everything upstream (dataset,
+/// detector, cache, folds, environment) stays compared: it made the features and the experts
+/// the checkpoint learnt from. `bc.epochs` may grow to train longer: the learning rate is
+/// constant and each epoch's shuffle is seeded by its number, so the resumed run equals an
+/// uninterrupted one with the new count.
+pub const BC_RESUME: ResumeRules =
+    ResumeRules { free: &["name", "runs_dir", "dqn", "dccl", "ablate"], may_grow: &["bc.epochs"] };
+
 /// Trains the policy by behaviour cloning; returns it (plain device) and the report.
 #[allow(clippy::too_many_arguments)]
 pub fn train_bc(
@@ -192,6 +201,11 @@ pub fn train_bc(
     if train.is_empty() {
         bail!("no expert steps in the training split: nothing to clone");
     }
+    let resume = resume && files.state().exists();
+    if resume {
+        // Checked before anything is written: a refused resume leaves the folder as it was.
+        cfg.check_resume(&files.dir, &BC_RESUME)?;
+    }
     clear_finished_marker(&files.metrics())?; // a killed run must not look finished
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, BC]));
@@ -201,7 +215,7 @@ pub fn train_bc(
     let mut optim = AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(b.weight_decay as f32))).init();
     let mut state = BcState { epochs_done: 0, steps: 0, epochs: Vec::new() };
     let log_header = ["epoch", "step", "loss", "bc_loss", "prediction_loss", "accuracy", "seconds"];
-    let mut log = if resume && files.state().exists() {
+    let mut log = if resume {
         state = crate::fsutil::read_json_file(&files.state())?;
         policy = load_module(policy, &files.weights())?;
         optim = load_optimizer(optim, &files.optimizer())?;
@@ -321,6 +335,9 @@ pub fn train_bc(
 }
 
 #[cfg(test)]
+mod resume_tests;
+
+#[cfg(test)]
 mod tests {
     use super::*;
     use crate::grid::CameraState;
@@ -328,7 +345,7 @@ mod tests {
 
     /// A 1 x 2 x 2 grid (no wrap) whose 4 records each show their state's best move as a
     /// constant feature value, and expert samples from every state.
-    fn toy() -> (ViewGrid, FeatureTable, Vec<BcSample>) {
+    pub(super) fn toy() -> (ViewGrid, FeatureTable, Vec<BcSample>) {
         let grid = ViewGrid {
             longitudes_deg: vec![0.0],
             wrap_longitude: false,

@@ -21,7 +21,8 @@ use std::path::{Path, PathBuf};
 pub struct TrainOptions {
     /// The stage's folder; `None`: the run folder's.
     pub out: Option<PathBuf>,
-    /// Continue from the last checkpoint (detector and behaviour cloning).
+    /// Continue from the last checkpoint (detector and behaviour cloning; an error for the RL
+    /// stages, which start over).
     pub resume: bool,
     /// Stop after this many optimizer steps.
     pub max_steps: Option<usize>,
@@ -59,6 +60,7 @@ pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Res
 /// `aod train --stage dqn`: Double DQN from the finished behaviour-cloning policy over the
 /// environment; returns the report and the metrics file.
 pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(DqnReport, PathBuf)> {
+    refuse_resume(opts, "dqn")?;
     let bc = cfg.run().policy(TrainedPolicy::Bc);
     bc.require_finished(TrainedPolicy::Bc.make_with())?;
     // The policy keeps the inputs it was cloned with.
@@ -69,6 +71,17 @@ pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Re
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DQN_DEVICE]));
     let (start, _) = load_policy(&bc.dir, &table, &rl.cache.header.grid, &device)?;
     rl_stage(&cfg, &rl, &table, start, RlSpec::paper, &opts.policy_files(&cfg, TrainedPolicy::Dqn), opts, quiet)
+}
+
+/// The RL stages keep no optimizer or replay checkpoint: `--resume` would silently start over.
+fn refuse_resume(opts: &TrainOptions, stage: &str) -> Result<()> {
+    if opts.resume {
+        anyhow::bail!(
+            "--resume applies to the detector, folds and bc stages: {stage} starts over each time (it keeps no \
+             optimizer or replay checkpoint); leave out --resume"
+        );
+    }
+    Ok(())
 }
 
 /// Double DQN of `start` over `rl`'s environment with the reward and loss `spec` gives, into
@@ -104,6 +117,7 @@ pub fn dccl_config(cfg: &ExperimentConfig) -> ExperimentConfig {
 /// `aod train --stage dccl`: the DCCL-style baseline, DQN from a fresh policy; returns the
 /// report and the metrics file.
 pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(DqnReport, PathBuf)> {
+    refuse_resume(opts, "dccl")?;
     let cfg = dccl_config(cfg);
     let rl = RlData::load(&cfg, cfg.policy.feature_levels, quiet)?;
     let table = FeatureTable::for_policy(&rl.cache, &cfg.policy)?;

@@ -1,0 +1,88 @@
+//! `--resume` of behaviour cloning: a killed run resumed gives the log, the state and the
+//! weights of an uninterrupted run, and a changed setting that matters is refused before
+//! anything in the folder changes.
+
+use super::tests::toy;
+use super::*;
+use crate::training::tensor_digest;
+
+/// The log without its timing column (the last one).
+fn log_without_seconds(files: &PolicyFiles) -> Vec<String> {
+    let text = std::fs::read_to_string(files.log()).unwrap();
+    text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
+}
+
+#[test]
+fn a_killed_run_resumed_matches_an_uninterrupted_one_and_a_changed_setting_is_refused() {
+    let _rng = crate::backend::rng_lock();
+    let (grid, table, samples) = toy();
+    // 64 samples at batch 16: 4 steps per epoch.
+    let train: Vec<BcSample> = samples.iter().cycle().take(64).copied().collect();
+    let mut cfg = ExperimentConfig::default();
+    cfg.bc.epochs = 3;
+    let dir = tempfile::tempdir().unwrap();
+    let files = |name: &str| PolicyFiles::new(&dir.path().join(name));
+    let bc = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, max_steps| {
+        train_bc(cfg, &table, &grid, &train, &samples, files, resume, max_steps, true)
+    };
+    let whole = files("whole");
+    bc(&cfg, &whole, false, None).unwrap();
+
+    // "Killed" two steps into the second epoch: one checkpoint (epoch 1, step 4), six logged
+    // steps, then a row cut short as a kill mid-write leaves it.
+    let killed = files("killed");
+    bc(&cfg, &killed, false, Some(6)).unwrap();
+    assert_eq!(log_without_seconds(&killed).len(), 1 + 6);
+    let mut log = std::fs::OpenOptions::new().append(true).open(killed.log()).unwrap();
+    std::io::Write::write_all(&mut log, b"1,7,0.5").unwrap();
+    drop(log);
+    std::fs::write(killed.metrics(), "{}").unwrap(); // stands for a finished marker
+
+    // A setting that changes the result: refused, naming it, and nothing in the folder moves.
+    let before: Vec<(String, Vec<u8>)> = ["config.json", "state.json", "train_log.csv", "metrics.json"]
+        .iter()
+        .map(|f| (f.to_string(), std::fs::read(killed.dir.join(f)).unwrap()))
+        .collect();
+    let mut changed = cfg.clone();
+    changed.bc.learning_rate = 2.0 * cfg.bc.learning_rate;
+    let err = bc(&changed, &killed, true, None).unwrap_err().to_string();
+    assert_eq!(
+        err,
+        format!(
+            "cannot resume {}: bc.learning_rate was {} when the checkpoint was made and is {} now; start over \
+             without --resume or restore the setting",
+            killed.dir.display(),
+            serde_json::json!(cfg.bc.learning_rate),
+            serde_json::json!(changed.bc.learning_rate)
+        )
+    );
+    let mut shorter = cfg.clone();
+    shorter.bc.epochs = 2;
+    shorter.seed = 9;
+    let err = bc(&shorter, &killed, true, None).unwrap_err().to_string();
+    assert!(
+        err.contains(
+            "bc.epochs was 3 when the checkpoint was made and is 2 now (it may grow, not shrink); seed was 0 when the \
+             checkpoint was made and is 9 now; start over"
+        ),
+        "{err}"
+    );
+    for (f, bytes) in &before {
+        assert_eq!(&std::fs::read(killed.dir.join(f)).unwrap(), bytes, "{f} changed by a refused resume");
+    }
+
+    // A later stage's setting does not matter: resumed, the run ends as the uninterrupted one.
+    let mut later = cfg.clone();
+    later.dqn.learning_rate = 0.5;
+    bc(&later, &killed, true, None).unwrap();
+    assert_eq!(log_without_seconds(&killed), log_without_seconds(&whole), "the log holds one run's rows");
+    assert_eq!(std::fs::read(killed.state()).unwrap(), std::fs::read(whole.state()).unwrap());
+    assert_eq!(tensor_digest(&killed.weights()).unwrap(), tensor_digest(&whole.weights()).unwrap());
+
+    // Training longer: a grown epoch count resumes from the finished run.
+    let mut longer = cfg.clone();
+    longer.bc.epochs = 4;
+    let (_, report) = bc(&longer, &killed, true, None).unwrap();
+    assert_eq!(report.epochs_trained, 4);
+    assert_eq!(log_without_seconds(&killed).len(), 1 + 4 * 4);
+}
