@@ -2,11 +2,13 @@
 //! Bad-input cases use hand-made datasets; `generate.rs` runs the built-in benchmark.
 
 mod cache;
+mod fuzz;
 mod generate;
 mod layering;
 mod map;
 mod pipeline;
 mod policy;
+mod resume;
 mod train;
 mod util;
 

@@ -54,6 +54,31 @@ fn detector_trains_on_smoke_checkpoints_resumes_and_detects() {
     assert_eq!(losses(&td).len(), 60, "the resumed run appends one epoch to the log");
     let state: Value = serde_json::from_slice(&std::fs::read(dir.join("state.json")).unwrap()).unwrap();
     assert_eq!(state["epochs_done"], 2);
+    // A setting that changes the weights is refused before anything is written.
+    let config = std::fs::read(dir.join("config.json")).unwrap();
+    td.write(
+        "smoke3.json",
+        std::fs::read_to_string(td.join("smoke2.json"))
+            .unwrap()
+            .replace("\"focal_gamma\": 2.0", "\"focal_gamma\": 1.5"),
+    );
+    td.aod(&[
+        "--config",
+        "smoke3.json",
+        "-q",
+        "train",
+        "--stage",
+        "detector",
+        "--resume",
+        "--out",
+        "runs/smoke/detector",
+    ])
+    .fails_with(&[
+        "cannot resume runs/smoke/detector: detector.focal_gamma was 2.0 when the checkpoint was made and is 1.5 now; \
+             start over without --resume or restore the setting",
+    ]);
+    assert_eq!(std::fs::read(dir.join("config.json")).unwrap(), config);
+    assert!(dir.join("metrics.json").exists(), "a refused resume keeps the finished marker");
 
     // Detect on one image of the dataset.
     let img = "datasets/smoke/images/urban-01/0_0_0.png";
