@@ -475,7 +475,8 @@ impl ExperimentConfig {
         let de = &mut serde_json::Deserializer::from_str(text);
         let cfg: Self = serde_path_to_error::deserialize(de).map_err(|e| {
             let path = e.path().to_string();
-            anyhow::anyhow!("at `{path}`: {}", e.into_inner())
+            let inner = e.into_inner();
+            anyhow::anyhow!("at `{path}`: {inner}{}", crate::fsutil::non_finite_hint(text.as_bytes(), &inner))
         })?;
         cfg.validate()?;
         Ok(cfg)

@@ -49,8 +49,27 @@ pub fn read_json_file<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> 
     let de = &mut serde_json::Deserializer::from_slice(&bytes);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let at = e.path().to_string();
-        anyhow::anyhow!("parsing {}: at `{at}`: {}", path.display(), e.into_inner())
+        let inner = e.into_inner();
+        anyhow::anyhow!("parsing {}: at `{at}`: {inner}{}", path.display(), non_finite_hint(&bytes, &inner))
     })
+}
+
+/// What [`non_finite_hint`] says.
+pub const NON_FINITE_HINT: &str =
+    " (NaN and Infinity are not JSON numbers, though Python's json.dump writes them: every number must be finite)";
+
+/// [`NON_FINITE_HINT`] when the JSON syntax error `e` of `text` is at a `NaN`, `Infinity` or
+/// `-Infinity` token; empty otherwise.
+pub fn non_finite_hint(text: &[u8], e: &serde_json::Error) -> &'static str {
+    if !e.is_syntax() || e.line() == 0 {
+        return "";
+    }
+    let Some(line) = text.split(|&b| b == b'\n').nth(e.line() - 1) else { return "" };
+    // serde_json's column is 1-based and may point at the token or just past its first byte.
+    let col = e.column().saturating_sub(1);
+    let window = &line[col.saturating_sub(3).min(line.len())..(col + 9).min(line.len())];
+    let has = |token: &[u8]| window.windows(token.len()).any(|w| w == token);
+    if has(b"NaN") || has(b"Infinity") { NON_FINITE_HINT } else { "" }
 }
 
 /// FNV-1a (64 bit) over the bytes of `paths` in order, as 16 hex digits: a fingerprint that

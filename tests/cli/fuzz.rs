@@ -170,6 +170,19 @@ fn mutate(text: &[u8], m: &Mutation) -> Vec<u8> {
     }
 }
 
+/// Whether `m` writes a NaN or Infinity token (which JSON does not have).
+fn writes_non_finite(m: &Mutation) -> bool {
+    matches!(m, Mutation::Token(_, k) if ["NaN", "Infinity", "-Infinity"].contains(&TOKENS[k % TOKENS.len()]))
+}
+
+/// Fails the case unless an error of a file with a NaN or Infinity token says why.
+fn explains_non_finite(m: &Mutation, message: &str) -> Result<(), TestCaseError> {
+    if writes_non_finite(m) {
+        prop_assert!(message.contains("NaN and Infinity are not JSON numbers"), "no hint: {message}");
+    }
+    Ok(())
+}
+
 /// Fails the case unless `message` names one of `files`.
 fn names_a_file(message: &str, files: &[&str]) -> Result<(), TestCaseError> {
     prop_assert!(files.iter().any(|f| message.contains(f)), "the error names none of {files:?}: {message}");
@@ -184,7 +197,7 @@ fn fuzz_dataset_file(file: &'static str) {
     let good = std::fs::read(&path).unwrap();
     aod::dataset::Dataset::load(&fx.root).expect("the fixture loads");
     let started = std::time::Instant::now();
-    let n = cases(300);
+    let n = cases(1000);
     let (refused, loaded) = (std::cell::Cell::new(0), std::cell::Cell::new(0));
     runner(n)
         .run(&mutation(), |m| {
@@ -196,7 +209,9 @@ fn fuzz_dataset_file(file: &'static str) {
                 Err(e) => {
                     refused.set(refused.get() + 1);
                     // The mutated file, or the one a changed value points to (an image, the split).
-                    names_a_file(&e.to_string(), &[file, "grid.json", "annotations.json", "split.json", "images/"])?;
+                    let message = e.to_string();
+                    names_a_file(&message, &[file, "grid.json", "annotations.json", "split.json", "images/"])?;
+                    explains_non_finite(&m, &message)?;
                 }
             }
             Ok(())
@@ -233,7 +248,7 @@ fn fuzz_config() {
     aod::config::ExperimentConfig::load(Path::new(SMOKE)).expect("the smoke config loads");
     let shown = path.display().to_string();
     let started = std::time::Instant::now();
-    let n = cases(1000);
+    let n = cases(3000);
     let (refused, loaded) = (std::cell::Cell::new(0), std::cell::Cell::new(0));
     runner(n)
         .run(&mutation(), |m| {
@@ -242,7 +257,9 @@ fn fuzz_config() {
                 Ok(_) => loaded.set(loaded.get() + 1),
                 Err(e) => {
                     refused.set(refused.get() + 1);
-                    names_a_file(&format!("{e:#}"), &[&shown])?;
+                    let message = format!("{e:#}");
+                    names_a_file(&message, &[&shown])?;
+                    explains_non_finite(&m, &message)?;
                 }
             }
             Ok(())
@@ -268,7 +285,7 @@ fn fuzz_map(which: &str) {
     let good = std::fs::read(&path).unwrap();
     let shown = path.display().to_string();
     let started = std::time::Instant::now();
-    let n = cases(500);
+    let n = cases(1000);
     let (refused, loaded) = (std::cell::Cell::new(0), std::cell::Cell::new(0));
     runner(n)
         .run(&mutation(), |m| {
@@ -279,7 +296,9 @@ fn fuzz_map(which: &str) {
                 Ok(_) => loaded.set(loaded.get() + 1),
                 Err(e) => {
                     refused.set(refused.get() + 1);
-                    names_a_file(&format!("{e:#}"), &[&shown])?;
+                    let message = format!("{e:#}");
+                    names_a_file(&message, &[&shown])?;
+                    explains_non_finite(&m, &message)?;
                 }
             }
             Ok(())

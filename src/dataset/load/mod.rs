@@ -49,7 +49,10 @@ fn read_json<T: serde::de::DeserializeOwned>(root: &Path, file: &str) -> Result<
             return Err(DatasetError::Read { file: file.into(), error });
         }
     };
-    let syntax = |e: serde_json::Error| DatasetError::JsonSyntax { file: file.into(), message: e.to_string() };
+    let syntax = |e: serde_json::Error| DatasetError::JsonSyntax {
+        file: file.into(),
+        message: format!("{e}{}", crate::fsutil::non_finite_hint(&bytes, &e)),
+    };
     let mut de = serde_json::Deserializer::from_slice(&bytes);
     let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let path = e.path().to_string();
