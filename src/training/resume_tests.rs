@@ -69,7 +69,7 @@ fn an_epoch_count_may_grow_but_not_shrink() {
     let c = changed(|c| c["bc"]["epochs"] = json!(1));
     assert_eq!(c[0].to_string(), "bc.epochs was 2 when the checkpoint was made and is 1 now (it may grow, not shrink)");
     // Not a number: a plain change.
-    assert_eq!(changed(|c| c["bc"]["epochs"] = json!(null))[0].to_string().contains("shrink"), false);
+    assert!(!changed(|c| c["bc"]["epochs"] = json!(null))[0].to_string().contains("shrink"));
 }
 
 #[test]

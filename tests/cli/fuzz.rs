@@ -329,7 +329,7 @@ fn mutations_do_what_they_say() {
     // Nodes in pre-order: root, a, a[0], a[1], b, b.c.
     assert_eq!(parse(Mutation::Swap(2, 5)).unwrap()["a"][0], Value::Null);
     assert_eq!(parse(Mutation::Swap(0, 7)).unwrap(), serde_json::json!([]));
-    assert_eq!(String::from_utf8(mutate(text, &Mutation::Token(5, 8))).unwrap().contains("\"c\": NaN"), true);
+    assert!(String::from_utf8(mutate(text, &Mutation::Token(5, 8))).unwrap().contains("\"c\": NaN"));
     assert_eq!(parse(Mutation::Delete(1)).unwrap()["a"], serde_json::json!([2]));
     assert_eq!(parse(Mutation::Delete(0)).unwrap().get("a"), None);
     let dup = String::from_utf8(mutate(text, &Mutation::Duplicate(2, 0))).unwrap();

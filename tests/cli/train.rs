@@ -36,6 +36,12 @@ fn detector_trains_on_smoke_checkpoints_resumes_and_detects() {
     assert!((0.0..=1.0).contains(&map));
     assert_eq!(metrics["test"]["map50_per_distance"].as_array().unwrap().len(), 5);
 
+    // A kill after the checkpoint leaves rows of steps it does not cover, the last cut short:
+    // the resumed run drops them.
+    let log = dir.join("train_log.csv");
+    let mut text = std::fs::read_to_string(&log).unwrap();
+    text.push_str("1,31,9.0,1.0,1.0,1.0,0.1\n1,32,9.0,1.0,1.0,1.0,0.2\n1,33,9.");
+    std::fs::write(&log, text).unwrap();
     // Resume with one more epoch: training continues from the checkpoint.
     let cfg = std::fs::read_to_string(SMOKE).unwrap().replace("\"epochs\": 1", "\"epochs\": 2");
     td.write("smoke2.json", cfg);
@@ -52,6 +58,10 @@ fn detector_trains_on_smoke_checkpoints_resumes_and_detects() {
     ])
     .success();
     assert_eq!(losses(&td).len(), 60, "the resumed run appends one epoch to the log");
+    let steps: Vec<String> =
+        std::fs::read_to_string(&log).unwrap().lines().skip(1).map(|l| l.split(',').nth(1).unwrap().into()).collect();
+    assert_eq!(steps, (1..=60).map(|s| s.to_string()).collect::<Vec<_>>(), "each step once");
+    assert!(losses(&td).iter().all(|&l| l != 9.0), "no row of the killed run is left");
     let state: Value = serde_json::from_slice(&std::fs::read(dir.join("state.json")).unwrap()).unwrap();
     assert_eq!(state["epochs_done"], 2);
     // A setting that changes the weights is refused before anything is written.
