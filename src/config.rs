@@ -475,7 +475,8 @@ impl ExperimentConfig {
         let de = &mut serde_json::Deserializer::from_str(text);
         let cfg: Self = serde_path_to_error::deserialize(de).map_err(|e| {
             let path = e.path().to_string();
-            anyhow::anyhow!("at `{path}`: {}", e.into_inner())
+            let inner = e.into_inner();
+            anyhow::anyhow!("at `{path}`: {inner}{}", crate::fsutil::non_finite_hint(text.as_bytes(), &inner))
         })?;
         cfg.validate()?;
         Ok(cfg)
@@ -713,6 +714,26 @@ impl DetectorConfig {
             share(field, v)?;
         }
         Ok(())
+    }
+}
+
+/// Resuming a training run.
+impl ExperimentConfig {
+    /// Refuses to resume the training folder `dir` when this config differs from its
+    /// `config.json` (the one its checkpoint was made with) in a setting `rules` does not
+    /// free; the error names each such setting with both values.
+    pub fn check_resume(&self, dir: &Path, rules: &crate::training::ResumeRules) -> Result<()> {
+        let path = dir.join("config.json");
+        if !path.exists() {
+            anyhow::bail!(
+                "cannot resume {}: {} is missing, so the settings of its checkpoint are unknown; start over without --resume",
+                dir.display(),
+                path.display()
+            );
+        }
+        let saved = Self::load(&path).with_context(|| format!("cannot resume {}", dir.display()))?;
+        let json = |c: &Self| serde_json::to_value(c).context("the config as JSON");
+        crate::training::check_resume_config(dir, &json(&saved)?, &json(self)?, rules)
     }
 }
 

@@ -3,7 +3,8 @@
 //! A training folder (the detector, a fold detector, a policy) holds `made_from.json`, written
 //! just before its finished marker `metrics.json`: the content digest of its weights file and
 //! the identities of the inputs it was trained on (the dataset's content digest, the cache's
-//! identity, the experts file's digest, the start policy's weights digest). A reader checks the
+//! identity, the experts file's digest, the start policy's weights digest); a burnpack's digest
+//! is of its tensors, so the same weights trained again have the same one. A reader checks the
 //! weights against it (a changed or swapped weights file is refused) and the inputs it knows
 //! against what it uses now (a policy trained on another cache is refused), each refusal naming
 //! the command that makes the artifact again.
@@ -28,11 +29,22 @@ pub struct MadeFrom {
     pub inputs: BTreeMap<String, String>,
 }
 
+/// The digest of a weights file: of its tensors for a burnpack (`.bpk`,
+/// [`crate::training::tensor_digest`]: the same weights give the same digest, though burn writes
+/// random parameter ids into every file), of its bytes otherwise.
+pub fn weights_digest(path: &Path) -> Result<String> {
+    if path.extension().is_some_and(|e| e == "bpk") {
+        crate::training::tensor_digest(path)
+    } else {
+        crate::fsutil::digest_file(path)
+    }
+}
+
 /// Writes `dir/made_from.json` for the weights file `weights` and `inputs`.
 pub fn record(dir: &Path, weights: &Path, inputs: &[(&str, String)]) -> Result<MadeFrom> {
     let made = MadeFrom {
         weights_file: weights.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-        weights: crate::fsutil::digest_file(weights)?,
+        weights: weights_digest(weights)?,
         inputs: inputs.iter().map(|(k, v)| (k.to_string(), v.clone())).collect(),
     };
     crate::fsutil::write_json_atomic(&dir.join(MADE_FROM_FILE), &made)?;
@@ -54,7 +66,7 @@ pub fn check(dir: &Path, expect: &[(&str, &str)], make_with: &str) -> Result<Mad
     let made: MadeFrom =
         crate::fsutil::read_json_file(&path).with_context(|| format!("make it again with `{make_with}`"))?;
     let weights: PathBuf = dir.join(&made.weights_file);
-    let now = crate::fsutil::digest_file(&weights).with_context(|| format!("make it again with `{make_with}`"))?;
+    let now = weights_digest(&weights).with_context(|| format!("make it again with `{make_with}`"))?;
     if now != made.weights {
         bail!(
             "{} changed after training finished (digest {now}, {} recorded {}): make it again with `{make_with}`",

@@ -232,8 +232,9 @@ pub fn build_cache(
         mean_best_minus_mean_view_map: gains.iter().sum::<f64>() / gains.len().max(1) as f64,
     };
     crate::fsutil::write_json_atomic(&files.stats(), &stats)?;
-    // The header last, with the digest of every file: the marker of a finished cache.
-    let names = [files.matrix(), files.detections(), files.stats()]
+    // The header last, with the digest of every file but the statistics (timings, which differ
+    // between identical builds): the marker of a finished cache.
+    let names = [files.matrix(), files.detections()]
         .map(|p| p.file_name().expect("cache files have names").to_string_lossy().into_owned());
     let header = writer.finish(&names.iter().map(String::as_str).collect::<Vec<_>>())?;
     Ok((header, matrix, stats))

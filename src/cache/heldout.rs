@@ -23,7 +23,7 @@ use crate::artifacts::{CacheFiles, HeldoutFiles, MAKE_HELDOUT, RunDir};
 use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
 use crate::detector::levels::level_specs;
-use crate::detector::train::{evaluate_detector, gt_boxes, train_detector};
+use crate::detector::train::{FOLD_RESUME, evaluate_detector, gt_boxes, train_detector};
 use crate::detector::{decode_config, detect};
 use crate::matrix::MapMatrix;
 use crate::metrics::coco::CocoResult;
@@ -133,7 +133,7 @@ pub fn train_folds(
                 heldout.join(", ")
             );
         }
-        let (model, report) = train_detector(&fold_cfg, &fold_ds, &files, resume, None, quiet)?;
+        let (model, report) = train_detector(&fold_cfg, &fold_ds, &files, resume.then_some(&FOLD_RESUME), None, quiet)?;
         let metrics = evaluate_detector(&fold_cfg, ds, &model, quiet)?;
         crate::provenance::record(&files.dir, &files.weights(), &[("dataset", cache.header.dataset_checksum.clone())])?;
         crate::fsutil::write_json_atomic(&files.metrics(), &serde_json::json!({ "train": report, "test": metrics }))?;
@@ -225,11 +225,12 @@ fn file_name(p: &std::path::Path) -> String {
     p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
 }
 
-/// The identity of the held-out environment in `run` (the fingerprint of its `folds.json`,
-/// which holds its files' digests), or `none` when there is none.
+/// The identity of the held-out environment in `run`: the fingerprint of the main cache it was
+/// made beside and of its files' digests (from `folds.json`; not its timings), or `none` when
+/// there is none.
 pub fn heldout_id(run: &RunDir) -> String {
     crate::fsutil::read_json_file::<FoldsSummary>(&run.heldout().summary())
-        .map_or_else(|_| "none".to_string(), |s| crate::fsutil::fingerprint(&s))
+        .map_or_else(|_| "none".to_string(), |s| crate::fsutil::fingerprint(&(&s.cache, &s.files)))
 }
 
 /// What [`heldout_stage`] made.

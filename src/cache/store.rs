@@ -123,7 +123,8 @@ pub struct CacheHeader {
     /// Floats of D_t at the start of every record.
     pub box_values: usize,
     /// The content digest ([`crate::fsutil::digest_file`]) of every other file of the folder
-    /// (`features.bin`, the mAP matrix, the detections, the statistics), checked on open.
+    /// that readers use (`features.bin`, the mAP matrix, the detections; not the statistics),
+    /// checked on open.
     pub files: BTreeMap<String, String>,
 }
 

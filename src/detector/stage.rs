@@ -55,7 +55,8 @@ pub fn detector_stage(
         .with_context(|| format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", cfg.dataset.dir.display()))?;
     let classes: Vec<&str> = ds.categories.iter().map(|c| c.name.as_str()).collect();
     crate::fsutil::write_json_atomic(&files.classes(), &classes)?;
-    let (model, train) = train_detector(cfg, &ds, &files, resume, max_steps, quiet)?;
+    let (model, train) =
+        train_detector(cfg, &ds, &files, resume.then_some(&super::train::DETECTOR_RESUME), max_steps, quiet)?;
     let test = evaluate_detector(cfg, &ds, &model, quiet)?;
     let dataset = crate::provenance::dataset_digest(&cfg.dataset.dir)?;
     crate::provenance::record(&files.dir, &files.weights(), &[("dataset", dataset)])?;

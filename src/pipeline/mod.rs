@@ -102,14 +102,22 @@ pub fn fingerprints(table: &[StageDef], cfg: &ExperimentConfig, run: &RunDir) ->
     Ok(done)
 }
 
-/// The content digest of every output of `def`, by path; `None` when one is missing.
+/// The content digest of every output of `def`, by path (of a weights file, its tensors';
+/// of a folder, every file's); `None` when one of them or of its markers is missing.
 fn output_digests(def: &StageDef, cfg: &ExperimentConfig, run: &RunDir) -> Option<BTreeMap<String, String>> {
+    if !(def.markers)(cfg, run).iter().all(|p| p.exists()) {
+        return None;
+    }
     let outputs: Vec<PathBuf> = (def.outputs)(cfg, run);
     outputs
         .iter()
         .map(|p| {
-            let d = p.exists().then(|| crate::fsutil::digest_path(p).ok()).flatten()?;
-            Some((p.display().to_string(), d))
+            let digest = if p.extension().is_some_and(|e| e == "bpk") {
+                crate::provenance::weights_digest(p)
+            } else {
+                crate::fsutil::digest_path(p)
+            };
+            Some((p.display().to_string(), p.exists().then(|| digest.ok()).flatten()?))
         })
         .collect()
 }
@@ -173,7 +181,11 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, force: bool, quie
             (def.run)(&ctx).with_context(|| format!("stage {name} of `aod run` failed; run it again to continue"))?;
         let t_check = Instant::now();
         let outputs = output_digests(def, cfg, &run).with_context(|| {
-            format!("stage {name} of `aod run` finished without all its outputs: {:?}", (def.outputs)(cfg, &run))
+            format!(
+                "stage {name} of `aod run` finished without all its outputs: {:?} {:?}",
+                (def.outputs)(cfg, &run),
+                (def.markers)(cfg, &run)
+            )
         })?;
         summary.check_seconds += t_check.elapsed().as_secs_f64();
         let stamp = Stamp { seconds: t0.elapsed().as_secs_f64(), found, outputs, ..stamp };

@@ -88,8 +88,12 @@ pub struct StageDef {
     pub reads: fn(&ExperimentConfig, &RunDir) -> Result<Value>,
     /// The FPN levels of the policy it trains, if any (its encoder layout joins the fingerprint).
     pub encoder_levels: fn(&ExperimentConfig) -> Option<usize>,
-    /// Its outputs: the stage is current only when all exist.
+    /// Its outputs, what later stages read: the stage is current only when all exist with the
+    /// content its stamp recorded, and their digests join its readers' fingerprints.
     pub outputs: fn(&ExperimentConfig, &RunDir) -> Vec<PathBuf>,
+    /// Its finished markers and reports (with timings, which differ between identical runs):
+    /// the stage is current only when they exist; their content is not compared.
+    pub markers: fn(&ExperimentConfig, &RunDir) -> Vec<PathBuf>,
     /// Runs it; true when its output was found in place instead of made.
     pub run: fn(&StageContext) -> Result<bool>,
 }
@@ -106,6 +110,7 @@ pub const STAGES: [StageDef; 10] = [
         encoder_levels: |_| None,
         // The whole folder: its JSON files and its images.
         outputs: |cfg, _| vec![DatasetDir::new(&cfg.dataset.dir).dir],
+        markers: |_, _| Vec::new(),
         run: run_dataset,
     },
     StageDef {
@@ -116,8 +121,9 @@ pub const STAGES: [StageDef; 10] = [
         encoder_levels: |_| None,
         outputs: |_, run| {
             let d = run.detector();
-            vec![d.weights(), d.config(), d.classes(), d.made_from(), d.metrics()]
+            vec![d.weights(), d.config(), d.classes(), d.made_from()]
         },
+        markers: |_, run| vec![run.detector().metrics()],
         run: |ctx| {
             let o = crate::detector::detector_stage(ctx.cfg, None, ctx.resume, None, ctx.force, ctx.quiet)?;
             println!("{}", o.summary());
@@ -130,8 +136,11 @@ pub const STAGES: [StageDef; 10] = [
         format: 1,
         reads: |cfg, _| Ok(json!({ "cache": cfg.cache })),
         encoder_levels: |_| None,
-        // The whole folder: the header, the records, the matrix, the detections, the statistics.
-        outputs: |_, run| vec![run.cache().dir],
+        outputs: |_, run| {
+            let c = run.cache();
+            vec![c.header(), c.features(), c.matrix(), c.detections()]
+        },
+        markers: |_, run| vec![run.cache().stats()],
         run: run_cache,
     },
     StageDef {
@@ -142,8 +151,9 @@ pub const STAGES: [StageDef; 10] = [
         encoder_levels: |_| None,
         outputs: |cfg, run| {
             let h = run.heldout();
-            if cfg.heldout.folds == 0 { Vec::new() } else { vec![h.summary(), h.matrix(), h.detections()] }
+            if cfg.heldout.folds == 0 { Vec::new() } else { vec![h.matrix(), h.detections()] }
         },
+        markers: |cfg, run| if cfg.heldout.folds == 0 { Vec::new() } else { vec![run.heldout().summary()] },
         run: |ctx| {
             println!("{}", crate::cache::heldout::heldout_stage(ctx.cfg, ctx.resume, ctx.force, ctx.quiet)?.line());
             Ok(false)
@@ -156,6 +166,7 @@ pub const STAGES: [StageDef; 10] = [
         reads: |cfg, _| Ok(json!({ "environment": cfg.environment })),
         encoder_levels: |_| None,
         outputs: |_, run| vec![run.experts()],
+        markers: |_, _| Vec::new(),
         run: |ctx| {
             println!("{}", crate::train::experts_stage(ctx.cfg, None, None, ctx.force, ctx.quiet)?.line());
             Ok(false)
@@ -168,6 +179,7 @@ pub const STAGES: [StageDef; 10] = [
         reads: |cfg, _| Ok(json!({ "policy": cfg.policy, "bc": cfg.bc })),
         encoder_levels: |cfg| Some(cfg.policy.feature_levels),
         outputs: |_, run| policy_outputs(run, TrainedPolicy::Bc),
+        markers: |_, run| vec![run.policy(TrainedPolicy::Bc).metrics()],
         run: |ctx| run_policy(ctx, TrainedPolicy::Bc),
     },
     StageDef {
@@ -177,6 +189,7 @@ pub const STAGES: [StageDef; 10] = [
         reads: |cfg, _| Ok(json!({ "dqn": cfg.dqn, "environment": cfg.environment })),
         encoder_levels: |cfg| Some(cfg.policy.feature_levels),
         outputs: |_, run| policy_outputs(run, TrainedPolicy::Dqn),
+        markers: |_, run| vec![run.policy(TrainedPolicy::Dqn).metrics()],
         run: |ctx| run_policy(ctx, TrainedPolicy::Dqn),
     },
     StageDef {
@@ -186,6 +199,7 @@ pub const STAGES: [StageDef; 10] = [
         reads: |cfg, _| Ok(json!({ "dccl": cfg.dccl, "dqn": cfg.dqn, "environment": cfg.environment })),
         encoder_levels: |cfg| Some(cfg.dccl.feature_levels),
         outputs: |_, run| policy_outputs(run, TrainedPolicy::Dccl),
+        markers: |_, run| vec![run.policy(TrainedPolicy::Dccl).metrics()],
         run: |ctx| run_policy(ctx, TrainedPolicy::Dccl),
     },
     StageDef {
@@ -205,6 +219,7 @@ pub const STAGES: [StageDef; 10] = [
             let e = run.eval();
             vec![e.results(), e.episodes(), e.mcap()]
         },
+        markers: |_, _| Vec::new(),
         run: |ctx| {
             let opts = EvalOptions { force: ctx.force, ..eval_options(ctx.cfg, Some(ctx.run)) };
             let out = evaluate(ctx.cfg, &opts, ctx.quiet)?;
@@ -230,6 +245,7 @@ pub const STAGES: [StageDef; 10] = [
         encoder_levels: |_| None,
         // The markdown and its figures.
         outputs: |_, run| vec![run.report().dir],
+        markers: |_, _| Vec::new(),
         run: |ctx| {
             let report = ctx.run.report();
             let s = crate::report::write_report(&ctx.run.dir, &report.dir, ctx.force, ctx.quiet)?;
@@ -239,11 +255,10 @@ pub const STAGES: [StageDef; 10] = [
     },
 ];
 
-/// A trained policy's outputs: what a reader of it reads (its weights, config and provenance)
-/// and its finished marker.
+/// A trained policy's outputs: what a reader of it reads (its weights, config and provenance).
 fn policy_outputs(run: &RunDir, p: TrainedPolicy) -> Vec<PathBuf> {
     let files = run.policy(p);
-    vec![files.weights(), files.config(), files.made_from(), files.metrics()]
+    vec![files.weights(), files.config(), files.made_from()]
 }
 
 /// A policy stage: behaviour cloning resumes after a kill; the RL stages start over.

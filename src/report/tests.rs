@@ -321,6 +321,6 @@ fn an_edited_matrix_is_refused() {
     let path = run.join("cache").join(MAP_MATRIX_FILE);
     let text = std::fs::read_to_string(&path).unwrap().replacen("1.0", "0.0", 1);
     std::fs::write(&path, text).unwrap();
-    let err = format!("{:#}", write_report(&run, &run.join("report"), true).unwrap_err());
+    let err = format!("{:#}", write_report(&run, &run.join("report"), false, true).unwrap_err());
     assert!(err.contains("map_matrix.json") && err.contains("changed after the cache was built"), "{err}");
 }

@@ -80,11 +80,14 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     assert!(out.contains("run: 10 stages (1 run, 9 up to date)"), "{out}");
     assert!(td.join("runs/smoke/report/report.md").exists());
 
-    // Deleted weights: the stage that makes them runs again, and what reads them.
-    std::fs::remove_file(td.join("runs/smoke/policy-dqn/policy.bpk")).unwrap();
+    // Deleted weights: the stage that makes them runs again; it gives the same tensors, so what
+    // reads them stays current (weights are compared by their tensors, not the file's bytes).
+    let weights = td.join("runs/smoke/policy-dqn/policy.bpk");
+    let tensors = aod::training::tensor_digest(&weights).unwrap();
+    std::fs::remove_file(&weights).unwrap();
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
-    assert!(out.contains("run: 10 stages (3 run, 7 up to date)"), "dqn, eval, report: {out}");
-    assert_eq!(figures(&td), first, "the remade DQN gives the same results");
+    assert!(out.contains("run: 10 stages (1 run, 9 up to date)"), "dqn only: {out}");
+    assert_eq!(aod::training::tensor_digest(&weights).unwrap(), tensors);
 
     // Changed bytes in the cache's records (same size): the cache is built again; the same
     // detector gives the same bytes, so what reads it stays current.
@@ -174,8 +177,9 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
         "aod train --stage dqn",
     ]);
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
-    // dqn, then eval and report that read it; dccl does not read dqn and stays.
-    assert!(out.contains("run: 10 stages (3 run, 7 up to date)"), "{out}");
+    // dqn again, with the uninterrupted run's tensors: what reads it stays current.
+    assert!(out.contains("run: 10 stages (1 run, 9 up to date)"), "{out}");
+    assert_eq!(aod::training::tensor_digest(&weights).unwrap(), tensors, "the continued run's weights");
     assert_eq!(figures(&td), first, "the continued run gives the uninterrupted run's results");
 
     // Without the held-out environment the RL stages stop with a clear error.

@@ -36,6 +36,12 @@ fn detector_trains_on_smoke_checkpoints_resumes_and_detects() {
     assert!((0.0..=1.0).contains(&map));
     assert_eq!(metrics["test"]["map50_per_distance"].as_array().unwrap().len(), 5);
 
+    // A kill after the checkpoint leaves rows of steps it does not cover, the last cut short:
+    // the resumed run drops them.
+    let log = dir.join("train_log.csv");
+    let mut text = std::fs::read_to_string(&log).unwrap();
+    text.push_str("1,31,9.0,1.0,1.0,1.0,0.1\n1,32,9.0,1.0,1.0,1.0,0.2\n1,33,9.");
+    std::fs::write(&log, text).unwrap();
     // Resume with one more epoch: training continues from the checkpoint.
     let cfg = std::fs::read_to_string(SMOKE).unwrap().replace("\"epochs\": 1", "\"epochs\": 2");
     td.write("smoke2.json", cfg);
@@ -52,8 +58,37 @@ fn detector_trains_on_smoke_checkpoints_resumes_and_detects() {
     ])
     .success();
     assert_eq!(losses(&td).len(), 60, "the resumed run appends one epoch to the log");
+    let steps: Vec<String> =
+        std::fs::read_to_string(&log).unwrap().lines().skip(1).map(|l| l.split(',').nth(1).unwrap().into()).collect();
+    assert_eq!(steps, (1..=60).map(|s| s.to_string()).collect::<Vec<_>>(), "each step once");
+    assert!(losses(&td).iter().all(|&l| l != 9.0), "no row of the killed run is left");
     let state: Value = serde_json::from_slice(&std::fs::read(dir.join("state.json")).unwrap()).unwrap();
     assert_eq!(state["epochs_done"], 2);
+    // A setting that changes the weights is refused before anything is written.
+    let config = std::fs::read(dir.join("config.json")).unwrap();
+    td.write(
+        "smoke3.json",
+        std::fs::read_to_string(td.join("smoke2.json"))
+            .unwrap()
+            .replace("\"focal_gamma\": 2.0", "\"focal_gamma\": 1.5"),
+    );
+    td.aod(&[
+        "--config",
+        "smoke3.json",
+        "-q",
+        "train",
+        "--stage",
+        "detector",
+        "--resume",
+        "--out",
+        "runs/smoke/detector",
+    ])
+    .fails_with(&[
+        "cannot resume runs/smoke/detector: detector.focal_gamma was 2.0 when the checkpoint was made and is 1.5 now; \
+             start over without --resume or restore the setting",
+    ]);
+    assert_eq!(std::fs::read(dir.join("config.json")).unwrap(), config);
+    assert!(dir.join("metrics.json").exists(), "a refused resume keeps the finished marker");
 
     // Detect on one image of the dataset.
     let img = "datasets/smoke/images/urban-01/0_0_0.png";
