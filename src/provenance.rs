@@ -107,7 +107,7 @@ mod tests {
     #[test]
     fn changed_weights_and_other_inputs_are_refused() {
         let dir = tempfile::tempdir().unwrap();
-        let w = dir.path().join("policy.bpk");
+        let w = dir.path().join("weights.bin");
         std::fs::write(&w, [1u8, 2, 3]).unwrap();
         record(dir.path(), &w, &[("cache", "c1".into())]).unwrap();
         check(dir.path(), &[("cache", "c1")], "aod train --stage bc").unwrap();
@@ -118,7 +118,7 @@ mod tests {
         assert!(e.contains("records no experts"), "{e}");
         std::fs::write(&w, [1u8, 2, 4]).unwrap();
         let e = check(dir.path(), &[], "aod train --stage bc").unwrap_err().to_string();
-        assert!(e.contains("policy.bpk changed after training finished"), "{e}");
+        assert!(e.contains("weights.bin changed after training finished"), "{e}");
         std::fs::remove_file(dir.path().join(MADE_FROM_FILE)).unwrap();
         let e = check(dir.path(), &[], "aod train --stage bc").unwrap_err().to_string();
         assert!(e.contains("made_from.json is missing"), "{e}");

@@ -4,6 +4,7 @@
 mod cache;
 mod fuzz;
 mod generate;
+mod kill;
 mod layering;
 mod map;
 mod pipeline;
