@@ -470,8 +470,23 @@ impl ExperimentConfig {
         Ok(cfg)
     }
 
-    /// Parses and validates a config from JSON text; errors name the offending key.
+    /// Parses and validates a config from JSON text; errors name the offending key. The text
+    /// must be one JSON object (an array would otherwise be read field by field, in order).
     pub fn from_json(text: &str) -> Result<Self> {
+        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| {
+            let hint = if e.is_syntax() { crate::fsutil::non_finite_hint(text.as_bytes()) } else { String::new() };
+            anyhow::anyhow!("invalid JSON: {e}{hint}")
+        })?;
+        if !value.is_object() {
+            let found = match value {
+                serde_json::Value::Array(_) => "an array",
+                serde_json::Value::String(_) => "a string",
+                serde_json::Value::Number(_) => "a number",
+                serde_json::Value::Bool(_) => "a boolean",
+                _ => "null",
+            };
+            anyhow::bail!("expected a JSON object of settings (`{{\"name\": ..., \"dqn\": {{...}}}}`), found {found}");
+        }
         let de = &mut serde_json::Deserializer::from_str(text);
         let cfg: Self = serde_path_to_error::deserialize(de).map_err(|e| {
             let path = e.path().to_string();
@@ -489,9 +504,7 @@ impl ExperimentConfig {
     /// Checks every value the code relies on, section by section; the first bad value is
     /// reported.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.name.is_empty() || self.name.contains(['/', '\\']) {
-            return Err(ConfigError::new("name", format!("{:?}", self.name), "a non-empty name without slashes"));
-        }
+        check_name("name", &self.name)?;
         self.dataset.validate()?;
         self.cache.validate()?;
         self.policy.validate()?;
@@ -499,9 +512,25 @@ impl ExperimentConfig {
         self.ablate.validate()?;
         self.bc.validate()?;
         self.dqn.validate()?;
+        // The DCCL baseline and the ablation rows train with the `dqn` section's replay settings.
+        self.dqn.check_learns("dccl.updates", self.dccl.updates)?;
+        self.dqn.check_learns("ablate.dqn_updates", self.ablate.dqn_updates)?;
+        self.dqn.check_learns("ablate.finetune_updates", self.ablate.finetune_updates)?;
         self.heldout.validate()?;
         self.detector.validate()
     }
+}
+
+/// `name` must be usable as one folder name: `<runs_dir>/<name>` stays inside `runs_dir`.
+pub fn check_name(field: &str, name: &str) -> Result<(), ConfigError> {
+    if name.is_empty() || name == "." || name == ".." || name.contains(['/', '\\', '\0']) {
+        return Err(ConfigError::new(
+            field,
+            format!("{name:?}"),
+            "a non-empty folder name without path separators, not `.` or `..`",
+        ));
+    }
+    Ok(())
 }
 
 /// `v` must be at least 1.
@@ -610,6 +639,7 @@ impl DcclConfig {
     /// Checks the `dccl` section.
     pub fn validate(&self) -> Result<(), ConfigError> {
         fpn_levels("dccl.feature_levels", self.feature_levels)?;
+        at_least_one("dccl.updates", self.updates)?;
         in_range("dccl.score_threshold", self.score_threshold, 0.0..=1.0, "a score in [0, 1]")?;
         non_negative("dccl.step_cost", self.step_cost)
     }
@@ -618,6 +648,9 @@ impl DcclConfig {
 impl AblateConfig {
     /// Checks the `ablate` section: non-empty lists of discounts in [0, 1] and positive rates.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        at_least_one("ablate.bc_epochs", self.bc_epochs)?;
+        at_least_one("ablate.dqn_updates", self.dqn_updates)?;
+        at_least_one("ablate.finetune_updates", self.finetune_updates)?;
         if self.gammas.is_empty() || self.gammas.iter().any(|g| !(0.0..=1.0).contains(g)) {
             return Err(ConfigError::new("ablate.gammas", format!("{:?}", self.gammas), "discounts in [0, 1]"));
         }
@@ -635,6 +668,7 @@ impl AblateConfig {
 impl BcConfig {
     /// Checks the `bc` section.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        at_least_one("bc.epochs", self.epochs)?;
         at_least_one("bc.batch_size", self.batch_size)?;
         positive("bc.learning_rate", self.learning_rate)?;
         non_negative("bc.weight_decay", self.weight_decay)
@@ -645,6 +679,7 @@ impl DqnConfig {
     /// Checks the `dqn` section.
     pub fn validate(&self) -> Result<(), ConfigError> {
         for (field, v) in [
+            ("dqn.updates", self.updates),
             ("dqn.n_envs", self.n_envs),
             ("dqn.batch_size", self.batch_size),
             ("dqn.target_every_steps", self.target_every_steps),
@@ -665,7 +700,45 @@ impl DqnConfig {
             share(field, v)?;
         }
         non_negative("dqn.alpha", self.alpha)?;
-        non_negative("dqn.weight_decay", self.weight_decay)
+        non_negative("dqn.weight_decay", self.weight_decay)?;
+        // Nothing is learned before the buffer holds `max(learning_starts, batch_size)`
+        // transitions: it must be able to.
+        for (field, v) in [("dqn.learning_starts", self.learning_starts), ("dqn.batch_size", self.batch_size)] {
+            if v > self.replay_capacity {
+                return Err(ConfigError::new(
+                    field,
+                    v,
+                    &format!(
+                        "at most dqn.replay_capacity ({}): nothing is learned before the buffer holds that many transitions",
+                        self.replay_capacity
+                    ),
+                ));
+            }
+        }
+        self.check_learns("dqn.updates", self.updates)
+    }
+
+    /// The first update that learns: the buffer gains `n_envs` transitions per update and the
+    /// first gradient step waits for `max(learning_starts, batch_size)` of them.
+    pub fn first_learning_update(&self) -> usize {
+        self.learning_starts.max(self.batch_size).div_ceil(self.n_envs.max(1)).max(1)
+    }
+
+    /// `updates` (of the field `field`) must reach [`Self::first_learning_update`].
+    pub fn check_learns(&self, field: &str, updates: usize) -> Result<(), ConfigError> {
+        let first = self.first_learning_update();
+        if updates < first {
+            return Err(ConfigError::new(
+                field,
+                updates,
+                &format!(
+                    "at least {first} updates: learning starts once the buffer holds max(dqn.learning_starts, dqn.batch_size) = {} transitions, dqn.n_envs = {} per update",
+                    self.learning_starts.max(self.batch_size),
+                    self.n_envs
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -692,7 +765,19 @@ impl DetectorConfig {
                 "a divisor of detector.fpn_channels",
             ));
         }
+        at_least_one("detector.epochs", self.epochs)?;
         at_least_one("detector.batch_size", self.batch_size)?;
+        at_least_one("detector.top_k_per_level", self.top_k_per_level)?;
+        at_least_one("detector.max_detections", self.max_detections)?;
+        for (field, v) in [
+            ("detector.focal_gamma", self.focal_gamma),
+            ("detector.weight_decay", self.weight_decay),
+            ("detector.grad_clip_norm", self.grad_clip_norm),
+        ] {
+            non_negative(field, v)?;
+        }
+        in_range("detector.score_threshold", self.score_threshold, 0.0..=1.0, "a score in [0, 1]")?;
+        in_range("detector.nms_iou", self.nms_iou, 0.0..=1.0, "an IoU in [0, 1]")?;
         in_range("detector.ema_decay", self.ema_decay, 0.0..1.0, "a decay in [0, 1) (0 = no moving average)")?;
         for (field, v) in [
             ("detector.learning_rate", self.learning_rate),
@@ -705,6 +790,7 @@ impl DetectorConfig {
         }
         for (field, v) in [
             ("detector.hflip_probability", self.hflip_probability),
+            ("detector.photometric_jitter", self.photometric_jitter),
             ("detector.focal_alpha", self.focal_alpha),
             ("detector.final_lr_fraction", self.final_lr_fraction),
             ("detector.scale_jitter", self.scale_jitter),
@@ -820,6 +906,84 @@ mod tests {
             spoil(&mut c);
             assert_eq!(c.validate().unwrap_err().to_string(), format!("config field {message}"));
         }
+    }
+
+    #[test]
+    fn degenerate_settings_are_refused_naming_the_field() {
+        // A change that makes a run do nothing (or nothing sensible), and the field it must name.
+        type Spoil = fn(&mut ExperimentConfig);
+        let cases: Vec<(Spoil, &str)> = vec![
+            (|c| c.bc.epochs = 0, "bc.epochs"),
+            (|c| c.detector.epochs = 0, "detector.epochs"),
+            (|c| c.ablate.bc_epochs = 0, "ablate.bc_epochs"),
+            (|c| c.dqn.updates = 0, "dqn.updates"),
+            (|c| c.dccl.updates = 0, "dccl.updates"),
+            (|c| c.ablate.dqn_updates = 0, "ablate.dqn_updates"),
+            (|c| c.ablate.finetune_updates = 0, "ablate.finetune_updates"),
+            (|c| c.dqn.max_steps = 0, "dqn.max_steps"),
+            (|c| c.dqn.learning_starts = c.dqn.replay_capacity + 1, "dqn.learning_starts"),
+            (|c| c.dqn.batch_size = c.dqn.replay_capacity + 1, "dqn.batch_size"),
+            // 62 updates of 16 transitions never reach learning_starts = 1000.
+            (|c| c.dqn.updates = 62, "dqn.updates"),
+            (|c| c.dccl.updates = 10, "dccl.updates"),
+            (|c| c.ablate.finetune_updates = 62, "ablate.finetune_updates"),
+            (|c| c.detector.focal_gamma = -3.0, "detector.focal_gamma"),
+            (|c| c.detector.focal_gamma = f64::INFINITY, "detector.focal_gamma"),
+            (|c| c.detector.top_k_per_level = 0, "detector.top_k_per_level"),
+            (|c| c.detector.max_detections = 0, "detector.max_detections"),
+            (|c| c.detector.score_threshold = 1.5, "detector.score_threshold"),
+            (|c| c.detector.nms_iou = 2.0, "detector.nms_iou"),
+            (|c| c.detector.weight_decay = -1.0, "detector.weight_decay"),
+            (|c| c.detector.grad_clip_norm = f64::NAN, "detector.grad_clip_norm"),
+            (|c| c.detector.photometric_jitter = 3.0, "detector.photometric_jitter"),
+            (|c| c.detector.learning_rate = 0.0, "detector.learning_rate"),
+            (|c| c.detector.batch_size = 0, "detector.batch_size"),
+            (|c| c.bc.learning_rate = -1e-3, "bc.learning_rate"),
+            (|c| c.dqn.learning_rate = f64::NAN, "dqn.learning_rate"),
+            (|c| c.cache.batch_size = 0, "cache.batch_size"),
+            (|c| c.name = "..".into(), "name"),
+            (|c| c.name = ".".into(), "name"),
+            (|c| c.name = "".into(), "name"),
+            (|c| c.name = "a/b".into(), "name"),
+            (|c| c.name = "a\\b".into(), "name"),
+        ];
+        for (spoil, field) in cases {
+            let mut c = ExperimentConfig::default();
+            spoil(&mut c);
+            let err = c.validate().unwrap_err();
+            assert_eq!(err.field, field, "{err}");
+            assert!(err.to_string().starts_with(&format!("config field `{field}` = ")), "{err}");
+        }
+        // The boundaries themselves are fine: 63 updates of 16 reach 1000 transitions.
+        let mut c = ExperimentConfig::default();
+        c.dqn.updates = 63;
+        c.dqn.learning_starts = c.dqn.replay_capacity.min(1000);
+        c.detector.focal_gamma = 0.0;
+        c.name = "a.b".into();
+        c.validate().unwrap();
+        let msg = {
+            let mut c = ExperimentConfig::default();
+            c.dqn.updates = 62;
+            c.validate().unwrap_err().to_string()
+        };
+        assert!(msg.contains("at least 63 updates"), "{msg}");
+    }
+
+    #[test]
+    fn a_config_must_be_a_json_object() {
+        for (text, found) in [("[]", "an array"), ("[\"smoke\", 0]", "an array"), ("3", "a number"), ("null", "null")] {
+            let msg = format!("{:#}", ExperimentConfig::from_json(text).unwrap_err());
+            assert!(msg.contains("expected a JSON object") && msg.contains(found), "{text}: {msg}");
+        }
+        let root = tempfile::tempdir().unwrap();
+        let path = root.path().join("exp.json");
+        std::fs::write(&path, "[\"x\"]").unwrap();
+        let msg = format!("{:#}", ExperimentConfig::load(&path).unwrap_err());
+        assert!(msg.contains("exp.json") && msg.contains("expected a JSON object"), "{msg}");
+        std::fs::write(&path, r#"{"dqn": {"gamma": NaN}}"#).unwrap();
+        let msg = format!("{:#}", ExperimentConfig::load(&path).unwrap_err());
+        assert!(msg.contains("exp.json") && msg.contains(crate::fsutil::NON_FINITE_HINT), "{msg}");
+        ExperimentConfig::from_json("{}").unwrap();
     }
 
     #[test]
