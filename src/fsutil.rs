@@ -43,14 +43,29 @@ pub fn write_json_atomic<T: serde::Serialize + ?Sized>(path: &Path, value: &T) -
     write_atomic(path, &bytes)
 }
 
-/// Reads and parses the JSON file `path`; errors name the file and the offending key.
+/// Reads and parses the JSON file `path`; errors name the file and the offending key (and
+/// give [`non_finite_hint`]).
 pub fn read_json_file<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     let de = &mut serde_json::Deserializer::from_slice(&bytes);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let at = e.path().to_string();
-        anyhow::anyhow!("parsing {}: at `{at}`: {}", path.display(), e.into_inner())
+        let inner = e.into_inner();
+        let hint = if inner.is_syntax() { non_finite_hint(&bytes) } else { String::new() };
+        anyhow::anyhow!("parsing {}: at `{at}`: {inner}{hint}", path.display())
     })
+}
+
+/// What [`non_finite_hint`] adds to a JSON error.
+pub const NON_FINITE_HINT: &str = "NaN and Infinity are not JSON numbers: every number must be finite \
+     (Python's json.dump writes them unless allow_nan=False)";
+
+/// For the syntax error of a JSON file: ` (`[`NON_FINITE_HINT`]`)` when its bytes hold `NaN`
+/// or `Infinity` (as Python's `json.dump` writes them), else nothing. Every JSON input
+/// (dataset files, configs, `aod map`'s inputs, artifacts) adds it.
+pub fn non_finite_hint(bytes: &[u8]) -> String {
+    let has = |word: &[u8]| bytes.windows(word.len()).any(|w| w == word);
+    if has(b"NaN") || has(b"Infinity") { format!(" ({NON_FINITE_HINT})") } else { String::new() }
 }
 
 /// FNV-1a (64 bit) over the bytes of `paths` in order, as 16 hex digits: a fingerprint that
@@ -179,6 +194,19 @@ mod tests {
         assert_eq!(checksum_files(std::slice::from_ref(&a)).unwrap(), "af63dc4c8601ec8c");
         std::fs::write(&b, "b").unwrap();
         assert_ne!(checksum_files(&[a.clone(), b.clone()]).unwrap(), checksum_files(&[b, a]).unwrap());
+    }
+
+    #[test]
+    fn json_errors_hint_at_nan_and_infinity() {
+        assert_eq!(non_finite_hint(br#"{"a": 1}"#), "");
+        for text in [r#"{"a": NaN}"#, r#"[Infinity]"#, r#"{"b": -Infinity}"#] {
+            assert_eq!(non_finite_hint(text.as_bytes()), format!(" ({NON_FINITE_HINT})"), "{text}");
+        }
+        let root = tempfile::tempdir().unwrap();
+        let p = root.path().join("x.json");
+        std::fs::write(&p, r#"{"v": [1.0, NaN]}"#).unwrap();
+        let err = read_json_file::<serde_json::Value>(&p).unwrap_err().to_string();
+        assert!(err.contains("x.json") && err.contains("NaN and Infinity are not JSON numbers"), "{err}");
     }
 
     #[test]

@@ -56,12 +56,7 @@ pub fn read_coco_json<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {what} {}", path.display()))?;
     let de = &mut serde_json::Deserializer::from_str(&text);
     serde_path_to_error::deserialize(de).map_err(|e| {
-        // Python's json.dump writes NaN and Infinity, which JSON does not have.
-        let hint = if text.contains("NaN") || text.contains("Infinity") {
-            " (NaN and Infinity are not JSON numbers: every score and box value must be finite)"
-        } else {
-            ""
-        };
+        let hint = if e.inner().is_syntax() { crate::fsutil::non_finite_hint(text.as_bytes()) } else { String::new() };
         anyhow::anyhow!("{what} {}: at `{}`: {}{hint}", path.display(), e.path(), e.inner())
     })
 }

@@ -49,7 +49,11 @@ fn read_json<T: serde::de::DeserializeOwned>(root: &Path, file: &str) -> Result<
             return Err(DatasetError::Read { file: file.into(), error });
         }
     };
-    let syntax = |e: serde_json::Error| DatasetError::JsonSyntax { file: file.into(), message: e.to_string() };
+    // Python's json.dump writes NaN and Infinity, which JSON does not have: say so.
+    let syntax = |e: serde_json::Error| DatasetError::JsonSyntax {
+        file: file.into(),
+        message: format!("{e}{}", crate::fsutil::non_finite_hint(&bytes)),
+    };
     let mut de = serde_json::Deserializer::from_slice(&bytes);
     let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
         let path = e.path().to_string();
@@ -120,6 +124,12 @@ fn decode_image_file(root: &Path, file_name: &str, shape: &ImageShape) -> Result
         });
     }
     Ok(decoded)
+}
+
+/// Reads `root`'s `split.json` alone, unchecked against the scenarios (for a stage that needs
+/// only its lists; [`Dataset::load`] checks it).
+pub fn read_split(root: &Path) -> Result<SplitFile, DatasetError> {
+    read_json(root, SPLIT_FILE)
 }
 
 impl Dataset {
@@ -347,6 +357,28 @@ mod tests {
         let good = serde_json::to_string(&c).unwrap();
         std::fs::write(dir.path().join(ANNOTATIONS_FILE), format!("{good} x")).unwrap();
         assert!(matches!(Dataset::load(dir.path()).unwrap_err(), DatasetError::JsonSyntax { .. }));
+    }
+
+    #[test]
+    fn nan_and_infinity_get_the_hint_that_json_has_neither() {
+        let dir = tempfile::tempdir().unwrap();
+        let c = coco(&["a", "b"]);
+        write(dir.path(), &c, &split());
+        // As Python's json.dump writes a NaN visibility and an infinite box value.
+        let good = serde_json::to_string_pretty(&c).unwrap();
+        for bad in [good.replacen("\"visibility\": 0.5", "\"visibility\": NaN", 1), good.replacen("4.0", "Infinity", 1)]
+        {
+            assert_ne!(bad, good);
+            std::fs::write(dir.path().join(ANNOTATIONS_FILE), &bad).unwrap();
+            let err = Dataset::load(dir.path()).unwrap_err();
+            assert!(matches!(err, DatasetError::JsonSyntax { .. }), "{err}");
+            let msg = err.to_string();
+            assert!(msg.starts_with("annotations.json: invalid JSON: "), "{msg}");
+            assert!(msg.contains("line ") && msg.contains(crate::fsutil::NON_FINITE_HINT), "{msg}");
+        }
+        // Other syntax errors get no hint.
+        std::fs::write(dir.path().join(ANNOTATIONS_FILE), "{\"images\": [").unwrap();
+        assert!(!Dataset::load(dir.path()).unwrap_err().to_string().contains("NaN"));
     }
 
     #[test]
