@@ -251,6 +251,12 @@ pub fn heldout_stage(cfg: &ExperimentConfig, resume: bool, quiet: bool) -> Resul
     let ds = Dataset::load(&cfg.dataset.dir).with_context(|| {
         format!("invalid dataset {} (make it with `{}`)", cfg.dataset.dir.display(), crate::artifacts::MAKE_DATASET)
     })?;
+    crate::dataset::split::require_scenarios(
+        &ds.split,
+        &ds.root,
+        &[crate::dataset::split::SplitList::Train],
+        "`aod train --stage folds` deals the folds",
+    )?;
     let summary = train_folds(cfg, &ds, &cache, resume, quiet)?;
     Ok(HeldoutOutcome { summary: Some(summary), seconds: start.elapsed().as_secs_f64(), path })
 }

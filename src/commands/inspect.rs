@@ -3,6 +3,7 @@
 
 use crate::cli::{GlobalArgs, InspectArgs};
 use crate::dataset::Dataset;
+use crate::dataset::split::{SplitList, require_scenarios};
 use crate::dataset::stats::{DatasetStats, dataset_stats};
 use anyhow::{Context, Result};
 use serde::Serialize;
@@ -25,6 +26,15 @@ pub fn run(global: &GlobalArgs, args: &InspectArgs) -> Result<()> {
     let pb = crate::progress::bar(0, "decoding", global.quiet);
     let ds = Dataset::load_with_progress(&dir, &pb).with_context(|| format!("invalid dataset {}", dir.display()))?;
     let stats = dataset_stats(&ds);
+    // Valid, but the stages that need a split will refuse it: say so now.
+    for (list, needed_by) in [
+        (SplitList::Train, "the detector, the experts and the policies learn"),
+        (SplitList::Test, "the evaluation and every test figure are measured"),
+    ] {
+        if let Err(e) = require_scenarios(&ds.split, &dir, &[list], needed_by) {
+            eprintln!("warning: {e}");
+        }
+    }
     let report = Report { dataset: dir.display().to_string(), stats: &stats };
     let summary = format!(
         "{}: {} scenarios, {} images, {} instances; valid",

@@ -1,10 +1,57 @@
 //! The train/test split by scenario (the paper: 3:2), stratified by scenario kind so both
 //! halves see urban, town and rural scenes.
 
-use super::coco::SplitFile;
+use super::coco::{SPLIT_FILE, SplitFile};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
+use std::path::Path;
+
+/// One list of `split.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SplitList {
+    /// `train`: the scenarios the detector and the policies learn on.
+    Train,
+    /// `test`: the scenarios every figure is measured on.
+    Test,
+}
+
+impl SplitList {
+    /// The list's key in `split.json`.
+    pub fn key(self) -> &'static str {
+        match self {
+            SplitList::Train => "train",
+            SplitList::Test => "test",
+        }
+    }
+
+    /// Its scenarios in `split`.
+    pub fn scenarios(self, split: &SplitFile) -> &[String] {
+        match self {
+            SplitList::Train => &split.train,
+            SplitList::Test => &split.test,
+        }
+    }
+}
+
+/// `Ok` when each of `lists` of `split` (the dataset `root`'s `split.json`) names a scenario;
+/// else an error naming the file, the empty list and `needed_by` (who needs it, e.g. "`aod
+/// astar-experts` plans"). A split that loads may be empty (`aod dataset inspect` accepts it):
+/// the stages that need one check it before any work.
+pub fn require_scenarios(split: &SplitFile, root: &Path, lists: &[SplitList], needed_by: &str) -> anyhow::Result<()> {
+    for &list in lists {
+        if list.scenarios(split).is_empty() {
+            anyhow::bail!(
+                "{}: `{}` is empty, but {needed_by} on the {} scenarios: list at least one scenario in `{}`",
+                root.join(SPLIT_FILE).display(),
+                list.key(),
+                list.key(),
+                list.key()
+            );
+        }
+    }
+    Ok(())
+}
 
 /// Splits `scenarios` (name, kind) so that `round(n * train_fraction)` of them train (but at
 /// least one on each side when there are two or more).
@@ -88,6 +135,23 @@ mod tests {
         }
         let one = split_scenarios(&[("a".into(), "urban".into())], 0.6, 0);
         assert_eq!((one.train.len(), one.test.len()), (1, 0));
+    }
+
+    #[test]
+    fn empty_lists_are_named_with_the_file_and_who_needs_them() {
+        let split = SplitFile { train: vec![], test: vec!["a".into()] };
+        let root = Path::new("data");
+        require_scenarios(&split, root, &[SplitList::Test], "x").unwrap();
+        let msg = require_scenarios(&split, root, &[SplitList::Test, SplitList::Train], "`aod astar-experts` plans")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            msg,
+            format!(
+                "{}: `train` is empty, but `aod astar-experts` plans on the train scenarios: list at least one scenario in `train`",
+                root.join("split.json").display()
+            )
+        );
     }
 
     #[test]

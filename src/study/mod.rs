@@ -73,6 +73,12 @@ pub fn run_study(
     let (plans, columns, note) = plans(cfg, &base, study);
     let levels = plans.iter().map(|p| p.cfg.policy.feature_levels).max().unwrap_or(1);
     let rl = RlData::load(cfg, levels, quiet)?;
+    crate::dataset::split::require_scenarios(
+        &rl.ds.split,
+        &rl.ds.root,
+        &[crate::dataset::split::SplitList::Test],
+        "`aod ablate` evaluates every row",
+    )?;
     let det = TrainedDetector::load(&run.detector().dir)?;
     let started = std::time::Instant::now();
     let mut rows = Vec::new();

@@ -58,6 +58,13 @@ impl RlData {
         };
         let matrix = MapMatrix::load(&matrix_path)?;
         let ds = load_dataset(cfg, quiet)?;
+        // NOTE: an empty `train` would leave no scenario to learn on (nor to hold out).
+        crate::dataset::split::require_scenarios(
+            &ds.split,
+            &ds.root,
+            &[crate::dataset::split::SplitList::Train],
+            "`aod astar-experts`, `aod train --stage dqn` and `--stage dccl`, and `aod ablate` learn",
+        )?;
         let data = WorldData::load(&ds, &cache, &matrix, &detections_path)?;
         // The validation slice: evenly spread training scenarios (at least one).
         let pos = |names: &[String]| -> Vec<usize> {
