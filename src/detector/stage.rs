@@ -6,7 +6,8 @@ use super::train::{DetectorMetrics, TrainReport, evaluate_detector, train_detect
 use crate::artifacts::{DetectorFiles, MAKE_DATASET};
 use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
-use anyhow::{Context, Result};
+use crate::dataset::split::{SplitList, require_scenarios};
+use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
 
 /// What the detector stage made.
@@ -47,6 +48,23 @@ pub fn detector_stage(
 ) -> Result<DetectorOutcome> {
     let ds = Dataset::load(&cfg.dataset.dir)
         .with_context(|| format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", cfg.dataset.dir.display()))?;
+    // Before anything is written: an empty split leaves nothing to train on or to score.
+    require_scenarios(&ds.split, &ds.root, &[SplitList::Train], "`aod train --stage detector` trains")?;
+    require_scenarios(&ds.split, &ds.root, &[SplitList::Test], "`aod train --stage detector` scores the detector")?;
+    if let Some(max) = max_steps {
+        // NOTE: only whole epochs are saved; a budget inside the first would save no weights.
+        let n_images: usize =
+            ds.scenarios.iter().filter(|s| ds.split.train.contains(&s.name)).map(|s| s.images.len()).sum();
+        let per_epoch = n_images.div_ceil(cfg.detector.batch_size);
+        if max < per_epoch {
+            bail!(
+                "--max-steps {max} ends inside the detector's first epoch, and only whole epochs are saved: an \
+                 epoch is {per_epoch} steps ({n_images} training images, detector.batch_size {}); pass \
+                 --max-steps {per_epoch} or more",
+                cfg.detector.batch_size
+            );
+        }
+    }
     let files = out.as_deref().map_or_else(|| cfg.run().detector(), DetectorFiles::new);
     let classes: Vec<&str> = ds.categories.iter().map(|c| c.name.as_str()).collect();
     crate::fsutil::write_json_atomic(&files.classes(), &classes)?;

@@ -8,12 +8,13 @@ use super::dqn::{DqnReport, RlSpec, train_dqn};
 use crate::artifacts::{MAKE_EXPERTS, PolicyFiles, TrainedPolicy};
 use crate::cache::checked_cache;
 use crate::config::{ExperimentConfig, PolicyConfig};
+use crate::dataset::split::{SplitList, require_scenarios};
 use crate::eval::EvalWorld;
 use crate::planning::ExpertPath;
 use crate::policy::input::FeatureTable;
 use crate::policy::{Policy, load_policy};
 use crate::seeds::{DCCL_DEVICE, DQN_DEVICE, mix_seed};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
 /// Where and how long a training stage runs (the flags of `aod train`).
@@ -44,12 +45,29 @@ pub fn read_experts(path: &Path) -> Result<Vec<ExpertPath>> {
 /// behaviour cloning; returns the report and the metrics file.
 pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(BcReport, PathBuf)> {
     let cache = checked_cache(cfg, cfg.policy.feature_levels)?;
+    // The cache matched the dataset, split included: its `train` must hold a scenario.
+    let split = crate::dataset::load::read_split(&cfg.dataset.dir)
+        .with_context(|| format!("invalid dataset {}", cfg.dataset.dir.display()))?;
+    require_scenarios(&split, &cfg.dataset.dir, &[SplitList::Train], "`aod train --stage bc` clones the experts")?;
     let experts = read_experts(&cfg.run().experts())?;
     let table = FeatureTable::for_policy(&cache, &cfg.policy)?;
     let grid = &cache.header.grid;
     let pos = |name: &str| cache.header.scenarios.iter().position(|s| s == name);
     let train = expert_samples(&experts, "train", grid, &pos)?;
     let test = expert_samples(&experts, "test", grid, &pos)?;
+    if let Some(max) = opts.max_steps {
+        // NOTE: only whole epochs are saved; a budget inside the first would save no weights.
+        let per_epoch = train.len().div_ceil(cfg.bc.batch_size);
+        if max < per_epoch {
+            anyhow::bail!(
+                "--max-steps {max} ends inside behaviour cloning's first epoch, and only whole epochs are saved: \
+                 an epoch is {per_epoch} steps ({} expert steps, bc.batch_size {}); pass --max-steps {per_epoch} \
+                 or more",
+                train.len(),
+                cfg.bc.batch_size
+            );
+        }
+    }
     let files = opts.policy_files(cfg, TrainedPolicy::Bc);
     let (_, report) = train_bc(cfg, &table, grid, &train, &test, &files, opts.resume, opts.max_steps, quiet)?;
     crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
@@ -59,6 +77,7 @@ pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Res
 /// `aod train --stage dqn`: Double DQN from the finished behaviour-cloning policy over the
 /// environment; returns the report and the metrics file.
 pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(DqnReport, PathBuf)> {
+    check_dqn_budget(cfg, opts)?;
     let bc = cfg.run().policy(TrainedPolicy::Bc);
     bc.require_finished(TrainedPolicy::Bc.make_with())?;
     // The policy keeps the inputs it was cloned with.
@@ -69,6 +88,23 @@ pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Re
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DQN_DEVICE]));
     let (start, _) = load_policy(&bc.dir, &table, &rl.cache.header.grid, &device)?;
     rl_stage(&cfg, &rl, &table, start, RlSpec::paper, &opts.policy_files(&cfg, TrainedPolicy::Dqn), opts, quiet)
+}
+
+/// Refuses, before any work, a `--max-steps` that stops DQN before its first learning update
+/// (`dqn.updates` itself was checked with the config): the policy would be its start.
+fn check_dqn_budget(cfg: &ExperimentConfig, opts: &TrainOptions) -> Result<()> {
+    let q = &cfg.dqn;
+    let first = q.first_learning_update();
+    if let Some(max) = opts.max_steps.filter(|&m| m < first) {
+        anyhow::bail!(
+            "--max-steps {max} stops DQN before its first learning update, {first}: the replay buffer gains \
+             dqn.n_envs = {} transitions per update and learning starts at max(dqn.learning_starts, \
+             dqn.batch_size) = {}; pass --max-steps {first} or more",
+            q.n_envs,
+            q.learning_starts.max(q.batch_size)
+        );
+    }
+    Ok(())
 }
 
 /// Double DQN of `start` over `rl`'s environment with the reward and loss `spec` gives, into
@@ -105,6 +141,7 @@ pub fn dccl_config(cfg: &ExperimentConfig) -> ExperimentConfig {
 /// report and the metrics file.
 pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(DqnReport, PathBuf)> {
     let cfg = dccl_config(cfg);
+    check_dqn_budget(&cfg, opts)?;
     let rl = RlData::load(&cfg, cfg.policy.feature_levels, quiet)?;
     let table = FeatureTable::for_policy(&rl.cache, &cfg.policy)?;
     let grid = &rl.cache.header.grid;
