@@ -88,9 +88,9 @@ pub struct AblateArgs {
     /// Which study.
     #[arg(long, value_enum)]
     pub study: crate::study::Study,
-    /// Moves an episode may take in the evaluation.
-    #[arg(long, default_value_t = 10)]
-    pub max_steps: usize,
+    /// Moves an episode may take in the evaluation (at least 1); default: the config's `dqn.max_steps`.
+    #[arg(long, value_parser = at_least_one)]
+    pub max_steps: Option<usize>,
     /// The study's folder; defaults to `runs/<experiment>/ablate/<study>`.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
@@ -102,11 +102,12 @@ pub struct AblateArgs {
 /// `aod eval`
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// Moves an episode may take before it is stopped.
-    #[arg(long, default_value_t = 10)]
-    pub max_steps: usize,
+    /// Moves an episode may take before it is stopped (at least 1); default: the config's
+    /// `dqn.max_steps` (the step cap T the policies trained with).
+    #[arg(long, value_parser = at_least_one)]
+    pub max_steps: Option<usize>,
     /// Policies to evaluate, comma-separated (original, random, oracle, dccl, bc, dqn); default:
-    /// the baselines and every trained policy whose training finished.
+    /// all of them, and every trained one must have finished training.
     #[arg(long, value_delimiter = ',')]
     pub policy: Option<Vec<String>>,
     /// Evaluate on another dataset of the same grid and classes (all its scenarios count as
@@ -198,8 +199,10 @@ pub struct TrainArgs {
     /// burn backend; overrides the config's `detector.backend`.
     #[arg(long, value_enum)]
     pub backend: Option<crate::backend::BackendKind>,
-    /// Stop after this many optimizer steps (for quick checks; the detector's and bc's epoch in progress is not checkpointed).
-    #[arg(long)]
+    /// Stop after this many optimizer steps, at least 1 (for quick checks; the detector's and bc's
+    /// epoch in progress is not saved, so they refuse a budget shorter than one epoch; DQN's
+    /// must reach its first learning update).
+    #[arg(long, value_parser = at_least_one)]
     pub max_steps: Option<usize>,
 }
 
@@ -294,4 +297,13 @@ pub struct PreviewArgs {
     /// Output PNG; defaults to `runs/<experiment>/preview/<scenario>.png`.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
+}
+
+/// Parses a count that must be at least 1 (a budget of 0 would do nothing).
+fn at_least_one(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(0) => Err("0 would do nothing: expected at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
 }

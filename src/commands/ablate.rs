@@ -6,7 +6,8 @@ use anyhow::Result;
 /// Runs `aod ablate`.
 pub fn run(global: &GlobalArgs, args: &AblateArgs) -> Result<()> {
     let cfg = super::load_config(global)?;
-    let o = crate::study::run_study(&cfg, args.study, args.out.clone(), args.max_steps, args.force, global.quiet)?;
+    let max_steps = args.max_steps.unwrap_or(cfg.dqn.max_steps);
+    let o = crate::study::run_study(&cfg, args.study, args.out.clone(), max_steps, args.force, global.quiet)?;
     print!("{}", o.table.markdown());
     println!(
         "ablate {}: {} rows ({} made, {} kept), {:.1} s; {}",

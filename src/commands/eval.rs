@@ -2,13 +2,14 @@
 //! `runs/<exp>/eval/results.json`; and the speed of the deployed loop.
 
 use crate::cli::{EvalArgs, GlobalArgs};
+use crate::config::ExperimentConfig;
 use crate::eval::{EvalOptions, evaluate};
 use anyhow::Result;
 
-/// The stage's options from the command line.
-pub fn options(args: &EvalArgs) -> EvalOptions {
+/// The stage's options from the command line (the step cap defaults to `cfg`'s `dqn.max_steps`).
+pub fn options(args: &EvalArgs, cfg: &ExperimentConfig) -> EvalOptions {
     EvalOptions {
-        max_steps: args.max_steps,
+        max_steps: args.max_steps.unwrap_or(cfg.dqn.max_steps),
         policies: args.policy.clone(),
         dataset: args.dataset.clone(),
         out: args.out.clone(),
@@ -22,7 +23,7 @@ pub fn options(args: &EvalArgs) -> EvalOptions {
 /// Runs `aod eval`.
 pub fn run(global: &GlobalArgs, args: &EvalArgs) -> Result<()> {
     let cfg = super::load_config(global)?;
-    let out = evaluate(&cfg, &options(args), global.quiet)?;
+    let out = evaluate(&cfg, &options(args, &cfg), global.quiet)?;
     if let Some((dir, outcome)) = &out.cache {
         outcome.print(dir);
     }

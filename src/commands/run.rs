@@ -10,10 +10,12 @@ use std::path::{Path, PathBuf};
 pub fn run(global: &GlobalArgs, args: &RunArgs) -> Result<()> {
     let mut cfg = super::load_config(global)?;
     if let Some(out) = &args.out {
-        let name = out.file_name().and_then(|n| n.to_str()).context("--out names a run folder")?;
+        let name = out.file_name().and_then(|n| n.to_str()).with_context(|| {
+            format!("--out {}: expected a run folder, whose last component names the experiment", out.display())
+        })?;
         cfg.name = name.to_string();
         cfg.runs_dir = out.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
-        cfg.validate()?;
+        cfg.validate().with_context(|| format!("--out {}", out.display()))?;
     }
     let s = run_all(&cfg, args.from, global.quiet)?;
     let run = cfg.run();

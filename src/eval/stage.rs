@@ -11,6 +11,7 @@ use crate::artifacts::{CacheFiles, EvalFiles, MAKE_CACHE, MAKE_DATASET, TrainedP
 use crate::cache::{CacheOutcome, FeatureCache, dataset_checksum, ensure_cache};
 use crate::config::{ExperimentConfig, PolicyConfig};
 use crate::dataset::Dataset;
+use crate::dataset::split::{SplitList, require_scenarios};
 use crate::detector::trained::TrainedDetector;
 use crate::matrix::MapMatrix;
 use crate::policy::input::FeatureTable;
@@ -29,7 +30,8 @@ pub const BASELINES: [&str; 3] = ["original", "random", "oracle"];
 pub struct EvalOptions {
     /// Moves an episode may take before it is stopped.
     pub max_steps: usize,
-    /// The policies by name; `None`: the baselines and every finished trained policy.
+    /// The policies by name; `None`: the baselines and every trained policy (each must have
+    /// finished training: a missing one is an error, never a dropped row).
     pub policies: Option<Vec<String>>,
     /// Another dataset of the same grid and classes (all its scenarios count as test).
     pub dataset: Option<PathBuf>,
@@ -113,31 +115,9 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     let out = EvalFiles::new(&opts.out.clone().unwrap_or_else(|| run.eval().dir));
     let det = TrainedDetector::load(&run.detector().dir)?;
 
-    // Which policies: the baselines and every finished trained one, or the named ones.
-    let trained: Vec<TrainedPolicy> = TrainedPolicy::ALL.into_iter().filter(|&p| run.policy(p).is_finished()).collect();
-    let names: Vec<String> = match &opts.policies {
-        Some(list) => list.iter().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect(),
-        None => BASELINES.iter().map(|s| s.to_string()).chain(trained.iter().map(|p| p.name().to_string())).collect(),
-    };
-    for n in &names {
-        if BASELINES.contains(&n.as_str()) {
-            continue;
-        }
-        match TrainedPolicy::from_name(n) {
-            Some(p) => {
-                run.policy(p).require_finished(p.make_with()).with_context(|| format!("policy `{n}` is not trained"))?
-            }
-            None => bail!(
-                "unknown policy `{n}`: expected one of {}",
-                BASELINES
-                    .iter()
-                    .copied()
-                    .chain(TrainedPolicy::ALL.map(TrainedPolicy::name))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-        }
-    }
+    // Which policies: the named ones, or the baselines and every trained one.
+    let names = policy_names(opts.policies.as_deref())?;
+    require_trained(&run, &names, opts.policies.is_none())?;
     // The inputs the evaluated trained policies read.
     let mut policy_inputs: HashMap<TrainedPolicy, PolicyConfig> = HashMap::new();
     for n in &names {
@@ -182,6 +162,9 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
 
     let data = WorldData::load(&ds, &cache, &matrix, &cache_files.detections())?;
     let n = grid.len();
+    if split == "test" {
+        require_scenarios(&ds.split, &ds.root, &[SplitList::Test], "`aod eval` rolls out every policy")?;
+    }
     let scenarios: Vec<usize> =
         (0..ds.scenarios.len()).filter(|&k| split == "all" || ds.split.test.contains(&ds.scenarios[k].name)).collect();
     if scenarios.is_empty() {
@@ -279,6 +262,55 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     let path = out.results();
     crate::fsutil::write_json_atomic(&path, &results)?;
     Ok(EvalOutput { results, path, cache: built, recorded })
+}
+
+/// Every policy name: the baselines, then the trained policies in table order.
+fn all_policy_names() -> Vec<&'static str> {
+    BASELINES.iter().copied().chain(TrainedPolicy::ALL.map(TrainedPolicy::name)).collect()
+}
+
+/// The policies to evaluate: `list` (trimmed, each known), or every policy.
+fn policy_names(list: Option<&[String]>) -> Result<Vec<String>> {
+    let Some(list) = list else {
+        return Ok(all_policy_names().into_iter().map(String::from).collect());
+    };
+    let names: Vec<String> = list.iter().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect();
+    if names.is_empty() {
+        bail!("--policy names no policy: expected some of {}", all_policy_names().join(", "));
+    }
+    for n in &names {
+        if !all_policy_names().contains(&n.as_str()) {
+            bail!("unknown policy `{n}`: expected one of {}", all_policy_names().join(", "));
+        }
+    }
+    Ok(names)
+}
+
+/// `Ok` when every trained policy among `names` finished training in `run`; else one error
+/// that lists each missing one with the command that makes it. `by_default`: the names are
+/// the default set (no `--policy`), and the error says how to evaluate the others.
+fn require_trained(run: &crate::artifacts::RunDir, names: &[String], by_default: bool) -> Result<()> {
+    let mut missing = Vec::new();
+    let mut ready = Vec::new();
+    for n in names {
+        match TrainedPolicy::from_name(n) {
+            Some(p) => match run.policy(p).require_finished(p.make_with()) {
+                Ok(()) => ready.push(n.as_str()),
+                Err(e) => missing.push(format!("policy `{n}` has no finished checkpoint: {e}")),
+            },
+            None => ready.push(n.as_str()),
+        }
+    }
+    if missing.is_empty() {
+        return Ok(());
+    }
+    let asked = if by_default { "every policy is evaluated unless --policy names some" } else { "named by --policy" };
+    let others = if ready.is_empty() {
+        String::new()
+    } else {
+        format!("; or evaluate the others alone with `--policy {}`", ready.join(","))
+    };
+    bail!("{} ({asked}){others}", missing.join("; "))
 }
 
 /// Checks that `cache` was built from `ds`'s scenarios, in order.

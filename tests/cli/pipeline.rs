@@ -120,15 +120,34 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(!td.join("runs/smoke/stages/dqn.json").exists(), "a killed stage is not stamped done");
-    // A killed DQN is never evaluated as `dqn`: its start weights are not a finished policy.
+    // A killed DQN is never evaluated as `dqn` (its start weights are not a finished policy),
+    // and its row is never dropped silently: the default set is every policy.
+    td.aod(&["--config", SMOKE, "-q", "eval", "--speed-episodes", "0", "--out", "eval-killed"]).fails_with(&[
+        "policy `dqn` has no finished checkpoint",
+        "not finished",
+        "aod train --stage dqn",
+        "--policy original,random,oracle,dccl,bc",
+    ]);
+    assert!(!td.join("eval-killed/results.json").exists());
     let out = td
-        .aod(&["--config", SMOKE, "-q", "eval", "--speed-episodes", "0", "--out", "eval-killed"])
+        .aod(&[
+            "--config",
+            SMOKE,
+            "-q",
+            "eval",
+            "--policy",
+            "original,random,oracle,dccl,bc",
+            "--speed-episodes",
+            "0",
+            "--out",
+            "eval-killed",
+        ])
         .success()
         .to_string();
     assert!(!out.lines().any(|l| l.starts_with("dqn")), "{out}");
     assert!(out.lines().any(|l| l.starts_with("bc")), "{out}");
     td.aod(&["--config", SMOKE, "-q", "eval", "--policy", "dqn", "--out", "eval-killed"]).fails_with(&[
-        "policy `dqn` is not trained",
+        "policy `dqn` has no finished checkpoint",
         "not finished",
         "aod train --stage dqn",
     ]);
