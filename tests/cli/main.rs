@@ -2,6 +2,7 @@
 //! Bad-input cases use hand-made datasets; `generate.rs` runs the built-in benchmark.
 
 mod cache;
+mod degenerate;
 mod generate;
 mod layering;
 mod map;
