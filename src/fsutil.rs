@@ -57,8 +57,7 @@ pub fn read_json_file<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> 
 }
 
 /// What [`non_finite_hint`] adds to a JSON error.
-pub const NON_FINITE_HINT: &str = "NaN and Infinity are not JSON numbers: every number must be finite \
-     (Python's json.dump writes them unless allow_nan=False)";
+pub const NON_FINITE_HINT: &str = "NaN and Infinity are not JSON numbers: every number must be finite; Python's json.dump writes them unless allow_nan=False";
 
 /// For the syntax error of a JSON file: ` (`[`NON_FINITE_HINT`]`)` when its bytes hold `NaN`
 /// or `Infinity` (as Python's `json.dump` writes them), else nothing. Every JSON input

@@ -49,10 +49,14 @@ fn read_json<T: serde::de::DeserializeOwned>(root: &Path, file: &str) -> Result<
             return Err(DatasetError::Read { file: file.into(), error });
         }
     };
-    // Python's json.dump writes NaN and Infinity, which JSON does not have: say so.
-    let syntax = |e: serde_json::Error| DatasetError::JsonSyntax {
-        file: file.into(),
-        message: format!("{e}{}", crate::fsutil::non_finite_hint(&bytes)),
+    // Where in the file (the JSON path, when there is one, and serde's line and column), and,
+    // since Python's json.dump writes NaN and Infinity, which JSON does not have, a hint.
+    let syntax = |e: serde_json::Error, path: &str| {
+        let at = if path.is_empty() || path == "." { String::new() } else { format!("at `{path}`: ") };
+        DatasetError::JsonSyntax {
+            file: file.into(),
+            message: format!("{at}{e}{}", crate::fsutil::non_finite_hint(&bytes)),
+        }
     };
     let mut de = serde_json::Deserializer::from_slice(&bytes);
     let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {
@@ -61,11 +65,11 @@ fn read_json<T: serde::de::DeserializeOwned>(root: &Path, file: &str) -> Result<
         if inner.is_data() {
             DatasetError::JsonContent { file: file.into(), path, message: inner.to_string() }
         } else {
-            syntax(inner)
+            syntax(inner, &path)
         }
     })?;
     // Trailing text after the value is a syntax error too.
-    de.end().map_err(syntax)?;
+    de.end().map_err(|e| syntax(e, ""))?;
     Ok(value)
 }
 
@@ -373,7 +377,7 @@ mod tests {
             let err = Dataset::load(dir.path()).unwrap_err();
             assert!(matches!(err, DatasetError::JsonSyntax { .. }), "{err}");
             let msg = err.to_string();
-            assert!(msg.starts_with("annotations.json: invalid JSON: "), "{msg}");
+            assert!(msg.starts_with("annotations.json: invalid JSON: at `annotations[0]."), "{msg}");
             assert!(msg.contains("line ") && msg.contains(crate::fsutil::NON_FINITE_HINT), "{msg}");
         }
         // Other syntax errors get no hint.
