@@ -6,8 +6,9 @@ use super::train::{DetectorMetrics, TrainReport, evaluate_detector, train_detect
 use crate::artifacts::{DetectorFiles, MAKE_DATASET, MAKE_DETECTOR};
 use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
+use crate::dataset::split::{SplitList, require_scenarios};
 use crate::outputs::Kind;
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use std::path::PathBuf;
 
 /// What the detector stage made.
@@ -53,6 +54,23 @@ pub fn detector_stage(
     let _lock = crate::outputs::begin_output_dir(&files.dir, Kind::Detector, MAKE_DETECTOR, &cfg.run(), force)?;
     let ds = Dataset::load(&cfg.dataset.dir)
         .with_context(|| format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", cfg.dataset.dir.display()))?;
+    // Before anything is written: an empty split leaves nothing to train on or to score.
+    require_scenarios(&ds.split, &ds.root, &[SplitList::Train], "`aod train --stage detector` trains")?;
+    require_scenarios(&ds.split, &ds.root, &[SplitList::Test], "`aod train --stage detector` scores the detector")?;
+    if let Some(max) = max_steps {
+        // NOTE: only whole epochs are saved; a budget inside the first would save no weights.
+        let n_images: usize =
+            ds.scenarios.iter().filter(|s| ds.split.train.contains(&s.name)).map(|s| s.images.len()).sum();
+        let per_epoch = n_images.div_ceil(cfg.detector.batch_size);
+        if max < per_epoch {
+            bail!(
+                "--max-steps {max} ends inside the detector's first epoch, and only whole epochs are saved: an \
+                 epoch is {per_epoch} steps ({n_images} training images, detector.batch_size {}); pass \
+                 --max-steps {per_epoch} or more",
+                cfg.detector.batch_size
+            );
+        }
+    }
     let classes: Vec<&str> = ds.categories.iter().map(|c| c.name.as_str()).collect();
     crate::fsutil::write_json_atomic(&files.classes(), &classes)?;
     let (model, train) =

@@ -10,6 +10,7 @@ use crate::cache::FeatureCache;
 use crate::cache::checked_cache;
 use crate::cache::heldout::heldout_id;
 use crate::config::{ExperimentConfig, PolicyConfig};
+use crate::dataset::split::{SplitList, require_scenarios};
 use crate::eval::EvalWorld;
 use crate::outputs::{Kind, WriterLock};
 use crate::planning::ExpertPath;
@@ -94,12 +95,29 @@ pub fn read_experts(path: &Path, cfg: &ExperimentConfig, cache: &FeatureCache) -
 /// behaviour cloning; returns the report and the metrics file.
 pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(BcReport, PathBuf)> {
     let cache = checked_cache(cfg, cfg.policy.feature_levels)?;
+    // The cache matched the dataset, split included: its `train` must hold a scenario.
+    let split = crate::dataset::load::read_split(&cfg.dataset.dir)
+        .with_context(|| format!("invalid dataset {}", cfg.dataset.dir.display()))?;
+    require_scenarios(&split, &cfg.dataset.dir, &[SplitList::Train], "`aod train --stage bc` clones the experts")?;
     let experts = read_experts(&cfg.run().experts(), cfg, &cache)?;
     let table = FeatureTable::for_policy(&cache, &cfg.policy)?;
     let grid = &cache.header.grid;
     let pos = |name: &str| cache.header.scenarios.iter().position(|s| s == name);
     let train = expert_samples(&experts, "train", grid, &pos)?;
     let test = expert_samples(&experts, "test", grid, &pos)?;
+    if let Some(max) = opts.max_steps {
+        // NOTE: only whole epochs are saved; a budget inside the first would save no weights.
+        let per_epoch = train.len().div_ceil(cfg.bc.batch_size);
+        if max < per_epoch {
+            anyhow::bail!(
+                "--max-steps {max} ends inside behaviour cloning's first epoch, and only whole epochs are saved: \
+                 an epoch is {per_epoch} steps ({} expert steps, bc.batch_size {}); pass --max-steps {per_epoch} \
+                 or more",
+                train.len(),
+                cfg.bc.batch_size
+            );
+        }
+    }
     let (files, _lock) = opts.begin(cfg, TrainedPolicy::Bc)?;
     let (_, report) = train_bc(cfg, &table, grid, &train, &test, &files, opts.resume, opts.max_steps, quiet)?;
     let experts = crate::fsutil::digest_file(&cfg.run().experts())?;
@@ -112,6 +130,7 @@ pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Res
 /// environment; returns the report and the metrics file.
 pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(DqnReport, PathBuf)> {
     refuse_resume(opts, "dqn")?;
+    check_dqn_budget(cfg, opts)?;
     let bc = cfg.run().policy(TrainedPolicy::Bc);
     bc.require_finished(TrainedPolicy::Bc.make_with())?;
     // The policy keeps the inputs it was cloned with.
@@ -134,6 +153,23 @@ fn refuse_resume(opts: &TrainOptions, stage: &str) -> Result<()> {
         anyhow::bail!(
             "--resume applies to the detector, folds and bc stages: {stage} starts over each time (it keeps no \
              optimizer or replay checkpoint); leave out --resume"
+        );
+    }
+    Ok(())
+}
+
+/// Refuses, before any work, a `--max-steps` that stops DQN before its first learning update
+/// (`dqn.updates` itself was checked with the config): the policy would be its start.
+fn check_dqn_budget(cfg: &ExperimentConfig, opts: &TrainOptions) -> Result<()> {
+    let q = &cfg.dqn;
+    let first = q.first_learning_update();
+    if let Some(max) = opts.max_steps.filter(|&m| m < first) {
+        anyhow::bail!(
+            "--max-steps {max} stops DQN before its first learning update, {first}: the replay buffer gains \
+             dqn.n_envs = {} transitions per update and learning starts at max(dqn.learning_starts, \
+             dqn.batch_size) = {}; pass --max-steps {first} or more",
+            q.n_envs,
+            q.learning_starts.max(q.batch_size)
         );
     }
     Ok(())
@@ -179,6 +215,7 @@ pub fn dccl_config(cfg: &ExperimentConfig) -> ExperimentConfig {
 pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(DqnReport, PathBuf)> {
     refuse_resume(opts, "dccl")?;
     let cfg = dccl_config(cfg);
+    check_dqn_budget(&cfg, opts)?;
     let rl = RlData::load(&cfg, cfg.policy.feature_levels, quiet)?;
     let table = FeatureTable::for_policy(&rl.cache, &cfg.policy)?;
     let grid = &rl.cache.header.grid;
