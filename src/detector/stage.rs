@@ -51,7 +51,6 @@ pub fn detector_stage(
     quiet: bool,
 ) -> Result<DetectorOutcome> {
     let files = out.as_deref().map_or_else(|| cfg.run().detector(), DetectorFiles::new);
-    let _lock = crate::outputs::begin_output_dir(&files.dir, Kind::Detector, MAKE_DETECTOR, &cfg.run(), force)?;
     let ds = Dataset::load(&cfg.dataset.dir)
         .with_context(|| format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", cfg.dataset.dir.display()))?;
     // Before anything is written: an empty split leaves nothing to train on or to score.
@@ -71,6 +70,8 @@ pub fn detector_stage(
             );
         }
     }
+    // What is at the output is checked (and the lock taken) once the inputs are known good.
+    let _lock = crate::outputs::begin_output_dir(&files.dir, Kind::Detector, MAKE_DETECTOR, &cfg.run(), force)?;
     let classes: Vec<&str> = ds.categories.iter().map(|c| c.name.as_str()).collect();
     crate::fsutil::write_json_atomic(&files.classes(), &classes)?;
     let (model, train) =

@@ -95,7 +95,9 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
     let m50_arg = m50.to_str().unwrap();
     td.aod(&["--config", config, "astar-experts", "--matrix", "runs/smoke/cache/map_matrix.json", "--out", m50_arg])
         .success();
-    let on_m: Vec<ExpertPath> = serde_json::from_slice(&std::fs::read(&m50).unwrap()).unwrap();
+    let on_m: aod::train::ExpertsFile = serde_json::from_slice(&std::fs::read(&m50).unwrap()).unwrap();
+    assert!(on_m.made_from.contains_key("matrix"), "planned over a --matrix file: {:?}", on_m.made_from);
+    let on_m = on_m.paths;
     assert!(on_m.iter().all(|p| (0..p.states.len()).all(|i| p.map[i] == m_of(p, i))));
     td.aod(&["--config", config, "astar-experts", "--matrix", "missing.json"]).fails_with(&["aod cache"]);
 }

@@ -196,8 +196,9 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
         "aod train --stage dqn",
     ]);
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
-    // dqn again, with the uninterrupted run's tensors: what reads it stays current.
-    assert!(out.contains("run: 10 stages (1 run, 9 up to date)"), "{out}");
+    // dqn again, with the uninterrupted run's tensors: what reads it stays current (the report
+    // runs again as the ablation table it showed is gone).
+    assert!(out.contains("run: 10 stages (2 run, 8 up to date)"), "{out}");
     assert_eq!(aod::training::tensor_digest(&weights).unwrap(), tensors, "the continued run's weights");
     assert_eq!(figures(&td), first, "the continued run gives the uninterrupted run's results");
 
