@@ -12,9 +12,11 @@ pub mod fsutil;
 pub mod logging;
 pub mod outputs;
 pub mod progress;
-pub mod provenance;
 pub mod seeds;
 pub mod training;
+
+// What a trained artifact was made from (weights digests use the training helpers).
+pub mod provenance;
 
 // The view space and the compute device.
 pub mod backend;

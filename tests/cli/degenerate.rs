@@ -137,10 +137,12 @@ fn every_command_on_an_empty_split_fails_cleanly_or_works() {
     td.aod(&["-c", "folds.json", "-q", "train", "--stage", "folds"]).fails_with(&[empty, "--stage folds"]);
     aod(&td, &["ablate", "--study", "layers"]).fails_with(&[empty]);
     aod(&td, &["run", "--out", "runs/fresh"]).fails_with(&[empty, "--stage detector"]);
-    // The evaluation needs only `test`: the baselines and the finished bc are evaluated.
-    let out =
-        aod(&td, &["eval", "--policy", "original,random,oracle,bc", "--speed-episodes", "0"]).success().to_string();
-    assert!(out.lines().any(|l| l.starts_with("bc")), "{out}");
+    // The evaluation needs only `test`: the baselines are evaluated. The split changed the
+    // dataset, so the cache was rebuilt, and bc, trained on the old cache, is refused.
+    aod(&td, &["eval", "--policy", "original,random,oracle,bc", "--speed-episodes", "0"])
+        .fails_with(&["runs/deg/policy-bc was made from another cache", "aod train --stage bc"]);
+    let out = aod(&td, &["eval", "--policy", "original,random,oracle", "--speed-episodes", "0"]).success().to_string();
+    assert!(out.lines().any(|l| l.starts_with("oracle")), "{out}");
     no_panic(&aod(&td, &["report"]));
     assert!(td.join("runs/deg/detector/metrics.json").exists(), "the refused detector stage kept the detector");
 
