@@ -51,6 +51,8 @@ pub fn detector_stage(
     quiet: bool,
 ) -> Result<DetectorOutcome> {
     let files = out.as_deref().map_or_else(|| cfg.run().detector(), DetectorFiles::new);
+    // The writer's lock first: a second writer stops here, before it reads anything.
+    let _lock = crate::outputs::lock_for(&files.dir, &cfg.run())?;
     let ds = Dataset::load(&cfg.dataset.dir)
         .with_context(|| format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", cfg.dataset.dir.display()))?;
     // Before anything is written: an empty split leaves nothing to train on or to score.
@@ -70,8 +72,8 @@ pub fn detector_stage(
             );
         }
     }
-    // What is at the output is checked (and the lock taken) once the inputs are known good.
-    let _lock = crate::outputs::begin_output_dir(&files.dir, Kind::Detector, MAKE_DETECTOR, &cfg.run(), force)?;
+    // What is at the output is checked and marked once the inputs are known good.
+    let _claim = crate::outputs::begin_output_dir(&files.dir, Kind::Detector, MAKE_DETECTOR, &cfg.run(), force)?;
     let classes: Vec<&str> = ds.categories.iter().map(|c| c.name.as_str()).collect();
     crate::fsutil::write_json_atomic(&files.classes(), &classes)?;
     let (model, train) =
