@@ -8,7 +8,8 @@
 //! when that stamp holds its fingerprint **and** every output exists with the recorded
 //! content; a current stage is skipped. So deleting or editing any artifact, image or
 //! annotation reruns its stage, and then exactly the stages that read what changed: a stage
-//! whose rerun gives the same bytes (a dataset rendered again) leaves its readers current.
+//! whose rerun gives the same content (a DQN trained again: weights compare by their tensors;
+//! a cache rebuilt) leaves its readers current.
 //!
 //! Before a stage starts, `stages/<stage>.started.json` records the fingerprint too: after a
 //! kill, the detector and behaviour cloning resume from their last epoch checkpoint when it
