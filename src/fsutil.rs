@@ -70,7 +70,8 @@ pub fn non_finite_hint(bytes: &[u8]) -> String {
 /// Hex digits kept of a BLAKE3 digest: 128 bits, ample to tell contents apart.
 const DIGEST_HEX: usize = 32;
 
-fn hex(hash: &blake3::Hash) -> String {
+/// A BLAKE3 hash as the digests here write it: its first 32 hex digits.
+pub fn hex(hash: &blake3::Hash) -> String {
     hash.to_hex()[..DIGEST_HEX].to_string()
 }
 

@@ -281,7 +281,7 @@ impl CacheWriter {
             self.header.n_records()
         );
         self.file.flush().map_err(|e| anyhow::anyhow!("writing {}: {e}", FEATURES_FILE))?;
-        let digest = self.hasher.finalize().to_hex()[..32].to_string();
+        let digest = crate::fsutil::hex(&self.hasher.finalize());
         self.header.files.insert(FEATURES_FILE.into(), digest);
         for name in others {
             self.header.files.insert((*name).into(), crate::fsutil::digest_file(&self.dir.join(name))?);

@@ -157,15 +157,23 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     pb.finish_and_clear();
     check_cache_matches(&ds, &cache, &cache_files)?;
     let grid = &ds.grid;
-    if !policy_inputs.is_empty() {
-        let own = FeatureCache::open(&run.cache().dir)?;
-        if own.header.grid != *grid || own.header.classes != cache.header.classes {
-            bail!(
-                "{} has another grid or other classes than the data the policies were trained on ({}); the policies cannot act on it",
-                ds_dir.display(),
-                cfg.dataset.dir.display()
-            );
-        }
+    // The run's own cache, which the policies were trained on: its header is enough (the one
+    // evaluated on, checked above, is that cache unless `--dataset`).
+    let own = if policy_inputs.is_empty() {
+        None
+    } else if cache_files.dir == run.cache().dir {
+        Some(cache.header.clone())
+    } else {
+        Some(crate::cache::CacheHeader::read(&run.cache().dir)?)
+    };
+    if let Some(own) = &own
+        && (own.grid != *grid || own.classes != cache.header.classes)
+    {
+        bail!(
+            "{} has another grid or other classes than the data the policies were trained on ({}); the policies cannot act on it",
+            ds_dir.display(),
+            cfg.dataset.dir.display()
+        );
     }
 
     let data = WorldData::load(&ds, &cache, &matrix, &cache_files.detections())?;
@@ -183,9 +191,7 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     // Roll out every policy.
     let device = crate::backend::device(cfg.detector.backend, cfg.seed);
     let mut loaded: HashMap<String, (Policy, FeatureTable)> = HashMap::new();
-    // The policies were trained on the run's own cache.
-    let own_id =
-        if policy_inputs.is_empty() { String::new() } else { crate::cache::CacheHeader::read(&run.cache().dir)?.id() };
+    let own_id = own.as_ref().map(|h| h.id()).unwrap_or_default();
     for (&p, inputs) in &policy_inputs {
         let table = FeatureTable::for_policy(&cache, inputs)?;
         let (policy, _) = load_policy(&run.policy(p).dir, &table, grid, &device, &[("cache", &own_id)], p.make_with())?;

@@ -142,7 +142,9 @@ pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Re
     let cache_id = rl.cache.header.id();
     let make_bc = TrainedPolicy::Bc.make_with();
     let (start, _) = load_policy(&bc.dir, &table, &rl.cache.header.grid, &device, &[("cache", &cache_id)], make_bc)?;
-    let start_digest = crate::provenance::check(&bc.dir, &[], make_bc)?.weights;
+    // Its weights' digest, just checked by `load_policy`.
+    let made: crate::provenance::MadeFrom = crate::fsutil::read_json_file(&bc.made_from())?;
+    let start_digest = made.weights;
     let (files, _lock) = opts.begin(&cfg, TrainedPolicy::Dqn)?;
     rl_stage(&cfg, &rl, &table, start, RlSpec::paper, &files, opts, Some(start_digest), quiet)
 }
