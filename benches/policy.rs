@@ -1,52 +1,191 @@
-//! Policy speed (the paper's Tables III and V): one decision at batch 1 and a batch of 256
-//! over the cache, for 1 and 5 FPN levels (a branch of the encoder per level), and one
-//! behaviour-cloning step at batch 16 (F_t and F_{t+1} encoded together).
-//! `cargo bench --bench policy`.
+//! Policy speed (the paper's Tables III and V) and the policy's training steps, each through the
+//! library function the training loops call, on a synthetic feature table of the default shape
+//! (64 x 16 x 20 per record, two scenarios of the CARLA-AOD grid):
+//! - `policy/decide_batch1_levels{1,5}`, `policy/decide_batch16`, `policy/decide_batch256`: one
+//!   decision (eval mode), at batch 1 for 1 and 5 FPN levels (a branch of the encoder per level);
+//! - `policy/encode_batch128`: the encoder alone on 128 records (embedding a table);
+//! - `policy/bc_step_batch16`: one behaviour-cloning step (`train::bc::bc_step`: F_t and
+//!   F_{t+1} encoded in one pass, L_BC + L_P, Adam with weight decay 0.01);
+//! - `policy/dqn_update_finetune_batch16`: one fine-tuned Double DQN update as `run_dqn` makes
+//!   it: the epsilon-greedy forward of 16 environments, then `train::dqn::learn` (the online
+//!   argmax on s', the target's values from its embeddings computed at the sync, the loss on
+//!   F_t and F_{t+1} in one pass, Adam); `..._target_encoded` encodes s' through the target
+//!   network every update instead (the loop before the target's embeddings were cached);
+//! - `policy/dqn_update_frozen_batch16`: the default frozen-encoder update (heads only).
+//!
+//! `RAYON_NUM_THREADS=N cargo bench --bench policy`; `tools/torch_policy_step.py --threads N`
+//! times the same steps in PyTorch.
 
 use aod::backend::{BackendKind, device, training_device};
+use aod::config::BcConfig;
+use aod::grid::{Action, ViewGrid};
+use aod::policy::input::{FeatureTable, Observation, push_history};
 use aod::policy::net::{HISTORY, Policy, PolicyInput};
-use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::activation::log_softmax;
+use aod::train::bc::{BcSample, bc_optimizer, bc_step};
+use aod::train::dqn::{Features, Learner, QModel, TargetNet, dqn_optimizer, embed_all, learn};
+use aod::train::replay::Transition;
+use burn::module::Module;
 use burn::tensor::{Device, Distribution, Tensor};
 use criterion::{Criterion, criterion_group, criterion_main};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+
+const CHANNELS: usize = 64;
+const HEIGHT: usize = 16;
+const WIDTH: usize = 20;
+const SCENARIOS: usize = 2;
 
 fn input(b: usize, channels: usize, dev: &Device) -> PolicyInput {
     PolicyInput {
-        features: Tensor::random([b, channels, 16, 20], Distribution::Normal(0.0, 1.0), dev),
+        features: Tensor::random([b, channels, HEIGHT, WIDTH], Distribution::Normal(0.0, 1.0), dev),
         boxes: Tensor::zeros([b, 100], dev),
         camera: Tensor::zeros([b, 29], dev),
         history: Tensor::zeros([b, HISTORY * 7], dev),
     }
 }
 
-fn bench_policy(c: &mut Criterion) {
+/// Two scenarios' records of standard-normal F_t and zero D_t.
+fn table(grid: &ViewGrid, rng: &mut StdRng) -> FeatureTable {
+    let records = SCENARIOS * grid.len();
+    let features: Vec<f32> = (0..records * CHANNELS * HEIGHT * WIDTH)
+        .map(|_| {
+            // Box-Muller: a standard normal from two uniforms.
+            let (u, v): (f32, f32) = (rng.random::<f32>().max(1e-7), rng.random());
+            (-2.0 * u.ln()).sqrt() * (std::f32::consts::TAU * v).cos()
+        })
+        .collect();
+    FeatureTable::from_parts((CHANNELS, HEIGHT, WIDTH), 100, features, vec![0.0; records * 100])
+}
+
+/// A random observation: a record, its state and a history of three random actions.
+fn observation(grid: &ViewGrid, rng: &mut StdRng) -> Observation {
+    let i = rng.random_range(0..grid.len());
+    let mut history = [None; HISTORY];
+    for _ in 0..HISTORY {
+        history = push_history(&history, Action::ALL[rng.random_range(0..Action::COUNT)]);
+    }
+    Observation {
+        record: rng.random_range(0..SCENARIOS) * grid.len() + i,
+        state: grid.state_at(i).expect("on the grid"),
+        history,
+    }
+}
+
+/// A random valid action from `obs` and the observation it leads to.
+fn transition(grid: &ViewGrid, obs: Observation, rng: &mut StdRng) -> (Action, Observation) {
+    let valid = grid.valid_actions(obs.state);
+    let choices: Vec<Action> = Action::ALL.into_iter().filter(|a| valid[a.index()]).collect();
+    let action = choices[rng.random_range(0..choices.len())];
+    let next_state = grid.step(obs.state, action).expect("a valid action");
+    let scenario_start = obs.record / grid.len() * grid.len();
+    let next = Observation {
+        record: scenario_start + grid.index_of(next_state).expect("on the grid"),
+        state: next_state,
+        history: push_history(&obs.history, action),
+    };
+    (action, next)
+}
+
+fn bench_inference(c: &mut Criterion) {
     let dev = device(BackendKind::Flex, 0);
     for levels in [1, 5] {
-        let p = Policy::new(&vec![64; levels], 100, 29, &dev);
-        let one = input(1, 64 * levels, &dev);
+        let p = Policy::new(&vec![CHANNELS; levels], 100, 29, &dev);
+        let one = input(1, CHANNELS * levels, &dev);
         c.bench_function(&format!("policy/decide_batch1_levels{levels}"), |b| b.iter(|| p.forward(&one).into_data()));
     }
-    let p = Policy::new(&[64], 100, 29, &dev);
-    let many = input(256, 64, &dev);
-    c.bench_function("policy/decide_batch256", |b| b.iter(|| p.forward(&many).into_data()));
+    let p = Policy::new(&[CHANNELS], 100, 29, &dev);
+    for batch in [16, 256] {
+        let many = input(batch, CHANNELS, &dev);
+        c.bench_function(&format!("policy/decide_batch{batch}"), |b| b.iter(|| p.forward(&many).into_data()));
+    }
+    let x = input(128, CHANNELS, &dev).features;
+    c.bench_function("policy/encode_batch128", |b| b.iter(|| p.encode(x.clone()).into_data()));
+}
 
+fn bench_bc(c: &mut Criterion) {
+    let grid = ViewGrid::carla_aod();
+    let mut rng = StdRng::seed_from_u64(1);
+    let table = table(&grid, &mut rng);
+    let samples: Vec<BcSample> = (0..16)
+        .map(|_| {
+            let obs = observation(&grid, &mut rng);
+            let (action, next) = transition(&grid, obs, &mut rng);
+            BcSample { obs, next_record: next.record, action }
+        })
+        .collect();
+    let refs: Vec<&BcSample> = samples.iter().collect();
     let ad = training_device(BackendKind::Flex, 0);
-    let mut model = Some(Policy::new(&[64], 100, 29, &ad));
-    let mut optim = AdamConfig::new().init();
-    let x = input(16, 64, &ad);
-    let next = Tensor::random([16, 64, 16, 20], Distribution::Normal(0.0, 1.0), &ad);
-    let target = Tensor::<2>::zeros([16, 7], &ad).slice_fill([0..16, 6..7], 1.0);
+    let cfg = BcConfig::default();
+    let mut optim = bc_optimizer(&cfg);
+    let mut model = Some(Policy::new(&[CHANNELS], 100, 29, &ad));
     c.bench_function("policy/bc_step_batch16", |b| {
         b.iter(|| {
-            let m = model.take().unwrap();
-            let enc = m.encode(Tensor::cat(vec![x.features.clone(), next.clone()], 0));
-            let now = enc.clone().narrow(0, 0, 16);
-            let logits = m.head(now.clone(), &x);
-            let pred = m.predict_action(now, enc.narrow(0, 16, 16));
-            let loss = (log_softmax(logits, 1) * target.clone()).sum_dim(1).mean().neg()
-                - (log_softmax(pred, 1) * target.clone()).sum_dim(1).mean();
-            let grads = GradientsParams::from_grads(loss.backward(), &m);
-            model = Some(optim.step(1e-3, m, grads));
+            let (next, _) =
+                bc_step(model.take().expect("a policy"), &mut optim, cfg.learning_rate, &table, &grid, &refs, &ad);
+            model = Some(next);
+        })
+    });
+}
+
+fn bench_dqn(c: &mut Criterion) {
+    let grid = ViewGrid::carla_aod();
+    let mut rng = StdRng::seed_from_u64(2);
+    let table = table(&grid, &mut rng);
+    let view = Features { table: &table, grid: &grid };
+    let envs: Vec<Observation> = (0..16).map(|_| observation(&grid, &mut rng)).collect();
+    let batch: Vec<Transition> = (0..16)
+        .map(|_| {
+            let obs = observation(&grid, &mut rng);
+            let (action, next) = transition(&grid, obs, &mut rng);
+            Transition { obs, action, reward: 1.0, next, done: action == Action::Stop }
+        })
+        .collect();
+    let plain = device(BackendKind::Flex, 0);
+    let ad = training_device(BackendKind::Flex, 0);
+    let all: Vec<usize> = (0..table.len()).collect();
+    let learner = Learner {
+        view,
+        emb: None,
+        gamma: 0.98,
+        learning_rate: 1e-3,
+        prediction_loss: true,
+        device: &ad,
+        plain: &plain,
+    };
+    for (name, precompute) in
+        [("policy/dqn_update_finetune_batch16", true), ("policy/dqn_update_finetune_batch16_target_encoded", false)]
+    {
+        let online = Policy::new(&[CHANNELS], 100, 29, &ad);
+        let target = TargetNet::sync(&online, &table, if precompute { &all } else { &[] }, &plain);
+        let mut optim = dqn_optimizer(0.01);
+        let mut model = Some(online);
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                let online = model.take().expect("a policy");
+                let online_eval = online.valid();
+                let acted = online_eval.q_values(view, None, &envs, &plain).into_data();
+                std::hint::black_box(acted);
+                let (next, _) = learn(online, &online_eval, &target, &mut optim, &learner, &batch);
+                model = Some(next);
+            })
+        });
+    }
+
+    // The default: the encoder frozen, its embeddings computed once, the heads trained.
+    let start = Policy::new(&[CHANNELS], 100, 29, &ad);
+    let emb = embed_all(&start.valid(), &table, &plain);
+    let (_, heads) = start.into_parts();
+    let target = TargetNet::sync(&heads, &table, &[], &plain);
+    let frozen = Learner { emb: Some(&emb), ..learner };
+    let mut optim = dqn_optimizer(0.01);
+    let mut model = Some(heads);
+    c.bench_function("policy/dqn_update_frozen_batch16", |b| {
+        b.iter(|| {
+            let online = model.take().expect("heads");
+            let online_eval = online.valid();
+            std::hint::black_box(online_eval.q_values(view, Some(&emb), &envs, &plain).into_data());
+            let (next, _) = learn(online, &online_eval, &target, &mut optim, &frozen, &batch);
+            model = Some(next);
         })
     });
 }
@@ -54,6 +193,6 @@ fn bench_policy(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10);
-    targets = bench_policy
+    targets = bench_inference, bench_bc, bench_dqn
 }
 criterion_main!(benches);

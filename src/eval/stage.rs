@@ -187,6 +187,8 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         bail!("{} has no {split} scenarios to evaluate on", ds_dir.display());
     }
     let world = data.world(grid, ds.categories.len());
+    // The cache records of the evaluated scenarios: every image an episode can visit.
+    let records: Vec<usize> = scenarios.iter().flat_map(|&k| k * n..(k + 1) * n).collect();
 
     // Roll out every policy.
     let device = crate::backend::device(cfg.detector.backend, cfg.seed);
@@ -212,6 +214,16 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
             }
         };
         let start = std::time::Instant::now();
+        // Each test image is encoded once (timed with the loop); the steps run the heads on it.
+        let embeddings = match &chooser {
+            Chooser::Network { policy, table, .. } => {
+                Some(crate::policy::embed_records(policy, table, &records, &device))
+            }
+            _ => None,
+        };
+        if let (Chooser::Network { embeddings: slot, .. }, Some(e)) = (&mut chooser, &embeddings) {
+            *slot = Some(e);
+        }
         let episodes = rollout(&world, &scenarios, &mut chooser, opts.max_steps);
         rows.push((name.clone(), score(&world, &episodes, opts.max_steps, start.elapsed().as_secs_f64())));
         // Log a few episodes per scenario, from starts spread over the grid.

@@ -1,12 +1,14 @@
 //! The encoder of F_t (Section III-C, Fig. 4): 7 residual blocks, each two 3x3 conv +
 //! BatchNorm + ReLU with a skip (a 1x1 projection where the channels change), two 2x2
-//! max-pools, global average pooling to 256 values.
+//! max-pools, global average pooling to 256 values. Its convolutions compute their weight
+//! gradient with [`crate::backend::conv`] (burn's values up to float rounding, faster to train).
 //!
 //! With several FPN levels (the DCCL-style baseline and the layers ablation) every level has
 //! a branch of its own, the same 7 blocks with their own weights, and the 256-value outputs
 //! are concatenated: `256 * levels` values. So each level costs a whole encoder pass, the
 //! feature-processing overhead the paper avoids by reading the shallowest level alone.
 
+use crate::backend::conv::Conv2dExt;
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
@@ -57,11 +59,11 @@ impl ResBlock {
     /// `[b, c_in, h, w]` -> `[b, c_out, h, w]`
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let skip = match &self.proj {
-            Some(p) => p.forward(x.clone()),
+            Some(p) => p.forward_fast(x.clone()),
             None => x.clone(),
         };
-        let y = relu(self.n1.forward(self.c1.forward(x)));
-        relu(self.n2.forward(self.c2.forward(y)) + skip)
+        let y = relu(self.n1.forward(self.c1.forward_fast(x)));
+        relu(self.n2.forward(self.c2.forward_fast(y)) + skip)
     }
 }
 

@@ -42,3 +42,19 @@ pub fn load_policy(
     let policy = crate::training::load_module_hinted(policy, &files.weights(), &hint)?;
     Ok((policy, cfg))
 }
+
+/// encoder(F_t) of the records `records` under `policy` (eval mode, batches of 128), as rows of
+/// a table-sized buffer `[table.len() * 256 L]` (zeros at the other records): what the heads
+/// read when the same images come back step after step.
+pub fn embed_records(policy: &Policy, table: &FeatureTable, records: &[usize], device: &Device) -> Vec<f32> {
+    let width = policy.embedding_width();
+    let mut out = vec![0.0f32; table.len() * width];
+    for chunk in records.chunks(128) {
+        let e = policy.encode(table.features_tensor(chunk, device));
+        let e: Vec<f32> = e.into_data().try_to_vec::<f32>().expect("float embeddings");
+        for (&r, row) in chunk.iter().zip(e.chunks(width)) {
+            out[r * width..(r + 1) * width].copy_from_slice(row);
+        }
+    }
+    out
+}

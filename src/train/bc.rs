@@ -9,7 +9,7 @@
 //! expert-action accuracy on the test scenarios' experts, a checkpoint and a log line.
 
 use super::{actions_one_hot, cross_entropy};
-use crate::config::ExperimentConfig;
+use crate::config::{BcConfig, ExperimentConfig};
 use crate::grid::{Action, ViewGrid};
 use crate::planning::{ExpertPath, triple_state};
 use crate::policy::input::{FeatureTable, Observation, batch_input, mask_tensor};
@@ -22,7 +22,7 @@ use crate::training::{
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -158,6 +158,52 @@ pub fn bc_accuracy(
     (hits as f64 / n, pred_hits as f64 / n)
 }
 
+/// The optimizer of behaviour cloning: Adam, `bc.weight_decay` as L2 on the gradient.
+pub fn bc_optimizer(b: &BcConfig) -> ModuleOptimizer {
+    AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(b.weight_decay as f32))).init()
+}
+
+/// What one behaviour-cloning step reports.
+#[derive(Debug, Clone)]
+pub struct BcStep {
+    /// L1, L_BC and L_P of the batch, before the step.
+    pub parts: [f32; 3],
+    /// The masked logits of the batch (plain device), for the training accuracy.
+    pub logits: Tensor<2>,
+}
+
+/// One step of behaviour cloning on `samples` (the training loop's, and the bench's): F_t and
+/// F_{t+1} through the encoder in one pass, L1 = L_BC + L_P (Eqs. 1 to 3) with the invalid moves
+/// masked out of the logits, backward, one Adam step at `lr`. `policy` is on the autodiff
+/// `device`.
+pub fn bc_step(
+    policy: Policy,
+    optim: &mut ModuleOptimizer,
+    lr: f64,
+    table: &FeatureTable,
+    grid: &ViewGrid,
+    samples: &[&BcSample],
+    device: &Device,
+) -> (Policy, BcStep) {
+    let obs: Vec<Observation> = samples.iter().map(|s| s.obs).collect();
+    let nb = samples.len();
+    let input = batch_input(table, grid, &obs, device);
+    let next: Vec<usize> = samples.iter().map(|s| s.next_record).collect();
+    let both = Tensor::cat(vec![input.features.clone(), table.features_tensor(&next, device)], 0);
+    let enc = policy.encode(both); // [2b, 256 L]
+    let enc_now = enc.clone().narrow(0, 0, nb);
+    let enc_next = enc.narrow(0, nb, nb);
+    let logits = policy.head(enc_now.clone(), &input) + mask_tensor(grid, &obs, device);
+    let targets = actions_one_hot(samples.iter().map(|s| s.action), device);
+    let l_bc = cross_entropy(logits.clone(), targets.clone());
+    let l_p = cross_entropy(policy.predict_action(enc_now, enc_next), targets);
+    let loss = l_bc.clone() + l_p.clone();
+    let parts: [f32; 3] = [loss.clone().into_scalar(), l_bc.into_scalar(), l_p.into_scalar()];
+    let grads = GradientsParams::from_grads(loss.backward(), &policy);
+    let policy = optim.step(lr, policy, grads);
+    (policy, BcStep { parts, logits: logits.inner() })
+}
+
 /// What training reports at the end.
 #[derive(Debug, Clone, Serialize)]
 pub struct BcReport {
@@ -212,7 +258,7 @@ pub fn train_bc(
     let plain = crate::backend::device(cfg.detector.backend, cfg.seed);
     let camera_values = grid.n_views() + grid.n_scale();
     let mut policy = Policy::new(&table.level_channels, table.box_values, camera_values, &device);
-    let mut optim = AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(b.weight_decay as f32))).init();
+    let mut optim = bc_optimizer(b);
     let mut state = BcState { epochs_done: 0, steps: 0, epochs: Vec::new() };
     let log_header = ["epoch", "step", "loss", "bc_loss", "prediction_loss", "accuracy", "seconds"];
     let mut log = if resume {
@@ -241,21 +287,9 @@ pub fn train_bc(
                 break 'epochs;
             }
             let samples: Vec<&BcSample> = batch.iter().map(|&i| &train[i]).collect();
-            let obs: Vec<Observation> = samples.iter().map(|s| s.obs).collect();
             let nb = samples.len();
-            let input = batch_input(table, grid, &obs, &device);
-            let next: Vec<usize> = samples.iter().map(|s| s.next_record).collect();
-            // F_t and F_{t+1} through the encoder in one pass, then split.
-            let both = Tensor::cat(vec![input.features.clone(), table.features_tensor(&next, &device)], 0);
-            let enc = policy.encode(both); // [2b, 256]
-            let enc_now = enc.clone().narrow(0, 0, nb);
-            let enc_next = enc.narrow(0, nb, nb);
-            let logits = policy.head(enc_now.clone(), &input) + mask_tensor(grid, &obs, &device);
-            let targets = actions_one_hot(samples.iter().map(|s| s.action), &device);
-            let l_bc = cross_entropy(logits.clone(), targets.clone());
-            let l_p = cross_entropy(policy.predict_action(enc_now, enc_next), targets);
-            let loss = l_bc.clone() + l_p.clone();
-            let parts: [f32; 3] = [loss.clone().into_scalar(), l_bc.into_scalar(), l_p.into_scalar()];
+            let (next_policy, BcStep { parts, logits }) =
+                bc_step(policy, &mut optim, b.learning_rate, table, grid, &samples, &device);
             check_finite(parts[0], |loss| {
                 format!(
                     "the BC loss became {loss} at epoch {epoch}; the last good checkpoint (after {} epochs) is kept in {}",
@@ -263,9 +297,8 @@ pub fn train_bc(
                     files.dir.display()
                 )
             })?;
-            let grads = GradientsParams::from_grads(loss.backward(), &policy);
-            policy = optim.step(b.learning_rate, policy, grads);
-            for (s, a) in samples.iter().zip(row_argmax(logits.inner())) {
+            policy = next_policy;
+            for (s, a) in samples.iter().zip(row_argmax(logits)) {
                 hits += usize::from(a == s.action.index());
             }
             for (sum, p) in sums.iter_mut().zip(parts) {

@@ -36,7 +36,7 @@ use crate::training::{Cell, MetricsLog, check_finite, clear_finished_marker, loa
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -114,13 +114,8 @@ pub struct DqnReport {
 
 /// Every record's encoder(F_t) under `policy` (eval mode), `[n_records * 256 L]`.
 pub fn embed_all(policy: &Policy, table: &FeatureTable, device: &Device) -> Vec<f32> {
-    let mut out = Vec::with_capacity(table.len() * policy.embedding_width());
     let all: Vec<usize> = (0..table.len()).collect();
-    for chunk in all.chunks(128) {
-        let e = policy.encode(table.features_tensor(chunk, device));
-        out.extend(e.into_data().try_to_vec::<f32>().expect("float embeddings"));
-    }
-    out
+    crate::policy::embed_records(policy, table, &all, device)
 }
 
 /// The protocol's `metric` (of the set of final images) for `policy` on `scenarios`.
@@ -142,65 +137,201 @@ fn protocol_map(
 }
 
 /// What Double DQN trains: the whole policy (the encoder fine-tuned) or only its heads on
-/// precomputed embeddings (the encoder frozen).
-trait QModel: Module {
+/// precomputed embeddings (the encoder frozen). `emb` is every record's embedding when the
+/// encoder is frozen (`None` when it is fine-tuned).
+pub trait QModel: Module {
     /// Q-values `[b, 7]` of `obs`.
-    fn q_values(&self, inputs: &DqnInputs, emb: Option<&[f32]>, obs: &[Observation], device: &Device) -> Tensor<2>;
+    fn q_values(&self, view: Features, emb: Option<&[f32]>, obs: &[Observation], device: &Device) -> Tensor<2>;
 
     /// Q-values of `now` and the action predictor's logits for (`now`, `next`).
     fn q_and_prediction(
         &self,
-        inputs: &DqnInputs,
+        view: Features,
         emb: Option<&[f32]>,
         now: &[Observation],
         next: &[Observation],
         device: &Device,
     ) -> (Tensor<2>, Tensor<2>);
+
+    /// This module's own embeddings of `records` (rows of a table-sized buffer, zeros
+    /// elsewhere) when it has an encoder, so that a fixed snapshot runs only its heads; `None`
+    /// for heads alone (their embeddings are given).
+    fn embed_records(&self, table: &FeatureTable, records: &[usize], device: &Device) -> Option<Vec<f32>>;
+
+    /// Q-values `[b, 7]` of `obs` from embeddings of every record: the heads alone.
+    fn q_from_embeddings(&self, view: Features, emb: &[f32], obs: &[Observation], device: &Device) -> Tensor<2>;
+}
+
+/// The features and grid a Q-network reads its observations from.
+#[derive(Clone, Copy)]
+pub struct Features<'a> {
+    /// F_t and D_t of every record.
+    pub table: &'a FeatureTable,
+    /// The grid (C_t and the masks).
+    pub grid: &'a ViewGrid,
 }
 
 impl QModel for Policy {
-    fn q_values(&self, inputs: &DqnInputs, _: Option<&[f32]>, obs: &[Observation], device: &Device) -> Tensor<2> {
-        self.forward(&batch_input(inputs.table, inputs.grid, obs, device))
+    fn q_values(&self, view: Features, _: Option<&[f32]>, obs: &[Observation], device: &Device) -> Tensor<2> {
+        self.forward(&batch_input(view.table, view.grid, obs, device))
     }
 
     fn q_and_prediction(
         &self,
-        inputs: &DqnInputs,
+        view: Features,
         _: Option<&[f32]>,
         now: &[Observation],
         next: &[Observation],
         device: &Device,
     ) -> (Tensor<2>, Tensor<2>) {
         let b = now.len();
-        let input = batch_input(inputs.table, inputs.grid, now, device);
+        let input = batch_input(view.table, view.grid, now, device);
         let next_records: Vec<usize> = next.iter().map(|o| o.record).collect();
-        let both = Tensor::cat(vec![input.features.clone(), inputs.table.features_tensor(&next_records, device)], 0);
+        let both = Tensor::cat(vec![input.features.clone(), view.table.features_tensor(&next_records, device)], 0);
         let enc = self.encode(both); // [2b, 256 L]
         let (en, ex) = (enc.clone().narrow(0, 0, b), enc.narrow(0, b, b));
         (self.head(en.clone(), &input), self.predict_action(en, ex))
     }
+
+    fn embed_records(&self, table: &FeatureTable, records: &[usize], device: &Device) -> Option<Vec<f32>> {
+        Some(crate::policy::embed_records(self, table, records, device))
+    }
+
+    fn q_from_embeddings(&self, view: Features, emb: &[f32], obs: &[Observation], device: &Device) -> Tensor<2> {
+        let width = self.embedding_width();
+        self.head(embedding_tensor(emb, width, obs, device), &side_input(view.table, view.grid, obs, device))
+    }
 }
 
 impl QModel for PolicyHeads {
-    fn q_values(&self, inputs: &DqnInputs, emb: Option<&[f32]>, obs: &[Observation], device: &Device) -> Tensor<2> {
-        let emb = emb.expect("frozen-encoder DQN has embeddings");
-        let width = inputs.table.embedding_width();
-        self.forward(embedding_tensor(emb, width, obs, device), &side_input(inputs.table, inputs.grid, obs, device))
+    fn q_values(&self, view: Features, emb: Option<&[f32]>, obs: &[Observation], device: &Device) -> Tensor<2> {
+        self.q_from_embeddings(view, emb.expect("frozen-encoder DQN has embeddings"), obs, device)
     }
 
     fn q_and_prediction(
         &self,
-        inputs: &DqnInputs,
+        view: Features,
         emb: Option<&[f32]>,
         now: &[Observation],
         next: &[Observation],
         device: &Device,
     ) -> (Tensor<2>, Tensor<2>) {
         let emb = emb.expect("frozen-encoder DQN has embeddings");
-        let width = inputs.table.embedding_width();
+        let width = view.table.embedding_width();
         let (en, ex) = (embedding_tensor(emb, width, now, device), embedding_tensor(emb, width, next, device));
-        (self.forward(en.clone(), &side_input(inputs.table, inputs.grid, now, device)), self.predict_action(en, ex))
+        (self.forward(en.clone(), &side_input(view.table, view.grid, now, device)), self.predict_action(en, ex))
     }
+
+    fn embed_records(&self, _: &FeatureTable, _: &[usize], _: &Device) -> Option<Vec<f32>> {
+        None
+    }
+
+    fn q_from_embeddings(&self, view: Features, emb: &[f32], obs: &[Observation], device: &Device) -> Tensor<2> {
+        let width = view.table.embedding_width();
+        self.forward(embedding_tensor(emb, width, obs, device), &side_input(view.table, view.grid, obs, device))
+    }
+}
+
+/// The target network: an eval-mode snapshot of the online network, fixed between syncs. With
+/// a fine-tuned encoder its embeddings of every training record are computed once at the sync,
+/// so each update runs only its heads (the same values as encoding the batch each time, up to
+/// float rounding).
+pub struct TargetNet<M> {
+    net: M,
+    embeddings: Option<Vec<f32>>,
+}
+
+impl<M: QModel> TargetNet<M> {
+    /// A snapshot of `online`; `records` are those whose embeddings are precomputed (the
+    /// training scenarios'), or none to encode every batch.
+    pub fn sync(online: &M, table: &FeatureTable, records: &[usize], plain: &Device) -> Self {
+        let net = online.valid(); // NOTE: valid() is an independent snapshot; clone() would share BatchNorm state
+        let embeddings = if records.is_empty() { None } else { net.embed_records(table, records, plain) };
+        Self { net, embeddings }
+    }
+
+    /// Q-values `[b, 7]` of `obs`.
+    pub fn q_values(&self, view: Features, emb: Option<&[f32]>, obs: &[Observation], plain: &Device) -> Tensor<2> {
+        match &self.embeddings {
+            Some(own) => self.net.q_from_embeddings(view, own, obs, plain),
+            None => self.net.q_values(view, emb, obs, plain),
+        }
+    }
+}
+
+/// What one learning update reads besides the networks: the features, the frozen embeddings
+/// (if any), the loss's settings and the devices.
+#[derive(Clone, Copy)]
+pub struct Learner<'a> {
+    /// Observations' features and grid.
+    pub view: Features<'a>,
+    /// Every record's embedding when the encoder is frozen.
+    pub emb: Option<&'a [f32]>,
+    /// Discount factor gamma of Eq. 4.
+    pub gamma: f32,
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// Whether L_P joins the loss.
+    pub prediction_loss: bool,
+    /// The autodiff device the online network is on.
+    pub device: &'a Device,
+    /// The plain device of the no-grad forwards.
+    pub plain: &'a Device,
+}
+
+/// The figures of one update: (L2, TD loss, L_P) and the mean of the masked max Q.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateFigures {
+    /// L2, its TD part and L_P, before the step.
+    pub parts: [f32; 3],
+    /// Mean over the batch of max_a Q(s, a) over the valid actions.
+    pub max_q: f32,
+}
+
+/// The Adam optimizer of a DQN run, `weight_decay` as L2 on the gradient.
+pub fn dqn_optimizer(weight_decay: f64) -> ModuleOptimizer {
+    AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(weight_decay as f32))).init()
+}
+
+/// One Double DQN update on `batch` (Eq. 4; L2 = 0.5 (Q(s, a) - y)^2 + L_P): the online
+/// argmax over the valid actions of s' from `online_eval` (an eval-mode copy of `online`), the
+/// bootstrap from `target`, backward, one Adam step.
+pub fn learn<M: QModel>(
+    online: M,
+    online_eval: &M,
+    target: &TargetNet<M>,
+    optim: &mut ModuleOptimizer,
+    l: &Learner,
+    batch: &[Transition],
+) -> (M, UpdateFigures) {
+    let (view, emb, device, plain) = (l.view, l.emb, l.device, l.plain);
+    let now: Vec<Observation> = batch.iter().map(|t| t.obs).collect();
+    let next: Vec<Observation> = batch.iter().map(|t| t.next).collect();
+    let online_next: Vec<f32> =
+        online_eval.q_values(view, emb, &next, plain).into_data().try_to_vec::<f32>().expect("floats");
+    let target_next: Vec<f32> =
+        target.q_values(view, emb, &next, plain).into_data().try_to_vec::<f32>().expect("floats");
+    let y: Vec<Vec<f32>> = double_dqn_targets(batch, &online_next, &target_next, view.grid, l.gamma)
+        .into_iter()
+        .map(|v| vec![v])
+        .collect();
+    let y = rows_tensor(&y, 1, device);
+    let a_hot = actions_one_hot(batch.iter().map(|t| t.action), device);
+    let (q_all, l_p) = if l.prediction_loss {
+        let (q_all, pred) = online.q_and_prediction(view, emb, &now, &next, device);
+        (q_all, cross_entropy(pred, a_hot.clone()))
+    } else {
+        (online.q_values(view, emb, &now, device), Tensor::zeros([1], device))
+    };
+    let q_sa = (q_all.clone() * a_hot).sum_dim(1); // [b, 1]
+    let td = (q_sa - y).powi_scalar(2).mean().mul_scalar(0.5).reshape([1]);
+    let loss = td.clone() + l_p.clone();
+    let parts: [f32; 3] = [loss.clone().into_scalar(), td.into_scalar(), l_p.into_scalar()];
+    let masked = q_all.inner() + mask_tensor(view.grid, &now, plain);
+    let max_q: f32 = masked.max_dim(1).mean().into_scalar();
+    let grads = GradientsParams::from_grads(loss.backward(), &online);
+    let online = optim.step(l.learning_rate, online, grads);
+    (online, UpdateFigures { parts, max_q })
 }
 
 /// Trains `start` (the behaviour-cloning policy, or a fresh one for RL only, on the training
@@ -300,8 +431,24 @@ fn run_dqn<M: QModel>(
     let grid = inputs.grid;
     let env = ViewEnv { grid, matrix: &spec.signal, max_steps: q.max_steps, reward: spec.reward };
     let mut online = online;
-    let mut target = online.valid();
-    let mut optim = AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(q.weight_decay as f32))).init();
+    // A fine-tuned encoder's target embeddings are computed at each sync when that costs fewer
+    // encoder passes than the updates until the next sync would (the training scenarios' records
+    // against `target_every_steps` batches of s').
+    let n = grid.len();
+    let train_records: Vec<usize> = inputs.train.iter().flat_map(|&k| k * n..(k + 1) * n).collect();
+    let target_records =
+        if emb.is_none() && train_records.len() < q.target_every_steps * q.batch_size { train_records } else { vec![] };
+    let mut target = TargetNet::sync(&online, inputs.table, &target_records, plain);
+    let mut optim = dqn_optimizer(q.weight_decay);
+    let learner = Learner {
+        view: Features { table: inputs.table, grid },
+        emb,
+        gamma: q.gamma as f32,
+        learning_rate: q.learning_rate,
+        prediction_loss: spec.prediction_loss,
+        device: &device,
+        plain,
+    };
     let mut replay = ReplayBuffer::new(q.replay_capacity);
     // The checkpoint is chosen by the environment's metric; the test split is logged at mAP@0.5,
     // the evaluation's figure.
@@ -332,7 +479,7 @@ fn run_dqn<M: QModel>(
         let online_eval = online.valid();
         let obs: Vec<Observation> = envs.iter().map(|(s, _)| env.observe(s)).collect();
         let values: Vec<f32> =
-            online_eval.q_values(inputs, emb, &obs, plain).into_data().try_to_vec::<f32>().expect("float values");
+            online_eval.q_values(learner.view, emb, &obs, plain).into_data().try_to_vec::<f32>().expect("float values");
         for (i, (state, ret)) in envs.iter_mut().enumerate() {
             let valid = grid.valid_actions(state.state);
             let action = if rng.random_bool(epsilon) {
@@ -365,45 +512,21 @@ fn run_dqn<M: QModel>(
         }
         // Learn: Double DQN target from the online argmax (valid actions of s') and the target net.
         let batch = replay.sample(q.batch_size, &mut rng);
-        let now: Vec<Observation> = batch.iter().map(|t| t.obs).collect();
-        let next: Vec<Observation> = batch.iter().map(|t| t.next).collect();
-        let online_next: Vec<f32> =
-            online_eval.q_values(inputs, emb, &next, plain).into_data().try_to_vec::<f32>().expect("floats");
-        let target_next: Vec<f32> =
-            target.q_values(inputs, emb, &next, plain).into_data().try_to_vec::<f32>().expect("floats");
-        let y: Vec<Vec<f32>> = double_dqn_targets(&batch, &online_next, &target_next, grid, q.gamma as f32)
-            .into_iter()
-            .map(|v| vec![v])
-            .collect();
-        let y = rows_tensor(&y, 1, &device);
-        let actions: Vec<Action> = batch.iter().map(|t| t.action).collect();
-        let a_hot = actions_one_hot(actions.iter().copied(), &device);
-        let (q_all, l_p) = if spec.prediction_loss {
-            let (q_all, pred) = online.q_and_prediction(inputs, emb, &now, &next, &device);
-            (q_all, cross_entropy(pred, a_hot.clone()))
-        } else {
-            (online.q_values(inputs, emb, &now, &device), Tensor::zeros([1], &device))
-        };
-        let q_sa = (q_all.clone() * a_hot).sum_dim(1); // [b, 1]
-        let td = (q_sa - y).powi_scalar(2).mean().mul_scalar(0.5).reshape([1]);
-        let loss = td.clone() + l_p.clone();
-        let parts: [f32; 3] = [loss.clone().into_scalar(), td.into_scalar(), l_p.into_scalar()];
+        let (next_online, UpdateFigures { parts, max_q }) =
+            learn(online, &online_eval, &target, &mut optim, &learner, &batch);
         check_finite(parts[0], |loss| {
             format!(
                 "the DQN loss became {loss} at update {update}; the best checkpoint is kept in {}",
                 files.dir.display()
             )
         })?;
-        let masked = q_all.clone().inner() + mask_tensor(grid, &now, plain);
-        let max_q: f32 = masked.max_dim(1).mean().into_scalar();
-        let grads = GradientsParams::from_grads(loss.backward(), &online);
-        online = optim.step(q.learning_rate, online, grads);
+        online = next_online;
         for (s, v) in sums.iter_mut().zip([parts[0], parts[1], parts[2], max_q]) {
             *s += v as f64;
         }
         counted += 1;
         if update % q.target_every_steps == 0 {
-            target = online.valid(); // NOTE: valid() is an independent snapshot; clone() would share BatchNorm state
+            target = TargetNet::sync(&online, inputs.table, &target_records, plain);
         }
         // Log; every eval_every_steps also the validation (and test) mAP, keeping the best.
         let evaluate = update % q.eval_every_steps == 0 || update == total;
@@ -534,6 +657,57 @@ mod tests {
         let synced = online.valid();
         assert_ne!(values(&synced), before, "the online network moved");
         assert_eq!(values(&synced), values(&online.valid()));
+    }
+
+    #[test]
+    fn a_fine_tuned_targets_precomputed_embeddings_give_its_values_until_the_next_sync() {
+        let _rng = crate::backend::rng_lock();
+        let dev = crate::backend::training_device(crate::backend::BackendKind::Flex, 6);
+        let grid = ViewGrid::carla_aod();
+        let (c, h, w) = (4, 4, 4);
+        let table = FeatureTable::from_parts(
+            (c, h, w),
+            100,
+            (0..3 * 64).map(|i| (i % 11) as f32 * 0.1).collect(),
+            vec![0.1; 300],
+        );
+        let obs: Vec<Observation> =
+            (0..3).map(|r| Observation { record: r, state: CameraState::new(r, 1, 2), history: [None; 3] }).collect();
+        let mut online = Policy::new(&[c], 100, grid.n_views() + grid.n_scale(), &dev);
+        let plain = online.valid().devices()[0].clone();
+        let view = Features { table: &table, grid: &grid };
+        let values =
+            |t: &TargetNet<Policy>| t.q_values(view, None, &obs, &plain).into_data().try_to_vec::<f32>().unwrap();
+        let encoded = values(&TargetNet::sync(&online, &table, &[], &plain)); // encodes every batch
+        let cached = TargetNet::sync(&online, &table, &[0, 1, 2], &plain);
+        let before = values(&cached);
+        let scale = encoded.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let gap = encoded.iter().zip(&before).fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+        assert!(gap <= 1e-5 * scale.max(1.0), "precomputed embeddings give the encoded values: gap {gap}");
+        // Updates move the online network, not the snapshot.
+        let learner = Learner {
+            view,
+            emb: None,
+            gamma: 0.9,
+            learning_rate: 1e-2,
+            prediction_loss: true,
+            device: &dev,
+            plain: &plain,
+        };
+        let batch: Vec<Transition> = (0..2)
+            .map(|i| Transition { obs: obs[i], action: Action::Stop, reward: 1.0, next: obs[i + 1], done: false })
+            .collect();
+        let mut optim = dqn_optimizer(0.0);
+        for _ in 0..3 {
+            let eval = online.valid();
+            online = learn(online, &eval, &cached, &mut optim, &learner, &batch).0;
+        }
+        assert_eq!(values(&cached), before, "fixed between syncs");
+        assert_ne!(
+            values(&TargetNet::sync(&online, &table, &[0, 1, 2], &plain)),
+            before,
+            "a sync takes the new weights"
+        );
     }
 
     #[test]

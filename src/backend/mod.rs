@@ -1,6 +1,8 @@
 //! The one place that makes the burn `Device`: the Flex CPU backend by default (measured
 //! ~27x faster than NdArray for training here), NdArray selectable.
 
+pub mod conv;
+
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
