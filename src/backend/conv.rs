@@ -226,8 +226,18 @@ mod tests {
     /// an asymmetric padding and a dilation.
     #[test]
     fn values_and_gradients_match_burns_conv2d() {
+        check_against_burn(BackendKind::Flex);
+    }
+
+    /// NdArray stays selectable (`--backend ndarray`): the extension routes it too.
+    #[test]
+    fn values_and_gradients_match_burns_conv2d_on_ndarray() {
+        check_against_burn(BackendKind::Ndarray);
+    }
+
+    fn check_against_burn(kind: BackendKind) {
         let _rng = crate::backend::rng_lock();
-        let ad = training_device(BackendKind::Flex, 7);
+        let ad = training_device(kind, 7);
         type Case = (usize, [usize; 4], usize, [usize; 2], [(usize, usize); 2], [usize; 2]);
         // (batch, [c_in, c_out, h, w], kernel, stride, padding, dilation)
         let cases: [Case; 5] = [

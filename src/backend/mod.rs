@@ -1,5 +1,6 @@
 //! The one place that makes the burn `Device`: the Flex CPU backend by default (measured
-//! ~27x faster than NdArray for training here), NdArray selectable.
+//! ~27x faster than NdArray for training here), NdArray selectable; and [`conv`], the policy
+//! encoder's convolution with its own weight gradient.
 
 pub mod conv;
 
