@@ -44,9 +44,9 @@ the gradient, as `bc.weight_decay` and `dqn.weight_decay` default):
    Rust bookkeeping and are not replayed. Compared with `policy/dqn_update_finetune_batch16`.
 
 Inference (eval mode, no autograd): the whole policy at batch 1 (compared with
-`policy/decide_batch1_levels1`) and batch 16 (the act forward of `run_dqn`), and the encoder
-alone at batch 128 (the chunk of `embed_all` in src/train/dqn.rs, embedding the feature table
-for the frozen-encoder DQN); the last two have no Rust bench of their own yet.
+`policy/decide_batch1_levels1`) and batch 16 (the act forward of `run_dqn`; compared with
+`policy/decide_batch16`), and the encoder alone at batch 128 (the chunk of `embed_records` in
+src/policy/mod.rs, embedding the feature table; compared with `policy/encode_batch128`).
 
 The ratio to report is (Rust time) / (the PyTorch time printed here), both on the same machine
 and thread count (`RAYON_NUM_THREADS=N cargo bench --bench policy` vs `--threads N`). The last
