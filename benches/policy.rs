@@ -44,16 +44,15 @@ fn input(b: usize, channels: usize, dev: &Device) -> PolicyInput {
     }
 }
 
-/// Two scenarios' records of standard-normal F_t and zero D_t.
-fn table(grid: &ViewGrid, rng: &mut StdRng) -> FeatureTable {
+/// Two scenarios' records of standard-normal F_t (burn's generator) and zero D_t.
+fn table(grid: &ViewGrid) -> FeatureTable {
     let records = SCENARIOS * grid.len();
-    let features: Vec<f32> = (0..records * CHANNELS * HEIGHT * WIDTH)
-        .map(|_| {
-            // Box-Muller: a standard normal from two uniforms.
-            let (u, v): (f32, f32) = (rng.random::<f32>().max(1e-7), rng.random());
-            (-2.0 * u.ln()).sqrt() * (std::f32::consts::TAU * v).cos()
-        })
-        .collect();
+    let features = Tensor::<4>::random(
+        [records, CHANNELS, HEIGHT, WIDTH],
+        Distribution::Normal(0.0, 1.0),
+        &device(BackendKind::Flex, 3),
+    );
+    let features: Vec<f32> = features.into_data().try_to_vec().expect("f32 features");
     FeatureTable::from_parts((CHANNELS, HEIGHT, WIDTH), 100, features, vec![0.0; records * 100])
 }
 
@@ -105,7 +104,7 @@ fn bench_inference(c: &mut Criterion) {
 fn bench_bc(c: &mut Criterion) {
     let grid = ViewGrid::carla_aod();
     let mut rng = StdRng::seed_from_u64(1);
-    let table = table(&grid, &mut rng);
+    let table = table(&grid);
     let samples: Vec<BcSample> = (0..16)
         .map(|_| {
             let obs = observation(&grid, &mut rng);
@@ -130,7 +129,7 @@ fn bench_bc(c: &mut Criterion) {
 fn bench_dqn(c: &mut Criterion) {
     let grid = ViewGrid::carla_aod();
     let mut rng = StdRng::seed_from_u64(2);
-    let table = table(&grid, &mut rng);
+    let table = table(&grid);
     let view = Features { table: &table, grid: &grid };
     let envs: Vec<Observation> = (0..16).map(|_| observation(&grid, &mut rng)).collect();
     let batch: Vec<Transition> = (0..16)

@@ -32,7 +32,6 @@ import json
 import math
 import platform
 import statistics
-import time
 import warnings
 
 # A CPU-only environment without numpy: torch warns about it on import; nothing here uses numpy.
@@ -41,6 +40,7 @@ warnings.filterwarnings("ignore", message="Failed to initialize NumPy")
 import torch  # noqa: E402
 import torch.nn as nn  # noqa: E402
 import torch.nn.functional as F  # noqa: E402
+from timing import cpu_name, time_calls  # noqa: E402  (tools/timing.py, beside this script)
 
 # DetectorConfig::default() (src/config.rs), which benches/detector.rs uses.
 BACKBONE_CHANNELS = [16, 32, 64, 96, 128]
@@ -366,28 +366,6 @@ def make_train_step(model, images, targets, as_train):
             return [v.item() for v in fcos_loss(out, targets, FOCAL_ALPHA, FOCAL_GAMMA)]
 
     return step, losses
-
-
-def time_calls(fn, warmup, n):
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return times
-
-
-def cpu_name():
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def main():

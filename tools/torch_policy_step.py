@@ -59,7 +59,6 @@ import json
 import platform
 import random
 import statistics
-import time
 import warnings
 
 # A CPU-only environment without numpy: torch warns about it on import; nothing here uses numpy.
@@ -68,6 +67,7 @@ warnings.filterwarnings("ignore", message="Failed to initialize NumPy")
 import torch  # noqa: E402
 import torch.nn as nn  # noqa: E402
 import torch.nn.functional as F  # noqa: E402
+from timing import cpu_name, time_calls  # noqa: E402  (tools/timing.py, beside this script)
 
 # src/policy/encoder.rs and net.rs
 ENCODER_CHANNELS = [64, 64, 128, 128, 256, 256, 256]
@@ -353,28 +353,6 @@ def make_dqn_update(model, rng):
 # ---------------------------------------------------------------------------------------------
 # Timing.
 # ---------------------------------------------------------------------------------------------
-
-
-def time_calls(fn, warmup, n):
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return times
-
-
-def cpu_name():
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def report(name, t, warmup):

@@ -204,26 +204,19 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     let pb = crate::progress::bar(names.len() as u64, "eval", quiet);
     for name in &names {
         pb.set_message(name.clone());
+        let start = std::time::Instant::now();
+        // Each test image is encoded once (timed with the loop); the steps run the heads on it.
+        let embeddings =
+            loaded.get(name).map(|(policy, table)| crate::policy::embed_records(policy, table, &records, &device));
         let mut chooser = match name.as_str() {
             "original" => Chooser::Original,
             "random" => random_chooser(mix_seed(&[cfg.seed, RANDOM_POLICY])),
             "oracle" => Chooser::Oracle,
             other => {
                 let (policy, table) = &loaded[other];
-                Chooser::Network { policy, table, device: &device, embeddings: None }
+                Chooser::Network { policy, table, device: &device, embeddings: embeddings.as_deref() }
             }
         };
-        let start = std::time::Instant::now();
-        // Each test image is encoded once (timed with the loop); the steps run the heads on it.
-        let embeddings = match &chooser {
-            Chooser::Network { policy, table, .. } => {
-                Some(crate::policy::embed_records(policy, table, &records, &device))
-            }
-            _ => None,
-        };
-        if let (Chooser::Network { embeddings: slot, .. }, Some(e)) = (&mut chooser, &embeddings) {
-            *slot = Some(e);
-        }
         let episodes = rollout(&world, &scenarios, &mut chooser, opts.max_steps);
         rows.push((name.clone(), score(&world, &episodes, opts.max_steps, start.elapsed().as_secs_f64())));
         // Log a few episodes per scenario, from starts spread over the grid.
