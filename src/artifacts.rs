@@ -195,6 +195,8 @@ folder! {
         config => "config.json",
         /// What the weights were trained from ([`crate::provenance`]), written before `metrics.json`.
         made_from => "made_from.json",
+        /// DCCL only: the benefit F of every image of its environment, as `map_matrix.json` holds M.
+        benefit_matrix => "benefit_matrix.json",
         /// Per-epoch figures and the final report: written last, the finished marker.
         metrics => METRICS_FILE,
     }

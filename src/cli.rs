@@ -6,7 +6,7 @@ use std::path::PathBuf;
 /// Active object detection (AOD) from a UAV: a camera on a grid of views around a target
 /// area learns where to look so that a detector finds every vehicle. `aod run` runs every
 /// stage in order (dataset, detector, cache, the held-out folds, A-star experts, behaviour
-/// cloning, Double DQN, the DCCL-style baseline, the evaluation with MCAP recording, the
+/// cloning, Double DQN, DCCL (the paper's baseline), the evaluation with MCAP recording, the
 /// report); each stage is also a command of its own.
 #[derive(Debug, Parser)]
 #[command(name = "aod", version)]
@@ -43,7 +43,7 @@ pub enum Command {
     Dataset(DatasetArgs),
     /// Evaluate COCO-format detections against COCO-style ground truth (mAP@0.5, COCO mAP, per-class AP).
     Map(MapArgs),
-    /// Train one stage (the detector; the policy by behaviour cloning, then Double DQN; the DCCL-style baseline) and evaluate it.
+    /// Train one stage (the detector; the policy by behaviour cloning, then Double DQN; DCCL) and evaluate it.
     Train(TrainArgs),
     /// Detect vehicles in one image with the trained detector: boxes as JSON, and drawn.
     Detect(DetectArgs),
@@ -195,8 +195,9 @@ pub enum Stage {
     Bc,
     /// Double DQN fine-tuning of the behaviour-cloning policy over the cache.
     Dqn,
-    /// The DCCL-style baseline: DQN only, all FPN levels and the action history, rewarded by
-    /// detection-score changes (needs a cache with `dccl.feature_levels` levels).
+    /// DCCL, the paper's baseline, as its authors' code builds it: its benefit, reward, state
+    /// and five-tower network, Double DQN end to end from scratch (needs a cache with
+    /// `dccl.feature_levels` levels).
     Dccl,
 }
 

@@ -55,7 +55,7 @@ pub struct ExperimentConfig {
     pub bc: BcConfig,
     /// Double DQN fine-tuning (`aod train --stage dqn`).
     pub dqn: DqnConfig,
-    /// The DCCL-style baseline (`aod train --stage dccl`).
+    /// DCCL, the paper's baseline (`aod train --stage dccl`).
     pub dccl: DcclConfig,
     /// Budgets of the ablation studies (`aod ablate`).
     pub ablate: AblateConfig,
@@ -168,28 +168,71 @@ impl Default for PolicyConfig {
     }
 }
 
-/// The DCCL-style baseline (`aod train --stage dccl`, Sections I and II-A): reinforcement
-/// learning only (no behaviour cloning, no action predictor), the features of the detector's
-/// FPN levels plus the action history (no boxes, no camera state), rewarded by the change of
-/// the frame's detection score and a cost per step. The DQN settings are the `dqn` section's.
+/// DCCL, the paper's baseline (`aod train --stage dccl`), as its authors' code builds it
+/// (`env/drl_env_vs.py`, `tools/train_dqn_vs.py`; see [`crate::train::dccl`]): its benefit,
+/// reward, state and network, trained by Double DQN end to end from a fresh network. The
+/// defaults are its code's (each field says its value there) except four, set for the default
+/// benchmark's budget (README, "DCCL"): `steps` (the wall time of our method's training),
+/// `target_every_steps` (scaled with it), `epsilon_*` (random during the warm-up) and
+/// `eval_every_steps`. `configs/dccl-full.json` has the code's values throughout.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DcclConfig {
-    /// FPN levels the policy reads (DCCL used all the neck's levels: 5). The cache must hold them.
+    /// FPN levels it reads, one tower each (DCCL: all five). The cache must hold them.
     pub feature_levels: usize,
-    /// Gradient updates.
-    pub updates: usize,
-    /// Train the (randomly initialised) encoder too, or only the heads on its fixed embeddings.
-    pub finetune_encoder: bool,
-    /// Detections at or above this score count in a frame's detection score (their summed scores).
+    /// Environment steps; one update per step after the warm-up (DCCL: 130,000).
+    pub steps: usize,
+    /// Steps that only fill the replay buffer before the first update (DCCL: 5,000).
+    pub warmup_steps: usize,
+    /// Transitions per update (DCCL: 24).
+    pub batch_size: usize,
+    /// Transitions the replay buffer holds (DCCL: 20,000).
+    pub replay_capacity: usize,
+    /// Steps between hard target-network updates (DCCL: 5,000).
+    pub target_every_steps: usize,
+    /// Discount factor (DCCL: 0.99).
+    pub gamma: f64,
+    /// Adam's learning rate (DCCL: 0.001; no weight decay).
+    pub learning_rate: f64,
+    /// Epsilon of the epsilon-greedy choice at step 0.
+    pub epsilon_start: f64,
+    /// Epsilon after the decay (DCCL: 0.1 throughout).
+    pub epsilon_end: f64,
+    /// Steps over which epsilon falls linearly from `epsilon_start` to `epsilon_end`.
+    pub epsilon_decay_steps: usize,
+    /// Actions after which a training episode ends (DCCL: 5; at test the evaluation's cap, 10).
+    pub episode_steps: usize,
+    /// Detections at or above this confidence are the benefit's predictions (DCCL: 0.5).
     pub score_threshold: f64,
-    /// Reward subtracted for every move: `r = S(t+1) - S(t) - step_cost`; `stop` earns 0.
-    pub step_cost: f64,
+    /// The running mean mu of the benefit starts here (DCCL: 0.5).
+    pub mu_start: f64,
+    /// mu <- (1 - rate) mu + rate F at every reset and move (DCCL: 0.0001).
+    pub mu_rate: f64,
+    /// Steps between validation evaluations (the best checkpoint is kept, as for DQN; DCCL
+    /// saved a checkpoint every 5,000 steps and kept its last).
+    pub eval_every_steps: usize,
 }
 
 impl Default for DcclConfig {
     fn default() -> Self {
-        Self { feature_levels: 5, updates: 150_000, finetune_encoder: false, score_threshold: 0.5, step_cost: 0.05 }
+        Self {
+            feature_levels: 5,
+            steps: 9_000,
+            warmup_steps: 5_000,
+            batch_size: 24,
+            replay_capacity: 20_000,
+            target_every_steps: 200,
+            gamma: 0.99,
+            learning_rate: 1e-3,
+            epsilon_start: 1.0,
+            epsilon_end: 0.1,
+            epsilon_decay_steps: 5_000,
+            episode_steps: 5,
+            score_threshold: 0.5,
+            mu_start: 0.5,
+            mu_rate: 1e-4,
+            eval_every_steps: 1_000,
+        }
     }
 }
 
@@ -246,14 +289,14 @@ impl Default for BcConfig {
 #[serde(default, deny_unknown_fields)]
 pub struct CacheConfig {
     /// FPN levels kept per image, shallowest first: 1 = P3 only (the paper's policy), up to 5
-    /// (P3 to P7, which the DCCL-style baseline and the layers ablation read).
+    /// (P3 to P7, which DCCL and the layers ablation read).
     pub levels: usize,
     /// Images per detector forward pass.
     pub batch_size: usize,
 }
 
 /// Where the training scenarios' detections and mAP matrix, which the experts, behaviour
-/// cloning, DQN and the DCCL-style baseline learn from, come from.
+/// cloning, DQN and DCCL learn from, come from.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HeldoutConfig {
@@ -514,8 +557,7 @@ impl ExperimentConfig {
         self.ablate.validate()?;
         self.bc.validate()?;
         self.dqn.validate()?;
-        // The DCCL baseline and the ablation rows train with the `dqn` section's replay settings.
-        self.dqn.check_learns("dccl.updates", self.dccl.updates)?;
+        // The ablation rows train with the `dqn` section's replay settings.
         self.dqn.check_learns("ablate.dqn_updates", self.ablate.dqn_updates)?;
         self.dqn.check_learns("ablate.finetune_updates", self.ablate.finetune_updates)?;
         self.heldout.validate()?;
@@ -641,9 +683,31 @@ impl DcclConfig {
     /// Checks the `dccl` section.
     pub fn validate(&self) -> Result<(), ConfigError> {
         fpn_levels("dccl.feature_levels", self.feature_levels)?;
-        at_least_one("dccl.updates", self.updates)?;
+        at_least_one("dccl.batch_size", self.batch_size)?;
+        at_least_one("dccl.replay_capacity", self.replay_capacity)?;
+        at_least_one("dccl.target_every_steps", self.target_every_steps)?;
+        at_least_one("dccl.episode_steps", self.episode_steps)?;
+        at_least_one("dccl.eval_every_steps", self.eval_every_steps)?;
+        share("dccl.gamma", self.gamma)?;
+        positive("dccl.learning_rate", self.learning_rate)?;
+        share("dccl.epsilon_start", self.epsilon_start)?;
+        share("dccl.epsilon_end", self.epsilon_end)?;
         in_range("dccl.score_threshold", self.score_threshold, 0.0..=1.0, "a score in [0, 1]")?;
-        non_negative("dccl.step_cost", self.step_cost)
+        share("dccl.mu_start", self.mu_start)?;
+        share("dccl.mu_rate", self.mu_rate)?;
+        // At least one update after the warm-up (which must fill a batch).
+        let first = self.warmup_steps.max(self.batch_size) + 1;
+        if self.steps < first {
+            return Err(ConfigError::new(
+                "dccl.steps",
+                self.steps,
+                &format!(
+                    "at least {first} steps: updates start after max(dccl.warmup_steps, dccl.batch_size) = {} steps",
+                    first - 1
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -902,7 +966,7 @@ mod tests {
     fn section_checks_keep_their_messages() {
         // A change that spoils one field, and the message (after `config field `) it must give.
         type Spoil = fn(&mut ExperimentConfig);
-        let cases: [(Spoil, &str); 10] = [
+        let cases: [(Spoil, &str); 12] = [
             (|c| c.dataset.scenarios_per_kind = 0, "`dataset.scenarios_per_kind` = 0: expected 1 to 99"),
             (
                 |c| c.dataset.train_fraction = 1.0,
@@ -915,6 +979,8 @@ mod tests {
             ),
             (|c| c.cache.levels = 6, "`cache.levels` = 6: expected 1 to 5 FPN levels"),
             (|c| c.dccl.score_threshold = f64::INFINITY, "`dccl.score_threshold` = inf: expected a score in [0, 1]"),
+            (|c| c.dccl.gamma = 1.5, "`dccl.gamma` = 1.5: expected a share in [0, 1]"),
+            (|c| c.dccl.batch_size = 0, "`dccl.batch_size` = 0: expected at least 1"),
             (|c| c.bc.batch_size = 0, "`bc.batch_size` = 0: expected at least 1"),
             (|c| c.dqn.gamma = 1.5, "`dqn.gamma` = 1.5: expected a discount in [0, 1]"),
             (
@@ -939,7 +1005,7 @@ mod tests {
             (|c| c.detector.epochs = 0, "detector.epochs"),
             (|c| c.ablate.bc_epochs = 0, "ablate.bc_epochs"),
             (|c| c.dqn.updates = 0, "dqn.updates"),
-            (|c| c.dccl.updates = 0, "dccl.updates"),
+            (|c| c.dccl.steps = 0, "dccl.steps"),
             (|c| c.ablate.dqn_updates = 0, "ablate.dqn_updates"),
             (|c| c.ablate.finetune_updates = 0, "ablate.finetune_updates"),
             (|c| c.dqn.max_steps = 0, "dqn.max_steps"),
@@ -947,7 +1013,7 @@ mod tests {
             (|c| c.dqn.batch_size = c.dqn.replay_capacity + 1, "dqn.batch_size"),
             // 62 updates of 16 transitions never reach learning_starts = 1000.
             (|c| c.dqn.updates = 62, "dqn.updates"),
-            (|c| c.dccl.updates = 10, "dccl.updates"),
+            (|c| c.dccl.steps = 5_000, "dccl.steps"),
             (|c| c.ablate.finetune_updates = 62, "ablate.finetune_updates"),
             (|c| c.detector.focal_gamma = -3.0, "detector.focal_gamma"),
             (|c| c.detector.focal_gamma = f64::INFINITY, "detector.focal_gamma"),

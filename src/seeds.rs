@@ -14,6 +14,8 @@ pub const DQN_DEVICE: u64 = 0xD9;
 pub const DQN_DRAWS: u64 = 1;
 /// The DCCL baseline: the training device (a fresh policy's initialisation).
 pub const DCCL_DEVICE: u64 = 0xDC;
+/// The DCCL baseline: the exploration and replay draws, mixed after [`DCCL_DEVICE`].
+pub const DCCL_DRAWS: u64 = 1;
 /// An RL-only ablation row: the training device (a fresh policy's initialisation).
 pub const RL_ONLY_DEVICE: u64 = 0xAB;
 /// The `random` baseline's draws.

@@ -14,7 +14,7 @@
 //! `detector/`. `runs/<exp>/heldout/` holds the fold detectors (`fold-<i>/`, resumable like the main one)
 //! and the environment: `map_matrix.json` and `detections.json` for every scenario (the test
 //! scenarios' copied from the main cache) and `folds.json`, which names the cache they extend.
-//! The experts, behaviour cloning (through the experts), DQN, the DCCL-style baseline and the
+//! The experts, behaviour cloning (through the experts), DQN, DCCL and the
 //! ablations learn from these; the policies still see the main detector's features and boxes,
 //! as when deployed, and `aod eval` reads only the main cache.
 

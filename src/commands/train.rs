@@ -38,7 +38,7 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> Result<()> {
         }
         Stage::Dccl => {
             let (report, metrics) = crate::train::dccl_stage(&cfg, &opts, quiet)?;
-            println!("{}", report.summary("dccl", &metrics));
+            println!("{}", report.summary(&metrics));
         }
     }
     Ok(())

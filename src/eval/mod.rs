@@ -24,10 +24,8 @@ use crate::grid::{Action, CameraState, ViewGrid};
 use crate::matrix::MapMatrix;
 use crate::metrics::coco::CocoResult;
 use crate::metrics::{Detection, GtBox, ImageBoxes, ImageMetric};
-use crate::policy::Policy;
-use crate::policy::input::{
-    FeatureTable, Observation, batch_input, embedding_tensor, masked_argmax, push_history, side_input,
-};
+use crate::policy::Agent;
+use crate::policy::input::{Observation, masked_argmax, push_history};
 use crate::policy::net::HISTORY;
 use anyhow::{Result, bail};
 use burn::tensor::Device;
@@ -129,16 +127,15 @@ pub enum Chooser<'a> {
     Random(Box<StdRng>),
     /// A shortest walk to the best state within the step budget.
     Oracle,
-    /// A trained network, greedy over the valid actions, batched.
+    /// A trained network, greedy over the valid actions, batched: its heads on the records'
+    /// embeddings.
     Network {
-        /// The policy (eval mode).
-        policy: &'a Policy,
-        /// Its inputs.
-        table: &'a FeatureTable,
+        /// The network and its inputs.
+        agent: &'a dyn Agent,
         /// Its device.
         device: &'a Device,
-        /// Every record's encoder(F_t), when the encoder is frozen: only the head runs.
-        embeddings: Option<&'a [f32]>,
+        /// Its embeddings ([`Agent::embed_records`]) of every record an episode can visit.
+        embeddings: &'a [f32],
     },
 }
 
@@ -254,7 +251,7 @@ pub fn rollout(world: &EvalWorld, scenarios: &[usize], chooser: &mut Chooser, ma
                 .iter()
                 .map(|&e| toward(g, state_of(&episodes[e]), g.state_at(targets[e] % n).expect("on the grid")))
                 .collect(),
-            Chooser::Network { policy, table, device, embeddings } => {
+            Chooser::Network { agent, device, embeddings } => {
                 let mut out = Vec::with_capacity(active.len());
                 for chunk in active.chunks(256) {
                     let obs: Vec<Observation> = chunk
@@ -265,14 +262,7 @@ pub fn rollout(world: &EvalWorld, scenarios: &[usize], chooser: &mut Chooser, ma
                             history: histories[e],
                         })
                         .collect();
-                    let values = match embeddings {
-                        Some(emb) => policy.head(
-                            embedding_tensor(emb, policy.embedding_width(), &obs, device),
-                            &side_input(table, g, &obs, device),
-                        ),
-                        None => policy.forward(&batch_input(table, g, &obs, device)),
-                    };
-                    let v: Vec<f32> = values.into_data().try_to_vec::<f32>().expect("float values");
+                    let v = agent.q_from_embeddings(embeddings, g, &obs, device);
                     for (o, row) in obs.iter().zip(v.chunks(Action::COUNT)) {
                         out.push(masked_argmax(row, g.valid_actions(o.state)));
                     }
@@ -351,11 +341,12 @@ pub fn fill_gap_closed(results: &mut [(String, PolicyResult)]) {
     }
 }
 
-/// The Q-values `policy` gives at each image of `episode` (with the history it had there),
-/// in `Action::ALL` order: one row per record visited.
+/// The Q-values `agent` gives at each image of `episode` (with the history it had there),
+/// from its embeddings `emb` of the episode's records, in `Action::ALL` order: one row per
+/// record visited.
 pub fn q_values_along(
-    policy: &Policy,
-    table: &FeatureTable,
+    agent: &dyn Agent,
+    emb: &[f32],
     grid: &ViewGrid,
     episode: &Episode,
     device: &Device,
@@ -369,9 +360,7 @@ pub fn q_values_along(
             history = push_history(&history, a);
         }
     }
-    let v: Vec<f32> =
-        policy.forward(&batch_input(table, grid, &obs, device)).into_data().try_to_vec::<f32>().expect("float values");
-    v.chunks(Action::COUNT).map(<[f32]>::to_vec).collect()
+    agent.q_from_embeddings(emb, grid, &obs, device).chunks(Action::COUNT).map(<[f32]>::to_vec).collect()
 }
 
 /// The seeded random baseline's chooser.

@@ -3,17 +3,16 @@
 //! images are decoded before timing (a camera hands over pixels, not PNG files). Run inside a
 //! rayon pool of a chosen size, for one thread and two.
 
-use crate::cache::{LevelShape, boxes_vector};
+use crate::cache::boxes_vector;
 use crate::dataset::Dataset;
 use crate::detector::levels::level_specs;
 use crate::detector::trained::TrainedDetector;
 use crate::detector::{decode_config, detect};
 use crate::grid::{Action, CameraState, ViewGrid};
-use crate::policy::Policy;
-use crate::policy::input::{camera_one_hot, concat_levels, history_one_hot, masked_argmax, push_history, rows_tensor};
-use crate::policy::net::{HISTORY, PolicyInput};
+use crate::policy::Agent;
+use crate::policy::input::{masked_argmax, push_history};
+use crate::policy::net::HISTORY;
 use anyhow::{Context, Result};
-use burn::tensor::{Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
@@ -28,7 +27,7 @@ pub struct SpeedReport {
     pub steps_per_s: f64,
     /// Milliseconds per step in the detector (forward and box decoding).
     pub detector_ms_per_step: f64,
-    /// Milliseconds per step in the policy (inputs, forward, choice).
+    /// Milliseconds per step in the policy (inputs, forward of the maps it reads, choice).
     pub policy_ms_per_step: f64,
 }
 
@@ -46,19 +45,15 @@ pub fn speed_starts(scenarios: &[usize], grid: &ViewGrid, count: usize) -> Vec<(
 pub fn deployed_speed(
     ds: &Dataset,
     det: &TrainedDetector,
-    policy: &Policy,
-    inputs: &crate::config::PolicyConfig,
+    agent: &dyn Agent,
     starts: &[(usize, CameraState)],
     max_steps: usize,
     threads: usize,
 ) -> Result<SpeedReport> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building a thread pool")?;
     let grid = &ds.grid;
-    let levels = inputs.feature_levels;
+    let levels = agent.levels();
     let specs = level_specs(ds.width as usize, ds.height as usize);
-    let shapes = LevelShape::of_levels(&specs, levels, det.config.detector.fpn_channels);
-    let channels: usize = shapes.iter().map(|s| s.channels).sum();
-    let (h, w) = (shapes[0].height, shapes[0].width);
     let dc = decode_config(&det.config.detector);
     let n_classes = det.classes.len();
     let device = &det.device;
@@ -93,24 +88,8 @@ pub fn deployed_speed(
                     .map(|t| t.clone().into_data().try_to_vec::<f32>().expect("float features"))
                     .collect();
                 let t1 = Instant::now();
-                let mut f = vec![0.0f32; channels * h * w];
-                let refs: Vec<&[f32]> = maps.iter().map(Vec::as_slice).collect();
-                concat_levels(&refs, &shapes, &mut f);
-                let mut boxes = boxes_vector(&found.boxes[0], ds.width as f32, ds.height as f32);
-                let mut camera = camera_one_hot(grid, s);
-                if !inputs.boxes_input {
-                    boxes.fill(0.0);
-                }
-                if !inputs.camera_input {
-                    camera.fill(0.0);
-                }
-                let input = PolicyInput {
-                    features: Tensor::from_data(TensorData::new(f, [1, channels, h, w]), device),
-                    boxes: rows_tensor(&[boxes], 100, device),
-                    camera: rows_tensor(&[camera], grid.n_views() + grid.n_scale(), device),
-                    history: rows_tensor(&[history_one_hot(&history)], HISTORY * Action::COUNT, device),
-                };
-                let v: Vec<f32> = policy.forward(&input).into_data().try_to_vec::<f32>().expect("float values");
+                let boxes = boxes_vector(&found.boxes[0], ds.width as f32, ds.height as f32);
+                let v = agent.q_live(&maps, &boxes, grid, s, &history, device);
                 let a = masked_argmax(&v, grid.valid_actions(s));
                 let t2 = Instant::now();
                 det_t += t1 - t0;

@@ -14,8 +14,9 @@ use crate::dataset::Dataset;
 use crate::dataset::split::{SplitList, require_scenarios};
 use crate::detector::trained::TrainedDetector;
 use crate::matrix::MapMatrix;
+use crate::policy::dccl::load_dccl;
 use crate::policy::input::FeatureTable;
-use crate::policy::{Policy, load_policy};
+use crate::policy::{Agent, AodAgent, DcclAgent, DcclTable, load_policy};
 use crate::record::RecordSummary;
 use crate::seeds::{RANDOM_POLICY, mix_seed};
 use anyhow::{Context, Result, bail};
@@ -125,14 +126,23 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     // Which policies: the named ones, or the baselines and every trained one.
     let names = policy_names(opts.policies.as_deref())?;
     require_trained(&run, &names, opts.policies.is_none())?;
-    // The inputs the evaluated trained policies read.
+    // The inputs the evaluated trained policies read: the paper's policies their `policy`
+    // section, DCCL its `dccl.feature_levels`.
     let mut policy_inputs: HashMap<TrainedPolicy, PolicyConfig> = HashMap::new();
+    let mut dccl_levels = None;
     for n in &names {
-        if let Some(p) = TrainedPolicy::from_name(n) {
-            policy_inputs.insert(p, ExperimentConfig::load(&run.policy(p).config())?.policy);
+        match TrainedPolicy::from_name(n) {
+            Some(TrainedPolicy::Dccl) => {
+                dccl_levels =
+                    Some(ExperimentConfig::load(&run.policy(TrainedPolicy::Dccl).config())?.dccl.feature_levels)
+            }
+            Some(p) => {
+                policy_inputs.insert(p, ExperimentConfig::load(&run.policy(p).config())?.policy);
+            }
+            None => {}
         }
     }
-    let levels_needed = policy_inputs.values().map(|p| p.feature_levels).max().unwrap_or(1);
+    let levels_needed = policy_inputs.values().map(|p| p.feature_levels).chain(dccl_levels).max().unwrap_or(1);
 
     // The dataset and its cache: the run's own, or one built for `--dataset`.
     let mut built = None;
@@ -159,7 +169,7 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     let grid = &ds.grid;
     // The run's own cache, which the policies were trained on: its header is enough (the one
     // evaluated on, checked above, is that cache unless `--dataset`).
-    let own = if policy_inputs.is_empty() {
+    let own = if policy_inputs.is_empty() && dccl_levels.is_none() {
         None
     } else if cache_files.dir == run.cache().dir {
         Some(cache.header.clone())
@@ -192,12 +202,22 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
 
     // Roll out every policy.
     let device = crate::backend::device(cfg.detector.backend, cfg.seed);
-    let mut loaded: HashMap<String, (Policy, FeatureTable)> = HashMap::new();
     let own_id = own.as_ref().map(|h| h.id()).unwrap_or_default();
+    let mut tables: HashMap<TrainedPolicy, FeatureTable> = HashMap::new();
     for (&p, inputs) in &policy_inputs {
-        let table = FeatureTable::for_policy(&cache, inputs)?;
-        let (policy, _) = load_policy(&run.policy(p).dir, &table, grid, &device, &[("cache", &own_id)], p.make_with())?;
-        loaded.insert(p.name().to_string(), (policy, table));
+        tables.insert(p, FeatureTable::for_policy(&cache, inputs)?);
+    }
+    let dccl_table = dccl_levels.map(|l| DcclTable::load(&cache, l)).transpose()?;
+    let mut loaded: HashMap<String, Box<dyn Agent + '_>> = HashMap::new();
+    for (&p, inputs) in &policy_inputs {
+        let table = &tables[&p];
+        let (policy, _) = load_policy(&run.policy(p).dir, table, grid, &device, &[("cache", &own_id)], p.make_with())?;
+        loaded.insert(p.name().to_string(), Box::new(AodAgent::new(policy, table, inputs, &cache.header.levels)));
+    }
+    if let Some(table) = &dccl_table {
+        let p = TrainedPolicy::Dccl;
+        let (net, _) = load_dccl(&run.policy(p).dir, table, grid, &device, &[("cache", &own_id)], p.make_with())?;
+        loaded.insert(p.name().to_string(), Box::new(DcclAgent { net, table }));
     }
     let mut rows: Vec<(String, PolicyResult)> = Vec::new();
     let mut logged = Vec::new();
@@ -206,16 +226,15 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         pb.set_message(name.clone());
         let start = std::time::Instant::now();
         // Each test image is encoded once (timed with the loop); the steps run the heads on it.
-        let embeddings =
-            loaded.get(name).map(|(policy, table)| crate::policy::embed_records(policy, table, &records, &device));
-        let mut chooser = match name.as_str() {
-            "original" => Chooser::Original,
-            "random" => random_chooser(mix_seed(&[cfg.seed, RANDOM_POLICY])),
-            "oracle" => Chooser::Oracle,
-            other => {
-                let (policy, table) = &loaded[other];
-                Chooser::Network { policy, table, device: &device, embeddings: embeddings.as_deref() }
+        let embeddings = loaded.get(name).map(|agent| agent.embed_records(&records, &device));
+        let mut chooser = match (name.as_str(), &embeddings) {
+            ("original", _) => Chooser::Original,
+            ("random", _) => random_chooser(mix_seed(&[cfg.seed, RANDOM_POLICY])),
+            ("oracle", _) => Chooser::Oracle,
+            (other, Some(embeddings)) => {
+                Chooser::Network { agent: loaded[other].as_ref(), device: &device, embeddings }
             }
+            (other, None) => unreachable!("`{other}` is a trained policy, loaded above"),
         };
         let episodes = rollout(&world, &scenarios, &mut chooser, opts.max_steps);
         rows.push((name.clone(), score(&world, &episodes, opts.max_steps, start.elapsed().as_secs_f64())));
@@ -225,7 +244,10 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
             for i in 0..per {
                 let e = &episodes[j * n + (i * n + n / 2) / per.max(1) % n];
                 debug_assert_eq!(e.start_record / n, k);
-                let q = loaded.get(name).map(|(p, table)| q_values_along(p, table, grid, e, &device));
+                let q = loaded
+                    .get(name)
+                    .zip(embeddings.as_deref())
+                    .map(|(agent, emb)| q_values_along(agent.as_ref(), emb, grid, e, &device));
                 logged.push(log_episode(&ds, &world, name, e, q.as_deref()));
             }
         }
@@ -239,13 +261,12 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     if opts.speed_episodes > 0 {
         let starts = speed_starts(&scenarios, grid, opts.speed_episodes);
         for name in names.iter().filter(|n| loaded.contains_key(*n)) {
-            let p = TrainedPolicy::from_name(name).expect("loaded policies are trained ones");
-            let inputs = &policy_inputs[&p];
+            let agent = loaded[name].as_ref();
             let mut runs = Vec::new();
             for threads in [1, 2] {
-                runs.push(deployed_speed(&ds, &det, &loaded[name].0, inputs, &starts, opts.max_steps, threads)?);
+                runs.push(deployed_speed(&ds, &det, agent, &starts, opts.max_steps, threads)?);
             }
-            speed.push(PolicySpeed { policy: name.clone(), levels: Some(inputs.feature_levels), runs });
+            speed.push(PolicySpeed { policy: name.clone(), levels: Some(agent.levels()), runs });
         }
     }
 

@@ -5,6 +5,7 @@
 //! (made by `tools/make_map_fixtures.py`).
 
 pub mod ap;
+pub mod benefit;
 pub mod coco;
 pub mod iou;
 pub mod map;

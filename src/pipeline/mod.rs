@@ -280,7 +280,7 @@ mod tests {
         let run = RunDir::new(Path::new("no-such-run-folder"));
         let cfg = ExperimentConfig::default();
         let mut other = cfg.clone();
-        other.dccl.step_cost += 0.1;
+        other.dccl.mu_rate *= 2.0;
         let (a, b) = (fingerprints(&STAGES, &cfg, &run).unwrap(), fingerprints(&STAGES, &other, &run).unwrap());
         let changed: Vec<&str> =
             STAGES.iter().zip(a.iter().zip(&b)).filter(|(_, (x, y))| x != y).map(|(d, _)| d.stage.name()).collect();

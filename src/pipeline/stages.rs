@@ -195,9 +195,10 @@ pub const STAGES: [StageDef; 10] = [
     StageDef {
         stage: Dccl,
         upstream: &[Folds, Cache],
-        format: 1,
-        reads: |cfg, _| Ok(json!({ "dccl": cfg.dccl, "dqn": cfg.dqn, "environment": cfg.environment })),
-        encoder_levels: |cfg| Some(cfg.dccl.feature_levels),
+        format: 2,
+        // The evaluation's step cap (dqn.max_steps) is its validation's too.
+        reads: |cfg, _| Ok(json!({ "dccl": cfg.dccl, "max_steps": cfg.dqn.max_steps, "environment": cfg.environment })),
+        encoder_levels: |_| None,
         outputs: |_, run| policy_outputs(run, TrainedPolicy::Dccl),
         markers: |_, run| vec![run.policy(TrainedPolicy::Dccl).metrics()],
         run: |ctx| run_policy(ctx, TrainedPolicy::Dccl),
@@ -269,11 +270,15 @@ fn run_policy(ctx: &StageContext, p: TrainedPolicy) -> Result<bool> {
             let (report, metrics) = crate::train::bc_stage(ctx.cfg, &opts, ctx.quiet)?;
             report.summary(&metrics)
         }
-        TrainedPolicy::Dqn | TrainedPolicy::Dccl => {
-            let stage = if p == TrainedPolicy::Dqn { crate::train::dqn_stage } else { crate::train::dccl_stage };
-            let (report, metrics) =
-                stage(ctx.cfg, &TrainOptions { force: ctx.force, ..TrainOptions::default() }, ctx.quiet)?;
+        TrainedPolicy::Dqn => {
+            let opts = TrainOptions { force: ctx.force, ..TrainOptions::default() };
+            let (report, metrics) = crate::train::dqn_stage(ctx.cfg, &opts, ctx.quiet)?;
             report.summary(p.name(), &metrics)
+        }
+        TrainedPolicy::Dccl => {
+            let opts = TrainOptions { force: ctx.force, ..TrainOptions::default() };
+            let (report, metrics) = crate::train::dccl_stage(ctx.cfg, &opts, ctx.quiet)?;
+            report.summary(&metrics)
         }
     };
     println!("{line}");

@@ -3,7 +3,7 @@
 //! max-pools, global average pooling to 256 values. Its convolutions compute their weight
 //! gradient with [`crate::backend::conv`] (burn's values up to float rounding, faster to train).
 //!
-//! With several FPN levels (the DCCL-style baseline and the layers ablation) every level has
+//! With several FPN levels (the layers ablation) every level has
 //! a branch of its own, the same 7 blocks with their own weights, and the 256-value outputs
 //! are concatenated: `256 * levels` values. So each level costs a whole encoder pass, the
 //! feature-processing overhead the paper avoids by reading the shallowest level alone.

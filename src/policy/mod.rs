@@ -1,18 +1,114 @@
 //! The policy (Section III-C): the encoder of F_t, the head that reads F_t, D_t, C_t and HA_t,
 //! and the action predictor; plus the plain-Rust inputs and the mask of valid moves.
 
+pub mod dccl;
 pub mod encoder;
 pub mod input;
 pub mod net;
 
+pub use dccl::{DcclAgent, DcclNet, DcclTable};
 pub use net::{Policy, PolicyHeads, PolicyInput};
 
 use crate::artifacts::PolicyFiles;
-use crate::config::ExperimentConfig;
-use crate::grid::ViewGrid;
+use crate::cache::LevelShape;
+use crate::config::{ExperimentConfig, PolicyConfig};
+use crate::grid::{Action, CameraState, ViewGrid};
 use anyhow::Result;
-use burn::tensor::Device;
-use input::FeatureTable;
+use burn::tensor::{Device, Tensor, TensorData};
+use input::{FeatureTable, Observation};
+use net::HISTORY;
+
+/// A trained Q-network with the inputs it reads, as the evaluation, the checkpoint choice and
+/// the deployed loop run it: each record's images encoded once, then heads per step.
+pub trait Agent: Sync {
+    /// FPN levels it reads.
+    fn levels(&self) -> usize;
+
+    /// Its per-record embeddings of `records` (eval mode) as rows of a buffer with a row for
+    /// every record of its table (zeros at the others).
+    fn embed_records(&self, records: &[usize], device: &Device) -> Vec<f32>;
+
+    /// Q-values `[b * 7]` (row-major) of `obs` from [`Agent::embed_records`]' buffer.
+    fn q_from_embeddings(&self, emb: &[f32], grid: &ViewGrid, obs: &[Observation], device: &Device) -> Vec<f32>;
+
+    /// Q-values `[7]` of one live image: the detector's maps of its levels (each
+    /// `[channels, h, w]` at its own size), its boxes vector D_t, the camera state and history.
+    fn q_live(
+        &self,
+        maps: &[Vec<f32>],
+        boxes: &[f32],
+        grid: &ViewGrid,
+        state: CameraState,
+        history: &[Option<Action>; HISTORY],
+        device: &Device,
+    ) -> Vec<f32>;
+}
+
+/// The paper's policy with the table it reads and the inputs it was trained with.
+pub struct AodAgent<'a> {
+    /// The policy (eval mode).
+    pub policy: Policy,
+    /// Its inputs.
+    pub table: &'a FeatureTable,
+    /// Which inputs reach it (D_t and C_t may be switched off).
+    pub inputs: PolicyConfig,
+    /// The shapes of the levels it reads, for live maps.
+    pub shapes: Vec<LevelShape>,
+}
+
+impl<'a> AodAgent<'a> {
+    /// `policy` reading `table`, trained with `inputs`, over a cache whose levels are `levels`.
+    pub fn new(policy: Policy, table: &'a FeatureTable, inputs: &PolicyConfig, levels: &[LevelShape]) -> Self {
+        let shapes = levels[..inputs.feature_levels].to_vec();
+        Self { policy, table, inputs: inputs.clone(), shapes }
+    }
+}
+
+impl Agent for AodAgent<'_> {
+    fn levels(&self) -> usize {
+        self.inputs.feature_levels
+    }
+
+    fn embed_records(&self, records: &[usize], device: &Device) -> Vec<f32> {
+        embed_records(&self.policy, self.table, records, device)
+    }
+
+    fn q_from_embeddings(&self, emb: &[f32], grid: &ViewGrid, obs: &[Observation], device: &Device) -> Vec<f32> {
+        let width = self.policy.embedding_width();
+        self.policy
+            .head(input::embedding_tensor(emb, width, obs, device), &input::side_input(self.table, grid, obs, device))
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("float values")
+    }
+
+    fn q_live(
+        &self,
+        maps: &[Vec<f32>],
+        boxes: &[f32],
+        grid: &ViewGrid,
+        state: CameraState,
+        history: &[Option<Action>; HISTORY],
+        device: &Device,
+    ) -> Vec<f32> {
+        let (h, w) = (self.shapes[0].height, self.shapes[0].width);
+        let channels: usize = self.shapes.iter().map(|s| s.channels).sum();
+        let mut f = vec![0.0f32; channels * h * w];
+        let refs: Vec<&[f32]> = maps.iter().map(Vec::as_slice).collect();
+        input::concat_levels(&refs, &self.shapes, &mut f);
+        let mut boxes = boxes.to_vec();
+        if !self.inputs.boxes_input {
+            boxes.fill(0.0);
+        }
+        let input = PolicyInput {
+            features: Tensor::from_data(TensorData::new(f, [1, channels, h, w]), device),
+            boxes: input::rows_tensor(&[boxes], self.table.box_values, device),
+            camera: input::rows_tensor(&[self.table.camera(grid, state)], grid.n_views() + grid.n_scale(), device),
+            history: input::rows_tensor(&[input::history_one_hot(history)], HISTORY * Action::COUNT, device),
+        };
+        self.policy.forward(&input).into_data().try_to_vec::<f32>().expect("float values")
+    }
+}
 use std::path::Path;
 
 /// Loads the trained policy of folder `dir` for inputs shaped as `table` on `grid`, with the

@@ -296,8 +296,8 @@ fn render(
     let _ = writeln!(
         md,
         "- Policies are trained with the run's own budgets (its config; the paper's: 150,000 RL steps, 6 h \
-         of imitation and 5 h of RL on a GPU); `dccl`, where present, is our DCCL-style \
-         re-implementation, not the authors' code.\n"
+         of imitation and 5 h of RL on a GPU); `dccl`, where present, is DCCL rebuilt \
+         from its authors' code (its benefit, reward, state, network and settings) at the run's `dccl` budget.\n"
     );
 
     let _ = writeln!(md, "## mAP per step (Fig. 8)\n");

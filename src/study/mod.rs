@@ -17,7 +17,7 @@ use crate::detector::trained::TrainedDetector;
 use crate::eval::speed::{deployed_speed, speed_starts};
 use crate::eval::{Chooser, gap_closed, rollout, score};
 use crate::policy::input::FeatureTable;
-use crate::policy::{Policy, load_policy};
+use crate::policy::{Agent, AodAgent, Policy, load_policy};
 use crate::seeds::{BC, RL_ONLY_DEVICE, mix_seed};
 use crate::train::bc::{expert_samples, train_bc};
 use crate::train::dqn::{RlSpec, train_dqn};
@@ -141,20 +141,23 @@ fn make_row(
         Recipe::RlOnly { prediction_loss } => {
             let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, RL_ONLY_DEVICE]));
             let start = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), &device);
-            let inputs = rl.inputs(&table);
+            let inputs = rl.inputs(&table, &cfg.policy);
             let spec = RlSpec { prediction_loss, ..RlSpec::paper(cfg, &inputs.world) };
             Some(train_dqn(cfg, start, &spec, &inputs, &files.row_policy(&plan.key), None, quiet)?.0)
         }
         Recipe::BcThenDqn => {
             let bc = shared_bc(cfg, rl, &table, experts_path, files, quiet)?;
-            let inputs = rl.inputs(&table);
+            let inputs = rl.inputs(&table, &cfg.policy);
             let spec = RlSpec::paper(cfg, &inputs.world);
             Some(train_dqn(cfg, bc, &spec, &inputs, &files.row_policy(&plan.key), None, quiet)?.0)
         }
     };
-    let mut chooser = match &policy {
-        None => Chooser::Original,
-        Some(p) => Chooser::Network { policy: p, table: &table, device: &plain, embeddings: None },
+    let agent = policy.map(|p| AodAgent::new(p, &table, &cfg.policy, &rl.cache.header.levels));
+    let test_records: Vec<usize> = rl.test.iter().flat_map(|&k| k * grid.len()..(k + 1) * grid.len()).collect();
+    let embeddings = agent.as_ref().map(|a| a.embed_records(&test_records, &plain));
+    let mut chooser = match (&agent, &embeddings) {
+        (Some(agent), Some(embeddings)) => Chooser::Network { agent, device: &plain, embeddings },
+        _ => Chooser::Original,
     };
     let episodes = rollout(&world, &rl.test, &mut chooser, max_steps);
     let mut r = score(&world, &episodes, max_steps, 1.0);
@@ -166,10 +169,10 @@ fn make_row(
     values.insert("gap closed".into(), r.gap_closed.map_or(Value::Null, Value::from));
     values.insert("mean steps".into(), Value::from(r.mean_steps));
     if plan.fixed.contains_key("levels")
-        && let Some(p) = &policy
+        && let Some(agent) = &agent
     {
         let starts = speed_starts(&rl.test, grid, 16);
-        let s = deployed_speed(&rl.ds, det, p, &cfg.policy, &starts, max_steps, 1)?;
+        let s = deployed_speed(&rl.ds, det, agent, &starts, max_steps, 1)?;
         values.insert("steps/s".into(), Value::from(s.steps_per_s));
     }
     Ok(StudyRow { name: plan.name.clone(), values })

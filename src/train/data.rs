@@ -103,8 +103,8 @@ impl RlData {
         }
     }
 
-    /// The DQN stage's inputs over `table`.
-    pub fn inputs<'a>(&'a self, table: &'a FeatureTable) -> DqnInputs<'a> {
+    /// The DQN stage's inputs over `table`, for a policy reading `policy`'s inputs.
+    pub fn inputs<'a>(&'a self, table: &'a FeatureTable, policy: &crate::config::PolicyConfig) -> DqnInputs<'a> {
         let grid = &self.cache.header.grid;
         DqnInputs {
             table,
@@ -113,6 +113,8 @@ impl RlData {
             train: self.train.clone(),
             validation: self.validation.clone(),
             test: self.test.clone(),
+            policy: policy.clone(),
+            levels: &self.cache.header.levels,
         }
     }
 }

@@ -1,7 +1,7 @@
 //! Double DQN fine-tuning (Section III-E, Eqs. 4 to 6), starting from the behaviour-cloning
-//! policy, over the cache environment of `env.rs`; the same loop trains the DCCL-style
-//! baseline and the RL-only ablation rows from a fresh policy ([`RlSpec`] picks the reward and
-//! whether L_P joins the loss).
+//! policy, over the cache environment of `env.rs`; the same loop trains the RL-only ablation
+//! rows from a fresh policy ([`RlSpec`] says whether L_P joins the loss). DCCL has its own
+//! loop, as its authors' code has (`dccl.rs`).
 //!
 //! The loop reads top to bottom, CleanRL-style: `n_envs` episodes step together (one batched
 //! forward picks their epsilon-greedy, masked actions), their transitions go to the replay
@@ -20,7 +20,7 @@
 //! never used to choose.
 
 use super::bc::PolicyFiles;
-use super::env::{EnvState, Reward, ViewEnv, detection_score};
+use super::env::{EnvState, Reward, ViewEnv};
 use super::replay::{ReplayBuffer, Transition};
 use super::{actions_one_hot, cross_entropy};
 use crate::config::ExperimentConfig;
@@ -30,7 +30,7 @@ use crate::metrics::ImageMetric;
 use crate::policy::input::{
     FeatureTable, Observation, batch_input, embedding_tensor, mask_tensor, masked_argmax, rows_tensor, side_input,
 };
-use crate::policy::{Policy, PolicyHeads};
+use crate::policy::{Agent, AodAgent, Policy, PolicyHeads};
 use crate::seeds::{DQN_DEVICE, DQN_DRAWS, mix_seed};
 use crate::training::{Cell, MetricsLog, check_finite, clear_finished_marker, load_module, save_module_atomic};
 use anyhow::{Context, Result, bail};
@@ -56,15 +56,19 @@ pub struct DqnInputs<'a> {
     pub validation: Vec<usize>,
     /// Test scenarios, logged only.
     pub test: Vec<usize>,
+    /// The inputs the policy reads (its levels, D_t and C_t switches).
+    pub policy: crate::config::PolicyConfig,
+    /// The cache's level shapes.
+    pub levels: &'a [crate::cache::LevelShape],
 }
 
-/// What a DQN run learns from besides the `dqn` settings: the paper's (Eq. 5 on M, L2 = L_RL +
-/// L_P) or the DCCL-style baseline's (detection-score differences, L_RL alone).
+/// What a DQN run learns from besides the `dqn` settings: Eq. 5 on M, and L2 = L_RL + L_P or
+/// L_RL alone (an ablation row).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RlSpec {
     /// The reward.
     pub reward: Reward,
-    /// The per-record signal the reward reads: M for Eq. 5, S for the score difference.
+    /// The per-record signal the reward reads: `environment.metric` of every image.
     pub signal: Vec<f64>,
     /// Whether the action predictor's L_P joins the loss (Eq. 6) or the loss is L_RL alone.
     pub prediction_loss: bool,
@@ -76,12 +80,6 @@ impl RlSpec {
     pub fn paper(cfg: &ExperimentConfig, world: &EvalWorld) -> Self {
         let signal = world.image_metric(cfg.environment.metric);
         Self { reward: Reward::Eq5 { alpha: cfg.dqn.alpha }, signal, prediction_loss: true }
-    }
-
-    /// The DCCL-style baseline's: the change of the detection score less a step cost, no L_P.
-    pub fn dccl(cfg: &ExperimentConfig, world: &EvalWorld) -> Self {
-        let signal = world.dets.iter().map(|d| detection_score(d, cfg.dccl.score_threshold)).collect();
-        Self { reward: Reward::ScoreDifference { step_cost: cfg.dccl.step_cost }, signal, prediction_loss: false }
     }
 }
 
@@ -96,7 +94,7 @@ pub struct DqnReport {
     pub finetune_encoder: bool,
     /// Whether L_P was part of the loss.
     pub prediction_loss: bool,
-    /// `eq5` or `score_difference`.
+    /// `eq5`.
     pub reward: String,
     /// What the validation figures measure (`environment.metric`'s label).
     pub validation_metric: String,
@@ -118,9 +116,10 @@ pub fn embed_all(policy: &Policy, table: &FeatureTable, device: &Device) -> Vec<
     crate::policy::embed_records(policy, table, &all, device)
 }
 
-/// The protocol's `metric` (of the set of final images) for `policy` on `scenarios`.
+/// The protocol's `metric` (of the set of final images) for `policy` on `scenarios`, from
+/// `embeddings` of every record when the encoder is frozen (else it encodes the scenarios' records).
 fn protocol_map(
-    policy: &Policy,
+    policy: Policy,
     inputs: &DqnInputs,
     embeddings: Option<&[f32]>,
     scenarios: &[usize],
@@ -131,7 +130,18 @@ fn protocol_map(
     if scenarios.is_empty() {
         return f64::NAN;
     }
-    let mut chooser = Chooser::Network { policy, table: inputs.table, device, embeddings };
+    let agent = AodAgent::new(policy, inputs.table, &inputs.policy, inputs.levels);
+    let n = inputs.grid.len();
+    let own;
+    let embeddings = match embeddings {
+        Some(e) => e,
+        None => {
+            let records: Vec<usize> = scenarios.iter().flat_map(|&k| k * n..(k + 1) * n).collect();
+            own = agent.embed_records(&records, device);
+            &own
+        }
+    };
+    let mut chooser = Chooser::Network { agent: &agent, device, embeddings };
     let episodes = rollout(&inputs.world, scenarios, &mut chooser, max_steps);
     final_map(&inputs.world, &episodes, metric)
 }
@@ -455,7 +465,7 @@ fn run_dqn<M: QModel>(
     let val_metric = cfg.environment.metric;
 
     let start_validation_map =
-        protocol_map(&to_policy(&online.valid()), inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
+        protocol_map(to_policy(&online.valid()), inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
     // NOTE: the BC start is not a candidate: BC was trained on the validation scenarios' experts
     // too, so its validation mAP is inflated; the stage keeps the best DQN checkpoint.
     let mut best = (f64::NAN, 0usize);
@@ -535,8 +545,8 @@ fn run_dqn<M: QModel>(
             let (mut val, mut test) = (None, None);
             if evaluate {
                 let eval = to_policy(&online.valid());
-                let v = protocol_map(&eval, inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
-                let t = protocol_map(&eval, inputs, emb, &inputs.test, q.max_steps, ImageMetric::Map50, plain);
+                let v = protocol_map(eval.clone(), inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
+                let t = protocol_map(eval.clone(), inputs, emb, &inputs.test, q.max_steps, ImageMetric::Map50, plain);
                 if v > best.0 || best.0.is_nan() {
                     best = (v, update);
                     save_module_atomic(eval, &files.weights())?;
@@ -585,7 +595,6 @@ fn run_dqn<M: QModel>(
         prediction_loss: spec.prediction_loss,
         reward: match spec.reward {
             Reward::Eq5 { .. } => "eq5".into(),
-            Reward::ScoreDifference { .. } => "score_difference".into(),
         },
         validation_metric: cfg.environment.metric.label().into(),
         best_update: best.1,
@@ -736,6 +745,8 @@ mod tests {
             train: vec![0],
             validation: vec![0],
             test: vec![],
+            policy: crate::config::PolicyConfig::default(),
+            levels: &[crate::cache::LevelShape { stride: 8, channels: c, height: h, width: w }],
         };
         let mut cfg = ExperimentConfig::default();
         cfg.dqn.updates = 1500;

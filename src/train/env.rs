@@ -8,9 +8,7 @@
 //!   m_T is the final image's mAP and mu the mean of m_0..m_T over the episode. The step cap is a
 //!   true terminal: the transition is stored with done = 1.
 //!
-//! The DCCL-style baseline's reward instead reads a per-record detection score S (the summed
-//! confidences of the confident detections, no ground truth): a move earns
-//! `S(t+1) - S(t) - step_cost`, `stop` earns 0.
+//! DCCL's environment, with its own reward and running mean, is in `dccl.rs`.
 
 use crate::grid::{Action, CameraState, ViewGrid};
 use crate::policy::input::{Observation, push_history};
@@ -55,15 +53,9 @@ pub enum Reward {
         /// The opposite-action penalty.
         alpha: f64,
     },
-    /// The DCCL-style reward over detection scores: `S(t+1) - S(t) - step_cost`, 0 for `stop`.
-    ScoreDifference {
-        /// The cost of a move.
-        step_cost: f64,
-    },
 }
 
-/// The environment: a grid, the signal per cache record (M for Eq. 5, S for the score
-/// difference), and the reward.
+/// The environment: a grid, the signal per cache record (`environment.metric`), and the reward.
 pub struct ViewEnv<'a> {
     /// The view grid.
     pub grid: &'a ViewGrid,
@@ -73,11 +65,6 @@ pub struct ViewEnv<'a> {
     pub max_steps: usize,
     /// The reward.
     pub reward: Reward,
-}
-
-/// A frame's detection score: the summed confidences of its detections at or above `threshold`.
-pub fn detection_score(dets: &[crate::metrics::Detection], threshold: f64) -> f64 {
-    dets.iter().filter(|d| d.score >= threshold).map(|d| d.score).sum()
 }
 
 impl ViewEnv<'_> {
@@ -124,8 +111,6 @@ impl ViewEnv<'_> {
                 let opposite = s.history[HISTORY - 1].and_then(Action::opposite) == Some(action);
                 paper_sign(then - now) - alpha * f64::from(u8::from(opposite))
             }
-            Reward::ScoreDifference { .. } if action == Action::Stop => 0.0,
-            Reward::ScoreDifference { step_cost } => then - now - step_cost,
         };
         StepOutcome { next, reward, done }
     }
@@ -184,24 +169,5 @@ mod tests {
         assert_eq!(o.next.history, [None, None, Some(Action::Left)]);
         let stopped = env.step(&o.next, Action::Stop);
         assert_eq!((stopped.next.state, stopped.next.step, stopped.done), (o.next.state, 1, true));
-    }
-
-    #[test]
-    fn score_difference_reward_by_hand() {
-        use crate::metrics::Detection;
-        let (g, _) = line();
-        let det = |score| Detection { class: 0, bbox: [0.0, 0.0, 5.0, 5.0], score };
-        // S = the confident detections' summed scores: 0.9 + 0.6 (0.2 is below 0.5).
-        assert!((detection_score(&[det(0.9), det(0.2), det(0.6)], 0.5) - 1.5).abs() < 1e-12);
-        assert_eq!(detection_score(&[], 0.5), 0.0);
-        let s_of = [0.5, 1.5, 1.5];
-        let env = ViewEnv { grid: &g, matrix: &s_of, max_steps: 2, reward: Reward::ScoreDifference { step_cost: 0.1 } };
-        let s0 = env.reset(0, CameraState::new(0, 0, 0));
-        let a = env.step(&s0, Action::Right);
-        assert!((a.reward - 0.9).abs() < 1e-12 && !a.done, "1.5 - 0.5 - 0.1: {}", a.reward);
-        // No opposite-action penalty and no terminal bonus: the cap ends it with the move's reward.
-        let b = env.step(&a.next, Action::Left);
-        assert!((b.reward - (-1.1)).abs() < 1e-12 && b.done, "{}", b.reward);
-        assert_eq!(env.step(&a.next, Action::Stop).reward, 0.0);
     }
 }

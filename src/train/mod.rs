@@ -1,9 +1,10 @@
 //! Training the policy: behaviour cloning on the A-star experts, then Double DQN over the
-//! cache environment; the DCCL baseline; the data these stages read ([`RlData`]) and the
+//! cache environment; DCCL, the paper's baseline, as its authors built it; the data these stages read ([`RlData`]) and the
 //! stages themselves as `aod train` and `aod run` call them.
 
 pub mod bc;
 pub mod data;
+pub mod dccl;
 pub mod dqn;
 pub mod env;
 pub mod replay;
@@ -11,8 +12,7 @@ mod stages;
 
 pub use data::{RlData, load_dataset};
 pub use stages::{
-    ExpertsFile, ExpertsOutcome, TrainOptions, bc_stage, dccl_config, dccl_stage, dqn_stage, experts_stage,
-    read_experts,
+    ExpertsFile, ExpertsOutcome, TrainOptions, bc_stage, dccl_stage, dqn_stage, experts_stage, read_experts,
 };
 
 use crate::grid::Action;

@@ -1,19 +1,23 @@
 //! The training stages as `aod train` and `aod run` call them: behaviour cloning, Double DQN
-//! from behaviour cloning, and the DCCL baseline. Each reads the run's artifacts, trains, and
+//! from behaviour cloning, and DCCL. Each reads the run's artifacts, trains, and
 //! writes `metrics.json` last (the finished marker) into its folder.
 
 use super::bc::{BcReport, expert_samples, train_bc};
 use super::data::RlData;
+use super::dccl::{DcclInputs, DcclReport, train_dccl};
 use super::dqn::{DqnReport, RlSpec, train_dqn};
 use crate::artifacts::{MAKE_EXPERTS, PolicyFiles, TrainedPolicy};
 use crate::cache::FeatureCache;
 use crate::cache::checked_cache;
 use crate::cache::heldout::heldout_id;
-use crate::config::{ExperimentConfig, PolicyConfig};
+use crate::config::ExperimentConfig;
 use crate::dataset::split::{SplitList, require_scenarios};
 use crate::eval::EvalWorld;
+use crate::matrix::MapMatrix;
+use crate::metrics::benefit::DCCL_HIT_IOU;
 use crate::outputs::{Kind, WriterLock};
 use crate::planning::ExpertPath;
+use crate::policy::dccl::{DcclNet, DcclTable};
 use crate::policy::input::FeatureTable;
 use crate::policy::{Policy, load_policy};
 use crate::seeds::{DCCL_DEVICE, DQN_DEVICE, mix_seed};
@@ -191,7 +195,7 @@ fn rl_stage(
     start_digest: Option<String>,
     quiet: bool,
 ) -> Result<(DqnReport, PathBuf)> {
-    let inputs = rl.inputs(table);
+    let inputs = rl.inputs(table, &cfg.policy);
     let spec = spec(cfg, &inputs.world);
     let (_, report) = train_dqn(cfg, start, &spec, &inputs, files, opts.max_steps, quiet)?;
     let heldout = if cfg.heldout.folds > 0 { heldout_id(&cfg.run()) } else { "none".to_string() };
@@ -202,33 +206,67 @@ fn rl_stage(
     Ok((report, files.metrics()))
 }
 
-/// The config a DCCL-style policy trains with: `dccl`'s levels, no boxes or camera state, and
-/// `dccl`'s updates and encoder setting in the `dqn` section (the one the checkpoint records).
-pub fn dccl_config(cfg: &ExperimentConfig) -> ExperimentConfig {
-    let mut c = cfg.clone();
-    c.policy = PolicyConfig { feature_levels: cfg.dccl.feature_levels, boxes_input: false, camera_input: false };
-    c.dqn.updates = cfg.dccl.updates;
-    c.dqn.finetune_encoder = cfg.dccl.finetune_encoder;
-    c
-}
-
-/// `aod train --stage dccl`: the DCCL-style baseline, DQN from a fresh policy; returns the
-/// report and the metrics file.
-pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(DqnReport, PathBuf)> {
+/// `aod train --stage dccl`: DCCL as its authors' code builds it ([`super::dccl`]), from a
+/// fresh network over the run's environment; writes the benefit matrix it learns from beside
+/// the weights; returns the report and the metrics file.
+pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(DcclReport, PathBuf)> {
     refuse_resume(opts, "dccl")?;
-    let cfg = dccl_config(cfg);
-    check_dqn_budget(&cfg, opts)?;
-    let rl = RlData::load(&cfg, cfg.policy.feature_levels, quiet)?;
-    let table = FeatureTable::for_policy(&rl.cache, &cfg.policy)?;
+    let c = &cfg.dccl;
+    if let Some(max) = opts.max_steps.filter(|&m| m <= c.warmup_steps.max(c.batch_size)) {
+        bail!(
+            "--max-steps {max} stops DCCL inside its warm-up of max(dccl.warmup_steps, dccl.batch_size) = {} steps, \
+             before its first update; pass --max-steps {} or more",
+            c.warmup_steps.max(c.batch_size),
+            c.warmup_steps.max(c.batch_size) + 1
+        );
+    }
+    let rl = RlData::load(cfg, c.feature_levels, quiet)?;
+    let table = DcclTable::load(&rl.cache, c.feature_levels)?;
     let grid = &rl.cache.header.grid;
+    let world = rl.data.world(grid, rl.ds.categories.len());
+    let benefit: Vec<f64> = world
+        .gts
+        .iter()
+        .zip(world.dets)
+        .map(|(gt, dets)| crate::metrics::benefit::benefit(gt, dets, c.score_threshold, DCCL_HIT_IOU))
+        .collect();
+    let (files, _lock) = opts.begin(cfg, TrainedPolicy::Dccl)?;
+    std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
+    let n = grid.len();
+    let per_scenario = rl
+        .cache
+        .header
+        .scenarios
+        .iter()
+        .enumerate()
+        .map(|(k, name)| (name.clone(), benefit[k * n..(k + 1) * n].to_vec()));
+    let matrix = MapMatrix {
+        split: rl.matrix.split.clone(),
+        detector_checksum: rl.matrix.detector_checksum.clone(),
+        dataset_checksum: rl.matrix.dataset_checksum.clone(),
+        ..MapMatrix::from_flat(grid.clone(), per_scenario.collect())
+    };
+    crate::fsutil::write_json_atomic(&files.benefit_matrix(), &matrix)?;
+    let inputs = DcclInputs {
+        table: &table,
+        grid,
+        world,
+        benefit: &benefit,
+        train: rl.train.clone(),
+        validation: rl.validation.clone(),
+        test: rl.test.clone(),
+    };
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DCCL_DEVICE]));
-    let start = Policy::new(&table.level_channels, table.box_values, grid.n_views() + grid.n_scale(), &device);
-    let (files, _lock) = opts.begin(&cfg, TrainedPolicy::Dccl)?;
-    rl_stage(&cfg, &rl, &table, start, RlSpec::dccl, &files, opts, None, quiet)
+    let net = DcclNet::new(&table.shapes, grid.n_views() + grid.n_scale(), &device);
+    let (_, report) = train_dccl(cfg, net, &inputs, &files, opts.max_steps, quiet)?;
+    let heldout = if cfg.heldout.folds > 0 { heldout_id(&cfg.run()) } else { "none".to_string() };
+    crate::provenance::record(&files.dir, &files.weights(), &[("cache", rl.cache.header.id()), ("heldout", heldout)])?;
+    crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
+    Ok((report, files.metrics()))
 }
 
 impl DqnReport {
-    /// The one-line summary of a DQN run of `stage` (`dqn`, `dccl`) whose figures are in `metrics`.
+    /// The one-line summary of a DQN run of `stage` (`dqn`, an ablation row) whose figures are in `metrics`.
     pub fn summary(&self, stage: &str, metrics: &Path) -> String {
         format!(
             "{stage}: {} updates ({} environment steps, encoder {}, reward {}), {:.1} updates/s, {:.1} s; validation {} {:.4} -> best {:.4} at update {}; {}",

@@ -209,7 +209,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     std::fs::rename(td.join("folds.json"), td.join("runs/smoke/heldout/folds.json")).unwrap();
 
     // A config change reruns what depends on it only.
-    let cfg = std::fs::read_to_string(SMOKE).unwrap().replace("\"step_cost\": 0.05", "\"step_cost\": 0.1");
+    let cfg = std::fs::read_to_string(SMOKE).unwrap().replace("\"mu_rate\": 0.0001", "\"mu_rate\": 0.001");
     td.write("smoke2.json", cfg);
     let out = td.aod(&["--config", "smoke2.json", "-q", "run"]).success().to_string();
     assert!(out.contains("run: 10 stages (3 run, 7 up to date)"), "dccl, eval, report: {out}");

@@ -46,19 +46,26 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     let log = std::fs::read_to_string(td.join("runs/smoke/policy-dqn/train_log.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + 4, "a header and a line every 100 updates");
 
-    // The DCCL-style baseline: RL only from a fresh policy, five levels, the detection-score reward.
+    // DCCL: Double DQN end to end from a fresh network of five towers (the smoke config: 400
+    // steps, 200 of them the warm-up), and the benefit matrix it learned from.
     let out = td.aod(&["--config", config, "-q", "train", "--stage", "dccl"]).success().to_string();
-    assert!(
-        out.contains("dccl: 400 updates (6400 environment steps, encoder frozen, reward score_difference)"),
-        "{out}"
-    );
-    let dccl_cfg = results(td, "runs/smoke/policy-dccl/config.json");
-    assert_eq!(dccl_cfg["policy"]["feature_levels"], 5);
-    assert_eq!(
-        (dccl_cfg["policy"]["boxes_input"].as_bool(), dccl_cfg["policy"]["camera_input"].as_bool()),
-        (Some(false), Some(false))
-    );
-    assert_eq!(results(td, "runs/smoke/policy-dccl/metrics.json")["prediction_loss"], false);
+    assert!(out.contains("dccl: 400 steps (200 updates, "), "{out}");
+    let dccl = results(td, "runs/smoke/policy-dccl/metrics.json");
+    assert!(dccl["best_step"].as_u64().unwrap() > 200, "a checkpoint after the warm-up");
+    let shares: f64 = dccl["warmup_action_shares"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).sum();
+    assert!((shares - 1.0).abs() < 1e-9);
+    let benefit = results(td, "runs/smoke/policy-dccl/benefit_matrix.json");
+    let scenarios = benefit["scenarios"].as_object().unwrap();
+    assert_eq!(scenarios.len(), 3, "every scenario of the smoke dataset");
+    let values: Vec<f64> = scenarios
+        .values()
+        .flat_map(|lon| lon.as_array().unwrap().iter())
+        .flat_map(|lat| lat.as_array().unwrap().iter())
+        .flat_map(|d| d.as_array().unwrap().iter())
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(values.len(), 3 * 120);
+    assert!(values.iter().all(|v| (0.0..=1.0).contains(v)), "F lies in [0, 1]");
 
     let out = td
         .aod(&["--config", config, "eval", "--speed-episodes", "2", "--record", "runs/smoke/eval/episodes.mcap"])
