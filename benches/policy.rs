@@ -11,17 +11,26 @@
 //!   argmax on s', the target's values from its embeddings computed at the sync, the loss on
 //!   F_t and F_{t+1} in one pass, Adam); `..._target_encoded` encodes s' through the target
 //!   network every update instead (the loop before the target's embeddings were cached);
-//! - `policy/dqn_update_frozen_batch16`: the default frozen-encoder update (heads only).
+//! - `policy/dqn_update_frozen_batch16`: the default frozen-encoder update (heads only);
+//! - `policy/dccl_decide_batch1`: one DCCL decision (five towers on P3 to P7 at their own
+//!   sizes, eval mode), `policy/dccl_update_batch24`: one DCCL step as `train_dccl` makes it
+//!   (the greedy forward of its one environment, then `train::dccl::dccl_update`: the online
+//!   argmax on s', the target's values from its tower outputs computed at the sync, the loss,
+//!   backward through the five towers, Adam).
 //!
 //! `RAYON_NUM_THREADS=N cargo bench --bench policy`; `tools/torch_policy_step.py --threads N`
 //! times the same steps in PyTorch.
 
 use aod::backend::{BackendKind, device, training_device};
-use aod::config::BcConfig;
+use aod::cache::LevelShape;
+use aod::config::{BcConfig, DcclConfig};
+use aod::eval::EvalWorld;
 use aod::grid::{Action, ViewGrid};
+use aod::policy::dccl::{DcclNet, DcclTable};
 use aod::policy::input::{FeatureTable, Observation, push_history};
 use aod::policy::net::{HISTORY, Policy, PolicyInput};
 use aod::train::bc::{BcSample, bc_optimizer, bc_step};
+use aod::train::dccl::{DcclInputs, DcclTarget, dccl_optimizer, dccl_update};
 use aod::train::dqn::{Features, Learner, QModel, TargetNet, dqn_optimizer, embed_all, learn};
 use aod::train::replay::Transition;
 use burn::module::Module;
@@ -189,9 +198,76 @@ fn bench_dqn(c: &mut Criterion) {
     });
 }
 
+/// The default benchmark's FPN levels P3 to P7 (64 channels, 160 x 128 images).
+fn dccl_shapes() -> Vec<LevelShape> {
+    [(8, 16, 20), (16, 8, 10), (32, 4, 5), (64, 2, 3), (128, 1, 2)]
+        .map(|(stride, height, width)| LevelShape { stride, channels: CHANNELS, height, width })
+        .to_vec()
+}
+
+fn bench_dccl(c: &mut Criterion) {
+    let grid = ViewGrid::carla_aod();
+    let mut rng = StdRng::seed_from_u64(3);
+    let shapes = dccl_shapes();
+    let records = SCENARIOS * grid.len();
+    let maker = device(BackendKind::Flex, 4);
+    let levels: Vec<Vec<f32>> = shapes
+        .iter()
+        .map(|s| {
+            let t =
+                Tensor::<4>::random([records, s.channels, s.height, s.width], Distribution::Normal(0.0, 1.0), &maker);
+            t.into_data().try_to_vec().expect("f32 maps")
+        })
+        .collect();
+    let table = DcclTable::from_parts(shapes.clone(), levels, records);
+    let plain = device(BackendKind::Flex, 0);
+    let ad = training_device(BackendKind::Flex, 0);
+    let one = [observation(&grid, &mut rng)];
+    let fresh = DcclNet::new(&shapes, 29, &plain);
+    c.bench_function("policy/dccl_decide_batch1", |b| {
+        b.iter(|| fresh.q_values(&table, &grid, &one, &plain).into_data())
+    });
+
+    let batch: Vec<Transition> = (0..24)
+        .map(|_| {
+            let obs = observation(&grid, &mut rng);
+            let (action, next) = transition(&grid, obs, &mut rng);
+            Transition { obs, action, reward: 1.0, next, done: action == Action::Stop }
+        })
+        .collect();
+    let all: Vec<usize> = (0..records).collect();
+    let online = DcclNet::new(&shapes, 29, &ad);
+    let target = DcclTarget::sync(&online, &table, &all, &plain);
+    let cfg = DcclConfig::default();
+    let gts = vec![Vec::new(); records];
+    let dets = vec![Vec::new(); records];
+    let zeros = vec![0.0; records];
+    let inputs = DcclInputs {
+        table: &table,
+        grid: &grid,
+        world: EvalWorld { grid: &grid, gts: &gts, dets: &dets, matrix: &zeros, n_classes: 1 },
+        benefit: &zeros,
+        train: vec![0, 1],
+        validation: vec![],
+        test: vec![],
+    };
+    let mut optim = dccl_optimizer();
+    let mut model = Some(online);
+    c.bench_function("policy/dccl_update_batch24", |b| {
+        b.iter(|| {
+            let online = model.take().expect("a network");
+            let online_eval = online.valid();
+            std::hint::black_box(online_eval.q_values(&table, &grid, &one, &plain).into_data());
+            let (next, _, _) =
+                dccl_update(online, &online_eval, &target, &mut optim, &inputs, &batch, &cfg, &ad, &plain);
+            model = Some(next);
+        })
+    });
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10);
-    targets = bench_inference, bench_bc, bench_dqn
+    targets = bench_inference, bench_bc, bench_dqn, bench_dccl
 }
 criterion_main!(benches);

@@ -375,6 +375,11 @@ impl WriterLock {
             *n += 1;
             return Ok(Self { key });
         }
+        if let Some(file) = handed_over(&key)? {
+            // Held by the parent that started this process for one of its stages.
+            held.insert(key.clone(), (file, 1));
+            return Ok(Self { key });
+        }
         let mut file = std::fs::OpenOptions::new()
             .read(true)
             .write(true)
@@ -428,6 +433,57 @@ impl Drop for WriterLock {
             }
         }
     }
+}
+
+/// The variable that names the lock an `aod run` hands to the stage it runs as a child process.
+pub const HANDOFF_LOCK_VAR: &str = "AOD_HANDOFF_LOCK";
+/// The variable that names the process that hands it over.
+pub const HANDOFF_PID_VAR: &str = "AOD_HANDOFF_PID";
+
+/// The environment with which a child process of this one may write under `target`, whose
+/// lock this process holds: the child takes it as held (and leaves the leftovers alone), and
+/// exits when this process does.
+pub fn handoff_env(target: &Path) -> Result<[(&'static str, String); 2]> {
+    let (parent, name) = parent_and_name(target)?;
+    let key = parent
+        .canonicalize()
+        .with_context(|| format!("resolving {}", parent.display()))?
+        .join(format!(".{name}.aod.lock"));
+    if !HELD.lock().unwrap_or_else(|e| e.into_inner()).contains_key(&key) {
+        bail!("{} is not held by this process: nothing to hand over", target.display());
+    }
+    Ok([(HANDOFF_LOCK_VAR, key.display().to_string()), (HANDOFF_PID_VAR, std::process::id().to_string())])
+}
+
+/// When this process was started by the holder of `key` to write under it (see
+/// [`handoff_env`]): the lock file, opened without locking, and a watch that ends this process
+/// when its parent is gone (so no orphan writes without the lock).
+fn handed_over(key: &Path) -> Result<Option<File>> {
+    let (Ok(lock), Ok(pid)) = (std::env::var(HANDOFF_LOCK_VAR), std::env::var(HANDOFF_PID_VAR)) else {
+        return Ok(None);
+    };
+    let parent = std::os::unix::process::parent_id();
+    if Path::new(&lock) != key || pid.parse::<u32>().ok() != Some(parent) {
+        return Ok(None);
+    }
+    let holder = std::fs::read(key).ok().and_then(|b| serde_json::from_slice::<Holder>(&b).ok());
+    if holder.map(|h| h.pid) != Some(parent) {
+        return Ok(None);
+    }
+    let file = File::open(key).with_context(|| format!("opening the lock file {}", key.display()))?;
+    static WATCH: std::sync::Once = std::sync::Once::new();
+    WATCH.call_once(|| {
+        std::thread::spawn(move || {
+            loop {
+                std::thread::sleep(std::time::Duration::from_millis(50));
+                if std::os::unix::process::parent_id() != parent {
+                    // The parent died (killed, or failed): stop before writing more under its lock.
+                    std::process::exit(130);
+                }
+            }
+        });
+    });
+    Ok(Some(file))
 }
 
 /// `aod <args>`, for the lock file.

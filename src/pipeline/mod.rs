@@ -16,7 +16,15 @@
 //! matches; the other stages start over (every stage writes its outputs under temporary names
 //! and renames them, and its finished marker last, so no later stage reads a half-written
 //! artifact, and the same seed gives the same numbers). `--from STAGE` reruns that stage and
-//! those after it.
+//! those that read it, directly or not.
+//!
+//! A stage with a command of its own ([`StageDef::detached`]: DCCL) runs as a child process of
+//! `aod run` beside the stages after it that do not read it (behaviour cloning and DQN), each
+//! on half the threads (two single-thread trainings side by side make more of 2 cores than one
+//! on 2 threads); the first stage that reads it waits for it. The child writes under the run
+//! folder's lock, handed over by `aod run` ([`crate::outputs::handoff_env`]), and exits when
+//! `aod run` does. Thread counts do not change the numbers, so the results are those of the
+//! stages one after another.
 
 mod stages;
 
@@ -134,9 +142,19 @@ fn read_stamp(path: &std::path::Path) -> Option<Stamp> {
     std::fs::read(path).ok().and_then(|b| serde_json::from_slice::<Stamp>(&b).ok())
 }
 
-/// Runs every stage of [`STAGES`] for `cfg` that is not current (and every one from `from` on),
-/// holding the run folder's lock; `force` lets the stages replace what aod did not make in their
-/// places (never a dataset: see the dataset stage).
+/// A stage running as a child process (see the module doc).
+struct Detached {
+    /// Its row in the table.
+    i: usize,
+    child: std::process::Child,
+    started: Instant,
+    stamp: Stamp,
+    log: PathBuf,
+}
+
+/// Runs every stage of [`STAGES`] for `cfg` that is not current (and every one from `from` on
+/// that reads it), holding the run folder's lock; `force` lets the stages replace what aod did
+/// not make in their places (never a dataset: see the dataset stage).
 pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, force: bool, quiet: bool) -> Result<RunSummary> {
     let run = cfg.run();
     let _lock = crate::outputs::WriterLock::acquire(&run.dir)?;
@@ -144,19 +162,30 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, force: bool, quie
     std::fs::create_dir_all(run.stages()).with_context(|| format!("creating {}", run.stages().display()))?;
     // The effective config (seed and --out applied), for reference and for the stages' commands.
     crate::fsutil::write_json_atomic(&run.config(), cfg)?;
-    let from = from.map(|s| STAGES.iter().position(|d| d.stage == s).expect("every stage is listed"));
+    let forced_stages: Vec<RunStage> =
+        from.map(|f| std::iter::once(f).chain(downstream(&STAGES, f)).collect()).unwrap_or_default();
     let started = Instant::now();
     let mut summary = RunSummary { ran: Vec::new(), skipped: Vec::new(), seconds: 0.0, check_seconds: 0.0 };
     let mut fps: Vec<String> = Vec::with_capacity(STAGES.len());
+    // Threads: a detached stage takes half, the stages beside it the rest.
+    let threads = rayon::current_num_threads();
+    let (child_threads, own_threads) = (threads / 2, threads - threads / 2);
+    let mut detached: Vec<Detached> = Vec::new();
     for (i, def) in STAGES.iter().enumerate() {
         let name = def.stage.name();
+        // A stage that reads a detached one waits for it.
+        let (wait, keep): (Vec<Detached>, Vec<Detached>) =
+            detached.into_iter().partition(|d| def.upstream.contains(&STAGES[d.i].stage));
+        detached = keep;
+        for d in wait {
+            finish_detached(d, cfg, &run, &mut summary, quiet)?;
+        }
         // After the stages before it ran or were found current: their stamps are final.
         fps.push(fingerprint_of(&STAGES, i, &fps, cfg, &run)?);
         let fp = &fps[i];
         let label = format!("[{}/{}] {name}", i + 1, STAGES.len());
         crate::progress::set_stage(&label);
-        // Forced by --from (a changed input changes the fingerprint).
-        let forced = from.is_some_and(|f| i >= f);
+        let forced = forced_stages.contains(&def.stage);
         let t_check = Instant::now();
         let current = !forced && is_current(def, cfg, &run, fp);
         summary.check_seconds += t_check.elapsed().as_secs_f64();
@@ -174,29 +203,119 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, force: bool, quie
         let stamp =
             Stamp { stage: name.into(), fingerprint: fp.clone(), seconds: 0.0, found: false, outputs: BTreeMap::new() };
         crate::fsutil::write_json_atomic(&started_path, &stamp)?;
+        if let Some(args) = def.detached.filter(|_| child_threads >= 1) {
+            let log = run.stages().join(format!("{name}.log"));
+            let child = spawn_stage(args, &run, force, child_threads, &log)?;
+            if !quiet {
+                eprintln!(
+                    "{label}: in a process of its own on {child_threads} thread(s) beside the next stages (pid {}, log {})",
+                    child.id(),
+                    log.display()
+                );
+            }
+            detached.push(Detached { i, child, started: t0, stamp, log });
+            continue;
+        }
         if !quiet {
             eprintln!("{label}{}", if resume { ": resuming" } else { "" });
         }
         let ctx = stages::StageContext { cfg, run: &run, resume, fingerprint: fp, forced, force, quiet };
-        let found =
-            (def.run)(&ctx).with_context(|| format!("stage {name} of `aod run` failed; run it again to continue"))?;
-        let t_check = Instant::now();
-        let outputs = output_digests(def, cfg, &run).with_context(|| {
-            format!(
-                "stage {name} of `aod run` finished without all its outputs: {:?} {:?}",
-                (def.outputs)(cfg, &run),
-                (def.markers)(cfg, &run)
-            )
-        })?;
-        summary.check_seconds += t_check.elapsed().as_secs_f64();
-        let stamp = Stamp { seconds: t0.elapsed().as_secs_f64(), found, outputs, ..stamp };
-        crate::fsutil::write_json_atomic(&stamp_path, &stamp)?;
-        let _ = std::fs::remove_file(&started_path);
-        summary.ran.push(def.stage);
+        let go = || (def.run)(&ctx);
+        let found = if detached.is_empty() {
+            go()
+        } else {
+            let pool =
+                rayon::ThreadPoolBuilder::new().num_threads(own_threads).build().context("building a thread pool")?;
+            pool.install(go)
+        }
+        .with_context(|| format!("stage {name} of `aod run` failed; run it again to continue"))?;
+        finish_stage(i, stamp, t0, found, cfg, &run, &mut summary)?;
+    }
+    for d in detached {
+        finish_detached(d, cfg, &run, &mut summary, quiet)?;
     }
     crate::progress::set_stage("");
     summary.seconds = started.elapsed().as_secs_f64();
     Ok(summary)
+}
+
+/// Stage `i` finished (from `t0`; `found` its output in place): its outputs' digests into its
+/// stamp, the started stamp gone.
+fn finish_stage(
+    i: usize,
+    stamp: Stamp,
+    t0: Instant,
+    found: bool,
+    cfg: &ExperimentConfig,
+    run: &RunDir,
+    summary: &mut RunSummary,
+) -> Result<()> {
+    let def = &STAGES[i];
+    let name = def.stage.name();
+    let t_check = Instant::now();
+    let outputs = output_digests(def, cfg, run).with_context(|| {
+        format!(
+            "stage {name} of `aod run` finished without all its outputs: {:?} {:?}",
+            (def.outputs)(cfg, run),
+            (def.markers)(cfg, run)
+        )
+    })?;
+    summary.check_seconds += t_check.elapsed().as_secs_f64();
+    let stamp = Stamp { seconds: t0.elapsed().as_secs_f64(), found, outputs, ..stamp };
+    crate::fsutil::write_json_atomic(&run.stamp(name), &stamp)?;
+    let _ = std::fs::remove_file(run.started_stamp(name));
+    summary.ran.push(def.stage);
+    Ok(())
+}
+
+/// Starts `aod <args>` on the run's effective config as a child process on `threads` threads,
+/// its output into `log`, holding this process's lock of the run folder.
+fn spawn_stage(
+    args: &[&str],
+    run: &RunDir,
+    force: bool,
+    threads: usize,
+    log: &std::path::Path,
+) -> Result<std::process::Child> {
+    let exe = std::env::current_exe().context("finding the aod binary to run a stage")?;
+    let out = std::fs::File::create(log).with_context(|| format!("writing {}", log.display()))?;
+    let err = out.try_clone().with_context(|| format!("writing {}", log.display()))?;
+    let mut cmd = std::process::Command::new(exe);
+    cmd.arg("--quiet").arg("--config").arg(run.config()).args(args);
+    if force {
+        cmd.arg("--force");
+    }
+    cmd.envs(crate::outputs::handoff_env(&run.dir)?)
+        .env("RAYON_NUM_THREADS", threads.to_string())
+        .stdin(std::process::Stdio::null())
+        .stdout(out)
+        .stderr(err);
+    cmd.spawn().with_context(|| format!("starting `aod {}`", args.join(" ")))
+}
+
+/// Waits for a detached stage; its summary line (the log's last) printed, its stamp written.
+fn finish_detached(
+    mut d: Detached,
+    cfg: &ExperimentConfig,
+    run: &RunDir,
+    summary: &mut RunSummary,
+    quiet: bool,
+) -> Result<()> {
+    let name = STAGES[d.i].stage.name();
+    let status = d.child.wait().with_context(|| format!("waiting for stage {name}"))?;
+    let text = std::fs::read_to_string(&d.log).unwrap_or_default();
+    let last = text.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("").to_string();
+    if !status.success() {
+        anyhow::bail!(
+            "stage {name} of `aod run` failed ({status}; its log {}): {last}; run it again to continue",
+            d.log.display()
+        );
+    }
+    if !quiet {
+        eprintln!("[{}/{}] {name}: done", d.i + 1, STAGES.len());
+    }
+    println!("{last}");
+    finish_stage(d.i, d.stamp, d.started, false, cfg, run, summary)
 }
 
 /// The stages that `stage` feeds, directly or through others, in table order.

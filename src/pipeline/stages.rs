@@ -27,12 +27,12 @@ pub enum RunStage {
     Folds,
     /// `aod astar-experts`.
     Experts,
+    /// `aod train --stage dccl` (beside bc and dqn, in a process of its own).
+    Dccl,
     /// `aod train --stage bc`.
     Bc,
     /// `aod train --stage dqn`.
     Dqn,
-    /// `aod train --stage dccl`.
-    Dccl,
     /// `aod eval --record runs/<exp>/eval/episodes.mcap`.
     Eval,
     /// `aod report`.
@@ -48,9 +48,9 @@ impl RunStage {
             RunStage::Cache => "cache",
             RunStage::Folds => "folds",
             RunStage::Experts => "experts",
+            RunStage::Dccl => "dccl",
             RunStage::Bc => "bc",
             RunStage::Dqn => "dqn",
-            RunStage::Dccl => "dccl",
             RunStage::Eval => "eval",
             RunStage::Report => "report",
         }
@@ -96,6 +96,10 @@ pub struct StageDef {
     pub markers: fn(&ExperimentConfig, &RunDir) -> Vec<PathBuf>,
     /// Runs it; true when its output was found in place instead of made.
     pub run: fn(&StageContext) -> Result<bool>,
+    /// The `aod` arguments that run it as a command of its own: such a stage runs as a child
+    /// process beside the stages after it that do not read it, each on half the threads (see
+    /// [`crate::pipeline`]); `None`: it runs in `aod run`'s process.
+    pub detached: Option<&'static [&'static str]>,
 }
 
 use RunStage::*;
@@ -112,6 +116,7 @@ pub const STAGES: [StageDef; 10] = [
         outputs: |cfg, _| vec![DatasetDir::new(&cfg.dataset.dir).dir],
         markers: |_, _| Vec::new(),
         run: run_dataset,
+        detached: None,
     },
     StageDef {
         stage: Detector,
@@ -129,6 +134,7 @@ pub const STAGES: [StageDef; 10] = [
             println!("{}", o.summary());
             Ok(false)
         },
+        detached: None,
     },
     StageDef {
         stage: Cache,
@@ -142,6 +148,7 @@ pub const STAGES: [StageDef; 10] = [
         },
         markers: |_, run| vec![run.cache().stats()],
         run: run_cache,
+        detached: None,
     },
     StageDef {
         stage: Folds,
@@ -158,6 +165,7 @@ pub const STAGES: [StageDef; 10] = [
             println!("{}", crate::cache::heldout::heldout_stage(ctx.cfg, ctx.resume, ctx.force, ctx.quiet)?.line());
             Ok(false)
         },
+        detached: None,
     },
     StageDef {
         stage: Experts,
@@ -171,26 +179,7 @@ pub const STAGES: [StageDef; 10] = [
             println!("{}", crate::train::experts_stage(ctx.cfg, None, None, ctx.force, ctx.quiet)?.line());
             Ok(false)
         },
-    },
-    StageDef {
-        stage: Bc,
-        upstream: &[Experts, Cache],
-        format: 1,
-        reads: |cfg, _| Ok(json!({ "policy": cfg.policy, "bc": cfg.bc })),
-        encoder_levels: |cfg| Some(cfg.policy.feature_levels),
-        outputs: |_, run| policy_outputs(run, TrainedPolicy::Bc),
-        markers: |_, run| vec![run.policy(TrainedPolicy::Bc).metrics()],
-        run: |ctx| run_policy(ctx, TrainedPolicy::Bc),
-    },
-    StageDef {
-        stage: Dqn,
-        upstream: &[Folds, Bc, Cache],
-        format: 1,
-        reads: |cfg, _| Ok(json!({ "dqn": cfg.dqn, "environment": cfg.environment })),
-        encoder_levels: |cfg| Some(cfg.policy.feature_levels),
-        outputs: |_, run| policy_outputs(run, TrainedPolicy::Dqn),
-        markers: |_, run| vec![run.policy(TrainedPolicy::Dqn).metrics()],
-        run: |ctx| run_policy(ctx, TrainedPolicy::Dqn),
+        detached: None,
     },
     StageDef {
         stage: Dccl,
@@ -202,6 +191,29 @@ pub const STAGES: [StageDef; 10] = [
         outputs: |_, run| policy_outputs(run, TrainedPolicy::Dccl),
         markers: |_, run| vec![run.policy(TrainedPolicy::Dccl).metrics()],
         run: |ctx| run_policy(ctx, TrainedPolicy::Dccl),
+        detached: Some(&["train", "--stage", "dccl"]),
+    },
+    StageDef {
+        stage: Bc,
+        upstream: &[Experts, Cache],
+        format: 1,
+        reads: |cfg, _| Ok(json!({ "policy": cfg.policy, "bc": cfg.bc })),
+        encoder_levels: |cfg| Some(cfg.policy.feature_levels),
+        outputs: |_, run| policy_outputs(run, TrainedPolicy::Bc),
+        markers: |_, run| vec![run.policy(TrainedPolicy::Bc).metrics()],
+        run: |ctx| run_policy(ctx, TrainedPolicy::Bc),
+        detached: None,
+    },
+    StageDef {
+        stage: Dqn,
+        upstream: &[Folds, Bc, Cache],
+        format: 1,
+        reads: |cfg, _| Ok(json!({ "dqn": cfg.dqn, "environment": cfg.environment })),
+        encoder_levels: |cfg| Some(cfg.policy.feature_levels),
+        outputs: |_, run| policy_outputs(run, TrainedPolicy::Dqn),
+        markers: |_, run| vec![run.policy(TrainedPolicy::Dqn).metrics()],
+        run: |ctx| run_policy(ctx, TrainedPolicy::Dqn),
+        detached: None,
     },
     StageDef {
         stage: Eval,
@@ -227,6 +239,7 @@ pub const STAGES: [StageDef; 10] = [
             print!("{}", out.report());
             Ok(false)
         },
+        detached: None,
     },
     StageDef {
         stage: Report,
@@ -253,6 +266,7 @@ pub const STAGES: [StageDef; 10] = [
             println!("{}", s.line());
             Ok(false)
         },
+        detached: None,
     },
 ];
 

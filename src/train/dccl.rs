@@ -238,15 +238,21 @@ pub fn dccl_targets(batch: &[Transition], online_next: &[f32], target_next: &[f3
         .collect()
 }
 
+/// DCCL's optimizer: Keras' Adam (no weight decay, epsilon 1e-7).
+pub fn dccl_optimizer() -> ModuleOptimizer {
+    AdamConfig::new().with_epsilon(1e-7).init()
+}
+
 /// The target network: a plain-device snapshot and its tower outputs of the training records,
 /// computed at each sync (it is fixed until the next), so a batch runs only its heads.
-struct DcclTarget {
+pub struct DcclTarget {
     net: DcclNet,
     embeddings: Vec<f32>,
 }
 
 impl DcclTarget {
-    fn sync(online: &DcclNet, table: &DcclTable, records: &[usize], plain: &Device) -> Self {
+    /// A snapshot of `online` with its tower outputs of `records` (those s' can be).
+    pub fn sync(online: &DcclNet, table: &DcclTable, records: &[usize], plain: &Device) -> Self {
         let net = online.valid();
         let embeddings = net.embed_records(table, records, plain);
         Self { net, embeddings }
@@ -277,7 +283,7 @@ fn protocol_map(
 /// One update: Double DQN targets from `online_eval` (argmax) and `target` (value), the squared
 /// error of Q(s, a), backward, one Adam step. Returns the network, the loss and the batch's mean max Q.
 #[allow(clippy::too_many_arguments)]
-fn update(
+pub fn dccl_update(
     online: DcclNet,
     online_eval: &DcclNet,
     target: &DcclTarget,
@@ -345,7 +351,7 @@ pub fn train_dccl(
 
     let mut online = net;
     let mut target = DcclTarget::sync(&online, inputs.table, &train_records, &plain);
-    let mut optim = AdamConfig::new().with_epsilon(1e-7).init(); // Keras' Adam: no weight decay, epsilon 1e-7
+    let mut optim = dccl_optimizer();
     let mut replay = ReplayBuffer::new(c.replay_capacity);
     let start_validation_map = protocol_map(online.valid(), inputs, &inputs.validation, max_t, val_metric, &plain);
     let mut best = (f64::NAN, 0usize);
@@ -401,7 +407,7 @@ pub fn train_dccl(
         if step >= first_update {
             let batch = replay.sample(c.batch_size, &mut rng);
             let (next_online, loss, max_q) =
-                update(online, &online_eval, &target, &mut optim, inputs, &batch, c, &device, &plain);
+                dccl_update(online, &online_eval, &target, &mut optim, inputs, &batch, c, &device, &plain);
             check_finite(loss, |loss| {
                 format!(
                     "the DCCL loss became {loss} at step {step}; the best checkpoint is kept in {}",

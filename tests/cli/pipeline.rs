@@ -1,6 +1,7 @@
 //! `aod run` end to end on `configs/smoke.json`: every stage from nothing, the table at the
-//! end, then a second run that skips everything, then a run killed during DQN that continues
-//! without redoing the earlier stages and gives the same results as the uninterrupted one.
+//! end, then a second run that skips everything, DCCL beside bc and dqn against DCCL alone on
+//! one thread, then a run killed during DQN that continues without redoing the earlier stages
+//! and gives the same results as the uninterrupted one.
 
 use crate::util::TestDir;
 use serde_json::{Value, json};
@@ -73,6 +74,17 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     // Unchanged: nothing runs.
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
     assert!(out.contains("run: 10 stages (0 run, 10 up to date)"), "{out}");
+
+    // DCCL ran in a process of its own beside bc and dqn (2 threads: one each); on one thread
+    // `aod run` runs it in its own process, after the others. Same weights, same figures.
+    assert!(std::fs::read_to_string(td.join("runs/smoke/stages/dccl.log")).unwrap().contains("dccl: 400 steps"));
+    let dccl = td.join("runs/smoke/policy-dccl/policy.bpk");
+    let beside = aod::training::tensor_digest(&dccl).unwrap();
+    let out = td.aod_env(&[("RAYON_NUM_THREADS", "1")], &["--config", SMOKE, "-q", "run", "--from", "dccl"]);
+    let out = out.success().to_string();
+    assert!(out.contains("run: 10 stages (3 run, 7 up to date)"), "dccl, eval and report: {out}");
+    assert_eq!(aod::training::tensor_digest(&dccl).unwrap(), beside, "DCCL alone on one thread");
+    assert_eq!(figures(&td), first, "the same results one stage after another");
 
     // An output deleted by hand is not current: its stage runs again, and what reads it.
     std::fs::remove_file(td.join("runs/smoke/report/report.md")).unwrap();
