@@ -218,7 +218,8 @@ pub struct TrainArgs {
     pub backend: Option<crate::backend::BackendKind>,
     /// Stop after this many optimizer steps, at least 1 (for quick checks; the detector's and bc's
     /// epoch in progress is not saved, so they refuse a budget shorter than one epoch; DQN's
-    /// must reach its first learning update).
+    /// must reach its first learning update; DCCL's counts environment steps and must pass its
+    /// warm-up).
     #[arg(long, value_parser = at_least_one)]
     pub max_steps: Option<usize>,
     /// Replace what is at the stage's folder though aod did not make it there (never a run folder, a dataset or a file).

@@ -173,7 +173,7 @@ impl Default for PolicyConfig {
 /// reward, state and network, trained by Double DQN end to end from a fresh network. The
 /// defaults are its code's (each field says its value there) except four, set for the default
 /// benchmark's budget (README, "DCCL"): `steps` (the wall time of our method's training),
-/// `target_every_steps` (scaled with it), `epsilon_*` (random during the warm-up) and
+/// `target_every_steps` (scaled with it), `epsilon_*` (from 1.0, uniform over the valid actions, down to the code's 0.1 over the warm-up) and
 /// `eval_every_steps`. `configs/dccl-full.json` has the code's values throughout.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

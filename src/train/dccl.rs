@@ -216,10 +216,10 @@ const LOG_COLUMNS: [&str; 10] = [
 
 /// Epsilon at `step` (1-based): linear from `epsilon_start` to `epsilon_end` over `epsilon_decay_steps`.
 pub fn epsilon_at(c: &DcclConfig, step: usize) -> f64 {
-    if c.epsilon_decay_steps == 0 {
+    if step >= c.epsilon_decay_steps {
         return c.epsilon_end;
     }
-    let frac = (step as f64 / c.epsilon_decay_steps as f64).min(1.0);
+    let frac = step as f64 / c.epsilon_decay_steps as f64;
     c.epsilon_start + frac * (c.epsilon_end - c.epsilon_start)
 }
 
@@ -559,7 +559,12 @@ mod tests {
         assert!((epsilon_at(&c, 50) - 0.55).abs() < 1e-12);
         assert!((epsilon_at(&c, 100) - 0.1).abs() < 1e-12);
         assert!((epsilon_at(&c, 10_000) - 0.1).abs() < 1e-12);
-        assert_eq!(epsilon_at(&DcclConfig::default(), 1), 0.1, "DCCL's code: 0.1 throughout");
+        // DCCL's code: 0.1 throughout (configs/dccl-full.json).
+        let code = DcclConfig { epsilon_start: 0.1, epsilon_end: 0.1, epsilon_decay_steps: 0, ..DcclConfig::default() };
+        assert_eq!((epsilon_at(&code, 1), epsilon_at(&code, 100_000)), (0.1, 0.1));
+        // The default: random at first, the code's 0.1 from the end of the warm-up.
+        let d = DcclConfig::default();
+        assert!(epsilon_at(&d, 1) > 0.99 && epsilon_at(&d, d.warmup_steps) == 0.1);
     }
 
     #[test]

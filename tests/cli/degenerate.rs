@@ -21,7 +21,9 @@ fn small_config() -> Value {
     cfg["dqn"]["updates"] = json!(20);
     cfg["dqn"]["learning_starts"] = json!(32);
     cfg["dqn"]["eval_every_steps"] = json!(10);
-    cfg["dccl"]["updates"] = json!(20);
+    cfg["dccl"]["steps"] = json!(60);
+    cfg["dccl"]["warmup_steps"] = json!(32);
+    cfg["dccl"]["eval_every_steps"] = json!(10);
     cfg["ablate"]["dqn_updates"] = json!(20);
     cfg["ablate"]["finetune_updates"] = json!(4);
     cfg
@@ -53,7 +55,7 @@ fn no_panic(run: &Run) {
 fn degenerate_configs_are_refused_before_any_work() {
     let td = TestDir::new();
     type Spoil = fn(&mut Value);
-    let cases: [(Spoil, &str); 9] = [
+    let cases: [(Spoil, &str); 10] = [
         (|c| c["bc"]["epochs"] = json!(0), "config field `bc.epochs` = 0: expected at least 1"),
         (|c| c["detector"]["epochs"] = json!(0), "config field `detector.epochs` = 0: expected at least 1"),
         (|c| c["dqn"]["updates"] = json!(0), "config field `dqn.updates` = 0: expected at least 1"),
@@ -62,6 +64,7 @@ fn degenerate_configs_are_refused_before_any_work() {
         (|c| c["detector"]["top_k_per_level"] = json!(0), "config field `detector.top_k_per_level` = 0"),
         (|c| c["detector"]["max_detections"] = json!(0), "config field `detector.max_detections` = 0"),
         (|c| c["dqn"]["max_steps"] = json!(0), "config field `dqn.max_steps` = 0"),
+        (|c| c["dccl"]["steps"] = json!(10), "config field `dccl.steps` = 10: expected at least 33 steps"),
         (|c| c["name"] = json!(".."), "config field `name` = \"..\": expected a non-empty folder name"),
     ];
     for (spoil, message) in cases {
@@ -111,6 +114,9 @@ fn every_command_on_an_empty_split_fails_cleanly_or_works() {
     aod(&td, &["train", "--stage", "dqn", "--max-steps", "1"])
         .fails_with(&["--max-steps 1 stops DQN before its first learning update, 2", "pass --max-steps 2 or more"]);
     assert!(!td.join("runs/deg/policy-dqn").exists());
+    aod(&td, &["train", "--stage", "dccl", "--max-steps", "32"])
+        .fails_with(&["--max-steps 32 stops DCCL inside its warm-up", "pass --max-steps 33 or more"]);
+    assert!(!td.join("runs/deg/policy-dccl").exists());
     // A missing policy is an error naming the stage that makes it, never a dropped row.
     aod(&td, &["eval", "--speed-episodes", "0"]).fails_with(&[
         "policy `dccl` has no finished checkpoint",

@@ -77,7 +77,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
 
     // DCCL ran in a process of its own beside bc and dqn (2 threads: one each); on one thread
     // `aod run` runs it in its own process, after the others. Same weights, same figures.
-    assert!(std::fs::read_to_string(td.join("runs/smoke/stages/dccl.log")).unwrap().contains("dccl: 400 steps"));
+    assert!(std::fs::read_to_string(td.join("runs/smoke/stages/dccl.log")).unwrap().contains("dccl: 300 steps"));
     let dccl = td.join("runs/smoke/policy-dccl/policy.bpk");
     let beside = aod::training::tensor_digest(&dccl).unwrap();
     let out = td.aod_env(&[("RAYON_NUM_THREADS", "1")], &["--config", SMOKE, "-q", "run", "--from", "dccl"]);

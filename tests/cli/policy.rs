@@ -46,12 +46,12 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     let log = std::fs::read_to_string(td.join("runs/smoke/policy-dqn/train_log.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + 4, "a header and a line every 100 updates");
 
-    // DCCL: Double DQN end to end from a fresh network of five towers (the smoke config: 400
-    // steps, 200 of them the warm-up), and the benefit matrix it learned from.
+    // DCCL: Double DQN end to end from a fresh network of five towers (the smoke config: 300
+    // steps, 150 of them the warm-up), and the benefit matrix it learned from.
     let out = td.aod(&["--config", config, "-q", "train", "--stage", "dccl"]).success().to_string();
-    assert!(out.contains("dccl: 400 steps (200 updates, "), "{out}");
+    assert!(out.contains("dccl: 300 steps (150 updates, "), "{out}");
     let dccl = results(td, "runs/smoke/policy-dccl/metrics.json");
-    assert!(dccl["best_step"].as_u64().unwrap() > 200, "a checkpoint after the warm-up");
+    assert!(dccl["best_step"].as_u64().unwrap() > 150, "a checkpoint after the warm-up");
     let shares: f64 = dccl["warmup_action_shares"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).sum();
     assert!((shares - 1.0).abs() < 1e-9);
     let benefit = results(td, "runs/smoke/policy-dccl/benefit_matrix.json");
