@@ -328,6 +328,14 @@ pub fn lock_path(target: &Path) -> Result<PathBuf> {
     Ok(parent.join(format!(".{name}.aod.lock")))
 }
 
+/// The key of `<parent>/<name>`'s lock in [`HELD`]: its lock file's path through the resolved parent.
+fn lock_key(parent: &Path, name: &str) -> Result<PathBuf> {
+    Ok(parent
+        .canonicalize()
+        .with_context(|| format!("resolving {}", parent.display()))?
+        .join(format!(".{name}.aod.lock")))
+}
+
 fn parent_and_name(target: &Path) -> Result<(PathBuf, String)> {
     let abs = std::path::absolute(target).with_context(|| format!("resolving {}", target.display()))?;
     let name = abs
@@ -366,10 +374,7 @@ impl WriterLock {
     pub fn acquire(target: &Path) -> Result<Self> {
         let (parent, name) = parent_and_name(target)?;
         std::fs::create_dir_all(&parent).with_context(|| format!("creating {}", parent.display()))?;
-        let key = parent
-            .canonicalize()
-            .with_context(|| format!("resolving {}", parent.display()))?
-            .join(format!(".{name}.aod.lock"));
+        let key = lock_key(&parent, &name)?;
         let mut held = HELD.lock().unwrap_or_else(|e| e.into_inner());
         if let Some((_, n)) = held.get_mut(&key) {
             *n += 1;
@@ -445,10 +450,7 @@ pub const HANDOFF_PID_VAR: &str = "AOD_HANDOFF_PID";
 /// exits when this process does.
 pub fn handoff_env(target: &Path) -> Result<[(&'static str, String); 2]> {
     let (parent, name) = parent_and_name(target)?;
-    let key = parent
-        .canonicalize()
-        .with_context(|| format!("resolving {}", parent.display()))?
-        .join(format!(".{name}.aod.lock"));
+    let key = lock_key(&parent, &name)?;
     if !HELD.lock().unwrap_or_else(|e| e.into_inner()).contains_key(&key) {
         bail!("{} is not held by this process: nothing to hand over", target.display());
     }

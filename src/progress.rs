@@ -30,6 +30,12 @@ pub fn bar(len: u64, message: &str, quiet: bool) -> ProgressBar {
     pb
 }
 
+/// Prints `line` above `pb`, or logs it (info) when the bar is hidden: a line per epoch or
+/// evaluation whether or not stderr is a terminal.
+pub fn say(pb: &ProgressBar, line: String) {
+    if pb.is_hidden() { log::info!("{line}") } else { pb.println(line) }
+}
+
 /// Peak resident memory of this process in MB, for end-of-command summaries (Linux's
 /// `VmHWM`; `None` elsewhere).
 pub fn peak_memory_mb() -> Option<f64> {

@@ -70,6 +70,33 @@ pub fn save_optimizer_atomic(optim: &ModuleOptimizer, path: &Path) -> Result<()>
     save_atomic_with(path, |tmp| optim.save(tmp))
 }
 
+/// The best checkpoint of a run by its validation figure, and when it was taken.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BestCheckpoint {
+    /// The best validation figure so far (NaN before the first).
+    pub value: f64,
+    /// The step or update it was measured at.
+    pub at: usize,
+}
+
+impl Default for BestCheckpoint {
+    fn default() -> Self {
+        Self { value: f64::NAN, at: 0 }
+    }
+}
+
+impl BestCheckpoint {
+    /// Saves `module` to `path` when `value`, measured at `at`, beats the best so far (the
+    /// first always does).
+    pub fn offer<M: Module>(&mut self, value: f64, at: usize, module: M, path: &Path) -> Result<()> {
+        if value > self.value || self.value.is_nan() {
+            *self = Self { value, at };
+            save_module_atomic(module, path)?;
+        }
+        Ok(())
+    }
+}
+
 /// Loads `path`'s weights into `module` (built with the same architecture).
 pub fn load_module<M: Module>(module: M, path: &Path) -> Result<M> {
     load_module_hinted(module, path, "")

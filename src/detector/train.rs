@@ -398,7 +398,7 @@ pub fn train_detector(
         };
         crate::fsutil::write_json_atomic(&files.state(), &state)?;
         let line = format!("epoch {}/{}: loss {last_loss:.4}", epoch + 1, d.epochs);
-        if pb.is_hidden() { log::info!("{line}") } else { pb.println(line) }
+        crate::progress::say(&pb, line);
     }
     pb.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();

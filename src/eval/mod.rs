@@ -363,6 +363,34 @@ pub fn q_values_along(
     agent.q_from_embeddings(emb, grid, &obs, device).chunks(Action::COUNT).map(<[f32]>::to_vec).collect()
 }
 
+/// The protocol's `metric` (of the set of final images) for `agent` on `scenarios` (NaN for
+/// none), from its `embeddings` of every record, or of the scenarios' records computed here.
+pub fn agent_metric(
+    world: &EvalWorld,
+    agent: &dyn Agent,
+    embeddings: Option<&[f32]>,
+    scenarios: &[usize],
+    max_steps: usize,
+    metric: ImageMetric,
+    device: &Device,
+) -> f64 {
+    if scenarios.is_empty() {
+        return f64::NAN;
+    }
+    let n = world.grid.len();
+    let own;
+    let embeddings = match embeddings {
+        Some(e) => e,
+        None => {
+            let records: Vec<usize> = scenarios.iter().flat_map(|&k| k * n..(k + 1) * n).collect();
+            own = agent.embed_records(&records, device);
+            &own
+        }
+    };
+    let mut chooser = Chooser::Network { agent, device, embeddings };
+    final_map(world, &rollout(world, scenarios, &mut chooser, max_steps), metric)
+}
+
 /// The seeded random baseline's chooser.
 pub fn random_chooser(seed: u64) -> Chooser<'static> {
     Chooser::Random(Box::new(StdRng::seed_from_u64(seed)))

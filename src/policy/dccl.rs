@@ -287,15 +287,9 @@ impl DcclNet {
     /// The towers' outputs of `records` (eval mode, batches of 128), as rows of a table-sized
     /// buffer `[table.len() * 32 L]` (zeros at the other records).
     pub fn embed_records(&self, table: &DcclTable, records: &[usize], device: &Device) -> Vec<f32> {
-        let width = self.embedding_width();
-        let mut out = vec![0.0f32; table.len() * width];
-        for chunk in records.chunks(128) {
-            let e: Vec<f32> = self.embed(table.tensors(chunk, device)).into_data().try_to_vec::<f32>().expect("floats");
-            for (&r, row) in chunk.iter().zip(e.chunks(width)) {
-                out[r * width..(r + 1) * width].copy_from_slice(row);
-            }
-        }
-        out
+        super::embed_in_batches(table.len(), self.embedding_width(), records, |chunk| {
+            self.embed(table.tensors(chunk, device))
+        })
     }
 }
 

@@ -143,11 +143,22 @@ pub fn load_policy(
 /// a table-sized buffer `[table.len() * 256 L]` (zeros at the other records): what the heads
 /// read when the same images come back step after step.
 pub fn embed_records(policy: &Policy, table: &FeatureTable, records: &[usize], device: &Device) -> Vec<f32> {
-    let width = policy.embedding_width();
-    let mut out = vec![0.0f32; table.len() * width];
+    embed_in_batches(table.len(), policy.embedding_width(), records, |chunk| {
+        policy.encode(table.features_tensor(chunk, device))
+    })
+}
+
+/// `encode` of `records` in batches of 128, as `width`-wide rows of a buffer with a row for each
+/// of `len` records (zeros at the others).
+pub fn embed_in_batches(
+    len: usize,
+    width: usize,
+    records: &[usize],
+    encode: impl Fn(&[usize]) -> Tensor<2>,
+) -> Vec<f32> {
+    let mut out = vec![0.0f32; len * width];
     for chunk in records.chunks(128) {
-        let e = policy.encode(table.features_tensor(chunk, device));
-        let e: Vec<f32> = e.into_data().try_to_vec::<f32>().expect("float embeddings");
+        let e: Vec<f32> = encode(chunk).into_data().try_to_vec::<f32>().expect("float embeddings");
         for (&r, row) in chunk.iter().zip(e.chunks(width)) {
             out[r * width..(r + 1) * width].copy_from_slice(row);
         }

@@ -352,7 +352,7 @@ pub fn train_bc(
             figures.test_accuracy,
             figures.test_prediction_accuracy
         );
-        if pb.is_hidden() { log::info!("{line}") } else { pb.println(line) }
+        crate::progress::say(&pb, line);
     }
     pb.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();

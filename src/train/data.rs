@@ -86,7 +86,13 @@ impl RlData {
             return self.matrix.clone();
         }
         let grid = &self.cache.header.grid;
-        let values = self.data.world(grid, self.ds.categories.len()).image_metric(cfg.environment.metric);
+        self.matrix_of(&self.data.world(grid, self.ds.categories.len()).image_metric(cfg.environment.metric))
+    }
+
+    /// A matrix file of `values`, one per cache record, with the environment matrix's split and
+    /// checksums.
+    pub fn matrix_of(&self, values: &[f64]) -> MapMatrix {
+        let grid = &self.cache.header.grid;
         let n = grid.len();
         let flat = self
             .cache

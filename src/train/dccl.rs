@@ -30,14 +30,16 @@ use super::env::paper_sign;
 use super::replay::{ReplayBuffer, Transition};
 use crate::artifacts::PolicyFiles;
 use crate::config::{DcclConfig, ExperimentConfig};
-use crate::eval::{Chooser, EvalWorld, final_map, rollout};
+use crate::eval::{EvalWorld, agent_metric};
 use crate::grid::{Action, CameraState, ViewGrid};
 use crate::metrics::ImageMetric;
 use crate::policy::dccl::{DcclAgent, DcclNet, DcclTable};
 use crate::policy::input::{Observation, masked_argmax, push_history, rows_tensor};
 use crate::policy::net::HISTORY;
 use crate::seeds::{DCCL_DEVICE, DCCL_DRAWS, mix_seed};
-use crate::training::{Cell, MetricsLog, check_finite, clear_finished_marker, load_module, save_module_atomic};
+use crate::training::{
+    BestCheckpoint, Cell, MetricsLog, check_finite, clear_finished_marker, load_module, save_module_atomic,
+};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -268,16 +270,8 @@ fn protocol_map(
     metric: ImageMetric,
     device: &Device,
 ) -> f64 {
-    if scenarios.is_empty() {
-        return f64::NAN;
-    }
-    let n = inputs.grid.len();
-    let records: Vec<usize> = scenarios.iter().flat_map(|&k| k * n..(k + 1) * n).collect();
     let agent = DcclAgent { net, table: inputs.table };
-    let embeddings = crate::policy::Agent::embed_records(&agent, &records, device);
-    let mut chooser = Chooser::Network { agent: &agent, device, embeddings: &embeddings };
-    let episodes = rollout(&inputs.world, scenarios, &mut chooser, max_steps);
-    final_map(&inputs.world, &episodes, metric)
+    agent_metric(&inputs.world, &agent, None, scenarios, max_steps, metric, device)
 }
 
 /// One update: Double DQN targets from `online_eval` (argmax) and `target` (value), the squared
@@ -354,7 +348,7 @@ pub fn train_dccl(
     let mut optim = dccl_optimizer();
     let mut replay = ReplayBuffer::new(c.replay_capacity);
     let start_validation_map = protocol_map(online.valid(), inputs, &inputs.validation, max_t, val_metric, &plain);
-    let mut best = (f64::NAN, 0usize);
+    let mut best = BestCheckpoint::default();
     save_module_atomic(online.valid(), &files.weights())?;
     let mut log = MetricsLog::create(&files.log(), &LOG_COLUMNS)?;
 
@@ -430,17 +424,14 @@ pub fn train_dccl(
                 let eval = online.valid();
                 let v = protocol_map(eval.clone(), inputs, &inputs.validation, max_t, val_metric, &plain);
                 let t = protocol_map(eval.clone(), inputs, &inputs.test, max_t, ImageMetric::Map50, &plain);
-                if v > best.0 || best.0.is_nan() {
-                    best = (v, step);
-                    save_module_atomic(eval, &files.weights())?;
-                }
-                let line =
-                    format!("step {step}: validation mAP {v:.4} (best {:.4} at {}), test mAP {t:.4}", best.0, best.1);
-                if pb.is_hidden() {
-                    log::info!("{line}")
-                } else {
-                    pb.println(line)
-                }
+                best.offer(v, step, eval, &files.weights())?;
+                crate::progress::say(
+                    &pb,
+                    format!(
+                        "step {step}: validation mAP {v:.4} (best {:.4} at {}), test mAP {t:.4}",
+                        best.value, best.at
+                    ),
+                );
                 (val, test) = (Some(v), Some(t));
             }
             let k = counted.max(1) as f64;
@@ -480,8 +471,8 @@ pub fn train_dccl(
         warmup_action_shares: shares(&warmup_counts),
         action_shares: shares(&counts),
         validation_metric: val_metric.label().into(),
-        best_step: best.1,
-        best_validation_map: best.0,
+        best_step: best.at,
+        best_validation_map: best.value,
         start_validation_map,
         seconds,
         ms_per_update: update_time.as_secs_f64() * 1e3 / updates.max(1) as f64,

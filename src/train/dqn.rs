@@ -24,15 +24,17 @@ use super::env::{EnvState, Reward, ViewEnv};
 use super::replay::{ReplayBuffer, Transition};
 use super::{actions_one_hot, cross_entropy};
 use crate::config::ExperimentConfig;
-use crate::eval::{Chooser, EvalWorld, final_map, rollout};
+use crate::eval::{EvalWorld, agent_metric};
 use crate::grid::{Action, ViewGrid};
 use crate::metrics::ImageMetric;
 use crate::policy::input::{
     FeatureTable, Observation, batch_input, embedding_tensor, mask_tensor, masked_argmax, rows_tensor, side_input,
 };
-use crate::policy::{Agent, AodAgent, Policy, PolicyHeads};
+use crate::policy::{AodAgent, Policy, PolicyHeads};
 use crate::seeds::{DQN_DEVICE, DQN_DRAWS, mix_seed};
-use crate::training::{Cell, MetricsLog, check_finite, clear_finished_marker, load_module, save_module_atomic};
+use crate::training::{
+    BestCheckpoint, Cell, MetricsLog, check_finite, clear_finished_marker, load_module, save_module_atomic,
+};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
@@ -127,23 +129,8 @@ fn protocol_map(
     metric: ImageMetric,
     device: &Device,
 ) -> f64 {
-    if scenarios.is_empty() {
-        return f64::NAN;
-    }
     let agent = AodAgent::new(policy, inputs.table, &inputs.policy, inputs.levels);
-    let n = inputs.grid.len();
-    let own;
-    let embeddings = match embeddings {
-        Some(e) => e,
-        None => {
-            let records: Vec<usize> = scenarios.iter().flat_map(|&k| k * n..(k + 1) * n).collect();
-            own = agent.embed_records(&records, device);
-            &own
-        }
-    };
-    let mut chooser = Chooser::Network { agent: &agent, device, embeddings };
-    let episodes = rollout(&inputs.world, scenarios, &mut chooser, max_steps);
-    final_map(&inputs.world, &episodes, metric)
+    agent_metric(&inputs.world, &agent, embeddings, scenarios, max_steps, metric, device)
 }
 
 /// What Double DQN trains: the whole policy (the encoder fine-tuned) or only its heads on
@@ -468,7 +455,7 @@ fn run_dqn<M: QModel>(
         protocol_map(to_policy(&online.valid()), inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
     // NOTE: the BC start is not a candidate: BC was trained on the validation scenarios' experts
     // too, so its validation mAP is inflated; the stage keeps the best DQN checkpoint.
-    let mut best = (f64::NAN, 0usize);
+    let mut best = BestCheckpoint::default();
     save_module_atomic(to_policy(&online.valid()), &files.weights())?;
     let mut log = MetricsLog::create(&files.log(), &LOG_COLUMNS)?;
 
@@ -547,19 +534,14 @@ fn run_dqn<M: QModel>(
                 let eval = to_policy(&online.valid());
                 let v = protocol_map(eval.clone(), inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
                 let t = protocol_map(eval.clone(), inputs, emb, &inputs.test, q.max_steps, ImageMetric::Map50, plain);
-                if v > best.0 || best.0.is_nan() {
-                    best = (v, update);
-                    save_module_atomic(eval, &files.weights())?;
-                }
-                let line = format!(
-                    "update {update}: validation mAP {v:.4} (best {:.4} at {}), test mAP {t:.4}",
-                    best.0, best.1
+                best.offer(v, update, eval, &files.weights())?;
+                crate::progress::say(
+                    &pb,
+                    format!(
+                        "update {update}: validation mAP {v:.4} (best {:.4} at {}), test mAP {t:.4}",
+                        best.value, best.at
+                    ),
                 );
-                if pb.is_hidden() {
-                    log::info!("{line}")
-                } else {
-                    pb.println(line)
-                }
                 (val, test) = (Some(v), Some(t));
             }
             let c = counted.max(1) as f64;
@@ -597,8 +579,8 @@ fn run_dqn<M: QModel>(
             Reward::Eq5 { .. } => "eq5".into(),
         },
         validation_metric: cfg.environment.metric.label().into(),
-        best_update: best.1,
-        best_validation_map: best.0,
+        best_update: best.at,
+        best_validation_map: best.value,
         start_validation_map,
         seconds,
         updates_per_s: total as f64 / seconds.max(1e-9),

@@ -13,7 +13,6 @@ use crate::cache::heldout::heldout_id;
 use crate::config::ExperimentConfig;
 use crate::dataset::split::{SplitList, require_scenarios};
 use crate::eval::EvalWorld;
-use crate::matrix::MapMatrix;
 use crate::metrics::benefit::DCCL_HIT_IOU;
 use crate::outputs::{Kind, WriterLock};
 use crate::planning::ExpertPath;
@@ -232,21 +231,7 @@ pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> R
         .collect();
     let (files, _lock) = opts.begin(cfg, TrainedPolicy::Dccl)?;
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
-    let n = grid.len();
-    let per_scenario = rl
-        .cache
-        .header
-        .scenarios
-        .iter()
-        .enumerate()
-        .map(|(k, name)| (name.clone(), benefit[k * n..(k + 1) * n].to_vec()));
-    let matrix = MapMatrix {
-        split: rl.matrix.split.clone(),
-        detector_checksum: rl.matrix.detector_checksum.clone(),
-        dataset_checksum: rl.matrix.dataset_checksum.clone(),
-        ..MapMatrix::from_flat(grid.clone(), per_scenario.collect())
-    };
-    crate::fsutil::write_json_atomic(&files.benefit_matrix(), &matrix)?;
+    crate::fsutil::write_json_atomic(&files.benefit_matrix(), &rl.matrix_of(&benefit))?;
     let inputs = DcclInputs {
         table: &table,
         grid,
