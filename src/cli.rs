@@ -25,7 +25,9 @@ pub struct GlobalArgs {
     /// Experiment config (JSON); unknown keys are an error.
     #[arg(long, short, global = true, default_value = "configs/default.json")]
     pub config: PathBuf,
-    /// Master seed; overrides the config's `seed`.
+    /// Master seed; overrides the config's `seed`. Another seed than the config's runs in
+    /// `runs/<name>-seed<S>/` on the same dataset (`aod dataset generate --seed S` renders
+    /// another dataset instead: it sets `dataset.seed`).
     #[arg(long, global = true)]
     pub seed: Option<u64>,
     /// No progress bars and no informational output, only errors and the final summary.
@@ -57,6 +59,8 @@ pub enum Command {
     Ablate(AblateArgs),
     /// The report: figures (mAP per step, mAP matrices, trajectories) and the tables beside the paper's.
     Report(ReportArgs),
+    /// Studies over many trainings: `seeds` (the verdict over seeds, with intervals).
+    Study(StudyArgs),
     /// Every stage in order (dataset, detector, cache, folds, experts, bc, dqn, dccl, eval,
     /// report), skipping those that are current (same config, inputs and build, outputs in
     /// place), continuing after a kill.
@@ -265,6 +269,47 @@ pub struct MapArgs {
     /// Replace an existing --out file that is not inside a folder aod made.
     #[arg(long)]
     pub force: bool,
+}
+
+/// `aod study ...`
+#[derive(Debug, Args)]
+pub struct StudyArgs {
+    /// Which study.
+    #[command(subcommand)]
+    pub command: StudyCommand,
+}
+
+/// The studies.
+#[derive(Debug, Subcommand)]
+pub enum StudyCommand {
+    /// BC, DQN and DCCL trained anew per master seed on the run's detector and cache, each
+    /// evaluated on the test split; per policy the mean, IQM and bootstrap 95% intervals, and
+    /// P(X > Y) of the pairs the verdict rests on (`runs/<exp>/seeds/summary.json`, `table.md`).
+    Seeds(SeedsArgs),
+}
+
+/// `aod study seeds`
+#[derive(Debug, Args)]
+pub struct SeedsArgs {
+    /// Number of seeds: the config's `seed` and the next ones (`--seed` moves the first).
+    #[arg(long, default_value_t = 5)]
+    pub seeds: usize,
+    /// Seeds made at once, each in a process of its own on one thread; default: the thread
+    /// count (1: one after another in this process, on every thread).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Retrain the detector (and remake the cache, folds and experts) per seed too.
+    #[arg(long)]
+    pub reseed_detector: bool,
+    /// The study's folder; defaults to `runs/<experiment>/seeds`.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Remake every seed, and replace what is at --out though aod did not make it.
+    #[arg(long)]
+    pub force: bool,
+    /// Make this one seed only (what the study runs in each child process).
+    #[arg(long, hide = true)]
+    pub one: Option<u64>,
 }
 
 /// `aod dataset ...`

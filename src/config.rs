@@ -78,6 +78,18 @@ pub enum BoxLossWeighting {
 }
 
 impl ExperimentConfig {
+    /// This config with master seed `seed`. A seed other than the config's own names its run
+    /// `<name>-seed<seed>` (so `runs/<name>-seed<seed>/`): a run of another seed never reuses or
+    /// overwrites the config's run folder. The dataset is not the master seed's: it stays the one
+    /// `dataset.seed` makes.
+    pub fn with_seed(mut self, seed: u64) -> Self {
+        if seed != self.seed {
+            self.name = format!("{}-seed{seed}", self.name);
+            self.seed = seed;
+        }
+        self
+    }
+
     /// The run folder's layout (`<runs_dir>/<name>/`).
     pub fn run(&self) -> crate::artifacts::RunDir {
         crate::artifacts::RunDir::new(&self.run_dir())
@@ -121,8 +133,52 @@ pub struct DqnConfig {
     pub max_steps: usize,
     /// Updates between validation evaluations (the best one is kept).
     pub eval_every_steps: usize,
-    /// Share of the training scenarios held out as the validation slice (at least one scenario).
-    pub validation_fraction: f64,
+    /// What Eq. 5's terminal term compares the final image's m_T with.
+    pub stop_baseline: StopBaseline,
+    /// `running` only: the moving average's start value (DCCL's code: 0.5).
+    pub stop_mean_start: f64,
+    /// `running` only: the weight of each new m_t in the moving average (DCCL's code: 1e-4, i.e.
+    /// `mu <- 0.9999 mu + 0.0001 m_t` at every training step).
+    pub stop_mean_rate: f64,
+    /// What the step cap T is to the learner: a true terminal, or a time limit that bootstraps.
+    pub step_cap: StepCap,
+}
+
+/// Eq. 5's terminal reward is +2 when `m_T >= b` and -3 otherwise; `b` is this baseline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopBaseline {
+    /// DCCL's code: a moving average of m_t over all training steps (`stop_mean_start`,
+    /// `stop_mean_rate`), which the paper takes its reward from.
+    Running,
+    /// The mean of m_0..m_T over the episode, m_T included: an immediate `stop` always earns +2.
+    Episode,
+    /// The mean of m_0..m_{T-1}, the images before the final one (an immediate `stop` compares
+    /// m_0 with itself: +2).
+    EpisodeBeforeStop,
+}
+
+impl StopBaseline {
+    /// Its name in the config.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Running => "running",
+            Self::Episode => "episode",
+            Self::EpisodeBeforeStop => "episode_before_stop",
+        }
+    }
+}
+
+/// What an episode cut at the step cap is to the Q-learning target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepCap {
+    /// A true terminal: the target is the reward alone, though the state tells the policy
+    /// nothing of the steps left.
+    Terminal,
+    /// A time limit: the episode ends, but the target bootstraps from the state it reached, as
+    /// for any non-final step (the terminal reward of Eq. 5 still applies only to `stop`).
+    TimeLimit,
 }
 
 impl Default for DqnConfig {
@@ -144,7 +200,10 @@ impl Default for DqnConfig {
             alpha: 0.5,
             max_steps: 10,
             eval_every_steps: 5000,
-            validation_fraction: 0.2,
+            stop_baseline: StopBaseline::Episode,
+            stop_mean_start: 0.5,
+            stop_mean_rate: 1e-4,
+            step_cap: StepCap::Terminal,
         }
     }
 }
@@ -360,8 +419,16 @@ pub struct DatasetConfig {
     pub dir: PathBuf,
     /// Built-in world preset used by `aod dataset generate`.
     pub preset: Preset,
-    /// Scenarios of each kind (urban, town, rural); the paper's CARLA-AOD has 6 of each.
+    /// The generator's seed (worlds, render noise, split): the benchmark's identity. Apart from
+    /// the master `seed`, so that `aod --seed S run` trains anew on the same dataset; `aod
+    /// dataset generate --seed S` sets this one.
+    pub seed: u64,
+    /// Scenarios of each kind (urban, town, rural) in the train/test split; the paper's
+    /// CARLA-AOD has 6 of each.
     pub scenarios_per_kind: usize,
+    /// Validation scenarios of each kind, rendered after the split's (`split.json`'s `val`):
+    /// nothing trains on them; checkpoints and defaults are chosen on them. The paper has none.
+    pub val_scenarios_per_kind: usize,
     /// Share of scenarios in the training split (the paper: 3:2, i.e. 0.6), stratified by kind.
     pub train_fraction: f64,
     /// The view grid the camera moves on.
@@ -375,7 +442,9 @@ impl Default for DatasetConfig {
         Self {
             dir: PathBuf::from("datasets/carla-aod-synth"),
             preset: Preset::CarlaAod,
+            seed: 0,
             scenarios_per_kind: 6,
+            val_scenarios_per_kind: 1,
             train_fraction: 0.6,
             grid: ViewGrid::carla_aod(),
             render: RenderConfig::default(),
@@ -630,6 +699,12 @@ impl DatasetConfig {
         use std::ops::Bound::Excluded;
         in_range("dataset.scenarios_per_kind", self.scenarios_per_kind, 1..=99, "1 to 99")?;
         in_range(
+            "dataset.val_scenarios_per_kind",
+            self.val_scenarios_per_kind,
+            0..=99 - self.scenarios_per_kind,
+            "0 to 99 less `scenarios_per_kind`",
+        )?;
+        in_range(
             "dataset.train_fraction",
             self.train_fraction,
             (Excluded(0.0), Excluded(1.0)),
@@ -761,7 +836,8 @@ impl DqnConfig {
             ("dqn.epsilon_start", self.epsilon_start),
             ("dqn.epsilon_end", self.epsilon_end),
             ("dqn.epsilon_decay_fraction", self.epsilon_decay_fraction),
-            ("dqn.validation_fraction", self.validation_fraction),
+            ("dqn.stop_mean_start", self.stop_mean_start),
+            ("dqn.stop_mean_rate", self.stop_mean_rate),
         ] {
             share(field, v)?;
         }

@@ -26,6 +26,7 @@ pub mod grid;
 pub mod world;
 
 pub mod metrics;
+pub mod stats;
 
 pub mod config;
 
@@ -63,7 +64,7 @@ pub mod cli;
 
 pub mod commands;
 
-use cli::{Cli, Command, DatasetCommand};
+use cli::{Cli, Command, DatasetCommand, StudyCommand};
 
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -82,6 +83,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => commands::eval::run(global, args),
         Command::Ablate(args) => commands::ablate::run(global, args),
         Command::Report(args) => commands::report::run(global, args),
+        Command::Study(s) => match &s.command {
+            StudyCommand::Seeds(args) => commands::study::seeds(global, args),
+        },
         Command::Run(args) => commands::run::run(global, args),
     }
 }

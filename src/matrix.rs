@@ -112,10 +112,11 @@ impl MapMatrix {
         Ok(out)
     }
 
-    /// `train`, `test`, or `unknown` when the matrix has no split or the name is in neither.
+    /// `train`, `val`, `test`, or `unknown` when the matrix has no split or the name is in none.
     pub fn split_of(&self, scenario: &str) -> &'static str {
         match &self.split {
             Some(s) if s.train.iter().any(|n| n == scenario) => "train",
+            Some(s) if s.val.iter().any(|n| n == scenario) => "val",
             Some(s) if s.test.iter().any(|n| n == scenario) => "test",
             _ => "unknown",
         }

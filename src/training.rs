@@ -97,6 +97,20 @@ impl BestCheckpoint {
     }
 }
 
+/// `report` as JSON with a `scenarios` section: the scenarios the stage `learned_on` and those it
+/// `chose_on` (its checkpoint), by name, so that a reader (and a test) can check that no
+/// training stage read a val or test scenario.
+pub fn with_scenarios<T: serde::Serialize>(
+    report: &T,
+    learned_on: &[String],
+    chose_on: &[String],
+) -> Result<serde_json::Value> {
+    let mut v = serde_json::to_value(report).context("serialising the report")?;
+    let obj = v.as_object_mut().context("a report is a JSON object")?;
+    obj.insert("scenarios".into(), serde_json::json!({ "learned_on": learned_on, "chose_on": chose_on }));
+    Ok(v)
+}
+
 /// Loads `path`'s weights into `module` (built with the same architecture).
 pub fn load_module<M: Module>(module: M, path: &Path) -> Result<M> {
     load_module_hinted(module, path, "")

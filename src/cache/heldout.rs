@@ -12,8 +12,8 @@
 //!
 //! This is cache-level work (it builds an environment), so it lives beside the cache, not in
 //! `detector/`. `runs/<exp>/heldout/` holds the fold detectors (`fold-<i>/`, resumable like the main one)
-//! and the environment: `map_matrix.json` and `detections.json` for every scenario (the test
-//! scenarios' copied from the main cache) and `folds.json`, which names the cache they extend.
+//! and the environment: `map_matrix.json` and `detections.json` for every scenario (the val and
+//! test scenarios' copied from the main cache) and `folds.json`, which names the cache they extend.
 //! The experts, behaviour cloning (through the experts), DQN, DCCL and the
 //! ablations learn from these; the policies still see the main detector's features and boxes,
 //! as when deployed, and `aod eval` reads only the main cache.
@@ -176,14 +176,11 @@ pub fn train_folds(
         });
     }
 
-    // The test scenarios keep the main detector's entries.
-    let test_ids: std::collections::HashSet<u64> = ds
-        .scenarios
-        .iter()
-        .filter(|s| ds.split.test.contains(&s.name))
-        .flat_map(|s| s.images.iter().map(|e| e.id))
-        .collect();
-    for name in &ds.split.test {
+    // The val and test scenarios keep the main detector's entries: it never saw them either.
+    let unseen: Vec<&String> = ds.split.val.iter().chain(&ds.split.test).collect();
+    let test_ids: std::collections::HashSet<u64> =
+        ds.scenarios.iter().filter(|s| unseen.contains(&&s.name)).flat_map(|s| s.images.iter().map(|e| e.id)).collect();
+    for name in unseen {
         flat.insert(name.clone(), main_matrix.flat(name)?);
     }
     results.extend(main_dets.into_iter().filter(|r| test_ids.contains(&r.image_id)));

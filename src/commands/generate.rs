@@ -8,6 +8,10 @@ use anyhow::Result;
 /// Runs `aod dataset generate`.
 pub fn run(global: &GlobalArgs, args: &GenerateArgs) -> Result<()> {
     let mut cfg = super::load_config(global)?;
+    // The dataset's own seed: `--seed` makes another benchmark here.
+    if let Some(seed) = global.seed {
+        cfg.dataset.seed = seed;
+    }
     if let Some(p) = args.preset {
         cfg.dataset.preset = p;
     }

@@ -12,17 +12,19 @@ pub mod map;
 pub mod preview;
 pub mod report;
 pub mod run;
+pub mod study;
 pub mod train;
 
 use crate::cli::GlobalArgs;
 use crate::config::ExperimentConfig;
 use anyhow::Result;
 
-/// Loads the config named by the global options and applies `--seed`.
+/// Loads the config named by the global options and applies `--seed` (see
+/// [`ExperimentConfig::with_seed`]: another seed than the config's gets its own run folder).
 pub fn load_config(global: &GlobalArgs) -> Result<ExperimentConfig> {
-    let mut cfg = ExperimentConfig::load(&global.config)?;
-    if let Some(seed) = global.seed {
-        cfg.seed = seed;
-    }
-    Ok(cfg)
+    let cfg = ExperimentConfig::load(&global.config)?;
+    Ok(match global.seed {
+        Some(seed) => cfg.with_seed(seed),
+        None => cfg,
+    })
 }

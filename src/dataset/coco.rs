@@ -98,13 +98,18 @@ pub struct CocoCategory {
     pub supercategory: Option<String>,
 }
 
-/// `split.json`: which scenarios train and which test.
+/// `split.json`: which scenarios train, which validate and which test.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SplitFile {
-    /// Training scenarios.
+    /// Training scenarios: the detector, the experts and every policy learn on them.
     pub train: Vec<String>,
-    /// Test scenarios.
+    /// Validation scenarios: nothing trains on them; checkpoints and defaults are chosen on
+    /// them. Optional in the file: a dataset without it has some training scenarios held out
+    /// when it loads ([`crate::dataset::split::hold_out_validation`]).
+    #[serde(default)]
+    pub val: Vec<String>,
+    /// Test scenarios: read by the final evaluation only.
     pub test: Vec<String>,
 }
 

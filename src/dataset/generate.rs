@@ -113,7 +113,7 @@ pub fn build_screened_scene(
     let d = &cfg.dataset;
     let mut attempt = 0;
     loop {
-        let scene = carla::build_scene(cfg.seed, name, kind, index, attempt, cameras);
+        let scene = carla::build_scene(cfg.dataset.seed, name, kind, index, attempt, cameras);
         if poses_active_problem(&scene, &d.grid, &d.render) || attempt + 1 >= MAX_LAYOUT_ATTEMPTS {
             if attempt + 1 >= MAX_LAYOUT_ATTEMPTS {
                 log::warn!(
@@ -146,16 +146,21 @@ pub fn generate_dataset(
         Claim::Ours(_) => replace,
     };
     let writer = DatasetWriter::create(out, replace, marker)?;
-    let list = carla::scenario_list(d.scenarios_per_kind);
+    // The split's scenarios first, then the validation ones, each with its index within its kind.
+    let mut list: Vec<(String, crate::world::ScenarioKind, usize)> = carla::scenario_list(d.scenarios_per_kind)
+        .into_iter()
+        .enumerate()
+        .map(|(i, (name, kind))| (name, kind, i % d.scenarios_per_kind))
+        .collect();
+    let n_split = list.len();
+    list.extend(carla::validation_list(d.scenarios_per_kind, d.val_scenarios_per_kind));
     let cameras = camera_positions(&d.grid, &d.render);
 
     let pb = crate::progress::bar(list.len() as u64, "worlds", quiet);
     let scenes: Vec<(Scene, u32)> = list
         .par_iter()
-        .enumerate()
-        .map(|(i, (name, kind))| {
-            let index = i % d.scenarios_per_kind;
-            let r = build_screened_scene(cfg, name, *kind, index, &cameras);
+        .map(|(name, kind, index)| {
+            let r = build_screened_scene(cfg, name, *kind, *index, &cameras);
             pb.inc(1);
             r
         })
@@ -177,7 +182,7 @@ pub fn generate_dataset(
         .map(|&(i, j)| {
             let s = states[j];
             let (lon, lat, dist) = d.grid.pose(s).expect("state from the grid");
-            let view = renderers[i].render(lon, lat, dist, mix_seed(&[cfg.seed, RENDER_VIEW, i as u64, j as u64]));
+            let view = renderers[i].render(lon, lat, dist, mix_seed(&[d.seed, RENDER_VIEW, i as u64, j as u64]));
             let file = writer.write_image(&scenes[i].0.name, s, &view.image)?;
             pb.inc(1);
             Ok((file, view.labels))
@@ -221,7 +226,7 @@ pub fn generate_dataset(
         info: Some(serde_json::json!({
             "description": "aod synthetic CARLA-AOD-shaped benchmark",
             "preset": d.preset,
-            "seed": cfg.seed,
+            "seed": d.seed,
             "generator": format!("aod {}", env!("CARGO_PKG_VERSION")),
             "render": d.render,
             "scenario_kinds": scenes.iter().map(|(s, _)| (s.name.clone(), s.kind)).collect::<std::collections::BTreeMap<_, _>>(),
@@ -232,8 +237,10 @@ pub fn generate_dataset(
         categories: vehicle_categories(),
     };
     let named: Vec<(String, String)> =
-        scenes.iter().map(|(s, _)| (s.name.clone(), s.kind.name().to_string())).collect();
-    let split = split_scenarios(&named, d.train_fraction, mix_seed(&[cfg.seed, SPLIT]));
+        scenes[..n_split].iter().map(|(s, _)| (s.name.clone(), s.kind.name().to_string())).collect();
+    let mut split = split_scenarios(&named, d.train_fraction, mix_seed(&[d.seed, SPLIT]));
+    split.val = scenes[n_split..].iter().map(|(s, _)| s.name.clone()).collect();
+    split.val.sort();
     let dir = writer.finish(&coco, &d.grid, &split)?;
     Ok(GenerateReport {
         dir,

@@ -1,5 +1,8 @@
 //! The train/test split by scenario (the paper: 3:2), stratified by scenario kind so both
-//! halves see urban, town and rural scenes.
+//! halves see urban, town and rural scenes, and the validation scenarios beside them, which no
+//! stage trains on: the built-in benchmark renders its own (`dataset.val_scenarios_per_kind`);
+//! a dataset whose `split.json` has none has some training scenarios held out when it loads
+//! ([`hold_out_validation`]).
 
 use super::coco::{SPLIT_FILE, SplitFile};
 use rand::SeedableRng;
@@ -12,6 +15,8 @@ use std::path::Path;
 pub enum SplitList {
     /// `train`: the scenarios the detector and the policies learn on.
     Train,
+    /// `val`: the scenarios checkpoints and defaults are chosen on; nothing trains on them.
+    Val,
     /// `test`: the scenarios every figure is measured on.
     Test,
 }
@@ -21,6 +26,7 @@ impl SplitList {
     pub fn key(self) -> &'static str {
         match self {
             SplitList::Train => "train",
+            SplitList::Val => "val",
             SplitList::Test => "test",
         }
     }
@@ -29,6 +35,7 @@ impl SplitList {
     pub fn scenarios(self, split: &SplitFile) -> &[String] {
         match self {
             SplitList::Train => &split.train,
+            SplitList::Val => &split.val,
             SplitList::Test => &split.test,
         }
     }
@@ -51,6 +58,29 @@ pub fn require_scenarios(split: &SplitFile, root: &Path, lists: &[SplitList], ne
         }
     }
     Ok(())
+}
+
+/// Share of the training scenarios [`hold_out_validation`] holds out.
+pub const HELD_OUT_FRACTION: f64 = 0.2;
+
+/// For a split without `val`: moves `round(0.2 n)` of the `n` training scenarios (at least one,
+/// and never the last one left) to `val`, evenly spread over the sorted training list (the
+/// `j`-th held out is at position `(2j + 1) n / (2 n_val)`), and returns their names; nothing
+/// when `val` is already set or fewer than two scenarios train. Deterministic: the same list
+/// gives the same hold-out on every load, so the detector, the experts and every policy leave
+/// the same scenarios out.
+pub fn hold_out_validation(split: &mut SplitFile) -> Vec<String> {
+    let n = split.train.len();
+    if !split.val.is_empty() || n < 2 {
+        return Vec::new();
+    }
+    let mut sorted = split.train.clone();
+    sorted.sort();
+    let n_val = ((n as f64 * HELD_OUT_FRACTION).round() as usize).clamp(1, n - 1);
+    let held: Vec<String> = (0..n_val).map(|j| sorted[(2 * j + 1) * n / (2 * n_val)].clone()).collect();
+    split.train.retain(|s| !held.contains(s));
+    split.val = held.clone();
+    held
 }
 
 /// Splits `scenarios` (name, kind) so that `round(n * train_fraction)` of them train (but at
@@ -91,7 +121,7 @@ pub fn split_scenarios(scenarios: &[(String, String)], train_fraction: f64, seed
     let mut train: Vec<String> = scenarios.iter().map(|(n, _)| n.clone()).filter(|n| !test.contains(n)).collect();
     train.sort();
     test.sort();
-    SplitFile { train, test }
+    SplitFile { train, val: vec![], test }
 }
 
 #[cfg(test)]
@@ -139,7 +169,7 @@ mod tests {
 
     #[test]
     fn empty_lists_are_named_with_the_file_and_who_needs_them() {
-        let split = SplitFile { train: vec![], test: vec!["a".into()] };
+        let split = SplitFile { train: vec![], val: vec![], test: vec!["a".into()] };
         let root = Path::new("data");
         require_scenarios(&split, root, &[SplitList::Test], "x").unwrap();
         let msg = require_scenarios(&split, root, &[SplitList::Test, SplitList::Train], "`aod astar-experts` plans")
@@ -152,6 +182,25 @@ mod tests {
                 root.join("split.json").display()
             )
         );
+    }
+
+    #[test]
+    fn a_split_without_val_holds_out_every_fifth_training_scenario_once() {
+        let mut s = split_scenarios(&scenes(6), 0.6, 7);
+        let train = s.train.clone();
+        let held = hold_out_validation(&mut s);
+        // 11 training scenarios: round(2.2) = 2 held out, at sorted positions 2 and 8.
+        assert_eq!(held, vec![train[2].clone(), train[8].clone()]);
+        assert_eq!(s.val, held);
+        assert_eq!(s.train.len(), 9);
+        assert!(s.train.iter().all(|n| !held.contains(n)));
+        // Once set, `val` stays as it is; one training scenario is never held out.
+        assert!(hold_out_validation(&mut s).is_empty());
+        let mut one = SplitFile { train: vec!["a".into()], val: vec![], test: vec![] };
+        assert!(hold_out_validation(&mut one).is_empty());
+        let mut two = SplitFile { train: vec!["b".into(), "a".into()], val: vec![], test: vec![] };
+        assert_eq!(hold_out_validation(&mut two), vec!["b".to_string()]);
+        assert_eq!(two.train, vec!["a".to_string()]);
     }
 
     #[test]

@@ -28,6 +28,8 @@ pub struct DatasetStats {
     pub n_scenarios: usize,
     /// Number of training scenarios.
     pub n_train_scenarios: usize,
+    /// Number of validation scenarios.
+    pub n_val_scenarios: usize,
     /// Number of test scenarios.
     pub n_test_scenarios: usize,
     /// Number of images.
@@ -63,6 +65,8 @@ pub struct DatasetStats {
 pub struct SplitCounts {
     /// In the training scenarios.
     pub train: usize,
+    /// In the validation scenarios.
+    pub val: usize,
     /// In the test scenarios.
     pub test: usize,
 }
@@ -216,10 +220,20 @@ pub fn dataset_stats(ds: &Dataset) -> DatasetStats {
         }
         let from_ids = all_have_ids && n_instances > 0;
         every_box_has_id &= all_have_ids;
-        let split = if ds.split.train.contains(&sc.name) { "train" } else { "test" };
+        let split = if ds.split.train.contains(&sc.name) {
+            "train"
+        } else if ds.split.val.contains(&sc.name) {
+            "val"
+        } else {
+            "test"
+        };
         for &(class, _) in &class_of_id {
             if let Some(c) = objects.get_mut(class) {
-                *if split == "train" { &mut c.train } else { &mut c.test } += 1;
+                *match split {
+                    "train" => &mut c.train,
+                    "val" => &mut c.val,
+                    _ => &mut c.test,
+                } += 1;
             }
         }
         per_scenario.push(ScenarioStats {
@@ -241,6 +255,7 @@ pub fn dataset_stats(ds: &Dataset) -> DatasetStats {
         image_height: ds.height,
         n_scenarios: ds.scenarios.len(),
         n_train_scenarios: ds.split.train.len(),
+        n_val_scenarios: ds.split.val.len(),
         n_test_scenarios: ds.split.test.len(),
         n_images,
         n_instances,
@@ -337,8 +352,8 @@ impl DatasetStats {
             count(g.len(), "state")
         ));
         out.push_str(&format!(
-            "scenarios  {} ({} train, {} test)\n",
-            self.n_scenarios, self.n_train_scenarios, self.n_test_scenarios
+            "scenarios  {} ({} train, {} val, {} test)\n",
+            self.n_scenarios, self.n_train_scenarios, self.n_val_scenarios, self.n_test_scenarios
         ));
         out.push_str(&format!(
             "images     {} of {}x{} px{per_scenario}\n",
@@ -361,14 +376,14 @@ impl DatasetStats {
                 let share = if self.n_instances > 0 { n as f64 / self.n_instances as f64 } else { 0.0 };
                 let h = self.nearest_scale_mean_box_height_px.get(name).copied().flatten();
                 let objects = match self.objects_per_class.as_ref().and_then(|m| m.get(name)) {
-                    Some(c) => format!("{} / {}", c.train, c.test),
+                    Some(c) => format!("{} / {} / {}", c.train, c.val, c.test),
                     None => "-".into(),
                 };
                 vec![name.clone(), n.to_string(), percent(share), px(h), objects]
             })
             .collect();
         out.push_str("\ninstances per class\n");
-        let header = ["class", "instances", "share", &nearest, "objects train / test"];
+        let header = ["class", "instances", "share", &nearest, "objects train / val / test"];
         out.push_str(&table(&header, &rows, &[false, true, true, true, true]));
 
         let rows: Vec<Vec<String>> = self
@@ -487,7 +502,7 @@ mod tests {
                 .enumerate()
                 .map(|(i, n)| CocoCategory { id: i as u64 + 1, name: n.to_string(), supercategory: None })
                 .collect(),
-            split: SplitFile { train: vec!["a".into()], test: vec!["b".into()] },
+            split: SplitFile { train: vec!["a".into()], val: vec![], test: vec!["b".into()] },
             width: 64,
             height: 32,
             scenarios: vec![
@@ -546,11 +561,11 @@ mod tests {
         assert_eq!(dataset_stats(&dataset()).objects_per_class, None);
         let mut ds = dataset();
         ds.scenarios.remove(1);
-        ds.split = SplitFile { train: vec!["a".into()], test: vec![] };
+        ds.split = SplitFile { train: vec!["a".into()], val: vec![], test: vec![] };
         let objects = dataset_stats(&ds).objects_per_class.unwrap();
         // Scenario a: cars 1, 3, 4 and bus 2, every one in training.
-        assert_eq!(objects["car"], SplitCounts { train: 3, test: 0 });
-        assert_eq!(objects["bus"], SplitCounts { train: 1, test: 0 });
+        assert_eq!(objects["car"], SplitCounts { train: 3, val: 0, test: 0 });
+        assert_eq!(objects["bus"], SplitCounts { train: 1, val: 0, test: 0 });
     }
 
     #[test]
@@ -586,7 +601,7 @@ mod tests {
     fn tables_show_every_section() {
         let t = dataset_stats(&dataset()).tables();
         for needle in [
-            "scenarios  2 (1 train, 1 test)",
+            "scenarios  2 (1 train, 0 val, 1 test)",
             "images     8 of 64x32 px, 4 per scenario",
             "mean h @ 40 m (px)",
             "box size per scale",

@@ -92,7 +92,7 @@ mod tests {
         }
         let categories = vec![CocoCategory { id: 2, name: "plane".into(), supercategory: None }];
         let coco = CocoFile { info: None, licenses: None, images, annotations, categories };
-        let split = SplitFile { train: vec![], test: vec!["park-01".into()] };
+        let split = SplitFile { train: vec![], val: vec![], test: vec!["park-01".into()] };
         assert!(!target.exists(), "nothing appears before finish");
         writer.finish(&coco, &grid, &split).unwrap();
 

@@ -81,6 +81,9 @@ pub fn detector_stage(
     let test = evaluate_detector(cfg, &ds, &model, quiet)?;
     let dataset = crate::provenance::dataset_digest(&cfg.dataset.dir)?;
     crate::provenance::record(&files.dir, &files.weights(), &[("dataset", dataset)])?;
-    crate::fsutil::write_json_atomic(&files.metrics(), &serde_json::json!({ "train": train, "test": test }))?;
+    // What it learned on, for a reader's (and a test's) check; it keeps its last epoch.
+    let scenarios = serde_json::json!({ "learned_on": ds.split.train, "chose_on": [] });
+    let metrics = serde_json::json!({ "train": train, "test": test, "scenarios": scenarios });
+    crate::fsutil::write_json_atomic(&files.metrics(), &metrics)?;
     Ok(DetectorOutcome { train, test, metrics: files.metrics() })
 }

@@ -6,15 +6,19 @@
 //!
 //! Everything runs over the cache: a move is a table look-up, never a detector run. The
 //! baselines: `original` (stop at once), `random` (uniform over the valid moves and stop,
-//! seeded), `oracle` (walk a shortest path to the best state within `max_steps` moves, by M:
-//! the upper bound), and the trained policies.
+//! seeded), the controls `best-fixed-view` (walk a shortest path to the one state best on
+//! average over the training scenarios, then stop: it sees nothing) and `greedy` (DCCL's
+//! `step_greedy`: one-step look-ahead on M, which reads the ground truth), `oracle` (walk a
+//! shortest path to the state with the highest M within `max_steps` moves: the per-image best
+//! view reachable within the step limit, the upper bound by per-image mAP), and the trained
+//! policies.
 
 pub mod episodes;
 pub mod results;
 pub mod speed;
 mod stage;
 
-pub use results::{EvalResults, PolicySpeed};
+pub use results::{Controls, EvalResults, FixedView, PolicySpeed, Pose};
 pub use stage::{BASELINES, EvalOptions, EvalOutput, evaluate};
 
 use crate::cache::FeatureCache;
@@ -125,7 +129,15 @@ pub enum Chooser<'a> {
     Original,
     /// Uniform over the valid moves and stop.
     Random(Box<StdRng>),
-    /// A shortest walk to the best state within the step budget.
+    /// A shortest walk ([`toward`]) to this state, the same in every scenario and from every
+    /// start, then stop: sees nothing (`best-fixed-view`, with the state of
+    /// [`best_fixed_view`]).
+    FixedView(CameraState),
+    /// DCCL's `step_greedy` ([`greedy_step`]): the valid move to the neighbour with the highest
+    /// M, while it is strictly higher than M here; reads the ground truth, like the oracle.
+    Greedy,
+    /// A shortest walk to the state with the highest M within the step budget
+    /// ([`oracle_target`]): the per-image best view reachable within the step limit.
     Oracle,
     /// A trained network, greedy over the valid actions, batched: its heads on the records'
     /// embeddings.
@@ -199,6 +211,50 @@ pub fn oracle_target(grid: &ViewGrid, m: &[f64], start: CameraState, max_steps: 
     best.2
 }
 
+/// The state with the best mean of `figure` (one value per cache record, `scenario position *
+/// n_states + state index`) over the scenarios at cache positions `train`, as a flat index,
+/// with that mean; `None` when `train` is empty. Pass the training scenarios only: this is what
+/// `best-fixed-view` learns, and the test scenarios must not choose it.
+///
+/// Ties: the lower flat index. With mAP@0.5 many views tie at 1.0 on the training scenarios,
+/// so the caller passes the environment's metric (mAP@[.5:.95] by default), which ranks them;
+/// a tie left after that (equal means, to the last bit) goes to the first state in flat order.
+pub fn best_fixed_view(figure: &[f64], n_states: usize, train: &[usize]) -> Option<(usize, f64)> {
+    if train.is_empty() {
+        return None;
+    }
+    let mut best: Option<(usize, f64)> = None;
+    for (i, mean) in train_means(figure, n_states, train).into_iter().enumerate() {
+        // Strictly greater: an equal mean later in flat order never replaces the first.
+        if best.is_none_or(|(_, b)| mean > b) {
+            best = Some((i, mean));
+        }
+    }
+    best
+}
+
+/// Per state (flat index), the mean of `figure` (one value per cache record) over the
+/// scenarios at cache positions `train` (NaN for none).
+pub fn train_means(figure: &[f64], n_states: usize, train: &[usize]) -> Vec<f64> {
+    (0..n_states).map(|i| train.iter().map(|&k| figure[k * n_states + i]).sum::<f64>() / train.len() as f64).collect()
+}
+
+/// DCCL's `step_greedy`, one step of look-ahead: from `s`, the valid move whose image has the
+/// highest M (`m`: the scenario's M, one value per state; ties: the first in [`Action::ALL`]
+/// order), taken only when that is strictly higher than M at `s`; else `Stop` (a local
+/// maximum, which the oracle may pass).
+pub fn greedy_step(grid: &ViewGrid, m: &[f64], s: CameraState) -> Action {
+    let here = m[grid.index_of(s).expect("on the grid")];
+    let mut best = (here, Action::Stop);
+    for (a, n) in grid.neighbours(s) {
+        let v = m[grid.index_of(n).expect("on the grid")];
+        if v > best.0 {
+            best = (v, a);
+        }
+    }
+    best.1
+}
+
 /// The first action (in [`Action::ALL`] order) that brings `s` one move closer to `target`,
 /// or `Stop` at the target.
 pub fn toward(grid: &ViewGrid, s: CameraState, target: CameraState) -> Action {
@@ -245,6 +301,14 @@ pub fn rollout(world: &EvalWorld, scenarios: &[usize], chooser: &mut Chooser, ma
                     let valid: Vec<Action> =
                         Action::ALL.into_iter().filter(|&a| g.step(state_of(&episodes[e]), a).is_some()).collect();
                     valid[rng.random_range(0..valid.len())]
+                })
+                .collect(),
+            Chooser::FixedView(target) => active.iter().map(|&e| toward(g, state_of(&episodes[e]), *target)).collect(),
+            Chooser::Greedy => active
+                .iter()
+                .map(|&e| {
+                    let k = episodes[e].start_record / n;
+                    greedy_step(g, &world.matrix[k * n..(k + 1) * n], state_of(&episodes[e]))
                 })
                 .collect(),
             Chooser::Oracle => active
@@ -326,6 +390,12 @@ pub fn score(world: &EvalWorld, episodes: &[Episode], max_steps: usize, seconds:
 
 /// The share of the gap between the detector alone and the oracle that `map` closes:
 /// (map - original) / (oracle - original); `None` when the oracle gains nothing.
+///
+/// It can exceed 1 (and the oracle's own row is 1 by definition, not a ceiling): the oracle
+/// maximises each image's mAP (M) within the step limit, not the set's. No policy ends an
+/// episode on an image with a higher M than the oracle's, but the set's mAP pools the
+/// detections of every final image and ranks them by score across images, so another choice
+/// of images (among equal M, or one with a lower M but better-ranked boxes) can score higher.
 pub fn gap_closed(map: f64, original: f64, oracle: f64) -> Option<f64> {
     ((oracle - original).abs() > 1e-12).then(|| (map - original) / (oracle - original))
 }
@@ -454,6 +524,122 @@ mod tests {
         let mut rows = vec![("original".to_string(), score(&w, &orig, 2, 1.0)), ("oracle".to_string(), r)];
         fill_gap_closed(&mut rows);
         assert_eq!((rows[0].1.gap_closed, rows[1].1.gap_closed), (Some(0.0), Some(1.0)));
+    }
+
+    /// A grid with `n_lon` longitudes (wrapping or not) x 1 latitude x `n_scale` distances, and
+    /// M = `m` (one value per record, scenario after scenario); no boxes (rollouts read M only).
+    fn m_world(n_lon: usize, wrap: bool, n_scale: usize, m: Vec<f64>) -> World {
+        let grid = ViewGrid {
+            longitudes_deg: (0..n_lon).map(|k| 360.0 / n_lon as f64 * k as f64).collect(),
+            wrap_longitude: wrap,
+            latitudes_deg: vec![30.0],
+            distances_m: (0..n_scale).map(|k| 40.0 + 10.0 * k as f64).collect(),
+        };
+        (grid, vec![Vec::new(); m.len()], vec![Vec::new(); m.len()], m)
+    }
+
+    /// Replays `e`'s actions from its start: every one valid, landing on the records logged.
+    fn replay(grid: &ViewGrid, e: &Episode) -> CameraState {
+        let n = grid.len();
+        let mut s = grid.state_at(e.start_record % n).unwrap();
+        for (t, &a) in e.actions.iter().enumerate() {
+            s = grid.step(s, a).expect("a valid move");
+            if a != Action::Stop {
+                assert_eq!(e.records[t + 1] % n, grid.index_of(s).unwrap());
+            }
+        }
+        s
+    }
+
+    #[test]
+    fn best_fixed_view_averages_the_training_scenarios_only_and_breaks_ties_by_index() {
+        // 4 states, 3 scenarios; scenarios 0 and 1 train, 2 is test.
+        #[rustfmt::skip]
+        let figure = [
+            1.0, 0.6, 0.2, 0.0, // train
+            0.0, 0.6, 0.4, 0.0, // train
+            0.0, 0.0, 0.0, 1.0, // test: its best state (3) must never be chosen
+        ];
+        // Means over train: 0.5, 0.6, 0.3, 0.0: state 1 (state 0 has the best single value).
+        assert_eq!(best_fixed_view(&figure, 4, &[0, 1]), Some((1, 0.6)));
+        assert_eq!(train_means(&figure, 4, &[0, 1]), [0.5, 0.6, 0.30000000000000004, 0.0]);
+        // With the test scenario counted the choice would differ: the function reads `train` only.
+        assert_eq!(best_fixed_view(&figure, 4, &[2]), Some((3, 1.0)));
+        assert_eq!(best_fixed_view(&figure, 4, &[]), None);
+        // An exact tie goes to the lower flat index.
+        assert_eq!(best_fixed_view(&[0.3, 0.7, 0.7, 0.1], 4, &[0]), Some((1, 0.7)));
+
+        // Why the environment's metric: at mAP@0.5 every view ties at 1.0 (index 0 by the tie
+        // rule, no choice at all); at mAP@[.5:.95] only record 3's box is tight.
+        let (grid, gts, mut dets, m) = world([true; 4]);
+        for d in &mut dets[..3] {
+            d[0].bbox = [10.0, 10.0, 20.0, 16.0]; // IoU 0.8
+        }
+        let w = EvalWorld { grid: &grid, gts: &gts, dets: &dets, matrix: &m, n_classes: 1 };
+        assert_eq!(best_fixed_view(&w.image_metric(ImageMetric::Map50), 4, &[0]), Some((0, 1.0)));
+        assert_eq!(best_fixed_view(&w.image_metric(ImageMetric::Map50To95), 4, &[0]), Some((3, 1.0)));
+    }
+
+    #[test]
+    fn best_fixed_view_walks_the_shortest_path_around_the_wrap_then_stops_or_is_cut_at_the_cap() {
+        // 6 longitudes (wrapping) x 1 x 2 distances = 12 states, two scenarios. Flat index
+        // = lon * 2 + scale. The fixed target is (5, 0, 1): from longitude 0 it is one `left`
+        // away across the wrap, not five `right`s.
+        let (grid, gts, dets, m) = m_world(6, true, 2, vec![0.0; 24]);
+        let w = EvalWorld { grid: &grid, gts: &gts, dets: &dets, matrix: &m, n_classes: 1 };
+        let target = CameraState::new(5, 0, 1);
+        let eps = rollout(&w, &[0, 1], &mut Chooser::FixedView(target), 10);
+        assert_eq!(eps.len(), 24);
+        for e in &eps {
+            let start = grid.state_at(e.start_record % 12).unwrap();
+            assert_eq!(replay(&grid, e), target, "from {start}");
+            assert_eq!(e.moves(), grid.distance(start, target), "a shortest path from {start}");
+            assert_eq!(e.actions.last(), Some(&Action::Stop));
+            assert_eq!(e.start_record / 12, e.records.last().unwrap() / 12, "stays in its scenario");
+        }
+        // (0, 0, 0) -> (5, 0, 1): left across the wrap, then backward.
+        assert_eq!(eps[0].actions, [Action::Left, Action::Backward, Action::Stop]);
+        // The farthest starts, longitude 2 (3 longitudes and a distance step away: 4 moves), are
+        // cut at a cap of 2: two moves, no stop.
+        let cut = rollout(&w, &[0], &mut Chooser::FixedView(target), 2);
+        let far = &cut[grid.index_of(CameraState::new(2, 0, 0)).unwrap()];
+        assert_eq!(grid.distance(CameraState::new(2, 0, 0), target), 4);
+        assert_eq!((far.moves(), far.records.len()), (2, 3));
+        assert!(!far.actions.contains(&Action::Stop));
+        assert!(cut.iter().all(|e| e.moves() <= 2));
+    }
+
+    #[test]
+    fn greedy_climbs_while_a_neighbour_is_strictly_better_and_stops_at_a_local_maximum() {
+        // 5 longitudes in a row (no wrap) x 1 x 1. Scenario 0: a local maximum at 1 (with an
+        // equal neighbour at 2, which is no improvement) and the global one at 4; scenario 1:
+        // a steady climb to 4.
+        let m0 = [0.2, 0.5, 0.5, 0.3, 0.9];
+        let m1 = [0.1, 0.2, 0.3, 0.4, 0.5];
+        let (grid, gts, dets, m) = m_world(5, false, 1, [m0, m1].concat());
+        let w = EvalWorld { grid: &grid, gts: &gts, dets: &dets, matrix: &m, n_classes: 1 };
+        let greedy = rollout(&w, &[0, 1], &mut Chooser::Greedy, 5);
+        let ends: Vec<usize> = greedy.iter().map(|e| e.records.last().unwrap() % 5).collect();
+        assert_eq!(ends, [1, 1, 2, 4, 4, 4, 4, 4, 4, 4]);
+        for e in &greedy {
+            replay(&grid, e);
+            assert_eq!(e.actions.last(), Some(&Action::Stop));
+            // Every move strictly improves M.
+            assert!(e.records.windows(2).all(|r| m[r[1]] > m[r[0]]), "{e:?}");
+        }
+        assert_eq!(greedy[0].actions, [Action::Right, Action::Stop]);
+        assert_eq!(greedy[5].actions, [Action::Right; 4].iter().chain(&[Action::Stop]).copied().collect::<Vec<_>>());
+        // The oracle passes the local maximum: from 0 it reaches 4 within 5 moves.
+        let oracle = rollout(&w, &[0], &mut Chooser::Oracle, 5);
+        assert_eq!(oracle[0].records.last(), Some(&4));
+        let (g, o) = (score(&w, &greedy[..5], 5, 1.0), score(&w, &oracle, 5, 1.0));
+        assert_eq!((g.improved, o.improved), (0.4, 0.8));
+        // At a cap of 2 the climb in scenario 1 is cut: two moves, no stop.
+        let capped = rollout(&w, &[1], &mut Chooser::Greedy, 2);
+        assert_eq!(capped[0].actions, [Action::Right, Action::Right]);
+        assert!(capped.iter().all(|e| e.moves() <= 2));
+        assert_eq!(greedy_step(&grid, &m0, CameraState::new(2, 0, 0)), Action::Stop);
+        assert_eq!(greedy_step(&grid, &m0, CameraState::new(3, 0, 0)), Action::Right);
     }
 
     #[test]

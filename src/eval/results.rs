@@ -6,6 +6,7 @@
 use super::PolicyResult;
 use super::speed::SpeedReport;
 use crate::artifacts::MAKE_EVAL;
+use crate::grid::CameraState;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -31,6 +32,52 @@ pub struct EvalResults {
     /// files hold one object or `null`; both are read.
     #[serde(default, deserialize_with = "speed_list")]
     pub speed: Vec<PolicySpeed>,
+    /// What the controls chose (absent in older files).
+    #[serde(default)]
+    pub controls: Controls,
+}
+
+/// `controls`: what the control policies chose, so a reader sees it; a control not evaluated
+/// is left out.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Controls {
+    /// `best-fixed-view`'s state.
+    #[serde(rename = "best-fixed-view", default, skip_serializing_if = "Option::is_none")]
+    pub best_fixed_view: Option<FixedView>,
+}
+
+/// The one state `best-fixed-view` walks to (`controls.best-fixed-view`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FixedView {
+    /// Its grid indices.
+    pub state: CameraState,
+    /// Its flat index (`(lon_idx * n_lat + lat_idx) * n_scale + scale_idx`).
+    pub index: usize,
+    /// Its pose.
+    pub pose: Pose,
+    /// The per-image figure it was chosen by (`environment.metric`'s label).
+    pub metric: String,
+    /// That figure's mean over the training scenarios at this state.
+    pub train_mean: f64,
+    /// States whose mean equals `train_mean` exactly, this one included (more than 1: the
+    /// lowest flat index among them was taken).
+    pub tied_states: usize,
+    /// The dataset whose training scenarios were averaged over (the run's own, also under
+    /// `--dataset`).
+    pub dataset: PathBuf,
+    /// Those training scenarios (the split's `train` list; never `test`).
+    pub train_scenarios: Vec<String>,
+}
+
+/// A camera pose on the hemisphere.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// Longitude δ in degrees.
+    pub longitude_deg: f64,
+    /// Latitude θ in degrees.
+    pub latitude_deg: f64,
+    /// Distance λ from O in metres.
+    pub distance_m: f64,
 }
 
 /// One trained policy's deployed-loop speed (`speed[i]`).
@@ -103,8 +150,9 @@ impl EvalResults {
     /// The results as the text table `aod eval` prints: one line per policy in table order, the
     /// mAP at t = 1..3 and at the step cap.
     pub fn table(&self) -> String {
+        let w = self.policies.keys().map(String::len).max().unwrap_or(0).max(10);
         let mut s = format!(
-            "{:<10} {:>8} {:>7} {:>6} {:>10} {:>20} {:>10}",
+            "{:<w$} {:>8} {:>7} {:>6} {:>10} {:>20} {:>10}",
             "policy", "mAP@0.5", "t=0", "steps", "gap closed", "better/same/worse", "steps/s"
         );
         let shown: Vec<usize> = (1..=self.max_steps).filter(|t| *t <= 3 || *t == self.max_steps).collect();
@@ -114,7 +162,7 @@ impl EvalResults {
         s.push('\n');
         for (name, r) in self.ordered() {
             s.push_str(&format!(
-                "{:<10} {:>8.4} {:>7.4} {:>6.2} {:>10} {:>20} {:>10.0}",
+                "{:<w$} {:>8.4} {:>7.4} {:>6.2} {:>10} {:>20} {:>10.0}",
                 name,
                 r.map,
                 r.map_per_step[0],
@@ -129,6 +177,28 @@ impl EvalResults {
             s.push('\n');
         }
         s
+    }
+
+    /// What the controls chose, one line each, as `aod eval` prints them.
+    pub fn control_lines(&self) -> Vec<String> {
+        let Some(v) = &self.controls.best_fixed_view else {
+            return Vec::new();
+        };
+        let tie = if v.tied_states > 1 {
+            format!(", tied with {} more states (the lowest index taken)", v.tied_states - 1)
+        } else {
+            String::new()
+        };
+        vec![format!(
+            "best-fixed-view: state {} (longitude {} deg, latitude {} deg, {} m), train mean {} {:.4} over {} scenarios{tie}",
+            v.state,
+            v.pose.longitude_deg,
+            v.pose.latitude_deg,
+            v.pose.distance_m,
+            v.metric,
+            v.train_mean,
+            v.train_scenarios.len()
+        )]
     }
 
     /// One line per timed run of the deployed loop, as `aod eval` prints them.

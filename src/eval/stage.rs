@@ -4,15 +4,19 @@
 //! written last.
 
 use super::episodes::{EpisodeLog, log_episode};
-use super::results::{EvalResults, PolicySpeed};
+use super::results::{Controls, EvalResults, FixedView, PolicySpeed, Pose};
 use super::speed::{deployed_speed, speed_starts};
-use super::{Chooser, PolicyResult, WorldData, fill_gap_closed, q_values_along, random_chooser, rollout, score};
+use super::{
+    Chooser, PolicyResult, WorldData, best_fixed_view, fill_gap_closed, q_values_along, random_chooser, rollout, score,
+    train_means,
+};
 use crate::artifacts::{CacheFiles, EvalFiles, MAKE_CACHE, MAKE_DATASET, TrainedPolicy};
 use crate::cache::{CacheOutcome, FeatureCache, dataset_checksum, ensure_cache};
 use crate::config::{ExperimentConfig, PolicyConfig};
 use crate::dataset::Dataset;
 use crate::dataset::split::{SplitList, require_scenarios};
 use crate::detector::trained::TrainedDetector;
+use crate::grid::ViewGrid;
 use crate::matrix::MapMatrix;
 use crate::policy::dccl::load_dccl;
 use crate::policy::input::FeatureTable;
@@ -23,8 +27,9 @@ use anyhow::{Context, Result, bail};
 use std::collections::HashMap;
 use std::path::PathBuf;
 
-/// The baselines, always available.
-pub const BASELINES: [&str; 3] = ["original", "random", "oracle"];
+/// The baselines, always available: the detector alone, chance, the two controls (a fixed view
+/// that sees nothing, and a one-step look-ahead that reads the ground truth) and the oracle.
+pub const BASELINES: [&str; 5] = ["original", "random", "best-fixed-view", "greedy", "oracle"];
 
 /// What to evaluate and where (the flags of `aod eval`).
 #[derive(Debug, Clone, PartialEq)]
@@ -86,7 +91,7 @@ impl EvalOutput {
     pub fn report(&self) -> String {
         let r = &self.results;
         let mut s = r.table();
-        for line in r.speed_lines() {
+        for line in r.control_lines().into_iter().chain(r.speed_lines()) {
             s.push_str(&line);
             s.push('\n');
         }
@@ -197,6 +202,13 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         bail!("{} has no {split} scenarios to evaluate on", ds_dir.display());
     }
     let world = data.world(grid, ds.categories.len());
+    // `best-fixed-view`'s state, learnt on the run's training scenarios.
+    let fixed_view = if names.iter().any(|n| n == "best-fixed-view") {
+        let own_data = opts.dataset.is_none().then_some((&ds, &cache, &data));
+        Some(pick_fixed_view(cfg, &det, own_data, grid, quiet)?)
+    } else {
+        None
+    };
     // The cache records of the evaluated scenarios: every image an episode can visit.
     let records: Vec<usize> = scenarios.iter().flat_map(|&k| k * n..(k + 1) * n).collect();
 
@@ -230,6 +242,8 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         let mut chooser = match (name.as_str(), &embeddings) {
             ("original", _) => Chooser::Original,
             ("random", _) => random_chooser(mix_seed(&[cfg.seed, RANDOM_POLICY])),
+            ("best-fixed-view", _) => Chooser::FixedView(fixed_view.as_ref().expect("picked above").state),
+            ("greedy", _) => Chooser::Greedy,
             ("oracle", _) => Chooser::Oracle,
             (other, Some(embeddings)) => {
                 Chooser::Network { agent: loaded[other].as_ref(), device: &device, embeddings }
@@ -278,6 +292,7 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         order: rows.iter().map(|(n, _)| n.clone()).collect(),
         policies: rows.into_iter().collect(),
         speed,
+        controls: Controls { best_fixed_view: fixed_view },
     };
     let log = EpisodeLog {
         max_steps: opts.max_steps,
@@ -305,6 +320,67 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     let path = out.results();
     crate::fsutil::write_json_atomic(&path, &results)?;
     Ok(EvalOutput { results, path, cache: built, recorded })
+}
+
+/// `best-fixed-view`'s state: the one with the best mean `cfg.environment.metric` (the figure
+/// the policies' environment scores an image by: mAP@0.5 ties at 1.0 on many training views)
+/// over the run's training scenarios (the split's `train` list; never `test` or `val`), from
+/// the run's own cache (its detections, so `aod eval` still reads only the main cache).
+/// `own`: the dataset, cache and data evaluated on when they are the run's own; `None` under
+/// `--dataset`, when the run's own are loaded here and must have the evaluated `grid`.
+fn pick_fixed_view(
+    cfg: &ExperimentConfig,
+    det: &TrainedDetector,
+    own: Option<(&Dataset, &FeatureCache, &WorldData)>,
+    grid: &ViewGrid,
+    quiet: bool,
+) -> Result<FixedView> {
+    let loaded;
+    let (ds, cache, data) = match own {
+        Some(own) => own,
+        None => {
+            let files = cfg.run().cache();
+            let cache = FeatureCache::open(&files.dir)?;
+            cache.verify(&det.checksum, &dataset_checksum(&cfg.dataset.dir)?, 1)?;
+            let matrix = MapMatrix::load(&files.matrix())?;
+            let pb = crate::progress::bar(0, "validate", quiet);
+            let ds = Dataset::load_with_progress(&cfg.dataset.dir, &pb).with_context(|| {
+                format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", cfg.dataset.dir.display())
+            })?;
+            pb.finish_and_clear();
+            check_cache_matches(&ds, &cache, &files)?;
+            let data = WorldData::load(&ds, &cache, &matrix, &files.detections())?;
+            loaded = (ds, cache, data);
+            (&loaded.0, &loaded.1, &loaded.2)
+        }
+    };
+    if ds.grid != *grid {
+        bail!(
+            "`best-fixed-view` picks its view on the training scenarios of {}, whose grid is not the evaluated one",
+            ds.root.display()
+        );
+    }
+    require_scenarios(&ds.split, &ds.root, &[SplitList::Train], "`best-fixed-view` picks its view")?;
+    // Cache positions of the training scenarios (the cache's order is the dataset's, checked).
+    let train: Vec<usize> =
+        (0..cache.header.scenarios.len()).filter(|&k| ds.split.train.contains(&cache.header.scenarios[k])).collect();
+    let metric = cfg.environment.metric;
+    let figure = data.world(grid, ds.categories.len()).image_metric(metric);
+    let Some((index, train_mean)) = best_fixed_view(&figure, grid.len(), &train) else {
+        bail!("{}: no scenario of the `train` list is in the cache {}", ds.root.display(), cache.dir.display());
+    };
+    let state = grid.state_at(index).expect("on the grid");
+    let (longitude_deg, latitude_deg, distance_m) = grid.pose(state).expect("on the grid");
+    Ok(FixedView {
+        state,
+        index,
+        pose: Pose { longitude_deg, latitude_deg, distance_m },
+        metric: metric.label().into(),
+        train_mean,
+        tied_states: train_means(&figure, grid.len(), &train).iter().filter(|&&m| m == train_mean).count(),
+        dataset: ds.root.clone(),
+        train_scenarios: train.iter().map(|&k| cache.header.scenarios[k].clone()).collect(),
+    })
 }
 
 /// Every policy name: the baselines, then the trained policies in table order.

@@ -89,7 +89,8 @@ fn fingerprint_of(
         "stage": def.stage.name(),
         "format": def.format,
         "build": BUILD_ID,
-        "seed": cfg.seed,
+        // The dataset is `dataset.seed`'s (in its reads), whatever the master seed.
+        "seed": (def.stage != RunStage::Dataset).then_some(cfg.seed),
         "up": up,
         "inputs": inputs,
         "reads": (def.reads)(cfg, run)?,

@@ -91,7 +91,7 @@ fn make_run(root: &Path) -> PathBuf {
         flat.insert(name.to_string(), m);
     }
     let mut matrix = MapMatrix::from_flat(g.clone(), flat);
-    matrix.split = Some(SplitFile { train: vec!["a".into()], test: vec!["b".into()] });
+    matrix.split = Some(SplitFile { train: vec!["a".into()], val: vec![], test: vec!["b".into()] });
     write_json_atomic(&run.join("cache").join(MAP_MATRIX_FILE), &matrix).unwrap();
     // The cache's header, which records the matrix's digest (one tiny level of zeros).
     let header = crate::cache::CacheHeader {

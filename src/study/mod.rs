@@ -6,6 +6,8 @@
 //! where it stopped. The table goes to `table.json` and `table.md` beside the rows.
 
 mod plan;
+pub mod seeds;
+pub mod summary;
 mod table;
 
 pub use plan::{Plan, Recipe, Study, plans, row_base};

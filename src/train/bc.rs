@@ -390,7 +390,7 @@ mod tests {
         let m = [0.1, 0.0, 0.9, 0.2];
         let flat = std::collections::BTreeMap::from([("s".to_string(), m.to_vec())]);
         let mut matrix = crate::matrix::MapMatrix::from_flat(grid.clone(), flat);
-        matrix.split = Some(crate::dataset::coco::SplitFile { train: vec!["s".into()], test: vec![] });
+        matrix.split = Some(crate::dataset::coco::SplitFile { train: vec!["s".into()], val: vec![], test: vec![] });
         let paths: Vec<ExpertPath> = crate::planning::plan_all(&matrix).unwrap();
         let samples = expert_samples(&paths, "train", &grid, &|n| (n == "s").then_some(0)).unwrap();
         let (c, h, w) = (2, 8, 8);

@@ -35,7 +35,7 @@ pub struct RlData {
     pub data: WorldData,
     /// Training scenarios (cache positions) the agent learns on.
     pub train: Vec<usize>,
-    /// Training scenarios held out to choose the checkpoint (never the test split).
+    /// Validation scenarios (the split's `val`): checkpoints are chosen on them.
     pub validation: Vec<usize>,
     /// Test scenarios, logged only.
     pub test: Vec<usize>,
@@ -58,25 +58,21 @@ impl RlData {
         };
         let matrix = MapMatrix::load(&matrix_path)?;
         let ds = load_dataset(cfg, quiet)?;
-        // NOTE: an empty `train` would leave no scenario to learn on (nor to hold out).
-        crate::dataset::split::require_scenarios(
-            &ds.split,
-            &ds.root,
-            &[crate::dataset::split::SplitList::Train],
-            "`aod astar-experts`, `aod train --stage dqn` and `--stage dccl`, and `aod ablate` learn",
-        )?;
+        use crate::dataset::split::{SplitList, require_scenarios};
+        // NOTE: an empty `train` would leave no scenario to learn on.
+        let learn = "`aod astar-experts`, `aod train --stage dqn` and `--stage dccl`, and `aod ablate` learn";
+        require_scenarios(&ds.split, &ds.root, &[SplitList::Train], learn)?;
         let data = WorldData::load(&ds, &cache, &matrix, &detections_path)?;
-        // The validation slice: evenly spread training scenarios (at least one).
         let pos = |names: &[String]| -> Vec<usize> {
             cache.header.scenarios.iter().enumerate().filter(|(_, n)| names.contains(n)).map(|(k, _)| k).collect()
         };
-        let train_all = pos(&ds.split.train);
-        let n_val = ((train_all.len() as f64 * cfg.dqn.validation_fraction).round() as usize).clamp(1, train_all.len());
-        let validation: Vec<usize> =
-            (0..n_val).map(|j| train_all[(2 * j + 1) * train_all.len() / (2 * n_val)]).collect();
-        let train: Vec<usize> = train_all.iter().copied().filter(|k| !validation.contains(k)).collect();
-        let test = pos(&ds.split.test);
+        let (train, validation, test) = (pos(&ds.split.train), pos(&ds.split.val), pos(&ds.split.test));
         Ok(Self { ds, cache, data, train, validation, test, matrix })
+    }
+
+    /// The names of the scenarios at cache positions `positions`.
+    pub fn names(&self, positions: &[usize]) -> Vec<String> {
+        positions.iter().map(|&k| self.cache.header.scenarios[k].clone()).collect()
     }
 
     /// The matrix the experts plan over: every scenario's `cfg.environment.metric` per state

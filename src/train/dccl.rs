@@ -24,8 +24,9 @@
 //! the cache instead of running the detector; our grid has 120 views in 7 actions (DCCL's 50);
 //! the 64 FPN channels are used as they are (DCCL averages 256 in groups of 4); the budget and
 //! the exploration are configurable (`dccl` section); and the checkpoint is chosen on the
-//! validation slice of the training scenarios exactly as for our DQN (DCCL keeps its last).
+//! val scenarios by the protocol's mAP@0.5, exactly as for our DQN (DCCL keeps its last).
 
+pub use super::env::RunningMean;
 use super::env::paper_sign;
 use super::replay::{ReplayBuffer, Transition};
 use crate::artifacts::PolicyFiles;
@@ -37,9 +38,7 @@ use crate::policy::dccl::{DcclAgent, DcclNet, DcclTable};
 use crate::policy::input::{Observation, masked_argmax, push_history, rows_tensor};
 use crate::policy::net::HISTORY;
 use crate::seeds::{DCCL_DEVICE, DCCL_DRAWS, mix_seed};
-use crate::training::{
-    BestCheckpoint, Cell, MetricsLog, check_finite, clear_finished_marker, load_module, save_module_atomic,
-};
+use crate::training::{BestCheckpoint, Cell, MetricsLog, check_finite, clear_finished_marker, load_module};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -52,22 +51,6 @@ use serde::Serialize;
 pub const STOP_BONUS: f64 = 2.0;
 /// `stop` at a view worse than the running mean.
 pub const STOP_PENALTY: f64 = -3.0;
-
-/// DCCL's running mean mu of the benefit.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RunningMean {
-    /// The current mean.
-    pub mu: f64,
-    /// The weight of each new benefit.
-    pub rate: f64,
-}
-
-impl RunningMean {
-    /// Folds in the benefit `f`: `mu <- clip((1 - rate) mu + rate f, 0, 1)`.
-    pub fn update(&mut self, f: f64) {
-        self.mu = ((1.0 - self.rate) * self.mu + self.rate * f).clamp(0.0, 1.0);
-    }
-}
 
 /// One DCCL training episode in progress.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -169,7 +152,7 @@ pub struct DcclReport {
     pub warmup_action_shares: Vec<f64>,
     /// Share of each action among the actions after the warm-up.
     pub action_shares: Vec<f64>,
-    /// What the validation figures measure (`environment.metric`'s label).
+    /// What the validation figures measure (the protocol's mAP@0.5).
     pub validation_metric: String,
     /// The step with the best validation figure (its checkpoint is `policy.bpk`).
     pub best_step: usize,
@@ -321,8 +304,8 @@ pub fn train_dccl(
     let c = &cfg.dccl;
     let grid = inputs.grid;
     let n = grid.len();
-    if inputs.train.is_empty() {
-        bail!("no training scenarios left for DCCL after holding out the validation slice");
+    if inputs.train.is_empty() || inputs.validation.is_empty() {
+        bail!("DCCL needs training and validation scenarios (the split's `train` and `val`)");
     }
     clear_finished_marker(&files.metrics())?; // a killed run must not look finished
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
@@ -340,7 +323,8 @@ pub fn train_dccl(
     let starts: Vec<(usize, CameraState)> =
         inputs.train.iter().flat_map(|&k| grid.states().map(move |s| (k, s))).collect();
     let train_records: Vec<usize> = inputs.train.iter().flat_map(|&k| k * n..(k + 1) * n).collect();
-    let val_metric = cfg.environment.metric;
+    // Chosen as for our DQN: the protocol's mAP@0.5 on the val scenarios.
+    let val_metric = ImageMetric::Map50;
     let max_t = cfg.dqn.max_steps;
 
     let mut online = net;
@@ -349,7 +333,7 @@ pub fn train_dccl(
     let mut replay = ReplayBuffer::new(c.replay_capacity);
     let start_validation_map = protocol_map(online.valid(), inputs, &inputs.validation, max_t, val_metric, &plain);
     let mut best = BestCheckpoint::default();
-    save_module_atomic(online.valid(), &files.weights())?;
+    best.offer(start_validation_map, 0, online.valid(), &files.weights())?;
     let mut log = MetricsLog::create(&files.log(), &LOG_COLUMNS)?;
 
     let total = c.steps.min(max_steps.unwrap_or(usize::MAX));
@@ -484,7 +468,7 @@ pub fn train_dccl(
 mod tests {
     use super::*;
     use crate::cache::LevelShape;
-    use crate::metrics::{Detection, GtBox};
+    use crate::metrics::GtBox;
 
     fn line() -> ViewGrid {
         ViewGrid {
@@ -575,8 +559,7 @@ mod tests {
         let table = DcclTable::from_parts(shapes.clone(), vec![maps], 4);
         let gt = GtBox { class: 0, bbox: [0.0, 0.0, 10.0, 10.0], crowd: false };
         let gts = vec![vec![gt]; 4];
-        let dets: Vec<Vec<Detection>> =
-            f.iter().map(|&v| vec![Detection { class: 0, bbox: [0.0, 0.0, 10.0, 10.0], score: v }]).collect();
+        let dets = crate::train::dqn::tests::one_hit_at_the_end(&f);
         let inputs = DcclInputs {
             table: &table,
             grid: &grid,

@@ -14,10 +14,10 @@
 //! record's 256-value embedding is computed once: the updates train the heads alone (and the
 //! action predictor's head, so L_P still counts), cheap enough for the paper's 150,000.
 //!
-//! Every `eval_every_steps` updates the protocol's figure is measured on a validation slice of
-//! the training scenarios (never the test split), in `environment.metric` like the reward, and
-//! the best checkpoint is kept; the test split's mAP@0.5 is logged beside it for the curve,
-//! never used to choose.
+//! Every `eval_every_steps` updates the protocol's figure (mAP@0.5 of the set of final images) is
+//! measured on the val scenarios, which nothing trains on, and the best checkpoint is kept (the
+//! starting policy at update 0 among them); the test split's mAP@0.5 is logged beside it for the
+//! curve, never used to choose.
 
 use super::bc::PolicyFiles;
 use super::env::{EnvState, Reward, ViewEnv};
@@ -32,9 +32,7 @@ use crate::policy::input::{
 };
 use crate::policy::{AodAgent, Policy, PolicyHeads};
 use crate::seeds::{DQN_DEVICE, DQN_DRAWS, mix_seed};
-use crate::training::{
-    BestCheckpoint, Cell, MetricsLog, check_finite, clear_finished_marker, load_module, save_module_atomic,
-};
+use crate::training::{BestCheckpoint, Cell, MetricsLog, check_finite, clear_finished_marker, load_module};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
@@ -81,7 +79,8 @@ impl RlSpec {
     /// mAP matrix itself for `map50`), and L_P.
     pub fn paper(cfg: &ExperimentConfig, world: &EvalWorld) -> Self {
         let signal = world.image_metric(cfg.environment.metric);
-        Self { reward: Reward::Eq5 { alpha: cfg.dqn.alpha }, signal, prediction_loss: true }
+        let reward = Reward::Eq5 { alpha: cfg.dqn.alpha, stop: cfg.dqn.stop_baseline };
+        Self { reward, signal, prediction_loss: true }
     }
 }
 
@@ -98,7 +97,7 @@ pub struct DqnReport {
     pub prediction_loss: bool,
     /// `eq5`.
     pub reward: String,
-    /// What the validation figures measure (`environment.metric`'s label).
+    /// What the validation figures measure (the protocol's mAP@0.5).
     pub validation_metric: String,
     /// The update with the best validation mAP among the DQN evaluations (its checkpoint is `policy.bpk`).
     pub best_update: usize,
@@ -417,8 +416,8 @@ fn run_dqn<M: QModel>(
 ) -> Result<(Policy, DqnReport)> {
     let Run { cfg, spec, inputs, files, max_updates, quiet, plain } = *run;
     let q = &cfg.dqn;
-    if inputs.train.is_empty() {
-        bail!("no training scenarios left for DQN after holding out the validation slice");
+    if inputs.train.is_empty() || inputs.validation.is_empty() {
+        bail!("DQN needs training and validation scenarios (the split's `train` and `val`)");
     }
     clear_finished_marker(&files.metrics())?; // a killed run must not look finished
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
@@ -426,7 +425,7 @@ fn run_dqn<M: QModel>(
     let device = online.devices().into_iter().next().context("the policy has parameters")?;
     let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, DQN_DEVICE, DQN_DRAWS]));
     let grid = inputs.grid;
-    let env = ViewEnv { grid, matrix: &spec.signal, max_steps: q.max_steps, reward: spec.reward };
+    let env = ViewEnv::new(grid, &spec.signal, spec.reward, q);
     let mut online = online;
     // A fine-tuned encoder's target embeddings are computed at each sync when that costs fewer
     // encoder passes than the updates until the next sync would (the training scenarios' records
@@ -447,16 +446,17 @@ fn run_dqn<M: QModel>(
         plain,
     };
     let mut replay = ReplayBuffer::new(q.replay_capacity);
-    // The checkpoint is chosen by the environment's metric; the test split is logged at mAP@0.5,
-    // the evaluation's figure.
-    let val_metric = cfg.environment.metric;
+    // The checkpoint is chosen by the protocol's own figure (mAP@0.5 of the set of final images)
+    // on the val scenarios, which nothing trained on; the test split is logged beside it for the
+    // curve, never used to choose.
+    let val_metric = ImageMetric::Map50;
 
+    // The start (update 0) is a candidate too: behaviour cloning never saw the val scenarios.
+    let start = to_policy(&online.valid());
     let start_validation_map =
-        protocol_map(to_policy(&online.valid()), inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
-    // NOTE: the BC start is not a candidate: BC was trained on the validation scenarios' experts
-    // too, so its validation mAP is inflated; the stage keeps the best DQN checkpoint.
+        protocol_map(start.clone(), inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
     let mut best = BestCheckpoint::default();
-    save_module_atomic(to_policy(&online.valid()), &files.weights())?;
+    best.offer(start_validation_map, 0, start, &files.weights())?;
     let mut log = MetricsLog::create(&files.log(), &LOG_COLUMNS)?;
 
     let total = q.updates.min(max_updates.unwrap_or(usize::MAX));
@@ -491,7 +491,7 @@ fn run_dqn<M: QModel>(
                 action,
                 reward: out.reward as f32,
                 next: env.observe(&out.next),
-                done: out.done,
+                done: out.terminal(),
             });
             *ret += out.reward;
             env_steps += 1;
@@ -578,7 +578,7 @@ fn run_dqn<M: QModel>(
         reward: match spec.reward {
             Reward::Eq5 { .. } => "eq5".into(),
         },
-        validation_metric: cfg.environment.metric.label().into(),
+        validation_metric: val_metric.label().into(),
         best_update: best.at,
         best_validation_map: best.value,
         start_validation_map,
@@ -589,7 +589,7 @@ fn run_dqn<M: QModel>(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::grid::CameraState;
     use crate::metrics::{Detection, GtBox};
@@ -701,6 +701,14 @@ mod tests {
         );
     }
 
+    /// One detection per view scoring `scores[i]`; only the last view's box hits the ground truth
+    /// `[0, 0, 10, 10]`.
+    pub(crate) fn one_hit_at_the_end(scores: &[f64]) -> Vec<Vec<Detection>> {
+        let last = scores.len() - 1;
+        let bbox = |i: usize| if i == last { [0.0, 0.0, 10.0, 10.0] } else { [30.0, 30.0, 10.0, 10.0] };
+        scores.iter().enumerate().map(|(i, &v)| vec![Detection { class: 0, bbox: bbox(i), score: v }]).collect()
+    }
+
     #[test]
     fn double_dqn_learns_to_move_toward_the_better_views() {
         let _rng = crate::backend::rng_lock();
@@ -718,8 +726,9 @@ mod tests {
         let table = FeatureTable::from_parts((c, h, w), 100, features, vec![0.0; 400]);
         let gt = GtBox { class: 0, bbox: [0.0, 0.0, 10.0, 10.0], crowd: false };
         let gts = vec![vec![gt]; 4];
-        let dets: Vec<Vec<Detection>> =
-            m.iter().map(|&v| vec![Detection { class: 0, bbox: [0.0, 0.0, 10.0, 10.0], score: v }]).collect();
+        // Only the best view's box hits, so the protocol's set mAP (the checkpoint's figure) rises
+        // with the share of episodes that end there.
+        let dets = one_hit_at_the_end(&m);
         let inputs = DqnInputs {
             table: &table,
             grid: &grid,
@@ -756,6 +765,8 @@ mod tests {
             .try_to_vec::<f32>()
             .unwrap();
         assert_eq!(masked_argmax(&q, grid.valid_actions(obs[0].state)), Action::Right, "Q = {q:?}");
-        assert!(report.best_update > 0 && (0.0..=1.0).contains(&report.best_validation_map));
+        assert!((0.0..=1.0).contains(&report.best_validation_map));
+        assert!(report.best_validation_map >= report.start_validation_map, "the start is a candidate");
+        assert_eq!(report.best_update % 500, 0, "a checkpoint is the start or an evaluation's");
     }
 }

@@ -20,6 +20,7 @@ use crate::policy::dccl::{DcclNet, DcclTable};
 use crate::policy::input::FeatureTable;
 use crate::policy::{Policy, load_policy};
 use crate::seeds::{DCCL_DEVICE, DQN_DEVICE, mix_seed};
+use crate::training::with_scenarios;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -125,7 +126,12 @@ pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Res
     let (_, report) = train_bc(cfg, &table, grid, &train, &test, &files, opts.resume, opts.max_steps, quiet)?;
     let experts = crate::fsutil::digest_file(&cfg.run().experts())?;
     crate::provenance::record(&files.dir, &files.weights(), &[("cache", cache.header.id()), ("experts", experts)])?;
-    crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
+    // BC learns on the training scenarios' experts and keeps its last epoch.
+    let mut learned: Vec<usize> = train.iter().map(|s| s.obs.record / grid.len()).collect();
+    learned.sort_unstable();
+    learned.dedup();
+    let learned_on: Vec<String> = learned.iter().map(|&k| cache.header.scenarios[k].clone()).collect();
+    crate::fsutil::write_json_atomic(&files.metrics(), &with_scenarios(&report, &learned_on, &[])?)?;
     Ok((report, files.metrics()))
 }
 
@@ -201,7 +207,8 @@ fn rl_stage(
     let mut made_from = vec![("cache", rl.cache.header.id()), ("heldout", heldout)];
     made_from.extend(start_digest.map(|d| ("start", d)));
     crate::provenance::record(&files.dir, &files.weights(), &made_from)?;
-    crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
+    let metrics = with_scenarios(&report, &rl.names(&rl.train), &rl.names(&rl.validation))?;
+    crate::fsutil::write_json_atomic(&files.metrics(), &metrics)?;
     Ok((report, files.metrics()))
 }
 
@@ -246,7 +253,8 @@ pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> R
     let (_, report) = train_dccl(cfg, net, &inputs, &files, opts.max_steps, quiet)?;
     let heldout = if cfg.heldout.folds > 0 { heldout_id(&cfg.run()) } else { "none".to_string() };
     crate::provenance::record(&files.dir, &files.weights(), &[("cache", rl.cache.header.id()), ("heldout", heldout)])?;
-    crate::fsutil::write_json_atomic(&files.metrics(), &report)?;
+    let metrics = with_scenarios(&report, &rl.names(&rl.train), &rl.names(&rl.validation))?;
+    crate::fsutil::write_json_atomic(&files.metrics(), &metrics)?;
     Ok((report, files.metrics()))
 }
 

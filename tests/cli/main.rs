@@ -35,7 +35,7 @@ fn inspect_prints_tables_and_a_summary_without_a_config_file() {
     let run = td.aod(&["dataset", "inspect", fx.dir()]);
     let out = run.success();
     for needle in [
-        "scenarios  2 (1 train, 1 test)",
+        "scenarios  2 (1 train, 0 val, 1 test)",
         "images     8 of 64x32 px, 4 per scenario",
         "instances per class",
         "car",
@@ -236,8 +236,10 @@ fn bad_splits_are_named() {
         .fails_with(&["split.json: `train` names scenario town-07, which has no images (known: rural-01, urban-01)"]);
     inspect_broken(|fx| fx.split = json!({"train": ["urban-01", "rural-01"], "test": ["rural-01"]}))
         .fails_with(&["split.json: scenario rural-01 is in both `train` and `test`"]);
+    inspect_broken(|fx| fx.split = json!({"train": ["urban-01"], "val": ["rural-01"], "test": ["rural-01"]}))
+        .fails_with(&["split.json: scenario rural-01 is in both `val` and `test`"]);
     inspect_broken(|fx| fx.split = json!({"train": ["urban-01"], "test": []}))
-        .fails_with(&["split.json: scenario rural-01 is in neither `train` nor `test`"]);
+        .fails_with(&["split.json: scenario rural-01 is in none of `train`, `val` and `test`"]);
 }
 
 #[test]

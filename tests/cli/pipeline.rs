@@ -14,6 +14,24 @@ fn json(td: &TestDir, path: &str) -> Value {
     serde_json::from_slice(&std::fs::read(td.join(path)).unwrap_or_else(|e| panic!("{path}: {e}"))).unwrap()
 }
 
+/// Every file under `dir` with its size and modification time: equal trees were not written.
+fn tree(dir: &std::path::Path) -> Vec<(std::path::PathBuf, u64, std::time::SystemTime)> {
+    let mut out = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let (path, meta) = (e.as_ref().unwrap().path(), e.unwrap().metadata().unwrap());
+            if meta.is_dir() {
+                todo.push(path);
+            } else {
+                out.push((path, meta.len(), meta.modified().unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
 /// results.json without the fields that depend on timing.
 fn figures(td: &TestDir) -> Value {
     let mut v = json(td, "runs/smoke/eval/results.json");
@@ -29,7 +47,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     let td = TestDir::new();
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
     assert!(out.contains("run: 10 stages (10 run, 0 up to date)"), "{out}");
-    for policy in ["original", "random", "oracle", "dccl", "bc", "dqn"] {
+    for policy in ["original", "random", "best-fixed-view", "greedy", "oracle", "dccl", "bc", "dqn"] {
         assert!(out.lines().any(|l| l.starts_with(policy)), "the table lacks {policy}:\n{out}");
     }
     for f in [
@@ -52,6 +70,21 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
         let s = json(&td, &format!("runs/smoke/stages/{stage}.json"));
         assert_eq!(s["stage"], stage);
         assert!(!td.join(format!("runs/smoke/stages/{stage}.started.json")).exists());
+    }
+
+    // No training stage read a val or test scenario: each records what it learned on (and chose
+    // its checkpoint on), and those are the split's `train` (and `val`).
+    let split = json(&td, "datasets/smoke/split.json");
+    let list =
+        |v: &Value| -> Vec<String> { v.as_array().unwrap().iter().map(|n| n.as_str().unwrap().into()).collect() };
+    let (train, val, test) = (list(&split["train"]), list(&split["val"]), list(&split["test"]));
+    assert_eq!((train.len(), val.len(), test.len()), (2, 3, 1), "{split}");
+    for (stage, chooses) in [("detector", false), ("policy-bc", false), ("policy-dqn", true), ("policy-dccl", true)] {
+        let m = json(&td, &format!("runs/smoke/{stage}/metrics.json"));
+        let learned = list(&m["scenarios"]["learned_on"]);
+        assert!(!learned.is_empty() && learned.iter().all(|n| train.contains(n)), "{stage} learned on {learned:?}");
+        let chose = list(&m["scenarios"]["chose_on"]);
+        assert_eq!(chose, if chooses { val.clone() } else { vec![] }, "{stage} chose on {chose:?}");
     }
 
     // The held-out environment: every scenario, the test ones copied from the main cache.
@@ -182,7 +215,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
         "policy `dqn` has no finished checkpoint",
         "not finished",
         "aod train --stage dqn",
-        "--policy original,random,oracle,dccl,bc",
+        "--policy original,random,best-fixed-view,greedy,oracle,dccl,bc",
     ]);
     assert!(!td.join("eval-killed/results.json").exists());
     let out = td
@@ -219,6 +252,54 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     td.aod(&["--config", SMOKE, "-q", "train", "--stage", "dqn", "--out", "dqn-x"])
         .fails_with(&["no held-out environment", "aod train --stage folds"]);
     std::fs::rename(td.join("folds.json"), td.join("runs/smoke/heldout/folds.json")).unwrap();
+
+    // Another seed runs in a folder of its own and never re-renders the dataset: killed once its
+    // dataset stage is done, it has left the dataset and the config's run folder as they were.
+    let (dataset_before, run_before) = (tree(&td.join("datasets/smoke")), tree(&td.join("runs/smoke")));
+    let mut child = Command::new(crate::util::aod_bin())
+        .args(["--seed", "7", "--config", SMOKE, "-q", "run"])
+        .current_dir(td.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !td.join("runs/smoke-seed7/stages/dataset.json").exists() {
+        assert!(t0.elapsed() < Duration::from_secs(300), "the dataset stage of seed 7 never ended");
+        assert!(child.try_wait().unwrap().is_none(), "aod --seed 7 run ended early");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(json(&td, "runs/smoke-seed7/stages/dataset.json")["found"].as_bool().unwrap(), "used as found");
+    assert_eq!(tree(&td.join("datasets/smoke")), dataset_before, "the dataset is untouched");
+    assert_eq!(tree(&td.join("runs/smoke")), run_before, "the config's own run folder is untouched");
+    let seven = json(&td, "runs/smoke-seed7/config.json");
+    assert_eq!((seven["seed"].as_u64(), seven["name"].as_str()), (Some(7), Some("smoke-seed7")));
+    std::fs::remove_dir_all(td.join("runs/smoke-seed7")).unwrap();
+
+    // The seed study: seed 0 is the run's own policies (trained with the very same config, so
+    // linked), seed 1 trains BC, DQN and DCCL anew on the run's detector and cache; the two side
+    // by side, each in a process of its own on one thread. Run again, both are kept.
+    let study = ["--config", SMOKE, "-q", "study", "seeds", "--seeds", "2", "--jobs", "2"];
+    let out = td.aod(&study).success().to_string();
+    assert!(out.contains("study seeds: 2 seeds (2 made, 0 kept)"), "{out}");
+    assert!(out.contains("| dqn vs dccl |") && out.contains("| bc vs original |"), "{out}");
+    let summary = json(&td, "runs/smoke/seeds/summary.json");
+    assert_eq!(summary["seeds"], json!([0, 1]));
+    for p in ["original", "random", "best-fixed-view", "greedy", "oracle", "dccl", "bc", "dqn"] {
+        assert_eq!(summary["policies"][p]["per_seed"].as_array().map(Vec::len), Some(2), "{p}: {summary}");
+    }
+    let seed0 = json(&td, "runs/smoke/seeds/seed-0/seed.json");
+    for p in ["original", "random", "dccl", "bc", "dqn"] {
+        assert_eq!(seed0["policies"][p]["map"], first["policies"][p]["map"], "seed 0 is the run: {p}");
+    }
+    let bc = |run: &str| aod::training::tensor_digest(&td.join(run).join("policy-bc/policy.bpk")).unwrap();
+    assert_ne!(bc("runs/smoke/seeds/seed-1"), bc("runs/smoke"), "seed 1 trained its own BC");
+    let shared = |run: &str| std::fs::read(td.join(run).join("detector/model.bpk")).unwrap();
+    assert_eq!(shared("runs/smoke/seeds/seed-1"), shared("runs/smoke"), "the run's detector, shared");
+    let out = td.aod(&study).success().to_string();
+    assert!(out.contains("study seeds: 2 seeds (0 made, 2 kept)"), "{out}");
 
     // A config change reruns what depends on it only.
     let cfg = std::fs::read_to_string(SMOKE).unwrap().replace("\"mu_rate\": 0.0001", "\"mu_rate\": 0.001");

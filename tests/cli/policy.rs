@@ -42,7 +42,10 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     assert!(out.contains("dqn: 400 updates (6400 environment steps, encoder frozen, reward eq5)"), "{out}");
     let dqn = results(td, "runs/smoke/policy-dqn/metrics.json");
     assert!((0.0..=1.0).contains(&dqn["best_validation_map"].as_f64().unwrap()));
-    assert!(dqn["best_update"].as_u64().unwrap() >= 200, "the best of the DQN evaluations, not the BC start");
+    // The BC start (update 0) is a candidate: nothing trained on the val scenarios.
+    let (best, start) = (dqn["best_validation_map"].as_f64().unwrap(), dqn["start_validation_map"].as_f64().unwrap());
+    assert!(best >= start, "the best of the start and the evaluations: {best} < {start}");
+    assert_eq!(dqn["validation_metric"], "mAP@0.5", "checkpoints are chosen by the protocol's figure");
     let log = std::fs::read_to_string(td.join("runs/smoke/policy-dqn/train_log.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + 4, "a header and a line every 100 updates");
 
@@ -51,12 +54,13 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     let out = td.aod(&["--config", config, "-q", "train", "--stage", "dccl"]).success().to_string();
     assert!(out.contains("dccl: 300 steps (150 updates, "), "{out}");
     let dccl = results(td, "runs/smoke/policy-dccl/metrics.json");
-    assert!(dccl["best_step"].as_u64().unwrap() > 150, "a checkpoint after the warm-up");
+    let best_step = dccl["best_step"].as_u64().unwrap();
+    assert!(best_step == 0 || best_step > 150, "the fresh network or a checkpoint after the warm-up: {best_step}");
     let shares: f64 = dccl["warmup_action_shares"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).sum();
     assert!((shares - 1.0).abs() < 1e-9);
     let benefit = results(td, "runs/smoke/policy-dccl/benefit_matrix.json");
     let scenarios = benefit["scenarios"].as_object().unwrap();
-    assert_eq!(scenarios.len(), 3, "every scenario of the smoke dataset");
+    assert_eq!(scenarios.len(), 6, "every scenario of the smoke dataset, its 3 val ones too");
     let values: Vec<f64> = scenarios
         .values()
         .flat_map(|lon| lon.as_array().unwrap().iter())
@@ -78,7 +82,7 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     assert_eq!(r["max_steps"], 10);
     assert_eq!(r["split"], "test");
     let order: Vec<&str> = r["order"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
-    assert_eq!(order, ["original", "random", "oracle", "dccl", "bc", "dqn"]);
+    assert_eq!(order, ["original", "random", "best-fixed-view", "greedy", "oracle", "dccl", "bc", "dqn"]);
     let speed: Vec<(&str, u64)> = r["speed"]
         .as_array()
         .unwrap()
@@ -90,7 +94,7 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     // The logged episodes: 2 per test scenario and policy, each step's image on disk.
     let log: aod::eval::episodes::EpisodeLog =
         serde_json::from_slice(&std::fs::read(td.join("runs/smoke/eval/episodes.json")).unwrap()).unwrap();
-    assert_eq!(log.episodes.len(), 6 * 2);
+    assert_eq!(log.episodes.len(), 8 * 2);
     for e in &log.episodes {
         assert!(!e.steps.is_empty() && e.steps.len() <= 11);
         let trained = ["dccl", "bc", "dqn"].contains(&e.policy.as_str());

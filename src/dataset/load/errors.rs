@@ -305,16 +305,20 @@ pub enum DatasetError {
         /// The repeated name.
         scenario: String,
     },
-    /// `split.json` puts a scenario in both train and test.
-    #[error("{file}: scenario {scenario} is in both `train` and `test`")]
+    /// `split.json` puts a scenario in two of its lists.
+    #[error("{file}: scenario {scenario} is in both `{first}` and `{second}`")]
     ScenarioInBothSplits {
         /// The file.
         file: String,
         /// The scenario.
         scenario: String,
+        /// The list it is in first (`train`, `val` or `test`).
+        first: &'static str,
+        /// The other list it is in.
+        second: &'static str,
     },
     /// `split.json` leaves a scenario out of both lists.
-    #[error("{file}: scenario {scenario} is in neither `train` nor `test`")]
+    #[error("{file}: scenario {scenario} is in none of `train`, `val` and `test`")]
     ScenarioNotInSplit {
         /// The file.
         file: String,

@@ -132,8 +132,12 @@ fn decode_image_file(root: &Path, file_name: &str, shape: &ImageShape) -> Result
 
 /// Reads `root`'s `split.json` alone, unchecked against the scenarios (for a stage that needs
 /// only its lists; [`Dataset::load`] checks it).
+/// A split without `val` comes back with some training scenarios held out, as
+/// [`Dataset::load`] holds them out.
 pub fn read_split(root: &Path) -> Result<SplitFile, DatasetError> {
-    read_json(root, SPLIT_FILE)
+    let mut split: SplitFile = read_json(root, SPLIT_FILE)?;
+    crate::dataset::split::hold_out_validation(&mut split);
+    Ok(split)
 }
 
 impl Dataset {
@@ -164,12 +168,22 @@ impl Dataset {
         let grid: ViewGrid = read_json(root, GRID_FILE)?;
         grid.validate().map_err(|problem| DatasetError::BadGrid { file: GRID_FILE.into(), problem })?;
         let coco: CocoFile = read_json(root, ANNOTATIONS_FILE)?;
-        let split: SplitFile = read_json(root, SPLIT_FILE)?;
+        let mut split: SplitFile = read_json(root, SPLIT_FILE)?;
 
         let layout = check_images(&coco, &grid)?;
         let mut objects = check_annotations(&coco)?;
         let names: Vec<&str> = layout.keys().map(String::as_str).collect();
         check_split(&split, &names)?;
+        let held = crate::dataset::split::hold_out_validation(&mut split);
+        if !held.is_empty() {
+            log::warn!(
+                "{}: no `val` list, so {} of the training scenarios ({}) are held out of every training stage as \
+                 validation (every fifth of the sorted `train` list; list `val` in the file to choose them)",
+                root.join(SPLIT_FILE).display(),
+                held.len(),
+                held.join(", ")
+            );
+        }
 
         // Decode in dataset order so the first bad image reported does not depend on threads.
         let order: Vec<&CocoImage> = layout.values().flatten().map(|&pos| &coco.images[pos]).collect();
@@ -280,7 +294,7 @@ mod tests {
     }
 
     fn split() -> SplitFile {
-        SplitFile { train: vec!["b".into()], test: vec!["a".into()] }
+        SplitFile { train: vec!["b".into()], val: vec![], test: vec!["a".into()] }
     }
 
     #[test]

@@ -239,12 +239,12 @@ pub(super) fn check_annotations(coco: &CocoFile) -> Result<Vec<Vec<GtObject>>, D
     Ok(objects)
 }
 
-/// Checks that the split names every scenario exactly once.
+/// Checks that the split names every scenario exactly once, in `train`, `val` or `test`.
 pub(super) fn check_split(split: &SplitFile, scenarios: &[&str]) -> Result<(), DatasetError> {
     let file = || SPLIT_FILE.to_string();
     let known: HashSet<&str> = scenarios.iter().copied().collect();
     let mut side: HashMap<&str, &'static str> = HashMap::new();
-    for (list, names) in [("train", &split.train), ("test", &split.test)] {
+    for (list, names) in [("train", &split.train), ("val", &split.val), ("test", &split.test)] {
         for name in names {
             if !known.contains(name.as_str()) {
                 return Err(DatasetError::UnknownSplitScenario {
@@ -258,8 +258,13 @@ pub(super) fn check_split(split: &SplitFile, scenarios: &[&str]) -> Result<(), D
                 Some(earlier) if earlier == list => {
                     return Err(DatasetError::DuplicateSplitEntry { file: file(), list, scenario: name.clone() });
                 }
-                Some(_) => {
-                    return Err(DatasetError::ScenarioInBothSplits { file: file(), scenario: name.clone() });
+                Some(first) => {
+                    return Err(DatasetError::ScenarioInBothSplits {
+                        file: file(),
+                        scenario: name.clone(),
+                        first,
+                        second: list,
+                    });
                 }
                 None => {}
             }
@@ -303,6 +308,7 @@ mod tests {
         let names = ["a", "b", "c"];
         let s = |train: &[&str], test: &[&str]| SplitFile {
             train: train.iter().map(|n| n.to_string()).collect(),
+            val: vec![],
             test: test.iter().map(|n| n.to_string()).collect(),
         };
         check_split(&s(&["a", "b"], &["c"]), &names).unwrap();

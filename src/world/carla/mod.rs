@@ -38,6 +38,17 @@ pub fn scenario_list(per_kind: usize) -> Vec<(String, ScenarioKind)> {
     ScenarioKind::ALL.iter().flat_map(|&k| (1..=per_kind).map(move |i| (format!("{}-{i:02}", k.name()), k))).collect()
 }
 
+/// The validation scenarios that follow [`scenario_list`]`(per_kind)`: `val` more of each kind,
+/// numbered on (`urban-07`, `town-07`, `rural-07` after 6 of each), each with its kind and its
+/// index within the kind (what [`build_scene`] draws from). They come after every scenario of
+/// the list, so adding them changes none of those.
+pub fn validation_list(per_kind: usize, val: usize) -> Vec<(String, ScenarioKind, usize)> {
+    ScenarioKind::ALL
+        .iter()
+        .flat_map(|&k| (per_kind..per_kind + val).map(move |i| (format!("{}-{:02}", k.name(), i + 1), k, i)))
+        .collect()
+}
+
 /// An oriented rectangle for overlap tests.
 #[derive(Debug, Clone, Copy)]
 struct Rect {

@@ -1,0 +1,34 @@
+//! `aod study seeds`: the verdict over seeds ([`crate::study::seeds`]).
+
+use crate::cli::{GlobalArgs, SeedsArgs};
+use crate::study::seeds::{SeedOptions, make_seed, run_seed_study, study_dir};
+use anyhow::Result;
+
+/// Runs `aod study seeds`.
+pub fn seeds(global: &GlobalArgs, args: &SeedsArgs) -> Result<()> {
+    let cfg = super::load_config(global)?;
+    let dir = study_dir(&cfg, args.out.as_deref());
+    if let Some(seed) = args.one {
+        // One seed, as the study's child process makes it (its config is the study's).
+        make_seed(&cfg, &dir, seed, args.reseed_detector, args.force, global.quiet)?;
+        return Ok(());
+    }
+    let opts = SeedOptions {
+        seeds: (0..args.seeds as u64).map(|i| cfg.seed + i).collect(),
+        jobs: args.jobs.unwrap_or_else(rayon::current_num_threads).max(1),
+        reseed_detector: args.reseed_detector,
+        out: args.out.clone(),
+        force: args.force,
+    };
+    let o = run_seed_study(&cfg, &opts, global.quiet)?;
+    print!("{}", o.summary.markdown());
+    println!(
+        "study seeds: {} seeds ({} made, {} kept), {:.1} s; {}",
+        o.summary.seeds.len(),
+        o.made,
+        o.kept,
+        o.seconds,
+        o.dir.join("table.md").display()
+    );
+    Ok(())
+}

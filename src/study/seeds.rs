@@ -1,0 +1,363 @@
+//! `aod study seeds`: the verdict over seeds. Every seed trains behaviour cloning, Double DQN
+//! and DCCL anew with that master seed (their initialisations, shuffles, exploration and replay
+//! draws, and the random policy's draws), on the run's own dataset, detector, cache and experts
+//! (shared: hard-linked into the seed's folder) unless `--reseed-detector` makes those anew per
+//! seed too; then the protocol's evaluation on the test split.
+//!
+//! Layout: `runs/<exp>/seeds/` holds `config.json` (the run's config the seeds start from),
+//! `seed-<S>/` per seed (a run folder of its own: `policy-bc/`, `policy-dqn/`, `policy-dccl/`,
+//! `eval/results.json`, and `seed.json` written last), and the study's `summary.json` and
+//! `table.md`. A seed whose `seed.json` holds the same fingerprint (its config, what it shares
+//! and [`SEED_FORMAT`]) is kept, so a killed study continues seed by seed; within a seed, a
+//! policy that finished with the same config is kept too. Seeds still to make run side by side
+//! in child processes on one thread each (`--jobs`, default: the thread count), each in its own
+//! folder under its own lock.
+
+use super::summary::{SeedSummary, summarise};
+use crate::artifacts::{RunDir, TrainedPolicy};
+use crate::config::ExperimentConfig;
+use crate::eval::{EvalOptions, evaluate};
+use crate::outputs::{Kind, WriterLock};
+use crate::train::{TrainOptions, bc_stage, dccl_stage, dqn_stage};
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Bumped when what a seed trains or how it is scored changes: kept seeds with another number
+/// are made again.
+pub const SEED_FORMAT: u32 = 1;
+
+/// What `made by` says of the study's folders.
+pub const MAKE_SEEDS: &str = "aod study seeds";
+
+/// The flags of `aod study seeds`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeedOptions {
+    /// The master seeds, one run each.
+    pub seeds: Vec<u64>,
+    /// Seeds made at once, each in a child process on one thread (1: one after another, in
+    /// this process, on every thread).
+    pub jobs: usize,
+    /// Retrain the detector (and remake the cache, folds and experts) per seed too.
+    pub reseed_detector: bool,
+    /// The study's folder; `None`: `runs/<exp>/seeds`.
+    pub out: Option<PathBuf>,
+    /// Remake every seed.
+    pub force: bool,
+}
+
+/// One policy's figures in one seed (from the seed's `eval/results.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeedFigures {
+    /// mAP@0.5 of the set of final test images.
+    pub map: f64,
+    /// (policy - original) / (oracle - original).
+    pub gap_closed: Option<f64>,
+    /// Mean moves per episode.
+    pub mean_steps: f64,
+}
+
+/// `seed-<S>/seed.json`: one seed's figures, written last.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeedFile {
+    /// The master seed.
+    pub seed: u64,
+    /// What the seed was made from (see the module doc).
+    pub fingerprint: String,
+    /// Every evaluated policy's figures, by name.
+    pub policies: BTreeMap<String, SeedFigures>,
+    /// The checkpoint each RL stage chose (update or step) and its val figure.
+    pub checkpoints: BTreeMap<String, (u64, f64)>,
+    /// Wall time of the seed in seconds.
+    pub seconds: f64,
+}
+
+/// What [`run_seed_study`] made.
+#[derive(Debug)]
+pub struct SeedStudyOutcome {
+    /// The summary, as written.
+    pub summary: SeedSummary,
+    /// Seeds made in this call.
+    pub made: usize,
+    /// Seeds kept from an earlier call.
+    pub kept: usize,
+    /// Wall time in seconds.
+    pub seconds: f64,
+    /// The study's folder.
+    pub dir: PathBuf,
+}
+
+/// The study's folder for `cfg` and `out`.
+pub fn study_dir(cfg: &ExperimentConfig, out: Option<&Path>) -> PathBuf {
+    out.map_or_else(|| cfg.run().dir.join("seeds"), Path::to_path_buf)
+}
+
+/// The config of seed `seed` under the study folder `dir`: the run's, with that master seed,
+/// its run folder `dir/seed-<seed>`.
+pub fn seed_config(cfg: &ExperimentConfig, dir: &Path, seed: u64) -> ExperimentConfig {
+    let mut c = cfg.clone();
+    c.seed = seed;
+    c.runs_dir = dir.to_path_buf();
+    c.name = format!("seed-{seed}");
+    c
+}
+
+/// The run's artifacts a seed shares unless it reseeds the detector: the detector, the cache,
+/// the held-out environment (with `heldout.folds` on) and the experts.
+fn shared_paths(run: &RunDir, cfg: &ExperimentConfig) -> Vec<PathBuf> {
+    let mut v = vec![run.detector().dir, run.cache().dir, run.experts()];
+    if cfg.heldout.folds > 0 {
+        v.push(run.heldout().dir);
+    }
+    v
+}
+
+/// The fingerprint of seed `seed`: its config (paths aside), what it shares, [`SEED_FORMAT`].
+fn seed_fingerprint(cfg: &ExperimentConfig, seed: u64, reseed: bool) -> Result<String> {
+    let mut c = cfg.clone();
+    c.seed = seed;
+    (c.name, c.runs_dir) = (String::new(), PathBuf::new());
+    let shared = if reseed {
+        BTreeMap::from([("reseed".to_string(), crate::provenance::dataset_digest(&cfg.dataset.dir)?)])
+    } else {
+        let run = cfg.run();
+        let mut m = BTreeMap::new();
+        let cache = crate::cache::FeatureCache::open(&run.cache().dir)
+            .with_context(|| format!("the run's cache at {}", run.cache().dir.display()))?;
+        m.insert("cache".to_string(), cache.header.id());
+        m.insert("experts".to_string(), crate::fsutil::digest_file(&run.experts())?);
+        m
+    };
+    Ok(crate::fsutil::fingerprint(&(SEED_FORMAT, &c, shared)))
+}
+
+/// Runs the seed study of `opts` for the run of `cfg`.
+pub fn run_seed_study(cfg: &ExperimentConfig, opts: &SeedOptions, quiet: bool) -> Result<SeedStudyOutcome> {
+    if opts.seeds.is_empty() {
+        bail!("--seeds 0: the study needs at least one seed");
+    }
+    let run = cfg.run();
+    let dir = study_dir(cfg, opts.out.as_deref());
+    let _lock = crate::outputs::begin_output_dir(&dir, Kind::Study, MAKE_SEEDS, &run, opts.force)?;
+    if !opts.reseed_detector {
+        for p in shared_paths(&run, cfg) {
+            if !p.exists() {
+                bail!(
+                    "{} is missing: the seeds share the run's detector, cache and experts; make them first \
+                     (`aod run`, or `aod run` once and then this study), or pass --reseed-detector",
+                    p.display()
+                );
+            }
+        }
+    }
+    let started = std::time::Instant::now();
+    crate::fsutil::write_json_atomic(&dir.join("config.json"), cfg)?;
+    let mut todo = Vec::new();
+    for &seed in &opts.seeds {
+        let fp = seed_fingerprint(cfg, seed, opts.reseed_detector)?;
+        let kept = !opts.force
+            && crate::fsutil::read_json_file::<SeedFile>(&seed_file(&dir, seed)).is_ok_and(|f| f.fingerprint == fp);
+        if !kept {
+            todo.push(seed);
+        }
+    }
+    let kept = opts.seeds.len() - todo.len();
+    if opts.jobs > 1 && todo.len() > 1 {
+        run_side_by_side(&dir, &todo, opts, quiet)?;
+    } else {
+        for (i, &seed) in todo.iter().enumerate() {
+            if !quiet {
+                eprintln!("[{}/{}] seed {seed}", i + 1, todo.len());
+            }
+            make_seed(cfg, &dir, seed, opts.reseed_detector, opts.force, quiet)?;
+        }
+    }
+    let seeds: Vec<SeedFile> =
+        opts.seeds.iter().map(|&s| crate::fsutil::read_json_file(&seed_file(&dir, s))).collect::<Result<_>>()?;
+    let summary = summarise(&seeds, cfg.seed);
+    crate::fsutil::write_json_atomic(&dir.join("summary.json"), &summary)?;
+    crate::fsutil::write_atomic(&dir.join("table.md"), summary.markdown().as_bytes())?;
+    Ok(SeedStudyOutcome { summary, made: todo.len(), kept, seconds: started.elapsed().as_secs_f64(), dir })
+}
+
+/// `seed-<seed>/seed.json` under `dir`.
+pub fn seed_file(dir: &Path, seed: u64) -> PathBuf {
+    dir.join(format!("seed-{seed}")).join("seed.json")
+}
+
+/// Makes `seeds` in child processes (`aod study seeds --one S`), `opts.jobs` at a time, each on
+/// one thread with its log at `seed-<S>.log`; the first failure is reported once all have ended.
+fn run_side_by_side(dir: &Path, seeds: &[u64], opts: &SeedOptions, quiet: bool) -> Result<()> {
+    let exe = std::env::current_exe().context("finding the aod binary to run a seed")?;
+    let mut queue: std::collections::VecDeque<u64> = seeds.iter().copied().collect();
+    let mut running: Vec<(u64, std::process::Child, PathBuf)> = Vec::new();
+    let mut failed: Vec<String> = Vec::new();
+    while !queue.is_empty() || !running.is_empty() {
+        while running.len() < opts.jobs
+            && let Some(seed) = queue.pop_front()
+        {
+            let log = dir.join(format!("seed-{seed}.log"));
+            let out = std::fs::File::create(&log).with_context(|| format!("writing {}", log.display()))?;
+            let err = out.try_clone().with_context(|| format!("writing {}", log.display()))?;
+            let mut cmd = std::process::Command::new(&exe);
+            cmd.arg("--quiet").arg("--config").arg(dir.join("config.json")).args(["study", "seeds", "--one"]);
+            cmd.arg(seed.to_string()).arg("--out").arg(dir);
+            if opts.reseed_detector {
+                cmd.arg("--reseed-detector");
+            }
+            if opts.force {
+                cmd.arg("--force");
+            }
+            cmd.env("RAYON_NUM_THREADS", "1").stdin(std::process::Stdio::null()).stdout(out).stderr(err);
+            let child = cmd.spawn().with_context(|| format!("starting seed {seed}"))?;
+            if !quiet {
+                eprintln!(
+                    "seed {seed}: in a process of its own on 1 thread (pid {}, log {})",
+                    child.id(),
+                    log.display()
+                );
+            }
+            running.push((seed, child, log));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let mut still = Vec::new();
+        for (seed, mut child, log) in running {
+            match child.try_wait().with_context(|| format!("waiting for seed {seed}"))? {
+                None => still.push((seed, child, log)),
+                Some(status) => {
+                    let text = std::fs::read_to_string(&log).unwrap_or_default();
+                    let last = text.lines().last().unwrap_or("").to_string();
+                    if status.success() {
+                        if !quiet {
+                            eprintln!("{last}");
+                        }
+                    } else {
+                        failed.push(format!("seed {seed} failed ({status}; log {}): {last}", log.display()));
+                    }
+                }
+            }
+        }
+        running = still;
+    }
+    if let Some(first) = failed.first() {
+        bail!("{first}{}", if failed.len() > 1 { format!(" (and {} more)", failed.len() - 1) } else { String::new() });
+    }
+    Ok(())
+}
+
+/// Makes seed `seed` of the study in `dir` for the run of `cfg`: shares (or remakes) the
+/// upstream artifacts, trains BC, DQN and DCCL (keeping a policy finished with the same
+/// config), evaluates, and writes `seed.json` last.
+pub fn make_seed(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    seed: u64,
+    reseed: bool,
+    force: bool,
+    quiet: bool,
+) -> Result<SeedFile> {
+    let started = std::time::Instant::now();
+    let fingerprint = seed_fingerprint(cfg, seed, reseed)?;
+    let c = seed_config(cfg, dir, seed);
+    let run = c.run();
+    let _lock = WriterLock::acquire(&run.dir)?;
+    crate::outputs::prepare_run_dir(&run, MAKE_SEEDS, force)?;
+    let _ = std::fs::remove_file(seed_file(dir, seed)); // a killed seed must not look finished
+    crate::fsutil::write_json_atomic(&run.config(), &c)?;
+    let results = if reseed {
+        // Every stage anew in the seed's folder (the dataset is used as found).
+        drop(_lock);
+        crate::pipeline::run_all(&c, None, force, quiet)?;
+        crate::eval::results::EvalResults::load(&run.eval().results())?
+    } else {
+        let parent = cfg.run();
+        for p in shared_paths(&parent, cfg) {
+            let rel = p.strip_prefix(&parent.dir).context("shared artifacts lie in the run folder")?;
+            link_tree(&p, &run.dir.join(rel))?;
+        }
+        let opts = TrainOptions { out: None, resume: false, max_steps: None, force };
+        for policy in [TrainedPolicy::Bc, TrainedPolicy::Dqn, TrainedPolicy::Dccl] {
+            if finished_with(&c, policy) {
+                continue;
+            }
+            // The run's own policy is this seed's when it was trained with this very config.
+            let own = parent.policy(policy);
+            if !force && seed == cfg.seed && own.is_finished() && same_config(&own.config(), &c) {
+                let _ = std::fs::remove_dir_all(run.policy(policy).dir);
+                link_tree(&own.dir, &run.policy(policy).dir)?;
+                continue;
+            }
+            match policy {
+                TrainedPolicy::Bc => bc_stage(&c, &opts, quiet).map(|_| ())?,
+                TrainedPolicy::Dqn => dqn_stage(&c, &opts, quiet).map(|_| ())?,
+                TrainedPolicy::Dccl => dccl_stage(&c, &opts, quiet).map(|_| ())?,
+            }
+        }
+        let mut eval = EvalOptions::new(c.dqn.max_steps);
+        (eval.speed_episodes, eval.record_episodes, eval.force) = (0, 0, force);
+        evaluate(&c, &eval, quiet)?.results
+    };
+    let mut checkpoints = BTreeMap::new();
+    for (policy, key) in [(TrainedPolicy::Dqn, "best_update"), (TrainedPolicy::Dccl, "best_step")] {
+        let m: serde_json::Value = crate::fsutil::read_json_file(&run.policy(policy).metrics())?;
+        let at = m[key].as_u64().unwrap_or(0);
+        checkpoints.insert(policy.name().to_string(), (at, m["best_validation_map"].as_f64().unwrap_or(f64::NAN)));
+    }
+    let policies = results
+        .policies
+        .iter()
+        .map(|(name, r)| (name.clone(), SeedFigures { map: r.map, gap_closed: r.gap_closed, mean_steps: r.mean_steps }))
+        .collect();
+    let file = SeedFile { seed, fingerprint, policies, checkpoints, seconds: started.elapsed().as_secs_f64() };
+    crate::fsutil::write_json_atomic(&seed_file(dir, seed), &file)?;
+    println!(
+        "seed {seed}: {} in {:.0} s",
+        ["original", "bc", "dqn", "dccl"]
+            .iter()
+            .filter_map(|p| file.policies.get(*p).map(|f| format!("{p} {:.4}", f.map)))
+            .collect::<Vec<_>>()
+            .join(", "),
+        file.seconds
+    );
+    Ok(file)
+}
+
+/// Whether `policy` of `c`'s run finished with `c` itself (its folder's `config.json`).
+fn finished_with(c: &ExperimentConfig, policy: TrainedPolicy) -> bool {
+    let files = c.run().policy(policy);
+    files.is_finished() && same_config(&files.config(), c)
+}
+
+/// Whether the config file at `path` is `c` but for the run's name and folder.
+fn same_config(path: &Path, c: &ExperimentConfig) -> bool {
+    let blank = |c: &ExperimentConfig| ExperimentConfig { name: String::new(), runs_dir: PathBuf::new(), ..c.clone() };
+    ExperimentConfig::load(path).is_ok_and(|f| blank(&f) == blank(c))
+}
+
+/// Hard-links every file under `from` (a file or a folder) to the same place under `to`
+/// (copies where a link cannot be made); a file at `to` that is not `from`'s is replaced (it
+/// is the seed's own copy of an older artifact). The sources are never written: every stage
+/// replaces its outputs by renaming, which unlinks the name only.
+fn link_tree(from: &Path, to: &Path) -> Result<()> {
+    if from.is_dir() {
+        std::fs::create_dir_all(to).with_context(|| format!("creating {}", to.display()))?;
+        for entry in std::fs::read_dir(from).with_context(|| format!("reading {}", from.display()))? {
+            let entry = entry.with_context(|| format!("reading {}", from.display()))?;
+            link_tree(&entry.path(), &to.join(entry.file_name()))?;
+        }
+        return Ok(());
+    }
+    if let (Ok(a), Ok(b)) = (std::fs::metadata(from), std::fs::metadata(to)) {
+        use std::os::unix::fs::MetadataExt;
+        if (a.dev(), a.ino()) == (b.dev(), b.ino()) {
+            return Ok(());
+        }
+        // The seed's copy of an artifact the run has since remade: replaced (the seed's own).
+        std::fs::remove_file(to).with_context(|| format!("replacing {}", to.display()))?;
+    }
+    if std::fs::hard_link(from, to).is_err() {
+        std::fs::copy(from, to).with_context(|| format!("copying {} to {}", from.display(), to.display()))?;
+    }
+    Ok(())
+}
