@@ -35,6 +35,35 @@ pub struct EvalResults {
     /// What the controls chose (absent in older files).
     #[serde(default)]
     pub controls: Controls,
+    /// What made these figures (absent in older files).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub made_by: Option<MadeBy>,
+}
+
+/// `made_by`: the master seed, the config's fingerprint and the build, so that a figure can be
+/// traced to what made it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MadeBy {
+    /// The master seed.
+    pub seed: u64,
+    /// The effective config's fingerprint (`crate::fsutil::fingerprint` of it).
+    pub config: String,
+    /// The build's identity (its sources' digest, as `aod run`'s stages record it).
+    pub build: String,
+    /// aod's version.
+    pub version: String,
+}
+
+impl MadeBy {
+    /// What `cfg` and this build make.
+    pub fn new(cfg: &crate::config::ExperimentConfig) -> Self {
+        Self {
+            seed: cfg.seed,
+            config: crate::fsutil::fingerprint(cfg),
+            build: env!("AOD_BUILD_ID").to_string(),
+            version: env!("CARGO_PKG_VERSION").to_string(),
+        }
+    }
 }
 
 /// `controls`: what the control policies chose, so a reader sees it; a control not evaluated

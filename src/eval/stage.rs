@@ -293,6 +293,7 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         policies: rows.into_iter().collect(),
         speed,
         controls: Controls { best_fixed_view: fixed_view },
+        made_by: Some(super::results::MadeBy::new(cfg)),
     };
     let log = EpisodeLog {
         max_steps: opts.max_steps,

@@ -261,16 +261,15 @@ pub fn make_seed(
     let fingerprint = seed_fingerprint(cfg, seed, reseed)?;
     let c = seed_config(cfg, dir, seed);
     let run = c.run();
-    let _lock = WriterLock::acquire(&run.dir)?;
-    crate::outputs::prepare_run_dir(&run, MAKE_SEEDS, force)?;
     let _ = std::fs::remove_file(seed_file(dir, seed)); // a killed seed must not look finished
-    crate::fsutil::write_json_atomic(&run.config(), &c)?;
     let results = if reseed {
-        // Every stage anew in the seed's folder (the dataset is used as found).
-        drop(_lock);
-        crate::pipeline::run_all(&c, None, force, quiet)?;
+        // Every stage anew in the seed's folder, by `aod run` (the dataset is used as found).
+        reseeded_run(dir, seed, &run.dir, force)?;
         crate::eval::results::EvalResults::load(&run.eval().results())?
     } else {
+        let _lock = WriterLock::acquire(&run.dir)?;
+        crate::outputs::prepare_run_dir(&run, MAKE_SEEDS, force)?;
+        crate::fsutil::write_json_atomic(&run.config(), &c)?;
         let parent = cfg.run();
         for p in shared_paths(&parent, cfg) {
             let rel = p.strip_prefix(&parent.dir).context("shared artifacts lie in the run folder")?;
@@ -283,7 +282,7 @@ pub fn make_seed(
             }
             // The run's own policy is this seed's when it was trained with this very config.
             let own = parent.policy(policy);
-            if !force && seed == cfg.seed && own.is_finished() && same_config(&own.config(), &c) {
+            if !force && seed == cfg.seed && own.is_finished() && same_config(&own.config(), &c, policy) {
                 let _ = std::fs::remove_dir_all(run.policy(policy).dir);
                 link_tree(&own.dir, &run.policy(policy).dir)?;
                 continue;
@@ -323,16 +322,49 @@ pub fn make_seed(
     Ok(file)
 }
 
-/// Whether `policy` of `c`'s run finished with `c` itself (its folder's `config.json`).
-fn finished_with(c: &ExperimentConfig, policy: TrainedPolicy) -> bool {
-    let files = c.run().policy(policy);
-    files.is_finished() && same_config(&files.config(), c)
+/// `aod --seed <seed> run --out <run_dir>` on the study's config (`dir/config.json`), in a
+/// child process with this one's threads and output: every stage anew for the seed.
+fn reseeded_run(dir: &Path, seed: u64, run_dir: &Path, force: bool) -> Result<()> {
+    let exe = std::env::current_exe().context("finding the aod binary to run a seed")?;
+    let mut cmd = std::process::Command::new(exe);
+    cmd.arg("--quiet").arg("--config").arg(dir.join("config.json")).args(["--seed", &seed.to_string(), "run"]);
+    cmd.arg("--out").arg(run_dir);
+    if force {
+        cmd.arg("--force");
+    }
+    let status = cmd.status().with_context(|| format!("starting `aod run` for seed {seed}"))?;
+    if !status.success() {
+        bail!("`aod --seed {seed} run --out {}` failed ({status})", run_dir.display());
+    }
+    Ok(())
 }
 
-/// Whether the config file at `path` is `c` but for the run's name and folder.
-fn same_config(path: &Path, c: &ExperimentConfig) -> bool {
-    let blank = |c: &ExperimentConfig| ExperimentConfig { name: String::new(), runs_dir: PathBuf::new(), ..c.clone() };
-    ExperimentConfig::load(path).is_ok_and(|f| blank(&f) == blank(c))
+/// Whether `policy` of `c`'s run finished with `c`'s settings for it (its folder's `config.json`).
+fn finished_with(c: &ExperimentConfig, policy: TrainedPolicy) -> bool {
+    let files = c.run().policy(policy);
+    files.is_finished() && same_config(&files.config(), c, policy)
+}
+
+/// Whether the config file at `path` trains `policy` as `c` does: the same seed and the same
+/// sections it reads (the data, the detector, the environment, and BC's and DQN's settings for
+/// `dqn`, or DCCL's and the step cap for `dccl`).
+fn same_config(path: &Path, c: &ExperimentConfig, policy: TrainedPolicy) -> bool {
+    let reads = |c: &ExperimentConfig| {
+        let mut v = serde_json::json!({
+            "seed": c.seed, "dataset": c.dataset, "detector": c.detector, "cache": c.cache,
+            "heldout": c.heldout, "environment": c.environment,
+        });
+        match policy {
+            TrainedPolicy::Bc => (v["policy"], v["bc"]) = (serde_json::json!(c.policy), serde_json::json!(c.bc)),
+            TrainedPolicy::Dqn => {
+                (v["policy"], v["bc"], v["dqn"]) =
+                    (serde_json::json!(c.policy), serde_json::json!(c.bc), serde_json::json!(c.dqn));
+            }
+            TrainedPolicy::Dccl => (v["dccl"], v["max_steps"]) = (serde_json::json!(c.dccl), c.dqn.max_steps.into()),
+        }
+        v
+    };
+    ExperimentConfig::load(path).is_ok_and(|f| reads(&f) == reads(c))
 }
 
 /// Hard-links every file under `from` (a file or a folder) to the same place under `to`
