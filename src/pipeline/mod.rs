@@ -1,8 +1,9 @@
 //! `aod run`: every stage in order into `runs/<exp>/`, driven by one table ([`STAGES`]).
 //!
 //! Each stage has a fingerprint: its name and format number, the binary's build identity
-//! ([`BUILD_ID`]), the seed, the config sections it reads (for the report: the ablation tables
-//! that exist), its upstream stages' fingerprints, and the content digests of their outputs. A
+//! ([`BUILD_ID`]), the master seed (not the dataset's: its seed is `dataset.seed`, in its
+//! section), the config sections it reads (for the report: the ablation tables and the seed
+//! study's summary that exist), its upstream stages' fingerprints, and the content digests of their outputs. A
 //! finished stage writes `stages/<stage>.json` with its fingerprint and the content digest
 //! ([`crate::fsutil::digest_path`], BLAKE3) of every output it lists. A stage is **current**
 //! when that stamp holds its fingerprint **and** every output exists with the recorded
@@ -335,6 +336,23 @@ pub fn downstream(table: &[StageDef], stage: RunStage) -> Vec<RunStage> {
 mod tests {
     use super::*;
     use std::path::Path;
+
+    #[test]
+    fn a_new_or_changed_seed_summary_makes_the_report_stage_stale() {
+        let root = tempfile::tempdir().unwrap();
+        let run = RunDir::new(root.path());
+        let report = STAGES.iter().find(|d| d.stage == RunStage::Report).unwrap();
+        let cfg = ExperimentConfig::default();
+        let without = (report.reads)(&cfg, &run).unwrap();
+        assert_eq!(without, json!({ "ablations": {} }), "a run without a study reads as before");
+        crate::fsutil::write_json_atomic(&run.dir.join("seeds/summary.json"), &json!({ "seeds": [0, 1] })).unwrap();
+        let with = (report.reads)(&cfg, &run).unwrap();
+        assert_ne!(with, without);
+        crate::fsutil::write_json_atomic(&run.dir.join("seeds/summary.json"), &json!({ "seeds": [0, 1, 3] })).unwrap();
+        let after = (report.reads)(&cfg, &run).unwrap();
+        assert_ne!(after, with);
+        assert_eq!(after["ablations"], without["ablations"]);
+    }
 
     #[test]
     fn an_edited_or_deleted_output_makes_its_stage_stale_and_its_readers_fingerprints_change() {

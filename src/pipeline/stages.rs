@@ -246,7 +246,8 @@ pub const STAGES: [StageDef; 10] = [
         upstream: &[Eval, Cache],
         format: 1,
         reads: |_, run| {
-            // The ablation tables the report shows: one made after the report makes it stale.
+            // The ablation tables and the seed study's summary the report shows: one made (or
+            // changed) after the report makes it stale.
             let mut tables = serde_json::Map::new();
             for study in STUDIES {
                 let path = run.study(study).table();
@@ -254,7 +255,13 @@ pub const STAGES: [StageDef; 10] = [
                     tables.insert(study.into(), json!(crate::fsutil::checksum_files(&[path])?));
                 }
             }
-            Ok(json!({ "ablations": tables }))
+            let mut reads = json!({ "ablations": tables });
+            // NOTE: only where it exists, so the fingerprint of a run without one is as before.
+            let seeds = crate::report::seed_study::summary_path(run);
+            if seeds.exists() {
+                reads["seeds"] = json!(crate::fsutil::checksum_files(&[seeds])?);
+            }
+            Ok(reads)
         },
         encoder_levels: |_| None,
         // The markdown and its figures.

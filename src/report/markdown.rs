@@ -75,7 +75,7 @@ pub fn policies_table(results: &EvalResults) -> String {
         let label = match paper_name(name) {
             Some(c) if !c.eq_ignore_ascii_case(name) => format!("{name} ({c})"),
             Some(_) => name.to_string(),
-            None if name == "oracle" => "oracle (upper bound)".to_string(),
+            None if name == "oracle" => "oracle (per-image best within the step limit)".to_string(),
             None => name.to_string(),
         };
         let paper_map = paper::table_ii(name);
@@ -166,7 +166,7 @@ pub fn speed_section(results: &EvalResults) -> String {
     let cache_speed: Vec<String> = results
         .ordered()
         .into_iter()
-        .filter(|(n, _)| !matches!(*n, "original" | "random" | "oracle"))
+        .filter(|(n, _)| !crate::eval::BASELINES.contains(n))
         .map(|(n, p)| format!("{n} {:.0}", p.steps_per_s))
         .collect();
     if !cache_speed.is_empty() {

@@ -1,10 +1,12 @@
 //! `aod report`: one markdown file, `report/report.md`, that sets a run's results beside the
 //! paper's (Tables II to VI), with PNG figures under `report/figures/`: the mAP per step of every
-//! policy (Fig. 8), the mAP matrix M of a test scenario or two (Section III-D), and a few
-//! episodes as image strips (Fig. 9).
+//! policy (Fig. 8), the mAP matrix M of a test scenario or two (Section III-D), a few
+//! episodes as image strips (Fig. 9), the seed study's intervals and the RL stages' training
+//! curves (ours; the paper has neither).
 //!
-//! Reads `eval/results.json` and `cache/map_matrix.json` (required), `eval/episodes.json` and
-//! `ablate/<study>/table.json` (optional: the report says which command makes a missing one).
+//! Reads `eval/results.json` and `cache/map_matrix.json` (required), `eval/episodes.json`,
+//! `ablate/<study>/table.json`, `seeds/summary.json` and `policy-{dqn,dccl}/train_log.csv` with
+//! their `metrics.json` (optional: the report says which command makes a missing one).
 //! Every file is written atomically; the same inputs give the same bytes.
 
 pub mod curves;
@@ -12,13 +14,17 @@ pub mod heatmap;
 pub mod markdown;
 pub mod paper;
 pub mod plot;
+pub mod seed_study;
 pub mod strips;
+pub mod training;
 
 use crate::artifacts::{MAKE_CACHE, MAKE_EVAL, RunDir, STUDIES};
 use crate::eval::EvalResults;
 use crate::matrix::MapMatrix;
 use crate::record::EpisodeLog;
 use crate::study::StudyTable;
+use crate::study::seeds::MAKE_SEEDS;
+use crate::study::summary::SeedSummary;
 use anyhow::{Context, Result, bail};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -41,6 +47,19 @@ impl ReportSummary {
     pub fn line(&self) -> String {
         format!("report: {} figures; {}", self.figures.len(), self.markdown.display())
     }
+}
+
+/// The seed study's figure.
+pub const SEED_FIGURE: &str = "seed_intervals.png";
+/// The RL stages' training curves.
+pub const TRAINING_FIGURE: &str = "training_curves.png";
+
+/// The optional inputs of our own sections (the paper has neither).
+struct Extra<'a> {
+    /// `seeds/summary.json`.
+    seeds: Option<&'a SeedSummary>,
+    /// The RL stages' training logs that exist.
+    curves: &'a [training::TrainingCurve],
 }
 
 /// A figure of the report and its caption.
@@ -104,15 +123,44 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
         let table = StudyTable::load(&layout.study(study).table(), study)?;
         ablations.push((study, rel, table));
     }
+    let seeds = seed_study::load_summary(&layout)?;
+    let curves = training::load_curves(&layout)?;
 
     // What is at `out` is checked (`force` replaces what is not a report aod made).
     let _lock = crate::outputs::begin_output_dir(out, crate::outputs::Kind::Report, "aod report", &layout, force)?;
     let fig_dir = out.join(FIGURES_DIR);
     let scenarios = matrix_scenarios(&matrix);
     let policy = log.as_ref().and_then(strips::pick_policy).map(str::to_string);
-    let n_figures = 1 + scenarios.len() + usize::from(policy.is_some());
+    let n_figures = 1
+        + scenarios.len()
+        + usize::from(policy.is_some())
+        + usize::from(seeds.is_some())
+        + usize::from(!curves.is_empty());
     let pb = crate::progress::bar(n_figures as u64, "report", quiet);
+    // In the order the report shows them.
     let mut figures: Vec<Figure> = Vec::new();
+
+    // The seed study: intervals over seeds and the probabilities of improvement.
+    if let Some(s) = &seeds {
+        pb.set_message("seeds");
+        let file = SEED_FIGURE.to_string();
+        seed_study::draw_seed_intervals(s, &fig_dir.join(&file))?;
+        figures.push(Figure {
+            file,
+            alt: "test mAP@0.5 over seeds with 95% intervals, and P(X > Y) of the compared pairs".into(),
+            caption: format!(
+                "Top: each policy's test mAP@0.5 over the {} seeds of `{}`: the dot is the mean, the bar its \
+                 95% stratified-bootstrap interval ({} resamples), the crosses under it the seeds one by one. \
+                 Bottom (where pairs were compared): the probability of improvement P(X > Y) of each pair and \
+                 its 95% interval, the dashed line at 1/2; a bar wholly on one side is an ordering and takes \
+                 the winner's colour, a grey one is not resolved.",
+                s.seeds.len(),
+                seed_study::SUMMARY_FILE,
+                s.resamples
+            ),
+        });
+        pb.inc(1);
+    }
 
     // Fig. 8: mAP per step.
     pb.set_message("curves");
@@ -129,6 +177,26 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
         ),
     });
     pb.inc(1);
+
+    // The RL stages' validation and test curves, with the chosen checkpoints.
+    if !curves.is_empty() {
+        pb.set_message("training curves");
+        let file = TRAINING_FIGURE.to_string();
+        training::draw_training_curves(&curves, &fig_dir.join(&file))?;
+        let names: Vec<&str> = curves.iter().map(|c| c.policy).collect();
+        figures.push(Figure {
+            file,
+            alt: format!("validation and test mAP@0.5 per checkpoint of {}", names.join(" and ")),
+            caption: format!(
+                "mAP@0.5 of the set of final images at every evaluation of {}, one panel per policy, against \
+                 its update (dqn) or step (dccl): on the val scenarios (solid, dots; the start at 0 included) \
+                 and on the test scenarios (dashed, triangles). The ring and the dashed vertical line mark the \
+                 checkpoint the stage kept (`metrics.json`).",
+                names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(" and ")
+            ),
+        });
+        pb.inc(1);
+    }
 
     // Section III-D: the mAP matrix of a test scenario or two.
     let mut matrix_notes = Vec::new();
@@ -195,7 +263,18 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
     pb.finish_and_clear();
     remove_stale_figures(&fig_dir, &figures)?;
 
-    let md = render(run, &results, &matrix, &figures, &matrix_notes, log.as_ref(), strip_note.as_deref(), &ablations);
+    let extra = Extra { seeds: seeds.as_ref(), curves: &curves };
+    let md = render(
+        run,
+        &results,
+        &matrix,
+        &figures,
+        &matrix_notes,
+        log.as_ref(),
+        strip_note.as_deref(),
+        &ablations,
+        &extra,
+    );
     let markdown = out.join(REPORT_FILE);
     crate::fsutil::write_atomic(&markdown, md.as_bytes())?;
     Ok(ReportSummary { markdown, figures: figures.iter().map(|f| fig_dir.join(&f.file)).collect() })
@@ -209,6 +288,8 @@ fn remove_stale_figures(dir: &Path, keep: &[Figure]) -> Result<()> {
         let e = e.with_context(|| format!("listing {}", dir.display()))?;
         let name = e.file_name().to_string_lossy().to_string();
         let ours = name == "map_per_step.png"
+            || name == SEED_FIGURE
+            || name == TRAINING_FIGURE
             || (name.ends_with(".png") && (name.starts_with("matrix_") || name.starts_with("trajectories_")));
         if ours && !keep.iter().any(|f| f.file == name) {
             std::fs::remove_file(e.path()).with_context(|| format!("removing {}", e.path().display()))?;
@@ -234,6 +315,7 @@ fn render(
     log: Option<&EpisodeLog>,
     strip_note: Option<&str>,
     ablations: &[(&str, String, Option<StudyTable>)],
+    extra: &Extra,
 ) -> String {
     let mut md = String::new();
     let run_name = run.file_name().map_or_else(|| run.display().to_string(), |n| n.to_string_lossy().to_string());
@@ -270,8 +352,11 @@ fn render(
         "\nmAP@0.5 is that of the set of final images, one per start image; _vs original_ is the gain over \
          stopping at once; _gap closed_ is (policy − original) / (oracle − original); _better / same / worse_ \
          are the shares of episodes whose final image has a higher, equal or lower per-image mAP than the \
-         start image. `random` (uniform valid moves) and `oracle` (a shortest walk to the best view within \
-         the step cap, by M: the upper bound) are our baselines; the paper has neither.\n",
+         start image. `random` (uniform valid moves), the controls `best-fixed-view` (a walk that sees \
+         nothing, to the one view best on average over the training scenes) and `greedy` (one-step \
+         look-ahead on M, DCCL's `step_greedy`), and `oracle` (a shortest walk to the per-image best \
+         view within the step cap, by M) are our baselines; the paper has none of them. The oracle \
+         maximises each image's mAP, not the set's, so gap closed can exceed 1.\n",
     );
     let _ = writeln!(md, "\n**What differs from the paper.**\n");
     let n_test = matrix.split.as_ref().map_or(0, |s| s.test.len());
@@ -300,8 +385,41 @@ fn render(
          from its authors' code (its benefit, reward, state, network and settings) at the run's `dccl` budget.\n"
     );
 
+    let _ = writeln!(md, "## Seed study\n");
+    match extra.seeds {
+        Some(s) => {
+            let _ = writeln!(
+                md,
+                "From `{}` (`{MAKE_SEEDS}`): each seed is a run of its own, bc, dqn and dccl trained with that \
+                 master seed and evaluated on the test split; the table above is one run, this one is over seeds.\n",
+                seed_study::SUMMARY_FILE
+            );
+            md.push_str(&s.markdown());
+            md.push('\n');
+            next_figure(&mut md, SEED_FIGURE);
+        }
+        None => {
+            let _ = writeln!(md, "_Not run: `{}` is missing; `{MAKE_SEEDS}` makes it._\n", seed_study::SUMMARY_FILE);
+        }
+    }
+
     let _ = writeln!(md, "## mAP per step (Fig. 8)\n");
     next_figure(&mut md, "map_per_step");
+
+    let _ = writeln!(md, "## Training curves\n");
+    if extra.curves.is_empty() {
+        let logs: Vec<String> = training::log_files().iter().map(|(f, make)| format!("`{f}` (`{make}`)")).collect();
+        let _ = writeln!(md, "_Not drawn: no RL training log; {} make them._\n", logs.join(" and "));
+    } else {
+        md.push_str(&training::notes(extra.curves));
+        md.push('\n');
+        next_figure(&mut md, TRAINING_FIGURE);
+        let _ = writeln!(
+            md,
+            "Checkpoints are chosen on the val scenarios (the best validation figure); the test curve is shown \
+             to be read, never used to choose.\n"
+        );
+    }
 
     let _ = writeln!(md, "## Speed (Table III)\n");
     md.push_str(&markdown::speed_section(results));

@@ -36,6 +36,22 @@ pub fn save_png(path: &Path, rgb: &[u8], width: u32, height: u32) -> Result<()> 
     crate::fsutil::write_atomic(path, &bytes)
 }
 
+/// An axis range for `values` in [0, 1]: their span padded by a tenth (at least 0.02) and
+/// snapped outward to multiples of `step`, inside [0, 1] and at least one `step` wide. Without
+/// finite values, [0, 1].
+pub fn padded_range(values: &[f64], step: f64) -> (f64, f64) {
+    let finite = values.iter().copied().filter(|v| v.is_finite());
+    let (lo, hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    if lo > hi {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.1).max(0.02);
+    // NOTE: a hair of slack, so a bound that is a multiple of `step` up to rounding stays put.
+    let y0 = (((lo - pad) / step + 1e-9).floor() * step).max(0.0);
+    let y1 = (((hi + pad) / step - 1e-9).ceil() * step).min(1.0).max(y0 + step);
+    (y0, y1)
+}
+
 /// Viridis at a few stops (matplotlib's colour map, sampled every 1/8): perceptually uniform,
 /// readable in grey and by most colour-blind readers.
 const VIRIDIS: [(u8, u8, u8); 9] = [
@@ -99,5 +115,15 @@ mod tests {
         assert!(dark_text_on(colour_of(1.0)));
         register_fonts().unwrap();
         register_fonts().unwrap();
+    }
+
+    #[test]
+    fn padded_ranges_snap_outward_inside_the_unit_interval() {
+        let (lo, hi) = padded_range(&[0.62, 0.71, f64::NAN], 0.05);
+        assert!((lo - 0.60).abs() < 1e-12 && (hi - 0.75).abs() < 1e-12, "{lo} {hi}");
+        assert_eq!(padded_range(&[0.0, 1.0], 0.05), (0.0, 1.0));
+        assert_eq!(padded_range(&[], 0.05), (0.0, 1.0));
+        let (lo, hi) = padded_range(&[0.5], 0.01);
+        assert!((lo - 0.48).abs() < 1e-9 && (hi - 0.52).abs() < 1e-9, "{lo} {hi}");
     }
 }

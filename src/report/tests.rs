@@ -324,3 +324,237 @@ fn an_edited_matrix_is_refused() {
     let err = format!("{:#}", write_report(&run, &run.join("report"), false, true).unwrap_err());
     assert!(err.contains("map_matrix.json") && err.contains("changed after the cache was built"), "{err}");
 }
+
+/// A seed study's `summary.json` by hand: three seeds of original, dccl and dqn; dqn beats
+/// dccl on every seed pair, dccl and original overlap.
+fn seed_summary() -> serde_json::Value {
+    let ci = |lo: f64, hi: f64, point: f64| json!({ "lo": lo, "hi": hi, "point": point });
+    let summary = |per_seed: [f64; 3], lo: f64, hi: f64| {
+        let mean = per_seed.iter().sum::<f64>() / 3.0;
+        json!({
+            "per_seed": per_seed, "n": 3, "mean": mean, "std": 0.01, "iqm": mean, "median": per_seed[1],
+            "mean_ci": ci(lo, hi, mean), "iqm_ci": ci(lo, hi, mean), "t_interval95": ci(lo - 0.01, hi + 0.01, mean)
+        })
+    };
+    json!({
+        "seeds": [0, 1, 2],
+        "resamples": 10000,
+        "confidence": 0.95,
+        "policies": {
+            "original": summary([0.5, 0.5, 0.5], 0.5, 0.5),
+            "dccl": summary([0.48, 0.52, 0.55], 0.48, 0.55),
+            "dqn": summary([0.70, 0.72, 0.71], 0.70, 0.72),
+        },
+        "mean_gap_closed": { "original": 0.0, "dccl": 0.05, "dqn": 0.4 },
+        "comparisons": [
+            { "x": "dqn", "y": "dccl", "probability_of_improvement": ci(1.0, 1.0, 1.0),
+              "mean_difference": ci(0.15, 0.24, 0.193), "verdict": "dqn > dccl" },
+            { "x": "dccl", "y": "original", "probability_of_improvement": ci(0.33, 1.0, 0.667),
+              "mean_difference": ci(-0.02, 0.05, 0.017), "verdict": "not resolved" }
+        ],
+        "order": ["original", "dccl", "dqn"]
+    })
+}
+
+/// The mean column of the pixels of `img` that have colour `c` in rows `ys`; `None` without any.
+fn mean_x_of(img: &image::RgbImage, c: [u8; 3], ys: std::ops::Range<u32>) -> Option<f64> {
+    let xs: Vec<u32> = ys.flat_map(|y| (0..img.width()).filter(move |&x| img.get_pixel(x, y).0 == c)).collect();
+    (!xs.is_empty()).then(|| xs.iter().map(|&x| f64::from(x)).sum::<f64>() / xs.len() as f64)
+}
+
+const DQN_COLOUR: [u8; 3] = [213, 94, 0];
+const DCCL_COLOUR: [u8; 3] = [0, 158, 115];
+
+#[test]
+fn without_a_seed_study_or_training_logs_the_report_says_what_makes_them() {
+    let root = tempfile::tempdir().unwrap();
+    let run = make_run(root.path());
+    let s = write_report(&run, &run.join("report"), false, true).unwrap();
+    let md = std::fs::read_to_string(&s.markdown).unwrap();
+    assert!(
+        md.contains("## Seed study\n\n_Not run: `seeds/summary.json` is missing; `aod study seeds` makes it._"),
+        "{md}"
+    );
+    assert!(
+        md.contains("_Not drawn: no RL training log; `policy-dccl/train_log.csv` (`aod train --stage dccl`)"),
+        "{md}"
+    );
+    assert!(!md.contains(SEED_FIGURE) && !md.contains(TRAINING_FIGURE));
+}
+
+#[test]
+fn a_seed_study_gets_its_section_and_figure() {
+    let root = tempfile::tempdir().unwrap();
+    let run = make_run(root.path());
+    let summary_file = run.join("seeds/summary.json");
+    write_json_atomic(&summary_file, &seed_summary()).unwrap();
+    let out = run.join("report");
+    let s = write_report(&run, &out, false, true).unwrap();
+    let names: Vec<String> = s.figures.iter().map(|p| p.file_name().unwrap().to_string_lossy().to_string()).collect();
+    assert_eq!(names, [SEED_FIGURE, "map_per_step.png", "matrix_b.png", "trajectories_dqn.png"]);
+    let md = std::fs::read_to_string(&s.markdown).unwrap();
+    assert!(md.contains("## Seed study\n\nFrom `seeds/summary.json` (`aod study seeds`)"), "{md}");
+    // The study's own table, verbatim, and its figure under it.
+    let summary: SeedSummary = serde_json::from_value(seed_summary()).unwrap();
+    assert!(md.contains(&summary.markdown()), "{md}");
+    assert!(md.contains("| dqn | 0.7100 | 0.7000 to 0.7200 |"), "{md}");
+    assert!(md.contains("| dqn vs dccl | 1.000 |") && md.contains("| not resolved |"), "{md}");
+    let table_at = md.find("| dqn vs dccl").unwrap();
+    let figure_at = md.find(&format!("]({FIGURES_DIR}/{SEED_FIGURE})")).unwrap();
+    assert!(table_at < figure_at && figure_at < md.find("## mAP per step").unwrap());
+    assert!(md.contains("_Figure 1. Top: each policy's test mAP@0.5 over the 3 seeds"), "{md}");
+    assert!(md.contains("_Figure 2. mAP@0.5 of the test set"), "{md}");
+
+    let img = image::open(out.join(FIGURES_DIR).join(SEED_FIGURE)).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), seed_study::size(&summary));
+    // Top panel: dqn's dot and bar lie right of dccl's; bottom: the resolved pair in dqn's
+    // colour, the unresolved one in grey.
+    let top = seed_study::size(&SeedSummary { comparisons: Vec::new(), ..summary.clone() }).1;
+    let (dqn, dccl) = (mean_x_of(&img, DQN_COLOUR, 0..top).unwrap(), mean_x_of(&img, DCCL_COLOUR, 0..top).unwrap());
+    assert!(dqn > dccl + 200.0, "dqn at {dqn}, dccl at {dccl}");
+    let bottom = top..img.height();
+    let poi = mean_x_of(&img, DQN_COLOUR, bottom.clone()).expect("the resolved pair in dqn's colour");
+    assert!(poi > 0.6 * f64::from(img.width() - 250), "P(dqn > dccl) = 1 drawn at x {poi}");
+    // (Counted: anti-aliased text has a few pixels of every grey; the bar has hundreds.)
+    let grey = bottom.clone().flat_map(|y| (0..img.width()).map(move |x| (x, y)));
+    let n_grey = grey.filter(|&(x, y)| img.get_pixel(x, y).0 == [150, 150, 150]).count();
+    assert!(n_grey > 300, "the unresolved pair in grey: {n_grey} pixels");
+    assert!(mean_x_of(&img, DCCL_COLOUR, bottom).is_none(), "dccl wins no pair");
+
+    // Without the summary again: the figure goes, the pointer comes back.
+    std::fs::remove_file(&summary_file).unwrap();
+    let s = write_report(&run, &out, false, true).unwrap();
+    assert!(!out.join(FIGURES_DIR).join(SEED_FIGURE).exists());
+    assert!(std::fs::read_to_string(&s.markdown).unwrap().contains("`seeds/summary.json` is missing"));
+
+    // An invalid summary names the file and the command.
+    std::fs::write(&summary_file, "{\"seeds\": [0]}").unwrap();
+    let err = format!("{:#}", write_report(&run, &out, false, true).unwrap_err());
+    assert!(err.contains("summary.json is invalid") && err.contains("`aod study seeds`"), "{err}");
+}
+
+const DQN_HEADER: &str = "update,env_steps,epsilon,loss,td_loss,prediction_loss,mean_max_q,episode_return,\
+                          validation_map,test_map,seconds";
+const DCCL_HEADER: &str = "step,epsilon,loss,mean_max_q,episode_return,mu,stop_share,validation_map,test_map,seconds";
+
+/// Hand-made RL logs: dqn (finished, best at update 200) and dccl (no `metrics.json` yet).
+fn write_rl_logs(run: &Path) {
+    let dqn = format!(
+        "{DQN_HEADER}\n\
+         100,1600,0.0550,1.5,1.2,0.3,2.0,-1.0,,,0.1\n\
+         200,3200,0.0100,1.1,0.9,0.2,2.1,0.5,0.62,0.61,0.2\n\
+         300,4800,0.0100,0.9,0.7,0.2,2.2,0.8,,,0.3\n\
+         400,6400,0.0100,0.8,0.6,0.2,2.3,0.9,0.58,0.64,0.4\n"
+    );
+    std::fs::create_dir_all(run.join("policy-dqn")).unwrap();
+    std::fs::write(run.join("policy-dqn/train_log.csv"), dqn).unwrap();
+    let metrics = json!({
+        "updates": 400, "validation_metric": "mAP@0.5", "best_update": 200,
+        "best_validation_map": 0.62, "start_validation_map": 0.55
+    });
+    write_json_atomic(&run.join("policy-dqn/metrics.json"), &metrics).unwrap();
+    let dccl = format!(
+        "{DCCL_HEADER}\n\
+         100,0.5,,,,0.3,0.1,0.40,0.41,0.1\n\
+         200,0.3,0.2,0.5,0.1,0.31,0.2,0.45,0.43,0.2\n"
+    );
+    std::fs::create_dir_all(run.join("policy-dccl")).unwrap();
+    std::fs::write(run.join("policy-dccl/train_log.csv"), dccl).unwrap();
+}
+
+#[test]
+fn training_logs_give_the_training_curves() {
+    let root = tempfile::tempdir().unwrap();
+    let run = make_run(root.path());
+    write_rl_logs(&run);
+    let out = run.join("report");
+    let s = write_report(&run, &out, false, true).unwrap();
+    let names: Vec<String> = s.figures.iter().map(|p| p.file_name().unwrap().to_string_lossy().to_string()).collect();
+    assert_eq!(names, ["map_per_step.png", TRAINING_FIGURE, "matrix_b.png", "trajectories_dqn.png"]);
+    let md = std::fs::read_to_string(&s.markdown).unwrap();
+    assert!(md.contains("- `dqn` (`policy-dqn/train_log.csv`): 2 evaluations up to update 400; chosen at update 200 (val mAP@0.5 0.6200, test mAP@0.5 0.6100)."), "{md}");
+    assert!(md.contains("- `dccl` (`policy-dccl/train_log.csv`): 2 evaluations up to step 200; not finished"), "{md}");
+    let figure_at = md.find(&format!("]({FIGURES_DIR}/{TRAINING_FIGURE})")).unwrap();
+    let rule_at = md.find("Checkpoints are chosen on the val scenarios").expect("the rule under the figure");
+    assert!(
+        figure_at < rule_at
+            && md[rule_at..].starts_with(
+                "Checkpoints are chosen on the val scenarios (the best validation figure); the test curve is shown \
+         to be read, never used to choose."
+            )
+    );
+    assert!(
+        md.contains("_Figure 2. mAP@0.5 of the set of final images at every evaluation of `dccl` and `dqn`"),
+        "{md}"
+    );
+
+    // One panel per policy, dccl's on top, dqn's under it.
+    let img = image::open(out.join(FIGURES_DIR).join(TRAINING_FIGURE)).unwrap().to_rgb8();
+    let (w, h) = training::PANEL_SIZE;
+    assert_eq!(img.dimensions(), (w, 2 * h));
+    assert!(mean_x_of(&img, DCCL_COLOUR, 0..h).is_some() && mean_x_of(&img, DCCL_COLOUR, h..2 * h).is_none());
+    assert!(mean_x_of(&img, DQN_COLOUR, h..2 * h).is_some() && mean_x_of(&img, DQN_COLOUR, 0..h).is_none());
+    // The chosen checkpoint's dashed line: in dqn's panel at update 200 (mid-axis: 0 to 400),
+    // none in dccl's (unfinished).
+    let marker = [training::CHOSEN_LINE.0, training::CHOSEN_LINE.1, training::CHOSEN_LINE.2];
+    let x = mean_x_of(&img, marker, h..2 * h).expect("dqn's chosen checkpoint marked");
+    assert!((400.0..520.0).contains(&x), "the marker at x {x}");
+    assert!(mean_x_of(&img, marker, 0..h).is_none(), "dccl chose nothing yet");
+
+    // The same inputs give the same bytes.
+    let again = write_report(&run, &root.path().join("again"), false, true).unwrap();
+    assert_eq!(std::fs::read(&s.figures[1]).unwrap(), std::fs::read(&again.figures[1]).unwrap());
+    assert_eq!(std::fs::read(&s.markdown).unwrap(), std::fs::read(&again.markdown).unwrap());
+}
+
+#[test]
+fn training_logs_are_read_by_column_name() {
+    let root = tempfile::tempdir().unwrap();
+    write_rl_logs(root.path());
+    let run = RunDir::new(root.path());
+    let curves = training::load_curves(&run).unwrap();
+    let dqn = curves.iter().find(|c| c.policy == "dqn").unwrap();
+    assert_eq!(dqn.log.last, 400);
+    assert_eq!(
+        dqn.log.evaluations,
+        [
+            training::Evaluation { at: 200, validation: Some(0.62), test: Some(0.61) },
+            training::Evaluation { at: 400, validation: Some(0.58), test: Some(0.64) },
+        ]
+    );
+    assert_eq!(dqn.chosen, Some(training::Chosen { at: 200, validation: 0.62 }));
+    assert_eq!((dqn.start_validation, dqn.test_at_chosen()), (Some(0.55), Some(0.61)));
+    let dccl = curves.iter().find(|c| c.policy == "dccl").unwrap();
+    assert_eq!((dccl.x_column, dccl.chosen, dccl.log.evaluations.len()), ("step", None, 2));
+}
+
+#[test]
+fn a_malformed_training_log_names_the_file_the_line_and_the_column() {
+    let root = tempfile::tempdir().unwrap();
+    let run = make_run(root.path());
+    write_rl_logs(&run);
+    let log = run.join("policy-dqn/train_log.csv");
+    let good = std::fs::read_to_string(&log).unwrap();
+    let out = run.join("report");
+    let err_of = |text: String| {
+        std::fs::write(&log, text).unwrap();
+        format!("{:#}", write_report(&run, &out, false, true).unwrap_err())
+    };
+    // A cell that is not a number (line 3: the second data row).
+    let err = err_of(good.replacen("0.62,0.61", "0.62,oops", 1));
+    assert!(err.contains("policy-dqn/train_log.csv") && err.contains("line 3"), "{err}");
+    assert!(err.contains("column `test_map`") && err.contains("`oops`"), "{err}");
+    // An update that is not a whole number.
+    let err = err_of(good.replacen("300,4800", "3.5,4800", 1));
+    assert!(
+        err.contains("policy-dqn/train_log.csv") && err.contains("line 4") && err.contains("column `update`"),
+        "{err}"
+    );
+    // A row with a cell too few.
+    let err = err_of(good.replacen("0.58,0.64,0.4", "0.58,0.64", 1));
+    assert!(err.contains("policy-dqn/train_log.csv") && err.contains("line: 5"), "{err}");
+    // A header without the validation column.
+    let err = err_of(good.replacen("validation_map", "val_map", 1));
+    assert!(err.contains("policy-dqn/train_log.csv") && err.contains("no `validation_map` column"), "{err}");
+    assert!(!out.exists(), "nothing is written on error");
+}

@@ -98,7 +98,8 @@ fn every_command_on_an_empty_split_fails_cleanly_or_works() {
     write_config(&td, "deg.json", &small_config());
     aod(&td, &["dataset", "generate"]).success();
     let split: Value = serde_json::from_slice(&std::fs::read(td.join("data/split.json")).unwrap()).unwrap();
-    let names: Vec<Value> = ["train", "test"].iter().flat_map(|k| split[k].as_array().unwrap().clone()).collect();
+    let names: Vec<Value> =
+        ["train", "val", "test"].iter().flat_map(|k| split[k].as_array().unwrap().clone()).collect();
 
     // A budget inside the first epoch would save nothing: refused before any work.
     aod(&td, &["train", "--stage", "detector", "--max-steps", "1"])

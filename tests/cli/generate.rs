@@ -36,12 +36,12 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
 fn smoke_benchmark_is_deterministic_valid_and_poses_an_active_problem() {
     let td = TestDir::new();
     let summary = generate(&td, "a", &[]);
-    assert!(summary.contains("3 scenarios, 360 images"), "{summary}");
+    assert!(summary.contains("6 scenarios, 720 images"), "3 in the split and 3 for val: {summary}");
     // The second run on one thread: the bytes must not depend on how work is scheduled.
     td.aod_env(&[("RAYON_NUM_THREADS", "1")], &["--config", SMOKE, "-q", "dataset", "generate", "--out", "b"])
         .success();
     let (a, b) = (files(&td.join("a")), files(&td.join("b")));
-    assert_eq!(a.len(), 360 + 4, "360 PNGs + annotations, grid, split and the .aod.json marker");
+    assert_eq!(a.len(), 720 + 4, "720 PNGs + annotations, grid, split and the .aod.json marker");
     assert!(a == b, "the same config and seed must give identical files, on any number of threads");
     // Nothing but the two datasets and their lock files is left in the folder (no staging leftovers).
     let mut names: Vec<_> = std::fs::read_dir(td.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
@@ -50,7 +50,7 @@ fn smoke_benchmark_is_deterministic_valid_and_poses_an_active_problem() {
 
     // The written dataset loads and validates; its statistics show the active problem.
     let stats: Value = serde_json::from_str(td.aod(&["dataset", "inspect", "a", "--json"]).success()).unwrap();
-    assert_eq!(stats["n_images"], 360);
+    assert_eq!(stats["n_images"], 720);
     for s in stats["per_scenario"].as_array().unwrap() {
         let occ = &s["occlusion"];
         assert!(occ["n_views_heavily_occluded"].as_u64().unwrap() >= 1, "{}: no view hides >= 30%: {occ}", s["name"]);
@@ -61,6 +61,27 @@ fn smoke_benchmark_is_deterministic_valid_and_poses_an_active_problem() {
         (scale[0]["mean_box_height_px"].as_f64().unwrap(), scale[4]["mean_box_height_px"].as_f64().unwrap());
     assert!(near >= 1.8 * far, "mean box height at 40 m {near} vs 80 m {far}");
     assert!(far >= 6.0, "vehicles at 80 m must stay visible: {far} px");
+
+    // The val scenarios come after the split's and change none of them: without them, the
+    // split's images and lists are the same bytes.
+    let no_val = std::fs::read_to_string(SMOKE)
+        .unwrap()
+        .replace("\"val_scenarios_per_kind\": 1", "\"val_scenarios_per_kind\": 0");
+    td.write("no-val.json", no_val);
+    td.aod(&["--config", "no-val.json", "-q", "dataset", "generate", "--out", "c"]).success();
+    let c = files(&td.join("c"));
+    let images = |v: &[(String, Vec<u8>)]| -> Vec<(String, Vec<u8>)> {
+        v.iter().filter(|(n, _)| n.starts_with("images/") && !n.contains("-02/")).cloned().collect()
+    };
+    assert_eq!(images(&c).len(), 360);
+    assert!(images(&c) == images(&a), "the split's scenarios are the same images with or without val");
+    let split = |dir: &str| -> Value {
+        serde_json::from_slice(&std::fs::read(td.join(dir).join("split.json")).unwrap()).unwrap()
+    };
+    let (with, without) = (split("a"), split("c"));
+    assert_eq!((&with["train"], &with["test"]), (&without["train"], &without["test"]));
+    assert_eq!(with["val"], serde_json::json!(["rural-02", "town-02", "urban-02"]));
+    assert_eq!(without["val"], serde_json::json!([]));
 
     // A contact sheet of a generated scenario.
     td.aod(&["dataset", "preview", "a", "--scenario", "urban-01", "--out", "sheet.png"]).success();
@@ -105,11 +126,11 @@ fn a_quarter_hemisphere_grid_generates_loads_and_previews() {
     cfg["dataset"]["render"]["height"] = 64.into();
     td.write("quarter.json", serde_json::to_string(&cfg).unwrap());
     let out = td.aod(&["--config", "quarter.json", "-q", "dataset", "generate", "--out", "q"]).success().to_string();
-    assert!(out.contains("3 scenarios, 150 images"), "{out}");
+    assert!(out.contains("6 scenarios, 300 images"), "{out}");
     let grid_back: Value = serde_json::from_slice(&std::fs::read(td.join("q/grid.json")).unwrap()).unwrap();
     assert_eq!(grid_back["wrap_longitude"], false);
     let stats: Value = serde_json::from_str(td.aod(&["dataset", "inspect", "q", "--json"]).success()).unwrap();
-    assert_eq!(stats["n_images"], 150);
+    assert_eq!(stats["n_images"], 300);
     td.aod(&["dataset", "preview", "q", "--scenario", "town-01", "--out", "q.png"]).success();
     let sheet = image::open(td.join("q.png")).unwrap();
     assert!(sheet.width() >= 5 * 96 && sheet.width() < 6 * 96, "five longitudes side by side: {}", sheet.width());

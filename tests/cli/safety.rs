@@ -225,7 +225,7 @@ fn one_writer_at_a_time_a_killed_writers_lock_and_staging_folder_are_taken_over(
     first.wait().unwrap();
     assert_eq!(staging(td.path(), "ds").len(), 1);
     let out = td.aod(&["--config", "tiny.json", "-q", "dataset", "generate", "--out", "ds"]).success().to_string();
-    assert!(out.contains("6 images"), "{out}");
+    assert!(out.contains("12 images"), "6 scenarios (3 of them val) x 2 views: {out}");
     assert!(staging(td.path(), "ds").is_empty(), "the killed writer's staging folder is removed");
     let marker: Value = serde_json::from_slice(&std::fs::read(td.join("ds/.aod.json")).unwrap()).unwrap();
     assert_eq!(marker, json!({"kind": "dataset", "made_by": "aod dataset generate", "format": 1}));
