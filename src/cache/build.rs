@@ -82,6 +82,9 @@ pub struct CacheStats {
     pub peak_memory_mb: Option<f64>,
     /// mAP@0.5 of the training scenarios' images as one set.
     pub map50_train: f64,
+    /// mAP@0.5 of the validation scenarios' images as one set (0 without any): the detector's
+    /// own val figure, which its settings are chosen on.
+    pub map50_val: f64,
     /// mAP@0.5 of the test scenarios' images as one set.
     pub map50_test: f64,
     /// Mean of the mAP matrix over all images.
@@ -227,6 +230,7 @@ pub fn build_cache(
         images_per_s: header.n_records() as f64 / seconds.max(1e-9),
         peak_memory_mb: crate::progress::peak_memory_mb(),
         map50_train: set_map(&ds.split.train),
+        map50_val: set_map(&ds.split.val),
         map50_test: set_map(&ds.split.test),
         mean_image_map: all_m.iter().sum::<f64>() / all_m.len().max(1) as f64,
         mean_best_minus_mean_view_map: gains.iter().sum::<f64>() / gains.len().max(1) as f64,
@@ -273,7 +277,7 @@ impl CacheOutcome {
             return format!("{} is current (same detector, dataset and levels); --force rebuilds it", out.display());
         };
         format!(
-            "cache: {} images of {} scenarios, {} level(s) ({}), {:.1} MB of features; {:.1} s ({:.1} images/s), peak memory {}; mAP@0.5 train {:.4} test {:.4}, mean per-image {:.4}, best-minus-mean view (test) {:.4}; {}",
+            "cache: {} images of {} scenarios, {} level(s) ({}), {:.1} MB of features; {:.1} s ({:.1} images/s), peak memory {}; mAP@0.5 train {:.4} val {:.4} test {:.4}, mean per-image {:.4}, best-minus-mean view (test) {:.4}; {}",
             stats.n_images,
             stats.n_scenarios,
             stats.levels,
@@ -288,6 +292,7 @@ impl CacheOutcome {
             stats.images_per_s,
             stats.peak_memory_mb.map_or("n/a".into(), |m| format!("{m:.0} MB")),
             stats.map50_train,
+            stats.map50_val,
             stats.map50_test,
             stats.mean_image_map,
             stats.mean_best_minus_mean_view_map,

@@ -193,6 +193,7 @@ fn run_side_by_side(dir: &Path, seeds: &[u64], opts: &SeedOptions, quiet: bool) 
     let mut queue: std::collections::VecDeque<u64> = seeds.iter().copied().collect();
     let mut running: Vec<(u64, std::process::Child, PathBuf)> = Vec::new();
     let mut failed: Vec<String> = Vec::new();
+    let pb = crate::progress::bar(seeds.len() as u64, "seeds", quiet);
     while !queue.is_empty() || !running.is_empty() {
         while running.len() < opts.jobs
             && let Some(seed) = queue.pop_front()
@@ -211,13 +212,8 @@ fn run_side_by_side(dir: &Path, seeds: &[u64], opts: &SeedOptions, quiet: bool) 
             }
             cmd.env("RAYON_NUM_THREADS", "1").stdin(std::process::Stdio::null()).stdout(out).stderr(err);
             let child = cmd.spawn().with_context(|| format!("starting seed {seed}"))?;
-            if !quiet {
-                eprintln!(
-                    "seed {seed}: in a process of its own on 1 thread (pid {}, log {})",
-                    child.id(),
-                    log.display()
-                );
-            }
+            let line = format!("seed {seed}: in a process of its own on 1 thread (pid {})", child.id());
+            crate::progress::say(&pb, format!("{line}, log {}", log.display()));
             running.push((seed, child, log));
         }
         std::thread::sleep(std::time::Duration::from_millis(200));
@@ -228,10 +224,9 @@ fn run_side_by_side(dir: &Path, seeds: &[u64], opts: &SeedOptions, quiet: bool) 
                 Some(status) => {
                     let text = std::fs::read_to_string(&log).unwrap_or_default();
                     let last = text.lines().last().unwrap_or("").to_string();
+                    pb.inc(1);
                     if status.success() {
-                        if !quiet {
-                            eprintln!("{last}");
-                        }
+                        crate::progress::say(&pb, last);
                     } else {
                         failed.push(format!("seed {seed} failed ({status}; log {}): {last}", log.display()));
                     }
@@ -240,6 +235,7 @@ fn run_side_by_side(dir: &Path, seeds: &[u64], opts: &SeedOptions, quiet: bool) 
         }
         running = still;
     }
+    pb.finish_and_clear();
     if let Some(first) = failed.first() {
         bail!("{first}{}", if failed.len() > 1 { format!(" (and {} more)", failed.len() - 1) } else { String::new() });
     }

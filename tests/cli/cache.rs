@@ -12,21 +12,21 @@ use serde_json::Value;
 pub fn cache_and_experts(td: &TestDir, config: &str) {
     // The smoke config keeps all five levels (the DCCL-style baseline reads them); one on request.
     let out = td.aod(&["--config", config, "-q", "cache"]).success().to_string();
-    assert!(out.contains("cache: 360 images of 3 scenarios, 5 level(s) (64x16x20, 64x8x10,"), "{out}");
+    assert!(out.contains("cache: 720 images of 6 scenarios, 5 level(s) (64x16x20, 64x8x10,"), "{out}");
     let dir = td.join("runs/smoke/cache");
     for f in ["cache.json", "features.bin", "detections.json", "map_matrix.json", "stats.json"] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
     let cache = FeatureCache::open(&dir).unwrap();
-    assert_eq!(cache.header.n_records(), 360);
+    assert_eq!(cache.header.n_records(), 720);
     let per_record = 100 + 64 * (16 * 20 + 8 * 10 + 4 * 5 + 2 * 3 + 2);
-    assert_eq!(std::fs::metadata(dir.join("features.bin")).unwrap().len(), 360 * per_record * 4);
+    assert_eq!(std::fs::metadata(dir.join("features.bin")).unwrap().len(), 720 * per_record * 4);
     let boxes = cache.read_boxes(5).unwrap();
     assert!(boxes.iter().all(|v| (0.0..=1.0).contains(v)));
 
     // The matrix has every state of every scenario, and the table prints one block per distance.
     let matrix = MapMatrix::load(&dir.join("map_matrix.json")).unwrap();
-    assert_eq!(matrix.scenarios.len(), 3);
+    assert_eq!(matrix.scenarios.len(), 6, "the val scenarios too");
     let run = td.aod(&["--config", config, "cache", "--show-matrix", "urban-01"]);
     let table = run.success();
     assert!(run.stderr.contains("is current"), "an unchanged cache is reused: {}", run.stderr);
@@ -61,14 +61,14 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
 
     // Experts from every start state; each replays to its endpoint and ends with stop.
     let out = td.aod(&["--config", config, "astar-experts"]).success().to_string();
-    assert!(out.contains("experts: 360 paths over 3 scenarios"), "{out}");
+    assert!(out.contains("experts: 720 paths over 6 scenarios"), "{out}");
     let file: aod::train::ExpertsFile =
         serde_json::from_slice(&std::fs::read(td.join("runs/smoke/experts.json")).unwrap()).unwrap();
     let paths: Vec<ExpertPath> = file.paths;
     for key in ["cache", "heldout", "metric"] {
         assert!(file.made_from.contains_key(key), "experts.json's made_from lacks {key}");
     }
-    assert_eq!(paths.len(), 360);
+    assert_eq!(paths.len(), 720);
     let g = &matrix.grid;
     for p in &paths {
         let mut s = CameraState::new(p.start[0], p.start[1], p.start[2]);
@@ -78,7 +78,7 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
         assert_eq!([s.lon_idx, s.lat_idx, s.scale_idx], p.endpoint);
         assert_eq!(p.map.len(), p.states.len());
         assert!(p.map.last().unwrap() >= p.map.first().unwrap(), "an endpoint is among the best states");
-        assert!(p.split == "train" || p.split == "test");
+        assert!(["train", "val", "test"].contains(&p.split.as_str()), "{}", p.split);
     }
     let raw: Value = serde_json::from_slice(&std::fs::read(td.join("runs/smoke/experts.json")).unwrap()).unwrap();
     for key in ["scenario", "start", "endpoint", "states", "actions", "map"] {
