@@ -127,6 +127,9 @@ fn seed_fingerprint(cfg: &ExperimentConfig, seed: u64, reseed: bool) -> Result<S
             .with_context(|| format!("the run's cache at {}", run.cache().dir.display()))?;
         m.insert("cache".to_string(), cache.header.id());
         m.insert("experts".to_string(), crate::fsutil::digest_file(&run.experts())?);
+        if cfg.heldout.folds > 0 {
+            m.insert("heldout".to_string(), crate::cache::heldout::heldout_id(&run));
+        }
         m
     };
     Ok(crate::fsutil::fingerprint(&(SEED_FORMAT, &c, shared)))
@@ -139,18 +142,19 @@ pub fn run_seed_study(cfg: &ExperimentConfig, opts: &SeedOptions, quiet: bool) -
     }
     let run = cfg.run();
     let dir = study_dir(cfg, opts.out.as_deref());
-    let _lock = crate::outputs::begin_output_dir(&dir, Kind::Study, MAKE_SEEDS, &run, opts.force)?;
     if !opts.reseed_detector {
         for p in shared_paths(&run, cfg) {
             if !p.exists() {
                 bail!(
                     "{} is missing: the seeds share the run's detector, cache and experts; make them first \
-                     (`aod run`, or `aod run` once and then this study), or pass --reseed-detector",
+                     with `aod run`, or pass --reseed-detector to make them per seed",
                     p.display()
                 );
             }
         }
     }
+    // Only now, the checks passed, is anything written.
+    let _lock = crate::outputs::begin_output_dir(&dir, Kind::Study, MAKE_SEEDS, &run, opts.force)?;
     let started = std::time::Instant::now();
     crate::fsutil::write_json_atomic(&dir.join("config.json"), cfg)?;
     let mut todo = Vec::new();
@@ -388,4 +392,57 @@ fn link_tree(from: &Path, to: &Path) -> Result<()> {
         std::fs::copy(from, to).with_context(|| format!("copying {} to {}", from.display(), to.display()))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_seed_runs_in_its_own_folder_and_keeps_a_policy_trained_with_its_settings_for_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = ExperimentConfig::default();
+        let c = seed_config(&cfg, dir.path(), 3);
+        assert_eq!((c.seed, c.run().dir), (3, dir.path().join("seed-3")));
+        // The run's own config, saved as a policy folder's: the same settings for every policy
+        // but the seed's.
+        let path = dir.path().join("config.json");
+        crate::fsutil::write_json_atomic(&path, &ExperimentConfig { seed: 3, ..cfg.clone() }).unwrap();
+        for p in [TrainedPolicy::Bc, TrainedPolicy::Dqn, TrainedPolicy::Dccl] {
+            assert!(same_config(&path, &c, p), "{p:?}: name and folder do not count");
+        }
+        // Another DQN reward: DQN is trained again, BC and DCCL are kept.
+        let mut other = c.clone();
+        other.dqn.stop_baseline = crate::config::StopBaseline::Running;
+        assert!(same_config(&path, &other, TrainedPolicy::Bc));
+        assert!(!same_config(&path, &other, TrainedPolicy::Dqn));
+        assert!(same_config(&path, &other, TrainedPolicy::Dccl));
+        // The step cap is DCCL's evaluation cap too; another seed is another policy everywhere.
+        other.dqn.max_steps = 5;
+        assert!(!same_config(&path, &other, TrainedPolicy::Dccl));
+        let four = seed_config(&cfg, dir.path(), 4);
+        for p in [TrainedPolicy::Bc, TrainedPolicy::Dqn, TrainedPolicy::Dccl] {
+            assert!(!same_config(&path, &four, p), "{p:?}");
+        }
+    }
+
+    #[test]
+    fn linking_shares_the_files_and_replaces_a_stale_copy_without_touching_the_source() {
+        let dir = tempfile::tempdir().unwrap();
+        let (from, to) = (dir.path().join("from"), dir.path().join("to"));
+        std::fs::create_dir_all(from.join("sub")).unwrap();
+        std::fs::write(from.join("a.bin"), b"new").unwrap();
+        std::fs::write(from.join("sub/b.bin"), b"b").unwrap();
+        std::fs::create_dir_all(&to).unwrap();
+        std::fs::write(to.join("a.bin"), b"stale").unwrap();
+        link_tree(&from, &to).unwrap();
+        assert_eq!(std::fs::read(to.join("a.bin")).unwrap(), b"new");
+        assert_eq!(std::fs::read(to.join("sub/b.bin")).unwrap(), b"b");
+        use std::os::unix::fs::MetadataExt;
+        let ino = |p: &Path| std::fs::metadata(p).unwrap().ino();
+        assert_eq!(ino(&from.join("a.bin")), ino(&to.join("a.bin")), "one file, two names");
+        // Linking again changes nothing; the source was never written.
+        link_tree(&from, &to).unwrap();
+        assert_eq!(std::fs::read(from.join("a.bin")).unwrap(), b"new");
+    }
 }

@@ -1,7 +1,7 @@
 //! What the reinforcement-learning stages, the experts and the ablations read: the dataset,
 //! the run's cache (checked against its detector and dataset), the environment (the cache's,
-//! or the held-out one with `heldout.folds` on), and the scenario slices: training, the
-//! validation slice held out of the training scenarios to choose checkpoints, and test.
+//! or the held-out one with `heldout.folds` on), and the scenario slices: training, validation
+//! (the split's `val`, which nothing trains on; checkpoints are chosen on it) and test.
 
 use crate::artifacts::{CacheFiles, MAKE_DATASET};
 use crate::cache::{FeatureCache, checked_cache};

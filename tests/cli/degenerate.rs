@@ -101,6 +101,9 @@ fn every_command_on_an_empty_split_fails_cleanly_or_works() {
     let names: Vec<Value> =
         ["train", "val", "test"].iter().flat_map(|k| split[k].as_array().unwrap().clone()).collect();
 
+    // The seed study shares the run's detector, cache and experts: without them it says so.
+    aod(&td, &["study", "seeds", "--seeds", "2"]).fails_with(&["detector is missing", "with `aod run`"]);
+    aod(&td, &["study", "seeds", "--seeds", "0"]).fails_with(&["--seeds 0: the study needs at least one seed"]);
     // A budget inside the first epoch would save nothing: refused before any work.
     aod(&td, &["train", "--stage", "detector", "--max-steps", "1"])
         .fails_with(&["--max-steps 1 ends inside the detector's first epoch", "pass --max-steps 4 or more"]);
