@@ -984,6 +984,9 @@ mod tests {
         let smoke = ExperimentConfig::load(&root.join("configs/smoke.json")).unwrap();
         assert_eq!(smoke.dataset.grid.len(), 120);
         assert!(smoke.dataset.scenarios_per_kind < full.dataset.scenarios_per_kind);
+        assert_eq!((full.dataset.val_scenarios_per_kind, smoke.dataset.val_scenarios_per_kind), (1, 1));
+        let dccl = ExperimentConfig::load(&root.join("configs/dccl-full.json")).unwrap();
+        assert_eq!(dccl.dccl.steps, 130_000);
     }
 
     #[test]

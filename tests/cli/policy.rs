@@ -68,7 +68,7 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
         .flat_map(|d| d.as_array().unwrap().iter())
         .map(|v| v.as_f64().unwrap())
         .collect();
-    assert_eq!(values.len(), 3 * 120);
+    assert_eq!(values.len(), 6 * 120);
     assert!(values.iter().all(|v| (0.0..=1.0).contains(v)), "F lies in [0, 1]");
 
     let out = td
@@ -171,7 +171,7 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     ])
     .success();
     let other = results(td, "runs/smoke/eval/results.json");
-    assert_eq!((other["split"].as_str(), other["episodes"].as_u64()), (Some("all"), Some(360)));
+    assert_eq!((other["split"].as_str(), other["episodes"].as_u64()), (Some("all"), Some(720)));
     assert!(td.join("runs/smoke/eval/cache-other/map_matrix.json").exists());
 
     td.aod(&["--config", config, "eval", "--policy", "original,nope"]).fails_with(&["unknown policy `nope`"]);
