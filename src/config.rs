@@ -518,9 +518,9 @@ pub struct DetectorConfig {
     /// Centre-sampling radius in strides.
     pub center_sampling_radius: f64,
     /// How the GIoU loss weighs foreground locations: `uniform` (torchvision's FCOS: each
-    /// counts 1, divided by their number) or `centerness` (MMDetection's: each counts its
-    /// centerness target, divided by their sum; on the default benchmark 0.600 test mAP@0.5
-    /// against 0.590).
+    /// counts 1, divided by their number; the default, chosen on the val scenarios: val mAP@0.5
+    /// 0.602 against 0.584) or `centerness` (MMDetection's: each counts its centerness target,
+    /// divided by their sum).
     pub box_loss_weighting: BoxLossWeighting,
     /// Decay of a moving average of the weights, kept during training and deployed instead of
     /// the last weights (as YOLOv5 and timm do); 0 = off. On the default benchmark 0.999 lost
@@ -562,7 +562,7 @@ impl Default for DetectorConfig {
             focal_alpha: 0.25,
             focal_gamma: 2.0,
             center_sampling_radius: 1.5,
-            box_loss_weighting: BoxLossWeighting::Centerness,
+            box_loss_weighting: BoxLossWeighting::Uniform,
             ema_decay: 0.0,
             regression_range_scale: 2.0,
             score_threshold: 0.05,
