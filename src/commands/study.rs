@@ -6,7 +6,9 @@ use anyhow::Result;
 
 /// Runs `aod study seeds`.
 pub fn seeds(global: &GlobalArgs, args: &SeedsArgs) -> Result<()> {
-    let cfg = super::load_config(global)?;
+    // The run's own config: the seeds share its folder, and `--seed` only moves the first seed.
+    let cfg = crate::config::ExperimentConfig::load(&global.config)?;
+    let first = global.seed.unwrap_or(cfg.seed);
     let dir = study_dir(&cfg, args.out.as_deref());
     if let Some(seed) = args.one {
         // One seed, as the study's child process makes it (its config is the study's).
@@ -14,7 +16,7 @@ pub fn seeds(global: &GlobalArgs, args: &SeedsArgs) -> Result<()> {
         return Ok(());
     }
     let opts = SeedOptions {
-        seeds: (0..args.seeds as u64).map(|i| cfg.seed + i).collect(),
+        seeds: (0..args.seeds as u64).map(|i| first + i).collect(),
         jobs: args.jobs.unwrap_or_else(rayon::current_num_threads).max(1),
         reseed_detector: args.reseed_detector,
         out: args.out.clone(),
