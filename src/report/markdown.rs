@@ -3,6 +3,7 @@
 
 use super::paper;
 use crate::eval::EvalResults;
+use crate::study::summary::SeedSummary;
 use crate::study::{StudyRow, StudyTable};
 use serde_json::Value;
 use std::fmt::Write;
@@ -100,6 +101,50 @@ pub fn policies_table(results: &EvalResults) -> String {
         }
     }
     table(&header, &rows)
+}
+
+/// Table II over seeds: per policy the mean test mAP@0.5 over the study's seeds, its 95%
+/// bootstrap interval, the mean gap closed, and the paper's CARLA-AOD FCOS figure beside it;
+/// then one line per compared pair saying whether the seeds resolve its order.
+pub fn seed_policies_table(s: &SeedSummary) -> String {
+    let paper_original = paper::table_ii("original").expect("Table II has an Original column");
+    let header: Vec<String> = ["policy", "mean mAP@0.5", "95% CI", "gap closed", "paper mAP@0.5", "paper vs original"]
+        .map(String::from)
+        .to_vec();
+    let mut rows = Vec::new();
+    for name in &s.order {
+        let Some(p) = s.policies.get(name) else { continue };
+        let label = match paper_name(name) {
+            Some(c) if !c.eq_ignore_ascii_case(name) => format!("{name} ({c})"),
+            _ => name.clone(),
+        };
+        let paper_map = paper::table_ii(name);
+        rows.push(vec![
+            label,
+            format!("{:.3}", p.mean),
+            format!("{:.3} to {:.3}", p.mean_ci.lo, p.mean_ci.hi),
+            s.mean_gap_closed.get(name).copied().flatten().map_or("–".into(), |g| format!("{g:.3}")),
+            paper_map.map_or("–".into(), |m| format!("{m:.3}")),
+            paper_map.map_or("–".into(), |m| signed(m - paper_original)),
+        ]);
+    }
+    let mut out = table(&header, &rows);
+    out.push('\n');
+    for c in &s.comparisons {
+        let p = &c.probability_of_improvement;
+        let _ = writeln!(
+            out,
+            "- {} vs {}: P(X > Y) = {:.2} (95% CI {:.2} to {:.2}), difference of means {:+.3}: {}.",
+            c.x,
+            c.y,
+            p.point,
+            p.lo,
+            p.hi,
+            c.mean_difference.point,
+            if c.verdict == "not resolved" { "not resolved by these seeds".to_string() } else { c.verdict.clone() }
+        );
+    }
+    out
 }
 
 /// The speed section (Table III): the deployed loop of every timed policy per thread count,

@@ -347,6 +347,22 @@ fn render(
     };
 
     let _ = writeln!(md, "## Policies (Table II)\n");
+    if let Some(s) = extra.seeds {
+        let _ = writeln!(
+            md,
+            "Over the {} seeds of the seed study (`{}`, `{MAKE_SEEDS}`; the seed study below has its \
+             details). An order between two policies is claimed only where the interval of P(X > Y) \
+             excludes 1/2.\n",
+            s.seeds.len(),
+            seed_study::SUMMARY_FILE
+        );
+        md.push_str(&markdown::seed_policies_table(s));
+        let _ = writeln!(
+            md,
+            "\n### This run (seed {})\n",
+            results.made_by.as_ref().map_or("?".to_string(), |m| m.seed.to_string())
+        );
+    }
     md.push_str(&markdown::policies_table(results));
     md.push_str(
         "\nmAP@0.5 is that of the set of final images, one per start image; _vs original_ is the gain over \

@@ -398,6 +398,17 @@ fn a_seed_study_gets_its_section_and_figure() {
     let summary: SeedSummary = serde_json::from_value(seed_summary()).unwrap();
     assert!(md.contains(&summary.markdown()), "{md}");
     assert!(md.contains("| dqn | 0.7100 | 0.7000 to 0.7200 |"), "{md}");
+    // Table II is the study's: its means and intervals come first, the one run under them.
+    let table_ii = &md[md.find("## Policies (Table II)").unwrap()..md.find("## Seed study").unwrap()];
+    let (over_seeds, this_run) = table_ii.split_at(table_ii.find("### This run").expect("the one run's heading"));
+    assert!(over_seeds.contains("Over the 3 seeds of the seed study"), "{table_ii}");
+    assert!(over_seeds.contains("| dqn (Ours) | 0.710 | 0.700 to 0.720 | 0.400 | 0.873 |"), "{table_ii}");
+    assert!(
+        over_seeds
+            .contains("- dqn vs dccl: P(X > Y) = 1.00 (95% CI 1.00 to 1.00), difference of means +0.193: dqn > dccl.")
+    );
+    assert!(over_seeds.contains("- dccl vs original: P(X > Y) = 0.67 (95% CI 0.33 to 1.00), difference of means +0.017: not resolved by these seeds."));
+    assert!(this_run.contains("| policy | mAP@0.5 | vs original |"), "{this_run}");
     assert!(md.contains("| dqn vs dccl | 1.000 |") && md.contains("| not resolved |"), "{md}");
     let table_at = md.find("| dqn vs dccl").unwrap();
     let figure_at = md.find(&format!("]({FIGURES_DIR}/{SEED_FIGURE})")).unwrap();
