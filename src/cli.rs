@@ -118,8 +118,9 @@ pub struct EvalArgs {
     /// `dqn.max_steps` (the step cap T the policies trained with).
     #[arg(long, value_parser = at_least_one)]
     pub max_steps: Option<usize>,
-    /// Policies to evaluate, comma-separated (original, random, best-fixed-view, greedy, oracle,
-    /// dccl, bc, dqn); default: all of them, and every trained one must have finished training.
+    /// Policies to evaluate, comma-separated (original, random, best-fixed-view,
+    /// best-fixed-sequence, greedy, oracle, dccl, bc, dqn); default: all of them, and every
+    /// trained one must have finished training.
     #[arg(long, value_delimiter = ',')]
     pub policy: Option<Vec<String>>,
     /// Evaluate on another dataset of the same grid and classes (all its scenarios count as

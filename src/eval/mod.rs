@@ -7,7 +7,9 @@
 //! Everything runs over the cache: a move is a table look-up, never a detector run. The
 //! baselines: `original` (stop at once), `random` (uniform over the valid moves and stop,
 //! seeded), the controls `best-fixed-view` (walk a shortest path to the one state best on
-//! average over the training scenarios, then stop: it sees nothing) and `greedy` (DCCL's
+//! average over the training scenarios, then stop: it sees nothing), `best-fixed-sequence`
+//! (the one sequence of moves best on average over the training scenarios: it sees nothing
+//! either) and `greedy` (DCCL's
 //! `step_greedy`: one-step look-ahead on M, which reads the ground truth), `oracle` (walk a
 //! shortest path to the state with the highest M within `max_steps` moves: the per-image best
 //! view reachable within the step limit, the upper bound by per-image mAP), and the trained
@@ -133,6 +135,16 @@ pub enum Chooser<'a> {
     /// start, then stop: sees nothing (`best-fixed-view`, with the state of
     /// [`best_fixed_view`]).
     FixedView(CameraState),
+    /// A fixed sequence of moves, the same in every scenario and from every start
+    /// (`best-fixed-sequence`, with the sequence of [`best_fixed_sequence`]): each move in turn,
+    /// a move that is not valid where the camera is (the edge of the grid) skipped, then stop.
+    /// Sees nothing; `next` is each episode's position in `actions` (set by [`rollout`]).
+    FixedSequence {
+        /// The moves, none of them `stop`.
+        actions: Vec<Action>,
+        /// Per episode, the next move of `actions` to try.
+        next: Vec<usize>,
+    },
     /// DCCL's `step_greedy` ([`greedy_step`]): the valid move to the neighbour with the highest
     /// M, while it is strictly higher than M here; reads the ground truth, like the oracle.
     Greedy,
@@ -239,6 +251,91 @@ pub fn train_means(figure: &[f64], n_states: usize, train: &[usize]) -> Vec<f64>
     (0..n_states).map(|i| train.iter().map(|&k| figure[k * n_states + i]).sum::<f64>() / train.len() as f64).collect()
 }
 
+/// `seq`'s next move from `s` for an episode at position `next` of it: the first move from
+/// there that is valid at `s` (moves that are not, at the edge of the grid, are skipped and
+/// `next` passes them), or `Stop` when none is left.
+pub fn sequence_step(grid: &ViewGrid, s: CameraState, seq: &[Action], next: &mut usize) -> Action {
+    while let Some(&a) = seq.get(*next) {
+        *next += 1;
+        if a != Action::Stop && grid.step(s, a).is_some() {
+            return a;
+        }
+    }
+    Action::Stop
+}
+
+/// Where `seq` ([`sequence_step`]'s reading: a move not valid where the camera is is skipped)
+/// takes the camera from `start`.
+pub fn follow_sequence(grid: &ViewGrid, start: CameraState, seq: &[Action]) -> CameraState {
+    seq.iter().fold(start, |s, &a| if a == Action::Stop { s } else { grid.step(s, a).unwrap_or(s) })
+}
+
+/// The beam width of [`best_fixed_sequence`]'s search.
+pub const SEQUENCE_BEAM: usize = 64;
+
+/// `best-fixed-sequence`'s moves: the sequence of at most `max_steps` moves ([`follow_sequence`]'s
+/// reading) whose final images, from every state of every scenario at cache positions `train`,
+/// have the best mean `figure` (one value per cache record, as [`best_fixed_view`]'s), found by
+/// a beam search of width `beam` over the six moves; with that mean. The empty sequence (stop
+/// at once) is a candidate. Ties: the shorter sequence, then the one found first (the moves in
+/// [`Action::ALL`] order). Candidates that end every start where another already does are one
+/// candidate. `None` when `train` is empty. As for [`best_fixed_view`], pass the training
+/// scenarios only.
+pub fn best_fixed_sequence(
+    grid: &ViewGrid,
+    figure: &[f64],
+    train: &[usize],
+    max_steps: usize,
+    beam: usize,
+) -> Option<(Vec<Action>, f64)> {
+    if train.is_empty() {
+        return None;
+    }
+    let n = grid.len();
+    let starts: Vec<(usize, CameraState)> = train.iter().flat_map(|&k| grid.states().map(move |s| (k, s))).collect();
+    let score = |finals: &[CameraState]| -> f64 {
+        let sum: f64 =
+            starts.iter().zip(finals).map(|(&(k, _), &f)| figure[k * n + grid.index_of(f).expect("on the grid")]).sum();
+        sum / starts.len() as f64
+    };
+    // Where a candidate ends every start, as flat indices: two candidates with the same are one.
+    let key = |finals: &[CameraState]| -> Vec<u32> {
+        finals.iter().map(|&f| grid.index_of(f).expect("on the grid") as u32).collect()
+    };
+    let first: Vec<CameraState> = starts.iter().map(|&(_, s)| s).collect();
+    let mut best = (Vec::new(), score(&first));
+    let mut seen: std::collections::HashSet<Vec<u32>> = std::collections::HashSet::from([key(&first)]);
+    let mut frontier = vec![(Vec::<Action>::new(), first, best.1)];
+    for _ in 0..max_steps {
+        let mut next = Vec::new();
+        for (seq, finals, _) in &frontier {
+            for a in Action::ALL.into_iter().filter(|&a| a != Action::Stop) {
+                let moved: Vec<CameraState> = finals.iter().map(|&s| grid.step(s, a).unwrap_or(s)).collect();
+                if !seen.insert(key(&moved)) {
+                    continue;
+                }
+                let v = score(&moved);
+                let mut seq = seq.clone();
+                seq.push(a);
+                next.push((seq, moved, v));
+            }
+        }
+        // Best first; equal scores keep the order they were found in (stable sort).
+        next.sort_by(|x, y| y.2.total_cmp(&x.2));
+        next.truncate(beam);
+        if let Some((seq, _, v)) = next.first()
+            && *v > best.1
+        {
+            best = (seq.clone(), *v);
+        }
+        if next.is_empty() {
+            break;
+        }
+        frontier = next;
+    }
+    Some(best)
+}
+
 /// DCCL's `step_greedy`, one step of look-ahead: from `s`, the valid move whose image has the
 /// highest M (`m`: the scenario's M, one value per state; ties: the first in [`Action::ALL`]
 /// order), taken only when that is strictly higher than M at `s`; else `Stop` (a local
@@ -286,6 +383,9 @@ pub fn rollout(world: &EvalWorld, scenarios: &[usize], chooser: &mut Chooser, ma
             })
             .collect();
     }
+    if let Chooser::FixedSequence { next, .. } = chooser {
+        *next = vec![0; episodes.len()];
+    }
     for _ in 0..max_steps {
         let active: Vec<usize> =
             (0..episodes.len()).filter(|&e| episodes[e].actions.last() != Some(&Action::Stop)).collect();
@@ -304,6 +404,9 @@ pub fn rollout(world: &EvalWorld, scenarios: &[usize], chooser: &mut Chooser, ma
                 })
                 .collect(),
             Chooser::FixedView(target) => active.iter().map(|&e| toward(g, state_of(&episodes[e]), *target)).collect(),
+            Chooser::FixedSequence { actions, next } => {
+                active.iter().map(|&e| sequence_step(g, state_of(&episodes[e]), actions, &mut next[e])).collect()
+            }
             Chooser::Greedy => active
                 .iter()
                 .map(|&e| {
@@ -578,6 +681,56 @@ mod tests {
         let w = EvalWorld { grid: &grid, gts: &gts, dets: &dets, matrix: &m, n_classes: 1 };
         assert_eq!(best_fixed_view(&w.image_metric(ImageMetric::Map50), 4, &[0]), Some((0, 1.0)));
         assert_eq!(best_fixed_view(&w.image_metric(ImageMetric::Map50To95), 4, &[0]), Some((3, 1.0)));
+    }
+
+    #[test]
+    fn best_fixed_sequence_finds_the_moves_best_on_average_over_the_training_scenarios() {
+        // 5 longitudes in a row (no wrap) x 1 latitude x 3 distances: flat index = lon * 3 + scale.
+        // Training scenario 0 scores only the closest distance (scale 0); test scenario 1 only
+        // the farthest, and must not count.
+        let train: Vec<f64> = (0..15).map(|i| if i % 3 == 0 { 1.0 } else { 0.0 }).collect();
+        let test: Vec<f64> = (0..15).map(|i| if i % 3 == 2 { 1.0 } else { 0.0 }).collect();
+        let (grid, ..) = m_world(5, false, 3, [train.clone(), test].concat());
+        let figure = [train, vec![0.0; 15]].concat();
+        // Two `forward`s bring every start to scale 0 (the first is skipped where it already is);
+        // three would tie, and the shorter wins.
+        assert_eq!(best_fixed_sequence(&grid, &figure, &[0], 10, 64), Some((vec![Action::Forward; 2], 1.0)));
+        // One move allowed: one `forward`, which brings the starts at scales 0 and 1 there.
+        let (one, mean) = best_fixed_sequence(&grid, &figure, &[0], 1, 64).unwrap();
+        assert_eq!(one, [Action::Forward]);
+        assert!((mean - 2.0 / 3.0).abs() < 1e-12);
+        // Scored on the test scenario instead, it would go the other way.
+        let test_only = [vec![0.0; 15], (0..15).map(|i| if i % 3 == 2 { 1.0 } else { 0.0 }).collect()].concat();
+        assert_eq!(best_fixed_sequence(&grid, &test_only, &[1], 10, 64).unwrap().0, [Action::Backward; 2]);
+        // Nothing gains on a flat figure: stop at once (the empty sequence wins every tie).
+        assert_eq!(best_fixed_sequence(&grid, &[0.5; 30], &[0, 1], 10, 64), Some((Vec::new(), 0.5)));
+        assert_eq!(best_fixed_sequence(&grid, &figure, &[], 10, 64), None);
+    }
+
+    #[test]
+    fn a_fixed_sequence_skips_the_moves_the_grid_does_not_allow_and_stops_after_the_last() {
+        let (grid, gts, dets, m) = m_world(5, false, 3, vec![0.0; 15]);
+        let w = EvalWorld { grid: &grid, gts: &gts, dets: &dets, matrix: &m, n_classes: 1 };
+        let seq = vec![Action::Forward, Action::Forward, Action::Right];
+        let eps = rollout(&w, &[0], &mut Chooser::FixedSequence { actions: seq.clone(), next: Vec::new() }, 10);
+        assert_eq!(eps.len(), 15);
+        for e in &eps {
+            let start = grid.state_at(e.start_record).unwrap();
+            let end = replay(&grid, e);
+            assert_eq!(end, follow_sequence(&grid, start, &seq), "from {start}");
+            assert_eq!(end.scale_idx, 0, "both forwards are taken where they can be");
+            assert_eq!(end.lon_idx, (start.lon_idx + 1).min(4), "right, unless at the last longitude");
+            assert_eq!(e.actions.last(), Some(&Action::Stop));
+        }
+        // From the closest view at the last longitude nothing is valid: stop at once.
+        let e = &eps[grid.index_of(CameraState::new(4, 0, 0)).unwrap()];
+        assert_eq!(e.actions, [Action::Stop]);
+        // From the farthest at longitude 0 every move is taken.
+        let e = &eps[grid.index_of(CameraState::new(0, 0, 2)).unwrap()];
+        assert_eq!(e.actions, [Action::Forward, Action::Forward, Action::Right, Action::Stop]);
+        // The step cap cuts the sequence.
+        let cut = rollout(&w, &[0], &mut Chooser::FixedSequence { actions: seq, next: Vec::new() }, 1);
+        assert!(cut.iter().all(|e| e.moves() <= 1));
     }
 
     #[test]

@@ -6,7 +6,7 @@
 use super::PolicyResult;
 use super::speed::SpeedReport;
 use crate::artifacts::MAKE_EVAL;
-use crate::grid::CameraState;
+use crate::grid::{Action, CameraState};
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -73,6 +73,28 @@ pub struct Controls {
     /// `best-fixed-view`'s state.
     #[serde(rename = "best-fixed-view", default, skip_serializing_if = "Option::is_none")]
     pub best_fixed_view: Option<FixedView>,
+    /// `best-fixed-sequence`'s moves.
+    #[serde(rename = "best-fixed-sequence", default, skip_serializing_if = "Option::is_none")]
+    pub best_fixed_sequence: Option<FixedSequence>,
+}
+
+/// The one sequence of moves `best-fixed-sequence` makes (`controls.best-fixed-sequence`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FixedSequence {
+    /// The moves, in order (a move not valid where the camera is is skipped); empty: stop at once.
+    pub actions: Vec<Action>,
+    /// The per-image figure it was chosen by (`environment.metric`'s label).
+    pub metric: String,
+    /// That figure's mean over the final images from every state of the training scenarios.
+    pub train_mean: f64,
+    /// The beam width of the search that chose it.
+    pub beam_width: usize,
+    /// The longest sequence searched (the step cap).
+    pub max_steps: usize,
+    /// The dataset whose training scenarios were averaged over.
+    pub dataset: PathBuf,
+    /// Those training scenarios (the split's `train` list; never `test`).
+    pub train_scenarios: Vec<String>,
 }
 
 /// The one state `best-fixed-view` walks to (`controls.best-fixed-view`).
@@ -210,15 +232,32 @@ impl EvalResults {
 
     /// What the controls chose, one line each, as `aod eval` prints them.
     pub fn control_lines(&self) -> Vec<String> {
-        let Some(v) = &self.controls.best_fixed_view else {
-            return Vec::new();
-        };
+        let mut lines = Vec::new();
+        if let Some(v) = &self.controls.best_fixed_view {
+            lines.push(Self::fixed_view_line(v));
+        }
+        if let Some(q) = &self.controls.best_fixed_sequence {
+            let moves: Vec<String> = q.actions.iter().map(Action::to_string).collect();
+            lines.push(format!(
+                "best-fixed-sequence: {} (beam {}, at most {} moves), train mean {} {:.4} over {} scenarios",
+                if moves.is_empty() { "stop at once".to_string() } else { moves.join(" ") },
+                q.beam_width,
+                q.max_steps,
+                q.metric,
+                q.train_mean,
+                q.train_scenarios.len()
+            ));
+        }
+        lines
+    }
+
+    fn fixed_view_line(v: &FixedView) -> String {
         let tie = if v.tied_states > 1 {
             format!(", tied with {} more states (the lowest index taken)", v.tied_states - 1)
         } else {
             String::new()
         };
-        vec![format!(
+        format!(
             "best-fixed-view: state {} (longitude {} deg, latitude {} deg, {} m), train mean {} {:.4} over {} scenarios{tie}",
             v.state,
             v.pose.longitude_deg,
@@ -227,7 +266,7 @@ impl EvalResults {
             v.metric,
             v.train_mean,
             v.train_scenarios.len()
-        )]
+        )
     }
 
     /// One line per timed run of the deployed loop, as `aod eval` prints them.

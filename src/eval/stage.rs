@@ -4,11 +4,11 @@
 //! written last.
 
 use super::episodes::{EpisodeLog, log_episode};
-use super::results::{Controls, EvalResults, FixedView, PolicySpeed, Pose};
+use super::results::{Controls, EvalResults, FixedSequence, FixedView, PolicySpeed, Pose};
 use super::speed::{deployed_speed, speed_starts};
 use super::{
-    Chooser, PolicyResult, WorldData, best_fixed_view, fill_gap_closed, q_values_along, random_chooser, rollout, score,
-    train_means,
+    Chooser, PolicyResult, SEQUENCE_BEAM, WorldData, best_fixed_sequence, best_fixed_view, fill_gap_closed,
+    q_values_along, random_chooser, rollout, score, train_means,
 };
 use crate::artifacts::{CacheFiles, EvalFiles, MAKE_CACHE, MAKE_DATASET, TrainedPolicy};
 use crate::cache::{CacheOutcome, FeatureCache, dataset_checksum, ensure_cache};
@@ -27,9 +27,10 @@ use anyhow::{Context, Result, bail};
 use std::collections::HashMap;
 use std::path::PathBuf;
 
-/// The baselines, always available: the detector alone, chance, the two controls (a fixed view
-/// that sees nothing, and a one-step look-ahead that reads the ground truth) and the oracle.
-pub const BASELINES: [&str; 5] = ["original", "random", "best-fixed-view", "greedy", "oracle"];
+/// The baselines, always available: the detector alone, chance, the three controls (a fixed view
+/// and a fixed sequence of moves, which see nothing, and a one-step look-ahead that reads the
+/// ground truth) and the oracle.
+pub const BASELINES: [&str; 6] = ["original", "random", "best-fixed-view", "best-fixed-sequence", "greedy", "oracle"];
 
 /// What to evaluate and where (the flags of `aod eval`).
 #[derive(Debug, Clone, PartialEq)]
@@ -202,12 +203,14 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         bail!("{} has no {split} scenarios to evaluate on", ds_dir.display());
     }
     let world = data.world(grid, ds.categories.len());
-    // `best-fixed-view`'s state, learnt on the run's training scenarios.
-    let fixed_view = if names.iter().any(|n| n == "best-fixed-view") {
+    // The blind controls' view and moves, learnt on the run's training scenarios.
+    let wanted = |c: &str| names.iter().any(|n| n == c);
+    let controls = if wanted("best-fixed-view") || wanted("best-fixed-sequence") {
         let own_data = opts.dataset.is_none().then_some((&ds, &cache, &data));
-        Some(pick_fixed_view(cfg, &det, own_data, grid, quiet)?)
+        let want = (wanted("best-fixed-view"), wanted("best-fixed-sequence"));
+        pick_controls(cfg, &det, own_data, grid, want, opts.max_steps, quiet)?
     } else {
-        None
+        Controls::default()
     };
     // The cache records of the evaluated scenarios: every image an episode can visit.
     let records: Vec<usize> = scenarios.iter().flat_map(|&k| k * n..(k + 1) * n).collect();
@@ -242,7 +245,13 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         let mut chooser = match (name.as_str(), &embeddings) {
             ("original", _) => Chooser::Original,
             ("random", _) => random_chooser(mix_seed(&[cfg.seed, RANDOM_POLICY])),
-            ("best-fixed-view", _) => Chooser::FixedView(fixed_view.as_ref().expect("picked above").state),
+            ("best-fixed-view", _) => {
+                Chooser::FixedView(controls.best_fixed_view.as_ref().expect("picked above").state)
+            }
+            ("best-fixed-sequence", _) => Chooser::FixedSequence {
+                actions: controls.best_fixed_sequence.as_ref().expect("picked above").actions.clone(),
+                next: Vec::new(),
+            },
             ("greedy", _) => Chooser::Greedy,
             ("oracle", _) => Chooser::Oracle,
             (other, Some(embeddings)) => {
@@ -292,7 +301,7 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         order: rows.iter().map(|(n, _)| n.clone()).collect(),
         policies: rows.into_iter().collect(),
         speed,
-        controls: Controls { best_fixed_view: fixed_view },
+        controls,
         made_by: Some(super::results::MadeBy::new(cfg)),
     };
     let log = EpisodeLog {
@@ -323,19 +332,24 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     Ok(EvalOutput { results, path, cache: built, recorded })
 }
 
-/// `best-fixed-view`'s state: the one with the best mean `cfg.environment.metric` (the figure
-/// the policies' environment scores an image by: mAP@0.5 ties at 1.0 on many training views)
-/// over the run's training scenarios (the split's `train` list; never `test` or `val`), from
-/// the run's own cache (its detections, so `aod eval` still reads only the main cache).
-/// `own`: the dataset, cache and data evaluated on when they are the run's own; `None` under
-/// `--dataset`, when the run's own are loaded here and must have the evaluated `grid`.
-fn pick_fixed_view(
+/// The blind controls, each learnt by the mean `cfg.environment.metric` (the figure the
+/// policies' environment scores an image by: mAP@0.5 ties at 1.0 on many training views) over
+/// the run's training scenarios (the split's `train` list; never `test` or `val`), from the
+/// run's own cache (its detections, so `aod eval` still reads only the main cache):
+/// `best-fixed-view`'s state (`want.0`), the one with the best mean, and `best-fixed-sequence`'s
+/// moves (`want.1`), the sequence of at most `max_steps` moves whose final images have the best
+/// mean ([`best_fixed_sequence`], beam [`SEQUENCE_BEAM`]). `own`: the dataset, cache and data
+/// evaluated on when they are the run's own; `None` under `--dataset`, when the run's own are
+/// loaded here and must have the evaluated `grid`.
+fn pick_controls(
     cfg: &ExperimentConfig,
     det: &TrainedDetector,
     own: Option<(&Dataset, &FeatureCache, &WorldData)>,
     grid: &ViewGrid,
+    want: (bool, bool),
+    max_steps: usize,
     quiet: bool,
-) -> Result<FixedView> {
+) -> Result<Controls> {
     let loaded;
     let (ds, cache, data) = match own {
         Some(own) => own,
@@ -357,31 +371,50 @@ fn pick_fixed_view(
     };
     if ds.grid != *grid {
         bail!(
-            "`best-fixed-view` picks its view on the training scenarios of {}, whose grid is not the evaluated one",
+            "the blind controls are chosen on the training scenarios of {}, whose grid is not the evaluated one",
             ds.root.display()
         );
     }
-    require_scenarios(&ds.split, &ds.root, &[SplitList::Train], "`best-fixed-view` picks its view")?;
+    require_scenarios(&ds.split, &ds.root, &[SplitList::Train], "the blind controls are chosen")?;
     // Cache positions of the training scenarios (the cache's order is the dataset's, checked).
     let train: Vec<usize> =
         (0..cache.header.scenarios.len()).filter(|&k| ds.split.train.contains(&cache.header.scenarios[k])).collect();
     let metric = cfg.environment.metric;
     let figure = data.world(grid, ds.categories.len()).image_metric(metric);
-    let Some((index, train_mean)) = best_fixed_view(&figure, grid.len(), &train) else {
+    if train.is_empty() {
         bail!("{}: no scenario of the `train` list is in the cache {}", ds.root.display(), cache.dir.display());
-    };
-    let state = grid.state_at(index).expect("on the grid");
-    let (longitude_deg, latitude_deg, distance_m) = grid.pose(state).expect("on the grid");
-    Ok(FixedView {
-        state,
-        index,
-        pose: Pose { longitude_deg, latitude_deg, distance_m },
-        metric: metric.label().into(),
-        train_mean,
-        tied_states: train_means(&figure, grid.len(), &train).iter().filter(|&&m| m == train_mean).count(),
-        dataset: ds.root.clone(),
-        train_scenarios: train.iter().map(|&k| cache.header.scenarios[k].clone()).collect(),
-    })
+    }
+    let train_scenarios: Vec<String> = train.iter().map(|&k| cache.header.scenarios[k].clone()).collect();
+    let mut controls = Controls::default();
+    if want.0 {
+        let (index, train_mean) = best_fixed_view(&figure, grid.len(), &train).expect("train is not empty");
+        let state = grid.state_at(index).expect("on the grid");
+        let (longitude_deg, latitude_deg, distance_m) = grid.pose(state).expect("on the grid");
+        controls.best_fixed_view = Some(FixedView {
+            state,
+            index,
+            pose: Pose { longitude_deg, latitude_deg, distance_m },
+            metric: metric.label().into(),
+            train_mean,
+            tied_states: train_means(&figure, grid.len(), &train).iter().filter(|&&m| m == train_mean).count(),
+            dataset: ds.root.clone(),
+            train_scenarios: train_scenarios.clone(),
+        });
+    }
+    if want.1 {
+        let (actions, train_mean) =
+            best_fixed_sequence(grid, &figure, &train, max_steps, SEQUENCE_BEAM).expect("train is not empty");
+        controls.best_fixed_sequence = Some(FixedSequence {
+            actions,
+            metric: metric.label().into(),
+            train_mean,
+            beam_width: SEQUENCE_BEAM,
+            max_steps,
+            dataset: ds.root.clone(),
+            train_scenarios,
+        });
+    }
+    Ok(controls)
 }
 
 /// Every policy name: the baselines, then the trained policies in table order.

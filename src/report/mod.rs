@@ -369,7 +369,9 @@ fn render(
          stopping at once; _gap closed_ is (policy − original) / (oracle − original); _better / same / worse_ \
          are the shares of episodes whose final image has a higher, equal or lower per-image mAP than the \
          start image. `random` (uniform valid moves), the controls `best-fixed-view` (a walk that sees \
-         nothing, to the one view best on average over the training scenes) and `greedy` (one-step \
+         nothing, to the one view best on average over the training scenes), `best-fixed-sequence` (the \
+         one sequence of moves best on average over the training scenes; it sees nothing either) and \
+         `greedy` (one-step \
          look-ahead on M, DCCL's `step_greedy`), and `oracle` (a shortest walk to the per-image best \
          view within the step cap, by M) are our baselines; the paper has none of them. The oracle \
          maximises each image's mAP, not the set's, so gap closed can exceed 1.\n",

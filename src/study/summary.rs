@@ -14,12 +14,13 @@ pub const RESAMPLES: usize = crate::stats::DEFAULT_REPS;
 
 /// The pairs (X, Y) whose P(X > Y) the summary reports, in order; a pair with a policy no seed
 /// evaluated is left out.
-pub const PAIRS: [(&str, &str); 6] = [
+pub const PAIRS: [(&str, &str); 7] = [
     ("dqn", "dccl"),
     ("dqn", "bc"),
     ("bc", "dccl"),
     ("bc", "original"),
     ("dqn", "best-fixed-view"),
+    ("dqn", "best-fixed-sequence"),
     ("dccl", "original"),
 ];
 
@@ -58,7 +59,8 @@ pub struct SeedSummary {
 }
 
 /// The table's policy order: the baselines and controls, then the trained policies.
-const ORDER: [&str; 8] = ["original", "random", "best-fixed-view", "greedy", "oracle", "dccl", "bc", "dqn"];
+const ORDER: [&str; 9] =
+    ["original", "random", "best-fixed-view", "best-fixed-sequence", "greedy", "oracle", "dccl", "bc", "dqn"];
 
 /// Summarises `seeds`' figures, every bootstrap seeded from `seed`.
 pub fn summarise(seeds: &[SeedFile], seed: u64) -> SeedSummary {

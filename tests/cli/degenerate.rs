@@ -127,7 +127,7 @@ fn every_command_on_an_empty_split_fails_cleanly_or_works() {
         "make it with `aod train --stage dccl`",
         "policy `dqn` has no finished checkpoint",
         "make it with `aod train --stage dqn`",
-        "--policy original,random,best-fixed-view,greedy,oracle,bc",
+        "--policy original,random,best-fixed-view,best-fixed-sequence,greedy,oracle,bc",
     ]);
 
     // Every scenario in `test`, none in `train`.

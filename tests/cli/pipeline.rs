@@ -47,7 +47,9 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     let td = TestDir::new();
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
     assert!(out.contains("run: 10 stages (10 run, 0 up to date)"), "{out}");
-    for policy in ["original", "random", "best-fixed-view", "greedy", "oracle", "dccl", "bc", "dqn"] {
+    for policy in
+        ["original", "random", "best-fixed-view", "best-fixed-sequence", "greedy", "oracle", "dccl", "bc", "dqn"]
+    {
         assert!(out.lines().any(|l| l.starts_with(policy)), "the table lacks {policy}:\n{out}");
     }
     for f in [
@@ -215,7 +217,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
         "policy `dqn` has no finished checkpoint",
         "not finished",
         "aod train --stage dqn",
-        "--policy original,random,best-fixed-view,greedy,oracle,dccl,bc",
+        "--policy original,random,best-fixed-view,best-fixed-sequence,greedy,oracle,dccl,bc",
     ]);
     assert!(!td.join("eval-killed/results.json").exists());
     let out = td
@@ -288,7 +290,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     assert!(out.contains("| dqn vs dccl |") && out.contains("| bc vs original |"), "{out}");
     let summary = json(&td, "runs/smoke/seeds/summary.json");
     assert_eq!(summary["seeds"], json!([0]));
-    for p in ["original", "random", "best-fixed-view", "greedy", "oracle", "dccl", "bc", "dqn"] {
+    for p in ["original", "random", "best-fixed-view", "best-fixed-sequence", "greedy", "oracle", "dccl", "bc", "dqn"] {
         assert_eq!(summary["policies"][p]["per_seed"].as_array().map(Vec::len), Some(1), "{p}: {summary}");
     }
     let seed0 = json(&td, "runs/smoke/seeds/seed-0/seed.json");

@@ -82,7 +82,10 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     assert_eq!(r["max_steps"], 10);
     assert_eq!(r["split"], "test");
     let order: Vec<&str> = r["order"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
-    assert_eq!(order, ["original", "random", "best-fixed-view", "greedy", "oracle", "dccl", "bc", "dqn"]);
+    assert_eq!(
+        order,
+        ["original", "random", "best-fixed-view", "best-fixed-sequence", "greedy", "oracle", "dccl", "bc", "dqn"]
+    );
     let speed: Vec<(&str, u64)> = r["speed"]
         .as_array()
         .unwrap()
