@@ -14,14 +14,17 @@ pub const RESAMPLES: usize = crate::stats::DEFAULT_REPS;
 
 /// The pairs (X, Y) whose P(X > Y) the summary reports, in order; a pair with a policy no seed
 /// evaluated is left out.
-pub const PAIRS: [(&str, &str); 7] = [
+pub const PAIRS: [(&str, &str); 9] = [
     ("dqn", "dccl"),
     ("dqn", "bc"),
     ("bc", "dccl"),
     ("bc", "original"),
+    ("dccl", "original"),
+    // Perception gain: each learned policy against the blind controls (which see nothing).
     ("dqn", "best-fixed-view"),
     ("dqn", "best-fixed-sequence"),
-    ("dccl", "original"),
+    ("bc", "best-fixed-sequence"),
+    ("dccl", "best-fixed-sequence"),
 ];
 
 /// One pair's comparison.
