@@ -66,6 +66,10 @@ impl MadeBy {
     }
 }
 
+/// The controls that see nothing: a policy's gain over the stronger of them is what it gains
+/// by reading its inputs (its perception gain).
+pub const BLIND_CONTROLS: [&str; 2] = ["best-fixed-view", "best-fixed-sequence"];
+
 /// `controls`: what the control policies chose, so a reader sees it; a control not evaluated
 /// is left out.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -251,6 +255,35 @@ impl EvalResults {
         lines
     }
 
+    /// The strongest blind control evaluated (`best-fixed-view` or `best-fixed-sequence`, the
+    /// higher mAP@0.5 on this split: the harder comparison for a policy), with its mAP@0.5,
+    /// and every trained policy's perception gain over it (its mAP@0.5 minus the control's),
+    /// in table order; `None` without a blind control.
+    pub fn perception_gains(&self) -> Option<(String, f64, Vec<(String, f64)>)> {
+        let (control, map) = BLIND_CONTROLS
+            .iter()
+            .filter_map(|&c| self.policies.get(c).map(|p| (c.to_string(), p.map)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))?;
+        let gains = self
+            .ordered()
+            .into_iter()
+            .filter(|(n, _)| !super::BASELINES.contains(n))
+            .map(|(n, p)| (n.to_string(), p.map - map))
+            .collect();
+        Some((control, map, gains))
+    }
+
+    /// The perception gains as one line, as `aod eval` prints it; `None` without a blind
+    /// control or a trained policy.
+    pub fn perception_line(&self) -> Option<String> {
+        let (control, map, gains) = self.perception_gains()?;
+        if gains.is_empty() {
+            return None;
+        }
+        let each: Vec<String> = gains.iter().map(|(n, g)| format!("{n} {g:+.4}")).collect();
+        Some(format!("perception gain over the strongest blind control ({control}, {map:.4}): {}", each.join(", ")))
+    }
+
     fn fixed_view_line(v: &FixedView) -> String {
         let tie = if v.tied_states > 1 {
             format!(", tied with {} more states (the lowest index taken)", v.tied_states - 1)
@@ -290,5 +323,60 @@ impl EvalResults {
             }
         }
         lines
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with_maps(maps: &[(&str, f64)]) -> EvalResults {
+        let p = |map: f64| PolicyResult {
+            map,
+            map_per_step: vec![map; 2],
+            mean_steps: 1.0,
+            gap_closed: None,
+            improved: 0.0,
+            same: 1.0,
+            worse: 0.0,
+            steps_per_s: 1.0,
+            episodes: 1,
+        };
+        EvalResults {
+            max_steps: 1,
+            split: "test".into(),
+            dataset: PathBuf::from("d"),
+            episodes: 1,
+            policies: maps.iter().map(|&(n, m)| (n.to_string(), p(m))).collect(),
+            order: maps.iter().map(|&(n, _)| n.to_string()).collect(),
+            speed: Vec::new(),
+            controls: Controls::default(),
+            made_by: None,
+        }
+    }
+
+    #[test]
+    fn perception_gain_is_over_the_stronger_blind_control_and_only_for_trained_policies() {
+        let r = with_maps(&[
+            ("original", 0.5),
+            ("best-fixed-view", 0.60),
+            ("best-fixed-sequence", 0.65),
+            ("oracle", 0.9),
+            ("bc", 0.64),
+            ("dqn", 0.70),
+        ]);
+        let (control, map, gains) = r.perception_gains().unwrap();
+        assert_eq!((control.as_str(), map), ("best-fixed-sequence", 0.65));
+        let gains: Vec<(&str, f64)> = gains.iter().map(|(n, g)| (n.as_str(), (g * 1e6).round() / 1e6)).collect();
+        assert_eq!(gains, [("bc", -0.01), ("dqn", 0.05)]);
+        assert_eq!(
+            r.perception_line().unwrap(),
+            "perception gain over the strongest blind control (best-fixed-sequence, 0.6500): bc -0.0100, dqn +0.0500"
+        );
+        // One control is enough; none, or no trained policy, gives no line.
+        let one = with_maps(&[("best-fixed-view", 0.6), ("dqn", 0.7)]);
+        assert_eq!(one.perception_gains().unwrap().0, "best-fixed-view");
+        assert_eq!(with_maps(&[("original", 0.5), ("dqn", 0.7)]).perception_gains(), None);
+        assert_eq!(with_maps(&[("best-fixed-view", 0.6), ("oracle", 0.9)]).perception_line(), None);
     }
 }

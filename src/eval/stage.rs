@@ -92,7 +92,7 @@ impl EvalOutput {
     pub fn report(&self) -> String {
         let r = &self.results;
         let mut s = r.table();
-        for line in r.control_lines().into_iter().chain(r.speed_lines()) {
+        for line in r.control_lines().into_iter().chain(r.perception_line()).chain(r.speed_lines()) {
             s.push_str(&line);
             s.push('\n');
         }

@@ -66,11 +66,13 @@ pub fn policies_table(results: &EvalResults) -> String {
         "gap closed",
         "mean steps",
         "better / same / worse",
+        "perception gain",
         "paper mAP@0.5",
         "paper vs original",
     ]
     .map(String::from)
     .to_vec();
+    let blind = results.perception_gains();
     let mut rows = Vec::new();
     for (name, p) in results.ordered() {
         let label = match paper_name(name) {
@@ -87,6 +89,10 @@ pub fn policies_table(results: &EvalResults) -> String {
             p.gap_closed.map_or("–".into(), |g| format!("{g:.3}")),
             format!("{:.2}", p.mean_steps),
             format!("{} / {} / {}", percent(p.improved), percent(p.same), percent(p.worse)),
+            blind
+                .as_ref()
+                .and_then(|(_, _, g)| g.iter().find(|(n, _)| n == name))
+                .map_or("–".into(), |(_, g)| signed(*g)),
             paper_map.map_or("–".into(), |m| format!("{m:.3}")),
             paper_map.map_or("–".into(), |m| signed(m - paper_original)),
         ]);
@@ -94,7 +100,7 @@ pub fn policies_table(results: &EvalResults) -> String {
     for &(column, name, m) in &paper::TABLE_II_CARLA_FCOS {
         if !results.policies.contains_key(name) {
             let mut row = vec![format!("{name} ({column}): not evaluated here")];
-            row.extend(["–"; 5].map(String::from));
+            row.extend(["–"; 6].map(String::from));
             row.push(format!("{m:.3}"));
             row.push(signed(m - paper_original));
             rows.push(row);

@@ -373,7 +373,9 @@ fn render(
          one sequence of moves best on average over the training scenes; it sees nothing either) and \
          `greedy` (one-step \
          look-ahead on M, DCCL's `step_greedy`), and `oracle` (a shortest walk to the per-image best \
-         view within the step cap, by M) are our baselines; the paper has none of them. The oracle \
+         view within the step cap, by M) are our baselines; the paper has none of them. _perception gain_ is a \
+         trained policy's mAP@0.5 minus that of the stronger blind control on this split: what it gains by \
+         reading its inputs. The oracle \
          maximises each image's mAP, not the set's, so gap closed can exceed 1.\n",
     );
     let _ = writeln!(md, "\n**What differs from the paper.**\n");
