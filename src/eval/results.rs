@@ -70,6 +70,18 @@ impl MadeBy {
 /// by reading its inputs (its perception gain).
 pub const BLIND_CONTROLS: [&str; 2] = ["best-fixed-view", "best-fixed-sequence"];
 
+/// [`EvalResults::perception_gains`]: the strongest blind control, and each trained policy's
+/// gain over it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PerceptionGains {
+    /// The control's name.
+    pub control: String,
+    /// Its mAP@0.5.
+    pub map: f64,
+    /// Per trained policy, in table order: its mAP@0.5 minus the control's.
+    pub gains: Vec<(String, f64)>,
+}
+
 /// `controls`: what the control policies chose, so a reader sees it; a control not evaluated
 /// is left out.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -259,7 +271,7 @@ impl EvalResults {
     /// higher mAP@0.5 on this split: the harder comparison for a policy), with its mAP@0.5,
     /// and every trained policy's perception gain over it (its mAP@0.5 minus the control's),
     /// in table order; `None` without a blind control.
-    pub fn perception_gains(&self) -> Option<(String, f64, Vec<(String, f64)>)> {
+    pub fn perception_gains(&self) -> Option<PerceptionGains> {
         let (control, map) = BLIND_CONTROLS
             .iter()
             .filter_map(|&c| self.policies.get(c).map(|p| (c.to_string(), p.map)))
@@ -270,13 +282,13 @@ impl EvalResults {
             .filter(|(n, _)| !super::BASELINES.contains(n))
             .map(|(n, p)| (n.to_string(), p.map - map))
             .collect();
-        Some((control, map, gains))
+        Some(PerceptionGains { control, map, gains })
     }
 
     /// The perception gains as one line, as `aod eval` prints it; `None` without a blind
     /// control or a trained policy.
     pub fn perception_line(&self) -> Option<String> {
-        let (control, map, gains) = self.perception_gains()?;
+        let PerceptionGains { control, map, gains } = self.perception_gains()?;
         if gains.is_empty() {
             return None;
         }
@@ -365,7 +377,7 @@ mod tests {
             ("bc", 0.64),
             ("dqn", 0.70),
         ]);
-        let (control, map, gains) = r.perception_gains().unwrap();
+        let PerceptionGains { control, map, gains } = r.perception_gains().unwrap();
         assert_eq!((control.as_str(), map), ("best-fixed-sequence", 0.65));
         let gains: Vec<(&str, f64)> = gains.iter().map(|(n, g)| (n.as_str(), (g * 1e6).round() / 1e6)).collect();
         assert_eq!(gains, [("bc", -0.01), ("dqn", 0.05)]);
@@ -375,7 +387,7 @@ mod tests {
         );
         // One control is enough; none, or no trained policy, gives no line.
         let one = with_maps(&[("best-fixed-view", 0.6), ("dqn", 0.7)]);
-        assert_eq!(one.perception_gains().unwrap().0, "best-fixed-view");
+        assert_eq!(one.perception_gains().unwrap().control, "best-fixed-view");
         assert_eq!(with_maps(&[("original", 0.5), ("dqn", 0.7)]).perception_gains(), None);
         assert_eq!(with_maps(&[("best-fixed-view", 0.6), ("oracle", 0.9)]).perception_line(), None);
     }

@@ -91,7 +91,7 @@ pub fn policies_table(results: &EvalResults) -> String {
             format!("{} / {} / {}", percent(p.improved), percent(p.same), percent(p.worse)),
             blind
                 .as_ref()
-                .and_then(|(_, _, g)| g.iter().find(|(n, _)| n == name))
+                .and_then(|b| b.gains.iter().find(|(n, _)| n == name))
                 .map_or("–".into(), |(_, g)| signed(*g)),
             paper_map.map_or("–".into(), |m| format!("{m:.3}")),
             paper_map.map_or("–".into(), |m| signed(m - paper_original)),
