@@ -97,7 +97,7 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     // The logged episodes: 2 per test scenario and policy, each step's image on disk.
     let log: aod::eval::episodes::EpisodeLog =
         serde_json::from_slice(&std::fs::read(td.join("runs/smoke/eval/episodes.json")).unwrap()).unwrap();
-    assert_eq!(log.episodes.len(), 8 * 2);
+    assert_eq!(log.episodes.len(), 9 * 2);
     for e in &log.episodes {
         assert!(!e.steps.is_empty() && e.steps.len() <= 11);
         let trained = ["dccl", "bc", "dqn"].contains(&e.policy.as_str());
