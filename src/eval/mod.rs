@@ -264,16 +264,16 @@ pub fn sequence_step(grid: &ViewGrid, s: CameraState, seq: &[Action], next: &mut
     Action::Stop
 }
 
-/// Where `seq` ([`sequence_step`]'s reading: a move not valid where the camera is is skipped)
-/// takes the camera from `start`.
-pub fn follow_sequence(grid: &ViewGrid, start: CameraState, seq: &[Action]) -> CameraState {
-    seq.iter().fold(start, |s, &a| if a == Action::Stop { s } else { grid.step(s, a).unwrap_or(s) })
+/// Where move `a` of a fixed sequence takes the camera from `s` ([`sequence_step`]'s reading):
+/// the next state, or `s` itself where the move is not valid (it is skipped).
+pub fn move_or_stay(grid: &ViewGrid, s: CameraState, a: Action) -> CameraState {
+    if a == Action::Stop { s } else { grid.step(s, a).unwrap_or(s) }
 }
 
 /// The beam width of [`best_fixed_sequence`]'s search.
 pub const SEQUENCE_BEAM: usize = 64;
 
-/// `best-fixed-sequence`'s moves: the sequence of at most `max_steps` moves ([`follow_sequence`]'s
+/// `best-fixed-sequence`'s moves: the sequence of at most `max_steps` moves ([`move_or_stay`]'s
 /// reading) whose final images, from every state of every scenario at cache positions `train`,
 /// have the best mean `figure` (one value per cache record, as [`best_fixed_view`]'s), found by
 /// a beam search of width `beam` over the six moves; with that mean. The empty sequence (stop
@@ -310,7 +310,7 @@ pub fn best_fixed_sequence(
         let mut next = Vec::new();
         for (seq, finals, _) in &frontier {
             for a in Action::ALL.into_iter().filter(|&a| a != Action::Stop) {
-                let moved: Vec<CameraState> = finals.iter().map(|&s| grid.step(s, a).unwrap_or(s)).collect();
+                let moved: Vec<CameraState> = finals.iter().map(|&s| move_or_stay(grid, s, a)).collect();
                 if !seen.insert(key(&moved)) {
                     continue;
                 }
@@ -717,7 +717,7 @@ mod tests {
         for e in &eps {
             let start = grid.state_at(e.start_record).unwrap();
             let end = replay(&grid, e);
-            assert_eq!(end, follow_sequence(&grid, start, &seq), "from {start}");
+            assert_eq!(end, seq.iter().fold(start, |s, &a| move_or_stay(&grid, s, a)), "from {start}");
             assert_eq!(end.scale_idx, 0, "both forwards are taken where they can be");
             assert_eq!(end.lon_idx, (start.lon_idx + 1).min(4), "right, unless at the last longitude");
             assert_eq!(e.actions.last(), Some(&Action::Stop));

@@ -55,6 +55,14 @@ fn paper_name(name: &str) -> Option<&'static str> {
     paper::TABLE_II_CARLA_FCOS.iter().find(|(_, n, _)| *n == name).map(|&(c, _, _)| c)
 }
 
+/// `name` as Table II lists it: with the paper's column name where that differs.
+fn paper_label(name: &str) -> String {
+    match paper_name(name) {
+        Some(c) if !c.eq_ignore_ascii_case(name) => format!("{name} ({c})"),
+        _ => name.to_string(),
+    }
+}
+
 /// The policies table (Table II) beside the paper's CARLA-AOD FCOS row.
 pub fn policies_table(results: &EvalResults) -> String {
     let original = results.policies.get("original").map(|p| p.map);
@@ -75,11 +83,10 @@ pub fn policies_table(results: &EvalResults) -> String {
     let blind = results.perception_gains();
     let mut rows = Vec::new();
     for (name, p) in results.ordered() {
-        let label = match paper_name(name) {
-            Some(c) if !c.eq_ignore_ascii_case(name) => format!("{name} ({c})"),
-            Some(_) => name.to_string(),
-            None if name == "oracle" => "oracle (per-image best within the step limit)".to_string(),
-            None => name.to_string(),
+        let label = if name == "oracle" {
+            "oracle (per-image best within the step limit)".to_string()
+        } else {
+            paper_label(name)
         };
         let paper_map = paper::table_ii(name);
         rows.push(vec![
@@ -120,13 +127,9 @@ pub fn seed_policies_table(s: &SeedSummary) -> String {
     let mut rows = Vec::new();
     for name in &s.order {
         let Some(p) = s.policies.get(name) else { continue };
-        let label = match paper_name(name) {
-            Some(c) if !c.eq_ignore_ascii_case(name) => format!("{name} ({c})"),
-            _ => name.clone(),
-        };
         let paper_map = paper::table_ii(name);
         rows.push(vec![
-            label,
+            paper_label(name),
             format!("{:.3}", p.mean),
             format!("{:.3} to {:.3}", p.mean_ci.lo, p.mean_ci.hi),
             s.mean_gap_closed.get(name).copied().flatten().map_or("–".into(), |g| format!("{g:.3}")),
