@@ -287,6 +287,32 @@ pub enum StudyCommand {
     /// evaluated on the test split; per policy the mean, IQM and bootstrap 95% intervals, and
     /// P(X > Y) of the pairs the verdict rests on (`runs/<exp>/seeds/summary.json`, `table.md`).
     Seeds(SeedsArgs),
+    /// BC, DQN and DCCL trained on the first n training scenarios for each size n, over seeds,
+    /// on the run's frozen detector, cache and experts, each evaluated on the same test split:
+    /// test mAP, perception gain over the strongest blind control and BC's expert accuracy per
+    /// size (`runs/<exp>/scenes/summary.json`, `table.md`). Made for `configs/large.json`.
+    Scenes(ScenesArgs),
+}
+
+/// `aod study scenes`
+#[derive(Debug, Args)]
+pub struct ScenesArgs {
+    /// Training-set sizes in scenarios, comma-separated: the first n of `split.json`'s `train`.
+    #[arg(long, value_delimiter = ',', default_values_t = [11, 33, 99])]
+    pub sizes: Vec<usize>,
+    /// Number of seeds per size: the config's `seed` and the next ones (`--seed` moves the first).
+    #[arg(long, default_value_t = 3)]
+    pub seeds: usize,
+    /// Runs (a size and a seed) made at once, each in a process of its own on one thread;
+    /// default: the thread count (1: one after another in this process, on every thread).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// The study's folder; defaults to `runs/<experiment>/scenes`.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Remake every run, and replace what is at --out though aod did not make it.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `aod study seeds`

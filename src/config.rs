@@ -329,6 +329,10 @@ impl Default for AblateConfig {
 pub struct BcConfig {
     /// Passes over the training scenarios' expert steps.
     pub epochs: usize,
+    /// Expert steps per epoch: the first N of each epoch's shuffle (null, the default: all of
+    /// them). `aod study scenes` sets it to the smallest training set's count, so that every
+    /// size trains on as many samples.
+    pub epoch_samples: Option<usize>,
     /// Expert steps per optimizer step.
     pub batch_size: usize,
     /// Adam learning rate.
@@ -339,7 +343,7 @@ pub struct BcConfig {
 
 impl Default for BcConfig {
     fn default() -> Self {
-        Self { epochs: 3, batch_size: 16, learning_rate: 1e-3, weight_decay: 0.01 }
+        Self { epochs: 3, epoch_samples: None, batch_size: 16, learning_rate: 1e-3, weight_decay: 0.01 }
     }
 }
 
@@ -377,11 +381,16 @@ pub struct EnvironmentConfig {
     /// training scenarios' views where the main detector's mAP@0.5 is saturated at 1.0;
     /// `map50`: the mAP matrix M itself.
     pub metric: crate::metrics::ImageMetric,
+    /// Learn on only the first N scenarios of `split.json`'s `train` list, in its order (null,
+    /// the default: all of them): the experts behaviour cloning imitates, DQN's and DCCL's
+    /// episodes, the held-out folds and the blind controls' choice. What `aod study scenes`
+    /// varies; the detector has its own (`detector.train_scenarios`).
+    pub train_scenarios: Option<usize>,
 }
 
 impl Default for EnvironmentConfig {
     fn default() -> Self {
-        Self { metric: crate::metrics::ImageMetric::Map50To95 }
+        Self { metric: crate::metrics::ImageMetric::Map50To95, train_scenarios: None }
     }
 }
 
@@ -431,6 +440,11 @@ pub struct DatasetConfig {
     pub val_scenarios_per_kind: usize,
     /// Share of scenarios in the training split (the paper: 3:2, i.e. 0.6), stratified by kind.
     pub train_fraction: f64,
+    /// More training scenarios of each kind, rendered after the validation ones (numbered on
+    /// from them) and listed in `split.json`'s `train` after the split's own, kinds taking
+    /// turns: the larger benchmark (`configs/large.json`). The split's and the validation
+    /// scenarios stay byte for byte as without them.
+    pub extra_train_scenarios_per_kind: usize,
     /// The view grid the camera moves on.
     pub grid: ViewGrid,
     /// The renderer's settings.
@@ -445,6 +459,7 @@ impl Default for DatasetConfig {
             seed: 0,
             scenarios_per_kind: 6,
             val_scenarios_per_kind: 1,
+            extra_train_scenarios_per_kind: 0,
             train_fraction: 0.6,
             grid: ViewGrid::carla_aod(),
             render: RenderConfig::default(),
@@ -488,6 +503,10 @@ pub struct DetectorConfig {
     pub head_convs: usize,
     /// GroupNorm groups in the head (must divide `fpn_channels`).
     pub group_norm_groups: usize,
+    /// Learn on only the first N scenarios of `split.json`'s `train` list, in its order (null,
+    /// the default: all of them): `configs/large.json` keeps the detector on the paper-sized
+    /// training set while the policies learn on more.
+    pub train_scenarios: Option<usize>,
     /// Training epochs over the training scenarios' images.
     pub epochs: usize,
     /// Images per training step.
@@ -548,6 +567,7 @@ impl Default for DetectorConfig {
             fpn_channels: 64,
             head_convs: 2,
             group_norm_groups: 8,
+            train_scenarios: None,
             epochs: 20,
             batch_size: 8,
             learning_rate: 1e-3,
@@ -630,6 +650,9 @@ impl ExperimentConfig {
         self.dqn.check_learns("ablate.dqn_updates", self.ablate.dqn_updates)?;
         self.dqn.check_learns("ablate.finetune_updates", self.ablate.finetune_updates)?;
         self.heldout.validate()?;
+        if let Some(n) = self.environment.train_scenarios {
+            at_least_one("environment.train_scenarios", n)?;
+        }
         self.detector.validate()
     }
 }
@@ -703,6 +726,12 @@ impl DatasetConfig {
             self.val_scenarios_per_kind,
             0..=99 - self.scenarios_per_kind,
             "0 to 99 less `scenarios_per_kind`",
+        )?;
+        in_range(
+            "dataset.extra_train_scenarios_per_kind",
+            self.extra_train_scenarios_per_kind,
+            0..=99 - self.scenarios_per_kind - self.val_scenarios_per_kind,
+            "0 to 99 less `scenarios_per_kind` and `val_scenarios_per_kind` (scenarios are numbered 01 to 99)",
         )?;
         in_range(
             "dataset.train_fraction",
@@ -810,6 +839,9 @@ impl BcConfig {
     /// Checks the `bc` section.
     pub fn validate(&self) -> Result<(), ConfigError> {
         at_least_one("bc.epochs", self.epochs)?;
+        if let Some(n) = self.epoch_samples {
+            at_least_one("bc.epoch_samples", n)?;
+        }
         at_least_one("bc.batch_size", self.batch_size)?;
         positive("bc.learning_rate", self.learning_rate)?;
         non_negative("bc.weight_decay", self.weight_decay)
@@ -906,6 +938,9 @@ impl DetectorConfig {
                 self.group_norm_groups,
                 "a divisor of detector.fpn_channels",
             ));
+        }
+        if let Some(n) = self.train_scenarios {
+            at_least_one("detector.train_scenarios", n)?;
         }
         at_least_one("detector.epochs", self.epochs)?;
         at_least_one("detector.batch_size", self.batch_size)?;

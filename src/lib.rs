@@ -85,6 +85,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Report(args) => commands::report::run(global, args),
         Command::Study(s) => match &s.command {
             StudyCommand::Seeds(args) => commands::study::seeds(global, args),
+            StudyCommand::Scenes(args) => commands::study::scenes(global, args),
         },
         Command::Run(args) => commands::run::run(global, args),
     }

@@ -83,7 +83,7 @@ impl Kind {
             Kind::Policy => "a policy folder",
             Kind::Eval => "an eval folder",
             Kind::Report => "a report folder",
-            Kind::Study => "an ablation study folder",
+            Kind::Study => "a study folder (ablations, seeds, scenes)",
         }
     }
 

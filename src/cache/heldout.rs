@@ -176,8 +176,9 @@ pub fn train_folds(
         });
     }
 
-    // The val and test scenarios keep the main detector's entries: it never saw them either.
-    let unseen: Vec<&String> = ds.split.val.iter().chain(&ds.split.test).collect();
+    // The val and test scenarios (and training ones past `environment.train_scenarios`) keep
+    // the main detector's entries: no policy learns on them.
+    let unseen: Vec<&String> = ds.scenarios.iter().map(|s| &s.name).filter(|n| !ds.split.train.contains(n)).collect();
     let test_ids: std::collections::HashSet<u64> =
         ds.scenarios.iter().filter(|s| unseen.contains(&&s.name)).flat_map(|s| s.images.iter().map(|e| e.id)).collect();
     for name in unseen {
@@ -274,9 +275,11 @@ pub fn heldout_stage(cfg: &ExperimentConfig, resume: bool, force: bool, quiet: b
     let dir = cfg.run().heldout().dir;
     let _lock = crate::outputs::begin_output_dir(&dir, Kind::Heldout, MAKE_HELDOUT, &cfg.run(), force)?;
     let cache = super::checked_cache(cfg, 1)?;
-    let ds = Dataset::load(&cfg.dataset.dir).with_context(|| {
+    let mut ds = Dataset::load(&cfg.dataset.dir).with_context(|| {
         format!("invalid dataset {} (make it with `{}`)", cfg.dataset.dir.display(), crate::artifacts::MAKE_DATASET)
     })?;
+    let limit = cfg.environment.train_scenarios;
+    crate::dataset::split::limit_train(&mut ds.split, &ds.root, limit, "environment.train_scenarios")?;
     crate::dataset::split::require_scenarios(
         &ds.split,
         &ds.root,

@@ -1,6 +1,8 @@
-//! `aod study seeds`: the verdict over seeds ([`crate::study::seeds`]).
+//! `aod study seeds`: the verdict over seeds ([`crate::study::seeds`]); `aod study scenes`: the
+//! policies against the number of training scenes ([`crate::study::scenes`]).
 
-use crate::cli::{GlobalArgs, SeedsArgs};
+use crate::cli::{GlobalArgs, ScenesArgs, SeedsArgs};
+use crate::study::scenes::{ScenesOptions, run_scenes_study};
 use crate::study::seeds::{SeedOptions, make_seed, run_seed_study, study_dir};
 use anyhow::Result;
 
@@ -26,6 +28,31 @@ pub fn seeds(global: &GlobalArgs, args: &SeedsArgs) -> Result<()> {
     print!("{}", o.summary.markdown());
     println!(
         "study seeds: {} seeds ({} made, {} kept), {:.1} s; {}",
+        o.summary.seeds.len(),
+        o.made,
+        o.kept,
+        o.seconds,
+        o.dir.join("table.md").display()
+    );
+    Ok(())
+}
+
+/// Runs `aod study scenes`.
+pub fn scenes(global: &GlobalArgs, args: &ScenesArgs) -> Result<()> {
+    let cfg = crate::config::ExperimentConfig::load(&global.config)?;
+    let first = global.seed.unwrap_or(cfg.seed);
+    let opts = ScenesOptions {
+        sizes: args.sizes.clone(),
+        seeds: (0..args.seeds as u64).map(|i| first + i).collect(),
+        jobs: args.jobs.unwrap_or_else(rayon::current_num_threads).max(1),
+        out: args.out.clone(),
+        force: args.force,
+    };
+    let o = run_scenes_study(&cfg, &opts, global.quiet)?;
+    print!("{}", o.summary.markdown());
+    println!(
+        "study scenes: {} sizes x {} seeds ({} made, {} kept), {:.1} s; {}",
+        o.summary.sizes.len(),
         o.summary.seeds.len(),
         o.made,
         o.kept,

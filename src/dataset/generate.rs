@@ -146,7 +146,8 @@ pub fn generate_dataset(
         Claim::Ours(_) => replace,
     };
     let writer = DatasetWriter::create(out, replace, marker)?;
-    // The split's scenarios first, then the validation ones, each with its index within its kind.
+    // The split's scenarios first, then the validation ones, then the extra training ones, each
+    // with its index within its kind: adding later ones changes none of the earlier ones.
     let mut list: Vec<(String, crate::world::ScenarioKind, usize)> = carla::scenario_list(d.scenarios_per_kind)
         .into_iter()
         .enumerate()
@@ -154,6 +155,12 @@ pub fn generate_dataset(
         .collect();
     let n_split = list.len();
     list.extend(carla::validation_list(d.scenarios_per_kind, d.val_scenarios_per_kind));
+    let n_val = list.len() - n_split;
+    list.extend(carla::extra_train_list(
+        d.scenarios_per_kind,
+        d.val_scenarios_per_kind,
+        d.extra_train_scenarios_per_kind,
+    ));
     let cameras = camera_positions(&d.grid, &d.render);
 
     let pb = crate::progress::bar(list.len() as u64, "worlds", quiet);
@@ -239,8 +246,11 @@ pub fn generate_dataset(
     let named: Vec<(String, String)> =
         scenes[..n_split].iter().map(|(s, _)| (s.name.clone(), s.kind.name().to_string())).collect();
     let mut split = split_scenarios(&named, d.train_fraction, mix_seed(&[d.seed, SPLIT]));
-    split.val = scenes[n_split..].iter().map(|(s, _)| s.name.clone()).collect();
+    split.val = scenes[n_split..n_split + n_val].iter().map(|(s, _)| s.name.clone()).collect();
     split.val.sort();
+    // The extra training scenarios after the split's own, in their turn-taking order (what
+    // `detector.train_scenarios` and `environment.train_scenarios` count in).
+    split.train.extend(scenes[n_split + n_val..].iter().map(|(s, _)| s.name.clone()));
     let dir = writer.finish(&coco, &d.grid, &split)?;
     Ok(GenerateReport {
         dir,

@@ -60,6 +60,23 @@ pub fn require_scenarios(split: &SplitFile, root: &Path, lists: &[SplitList], ne
     Ok(())
 }
 
+/// Keeps only the first `limit` scenarios of `split`'s `train` list (the dataset `root`'s
+/// `split.json`, in its order; `None` keeps all), as the config `field` asks; an error naming
+/// the file, the field and the list's length when it is shorter.
+pub fn limit_train(split: &mut SplitFile, root: &Path, limit: Option<usize>, field: &str) -> anyhow::Result<()> {
+    let Some(n) = limit else { return Ok(()) };
+    if n > split.train.len() {
+        anyhow::bail!(
+            "{field} is {n}, but {} lists {} training scenarios: set it to at most {} (or null for all)",
+            root.join(SPLIT_FILE).display(),
+            split.train.len(),
+            split.train.len()
+        );
+    }
+    split.train.truncate(n);
+    Ok(())
+}
+
 /// Share of the training scenarios [`hold_out_validation`] holds out.
 pub const HELD_OUT_FRACTION: f64 = 0.2;
 
@@ -201,6 +218,18 @@ mod tests {
         let mut two = SplitFile { train: vec!["b".into(), "a".into()], val: vec![], test: vec![] };
         assert_eq!(hold_out_validation(&mut two), vec!["b".to_string()]);
         assert_eq!(two.train, vec!["a".to_string()]);
+    }
+
+    #[test]
+    fn a_training_limit_keeps_the_first_scenarios_in_the_files_order_and_names_a_bad_one() {
+        let mut s = SplitFile { train: vec!["b".into(), "a".into(), "c".into()], val: vec![], test: vec![] };
+        limit_train(&mut s, Path::new("d"), None, "x.train_scenarios").unwrap();
+        assert_eq!(s.train.len(), 3);
+        limit_train(&mut s, Path::new("d"), Some(2), "x.train_scenarios").unwrap();
+        assert_eq!(s.train, vec!["b".to_string(), "a".to_string()], "the file's order, not sorted");
+        let msg = limit_train(&mut s, Path::new("d"), Some(5), "detector.train_scenarios").unwrap_err().to_string();
+        assert!(msg.starts_with("detector.train_scenarios is 5, but "), "{msg}");
+        assert!(msg.contains("split.json lists 2 training scenarios"), "{msg}");
     }
 
     #[test]

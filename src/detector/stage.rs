@@ -53,8 +53,10 @@ pub fn detector_stage(
     let files = out.as_deref().map_or_else(|| cfg.run().detector(), DetectorFiles::new);
     // The writer's lock first: a second writer stops here, before it reads anything.
     let _lock = crate::outputs::lock_for(&files.dir, &cfg.run())?;
-    let ds = Dataset::load(&cfg.dataset.dir)
+    let mut ds = Dataset::load(&cfg.dataset.dir)
         .with_context(|| format!("invalid dataset {} (make it with `{MAKE_DATASET}`)", cfg.dataset.dir.display()))?;
+    let limit = cfg.detector.train_scenarios;
+    crate::dataset::split::limit_train(&mut ds.split, &ds.root, limit, "detector.train_scenarios")?;
     // Before anything is written: an empty split leaves nothing to train on or to score.
     require_scenarios(&ds.split, &ds.root, &[SplitList::Train], "`aod train --stage detector` trains")?;
     require_scenarios(&ds.split, &ds.root, &[SplitList::Test], "`aod train --stage detector` scores the detector")?;

@@ -376,9 +376,16 @@ fn pick_controls(
         );
     }
     require_scenarios(&ds.split, &ds.root, &[SplitList::Train], "the blind controls are chosen")?;
+    let mut split = ds.split.clone();
+    crate::dataset::split::limit_train(
+        &mut split,
+        &ds.root,
+        cfg.environment.train_scenarios,
+        "environment.train_scenarios",
+    )?;
     // Cache positions of the training scenarios (the cache's order is the dataset's, checked).
     let train: Vec<usize> =
-        (0..cache.header.scenarios.len()).filter(|&k| ds.split.train.contains(&cache.header.scenarios[k])).collect();
+        (0..cache.header.scenarios.len()).filter(|&k| split.train.contains(&cache.header.scenarios[k])).collect();
     let metric = cfg.environment.metric;
     let figure = data.world(grid, ds.categories.len()).image_metric(metric);
     if train.is_empty() {

@@ -14,6 +14,7 @@ pub mod heatmap;
 pub mod markdown;
 pub mod paper;
 pub mod plot;
+pub mod scenes;
 pub mod seed_study;
 pub mod strips;
 pub mod training;
@@ -53,11 +54,15 @@ impl ReportSummary {
 pub const SEED_FIGURE: &str = "seed_intervals.png";
 /// The RL stages' training curves.
 pub const TRAINING_FIGURE: &str = "training_curves.png";
+/// The scenes study's figure.
+pub const SCENES_FIGURE: &str = "scenes.png";
 
 /// The optional inputs of our own sections (the paper has neither).
 struct Extra<'a> {
     /// `seeds/summary.json`.
     seeds: Option<&'a SeedSummary>,
+    /// `scenes/summary.json`.
+    scenes: Option<&'a crate::study::scenes::ScenesSummary>,
     /// The RL stages' training logs that exist.
     curves: &'a [training::TrainingCurve],
 }
@@ -124,6 +129,7 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
         ablations.push((study, rel, table));
     }
     let seeds = seed_study::load_summary(&layout)?;
+    let scenes = scenes::load_summary(&layout)?;
     let curves = training::load_curves(&layout)?;
 
     // What is at `out` is checked (`force` replaces what is not a report aod made).
@@ -135,6 +141,7 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
         + scenarios.len()
         + usize::from(policy.is_some())
         + usize::from(seeds.is_some())
+        + usize::from(scenes.is_some())
         + usize::from(!curves.is_empty());
     let pb = crate::progress::bar(n_figures as u64, "report", quiet);
     // In the order the report shows them.
@@ -157,6 +164,27 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
                 s.seeds.len(),
                 seed_study::SUMMARY_FILE,
                 s.resamples
+            ),
+        });
+        pb.inc(1);
+    }
+
+    // The scenes study: perception gain and BC's accuracy against the number of training scenes.
+    if let Some(s) = &scenes {
+        pb.set_message("scenes");
+        let file = SCENES_FIGURE.to_string();
+        scenes::draw_scenes(s, &fig_dir.join(&file))?;
+        figures.push(Figure {
+            file,
+            alt: "perception gain and behaviour cloning's expert accuracy against the number of training scenes".into(),
+            caption: format!(
+                "Left: each learned policy's perception gain (its test mAP@0.5 less the strongest blind \
+                 control's) against the number of training scenes, the mean over the {} seeds of `{}` with its \
+                 95% bootstrap interval, the dashed line at 0. Right: behaviour cloning's expert-action accuracy \
+                 on the training and the test scenarios' experts, likewise. Budget: {}.",
+                s.seeds.len(),
+                scenes::SUMMARY_FILE,
+                s.budget
             ),
         });
         pb.inc(1);
@@ -263,7 +291,7 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
     pb.finish_and_clear();
     remove_stale_figures(&fig_dir, &figures)?;
 
-    let extra = Extra { seeds: seeds.as_ref(), curves: &curves };
+    let extra = Extra { seeds: seeds.as_ref(), scenes: scenes.as_ref(), curves: &curves };
     let md = render(
         run,
         &results,
@@ -420,6 +448,30 @@ fn render(
         }
         None => {
             let _ = writeln!(md, "_Not run: `{}` is missing; `{MAKE_SEEDS}` makes it._\n", seed_study::SUMMARY_FILE);
+        }
+    }
+
+    let _ = writeln!(md, "## More worlds\n");
+    match extra.scenes {
+        Some(s) => {
+            let _ = writeln!(
+                md,
+                "From `{}` (`{}`): bc, dqn and dccl trained on the first n training scenarios, per seed, on the \
+                 run's frozen detector, and evaluated on the same test split.\n",
+                scenes::SUMMARY_FILE,
+                crate::study::scenes::MAKE_SCENES
+            );
+            md.push_str(&s.markdown());
+            md.push('\n');
+            next_figure(&mut md, SCENES_FIGURE);
+        }
+        None => {
+            let _ = writeln!(
+                md,
+                "_Not run: `{}` is missing; `{}` makes it._\n",
+                scenes::SUMMARY_FILE,
+                crate::study::scenes::MAKE_SCENES
+            );
         }
     }
 

@@ -569,3 +569,60 @@ fn a_malformed_training_log_names_the_file_the_line_and_the_column() {
     assert!(err.contains("policy-dqn/train_log.csv") && err.contains("no `validation_map` column"), "{err}");
     assert!(!out.exists(), "nothing is written on error");
 }
+
+/// A scenes study's summary by hand: two sizes, three seeds; dqn's gain grows with the scenes.
+fn scenes_summary() -> crate::study::scenes::ScenesSummary {
+    use crate::stats::{Bootstrap, Summary};
+    use crate::study::scenes::{PolicyPoint, ScenesSummary, SizePoint};
+    let boot = Bootstrap { reps: 1000, confidence: 0.95, seed: 0 };
+    let sum = |v: [f64; 3]| Summary::of_seeds(&v, &boot).unwrap();
+    let point = |scenes: usize, gain: f64| {
+        let g = [gain - 0.01, gain, gain + 0.01];
+        let policy = PolicyPoint {
+            map: sum(g.map(|x| 0.66 + x)),
+            perception_gain: sum(g),
+            control_gap_closed: Some(sum(g.map(|x| x / 0.2))),
+        };
+        SizePoint {
+            scenes,
+            control: ("best-fixed-sequence".into(), 0.66),
+            oracle: 0.86,
+            policies: [("dqn".to_string(), policy)].into(),
+            bc_test_accuracy: sum([0.3, 0.31, 0.32]),
+            bc_train_accuracy: sum([0.6, 0.61, 0.62]),
+            seeds: crate::study::summary::summarise(&[], 0),
+        }
+    };
+    ScenesSummary {
+        seeds: vec![0, 1, 2],
+        budget: "equal samples".into(),
+        bc_epoch_samples: 100,
+        sizes: vec![point(11, 0.0), point(99, 0.1)],
+    }
+}
+
+#[test]
+fn a_scenes_study_gets_its_section_and_figure() {
+    let root = tempfile::tempdir().unwrap();
+    let run = make_run(root.path());
+    let summary = scenes_summary();
+    write_json_atomic(&run.join("scenes/summary.json"), &summary).unwrap();
+    let out = run.join("report");
+    let s = write_report(&run, &out, false, true).unwrap();
+    let names: Vec<String> = s.figures.iter().map(|p| p.file_name().unwrap().to_string_lossy().to_string()).collect();
+    assert_eq!(names[0], SCENES_FIGURE);
+    let md = std::fs::read_to_string(&s.markdown).unwrap();
+    assert!(md.contains("## More worlds\n\nFrom `scenes/summary.json` (`aod study scenes`)"), "{md}");
+    assert!(md.contains(&summary.markdown()), "the study's own table, verbatim: {md}");
+    let img = image::open(out.join(FIGURES_DIR).join(SCENES_FIGURE)).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), scenes::SIZE);
+    // dqn's markers: in the left panel only, and higher (smaller y) at 99 scenes than at 11.
+    let split = scenes::SIZE.0 * 11 / 20;
+    let dqn: Vec<(u32, u32)> =
+        img.enumerate_pixels().filter(|(_, _, p)| p.0 == DQN_COLOUR).map(|(x, y, _)| (x, y)).collect();
+    assert!(!dqn.is_empty() && dqn.iter().all(|&(x, _)| x < split), "dqn is drawn in the gain panel only");
+    let mid = split / 2;
+    // The topmost dqn pixel of each half (the legend sits at the lower right).
+    let top = |f: &dyn Fn(u32) -> bool| dqn.iter().filter(|(x, _)| f(*x)).map(|&(_, y)| y).min().unwrap();
+    assert!(top(&|x| x > mid) + 20 < top(&|x| x < mid), "the larger gain is drawn higher");
+}

@@ -6,6 +6,7 @@
 //! where it stopped. The table goes to `table.json` and `table.md` beside the rows.
 
 mod plan;
+pub mod scenes;
 pub mod seeds;
 pub mod summary;
 mod table;

@@ -105,7 +105,7 @@ pub fn seed_config(cfg: &ExperimentConfig, dir: &Path, seed: u64) -> ExperimentC
 
 /// The run's artifacts a seed shares unless it reseeds the detector: the detector, the cache,
 /// the held-out environment (with `heldout.folds` on) and the experts.
-fn shared_paths(run: &RunDir, cfg: &ExperimentConfig) -> Vec<PathBuf> {
+pub(super) fn shared_paths(run: &RunDir, cfg: &ExperimentConfig) -> Vec<PathBuf> {
     let mut v = vec![run.detector().dir, run.cache().dir, run.experts()];
     if cfg.heldout.folds > 0 {
         v.push(run.heldout().dir);
@@ -114,7 +114,7 @@ fn shared_paths(run: &RunDir, cfg: &ExperimentConfig) -> Vec<PathBuf> {
 }
 
 /// The fingerprint of seed `seed`: its config (paths aside), what it shares, [`SEED_FORMAT`].
-fn seed_fingerprint(cfg: &ExperimentConfig, seed: u64, reseed: bool) -> Result<String> {
+pub(super) fn seed_fingerprint(cfg: &ExperimentConfig, seed: u64, reseed: bool) -> Result<String> {
     let mut c = cfg.clone();
     c.seed = seed;
     (c.name, c.runs_dir) = (String::new(), PathBuf::new());
@@ -168,7 +168,8 @@ pub fn run_seed_study(cfg: &ExperimentConfig, opts: &SeedOptions, quiet: bool) -
     }
     let kept = opts.seeds.len() - todo.len();
     if opts.jobs > 1 && todo.len() > 1 {
-        run_side_by_side(&dir, &todo, opts, quiet)?;
+        let jobs: Vec<(PathBuf, u64)> = todo.iter().map(|&s| (dir.clone(), s)).collect();
+        run_side_by_side(&jobs, opts.jobs, opts.reseed_detector, opts.force, quiet)?;
     } else {
         for (i, &seed) in todo.iter().enumerate() {
             if !quiet {
@@ -190,28 +191,37 @@ pub fn seed_file(dir: &Path, seed: u64) -> PathBuf {
     dir.join(format!("seed-{seed}")).join("seed.json")
 }
 
-/// Makes `seeds` in child processes (`aod study seeds --one S`), `opts.jobs` at a time, each on
-/// one thread with its log at `seed-<S>.log`; the first failure is reported once all have ended.
-fn run_side_by_side(dir: &Path, seeds: &[u64], opts: &SeedOptions, quiet: bool) -> Result<()> {
+/// Makes each seed `S` of `seeds` (a study folder and a seed) in a child process (`aod --config
+/// <folder>/config.json study seeds --one S --out <folder>`), `jobs` at a time, each on one
+/// thread with its log at `<folder>/seed-<S>.log`; the first failure is reported once all have
+/// ended.
+pub(super) fn run_side_by_side(
+    seeds: &[(PathBuf, u64)],
+    jobs: usize,
+    reseed_detector: bool,
+    force: bool,
+    quiet: bool,
+) -> Result<()> {
     let exe = std::env::current_exe().context("finding the aod binary to run a seed")?;
-    let mut queue: std::collections::VecDeque<u64> = seeds.iter().copied().collect();
+    let mut queue: std::collections::VecDeque<(PathBuf, u64)> = seeds.iter().cloned().collect();
     let mut running: Vec<(u64, std::process::Child, PathBuf)> = Vec::new();
     let mut failed: Vec<String> = Vec::new();
     let pb = crate::progress::bar(seeds.len() as u64, "seeds", quiet);
     while !queue.is_empty() || !running.is_empty() {
-        while running.len() < opts.jobs
-            && let Some(seed) = queue.pop_front()
+        while running.len() < jobs
+            && let Some((dir, seed)) = queue.pop_front()
         {
+            let dir = dir.as_path();
             let log = dir.join(format!("seed-{seed}.log"));
             let out = std::fs::File::create(&log).with_context(|| format!("writing {}", log.display()))?;
             let err = out.try_clone().with_context(|| format!("writing {}", log.display()))?;
             let mut cmd = std::process::Command::new(&exe);
             cmd.arg("--quiet").arg("--config").arg(dir.join("config.json")).args(["study", "seeds", "--one"]);
             cmd.arg(seed.to_string()).arg("--out").arg(dir);
-            if opts.reseed_detector {
+            if reseed_detector {
                 cmd.arg("--reseed-detector");
             }
-            if opts.force {
+            if force {
                 cmd.arg("--force");
             }
             cmd.env("RAYON_NUM_THREADS", "1").stdin(std::process::Stdio::null()).stdout(out).stderr(err);

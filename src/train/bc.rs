@@ -272,7 +272,8 @@ pub fn train_bc(
     };
     crate::fsutil::write_json_atomic(&files.config(), cfg)?;
 
-    let steps_per_epoch = train.len().div_ceil(b.batch_size);
+    let per_epoch = b.epoch_samples.map_or(train.len(), |n| n.min(train.len()));
+    let steps_per_epoch = per_epoch.div_ceil(b.batch_size);
     let total = (b.epochs.saturating_sub(state.epochs_done) * steps_per_epoch).min(max_steps.unwrap_or(usize::MAX));
     let pb = crate::progress::bar(total as u64, "bc", quiet);
     let start = std::time::Instant::now();
@@ -281,6 +282,7 @@ pub fn train_bc(
         let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, BC, epoch as u64]));
         let mut order: Vec<usize> = (0..train.len()).collect();
         order.shuffle(&mut rng);
+        order.truncate(per_epoch);
         let (mut sums, mut hits, mut count, mut n) = ([0.0f64; 3], 0usize, 0usize, 0usize);
         for batch in order.chunks(b.batch_size) {
             if taken >= total {

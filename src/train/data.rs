@@ -57,8 +57,9 @@ impl RlData {
             (files.matrix(), files.detections())
         };
         let matrix = MapMatrix::load(&matrix_path)?;
-        let ds = load_dataset(cfg, quiet)?;
-        use crate::dataset::split::{SplitList, require_scenarios};
+        let mut ds = load_dataset(cfg, quiet)?;
+        use crate::dataset::split::{SplitList, limit_train, require_scenarios};
+        limit_train(&mut ds.split, &ds.root, cfg.environment.train_scenarios, "environment.train_scenarios")?;
         // NOTE: an empty `train` would leave no scenario to learn on.
         let learn = "`aod astar-experts`, `aod train --stage dqn` and `--stage dccl`, and `aod ablate` learn";
         require_scenarios(&ds.split, &ds.root, &[SplitList::Train], learn)?;

@@ -100,10 +100,14 @@ pub fn read_experts(path: &Path, cfg: &ExperimentConfig, cache: &FeatureCache) -
 pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(BcReport, PathBuf)> {
     let cache = checked_cache(cfg, cfg.policy.feature_levels)?;
     // The cache matched the dataset, split included: its `train` must hold a scenario.
-    let split = crate::dataset::load::read_split(&cfg.dataset.dir)
+    let mut split = crate::dataset::load::read_split(&cfg.dataset.dir)
         .with_context(|| format!("invalid dataset {}", cfg.dataset.dir.display()))?;
     require_scenarios(&split, &cfg.dataset.dir, &[SplitList::Train], "`aod train --stage bc` clones the experts")?;
-    let experts = read_experts(&cfg.run().experts(), cfg, &cache)?;
+    let limit = cfg.environment.train_scenarios;
+    crate::dataset::split::limit_train(&mut split, &cfg.dataset.dir, limit, "environment.train_scenarios")?;
+    let mut experts = read_experts(&cfg.run().experts(), cfg, &cache)?;
+    // Only the experts of the scenarios it learns on (all of `train` unless limited).
+    experts.retain(|p| p.split != "train" || split.train.contains(&p.scenario));
     let table = FeatureTable::for_policy(&cache, &cfg.policy)?;
     let grid = &cache.header.grid;
     let pos = |name: &str| cache.header.scenarios.iter().position(|s| s == name);
@@ -111,7 +115,7 @@ pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Res
     let test = expert_samples(&experts, "test", grid, &pos)?;
     if let Some(max) = opts.max_steps {
         // NOTE: only whole epochs are saved; a budget inside the first would save no weights.
-        let per_epoch = train.len().div_ceil(cfg.bc.batch_size);
+        let per_epoch = cfg.bc.epoch_samples.map_or(train.len(), |n| n.min(train.len())).div_ceil(cfg.bc.batch_size);
         if max < per_epoch {
             anyhow::bail!(
                 "--max-steps {max} ends inside behaviour cloning's first epoch, and only whole epochs are saved: \

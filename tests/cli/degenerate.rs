@@ -3,7 +3,7 @@
 //! none panics (exit code 101). A small grid of the smoke world keeps it to a few seconds of
 //! training.
 
-use crate::util::{Run, TestDir};
+use crate::util::{Run, TestDir, json};
 use serde_json::{Value, json};
 
 const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
@@ -115,6 +115,47 @@ fn every_command_on_an_empty_split_fails_cleanly_or_works() {
     aod(&td, &["train", "--stage", "bc", "--max-steps", "1"])
         .fails_with(&["--max-steps 1 ends inside behaviour cloning's first epoch"]);
     aod(&td, &["train", "--stage", "bc"]).success();
+
+    // More worlds: each size learns on the first n training scenarios, the detector and
+    // experts shared; BC's epochs hold the smallest size's expert steps.
+    let train: Vec<String> = split["train"].as_array().unwrap().iter().map(|v| v.as_str().unwrap().into()).collect();
+    assert_eq!(train.len(), 2);
+    aod(&td, &["study", "scenes", "--sizes", "1,3", "--seeds", "1"])
+        .fails_with(&["--sizes asks for 3 training scenarios, but data/split.json lists 2"]);
+    let scenes = ["study", "scenes", "--sizes", "1,2", "--seeds", "1", "--jobs", "1"];
+    let out = aod(&td, &scenes).success().to_string();
+    assert!(out.contains("study scenes: 2 sizes x 1 seeds (2 made, 0 kept)"), "{out}");
+    let summary = json(&td, "runs/deg/scenes/summary.json");
+    let experts = json(&td, "runs/deg/experts.json");
+    let first_steps: usize = experts["paths"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["split"] == "train" && p["scenario"] == train[0].as_str())
+        .map(|p| p["actions"].as_array().unwrap().len())
+        .sum();
+    assert_eq!(summary["bc_epoch_samples"].as_u64(), Some(first_steps as u64), "{summary}");
+    for (i, n) in [1usize, 2].into_iter().enumerate() {
+        let point = &summary["sizes"][i];
+        assert_eq!(point["scenes"].as_u64(), Some(n as u64));
+        for p in ["bc", "dqn", "dccl"] {
+            assert!(point["policies"][p]["perception_gain"]["mean"].is_number(), "{p} at {n}: {point}");
+        }
+        let seed = format!("runs/deg/scenes/n{n}/seed-0");
+        for p in ["bc", "dqn", "dccl"] {
+            let m = json(&td, &format!("{seed}/policy-{p}/metrics.json"));
+            assert_eq!(m["scenarios"]["learned_on"], json!(train[..n]), "{p} at {n} learns on the first {n}");
+        }
+        let bc = json(&td, &format!("{seed}/policy-bc/metrics.json"));
+        assert_eq!(bc["epochs"][0]["train_accuracy"], point["bc_train_accuracy"]["per_seed"][0]);
+    }
+    let out = aod(&td, &scenes).success().to_string();
+    assert!(out.contains("(0 made, 2 kept)"), "a finished study is kept: {out}");
+    let mut folds = small_config();
+    folds["heldout"]["folds"] = json!(2);
+    write_config(&td, "folds.json", &folds);
+    td.aod(&["-c", "folds.json", "-q", "study", "scenes"]).fails_with(&["heldout.folds is 2", "heldout.folds 0"]);
+
     aod(&td, &["train", "--stage", "dqn", "--max-steps", "1"])
         .fails_with(&["--max-steps 1 stops DQN before its first learning update, 2", "pass --max-steps 2 or more"]);
     assert!(!td.join("runs/deg/policy-dqn").exists());
@@ -141,9 +182,6 @@ fn every_command_on_an_empty_split_fails_cleanly_or_works() {
     for stage in ["detector", "bc", "dqn", "dccl"] {
         aod(&td, &["train", "--stage", stage]).fails_with(&[empty]);
     }
-    let mut folds = small_config();
-    folds["heldout"]["folds"] = json!(2);
-    write_config(&td, "folds.json", &folds);
     td.aod(&["-c", "folds.json", "-q", "train", "--stage", "folds"]).fails_with(&[empty, "--stage folds"]);
     aod(&td, &["ablate", "--study", "layers"]).fails_with(&[empty]);
     aod(&td, &["run", "--out", "runs/fresh"]).fails_with(&[empty, "--stage detector"]);

@@ -6,7 +6,7 @@
 //! Slow (ten partial runs and their continuations), so CI leaves it out:
 //! `cargo test --release --test cli kill -- --ignored` (`AOD_KILL_SEED=<n>` draws other points).
 
-use crate::util::{TestDir, aod_bin};
+use crate::util::{TestDir, aod_bin, json};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::process::{Command, Stdio};
@@ -14,10 +14,6 @@ use std::time::{Duration, Instant};
 
 const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
 const STAGES: [&str; 10] = ["dataset", "detector", "cache", "folds", "experts", "bc", "dqn", "dccl", "eval", "report"];
-
-fn json(td: &TestDir, path: &str) -> Value {
-    serde_json::from_slice(&std::fs::read(td.join(path)).unwrap_or_else(|e| panic!("{path}: {e}"))).unwrap()
-}
 
 /// What must not change: the results without timings, and a digest of every artifact.
 fn snapshot(td: &TestDir) -> BTreeMap<String, Value> {

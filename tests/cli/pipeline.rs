@@ -3,16 +3,12 @@
 //! one thread, then a run killed during DQN that continues without redoing the earlier stages
 //! and gives the same results as the uninterrupted one.
 
-use crate::util::TestDir;
+use crate::util::{TestDir, json};
 use serde_json::{Value, json};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
-
-fn json(td: &TestDir, path: &str) -> Value {
-    serde_json::from_slice(&std::fs::read(td.join(path)).unwrap_or_else(|e| panic!("{path}: {e}"))).unwrap()
-}
 
 /// Every file under `dir` with its size and modification time: equal trees were not written.
 fn tree(dir: &std::path::Path) -> Vec<(std::path::PathBuf, u64, std::time::SystemTime)> {

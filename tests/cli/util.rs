@@ -208,3 +208,8 @@ pub fn write_png(path: &Path, width: u32, height: u32) {
     let img = image::RgbImage::from_fn(width, height, |x, y| image::Rgb([(x * 4) as u8, (y * 8) as u8, 128]));
     img.save(path).unwrap();
 }
+
+/// The JSON file at `path` under `td` (panics, naming it, when it cannot be read or parsed).
+pub fn json(td: &TestDir, path: &str) -> Value {
+    serde_json::from_slice(&std::fs::read(td.join(path)).unwrap_or_else(|e| panic!("{path}: {e}"))).unwrap()
+}

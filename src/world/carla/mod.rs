@@ -49,6 +49,16 @@ pub fn validation_list(per_kind: usize, val: usize) -> Vec<(String, ScenarioKind
         .collect()
 }
 
+/// The extra training scenarios that follow [`validation_list`]`(per_kind, val)`: `extra` more
+/// of each kind, numbered on from the validation ones, kinds taking turns (`urban-08`,
+/// `town-08`, `rural-08`, `urban-09`, ... after 6 + 1 of each), so that the first n of them
+/// share the kinds out evenly; each with its kind and its index within the kind.
+pub fn extra_train_list(per_kind: usize, val: usize, extra: usize) -> Vec<(String, ScenarioKind, usize)> {
+    (per_kind + val..per_kind + val + extra)
+        .flat_map(|i| ScenarioKind::ALL.iter().map(move |&k| (format!("{}-{:02}", k.name(), i + 1), k, i)))
+        .collect()
+}
+
 /// An oriented rectangle for overlap tests.
 #[derive(Debug, Clone, Copy)]
 struct Rect {
@@ -303,6 +313,21 @@ mod tests {
                 assert!(s.triangles.iter().any(|t| t.object as usize == k + 1));
             }
         }
+    }
+
+    #[test]
+    fn extra_scenarios_number_on_after_the_validation_ones_with_kinds_taking_turns() {
+        let extra = extra_train_list(6, 1, 2);
+        let names: Vec<&str> = extra.iter().map(|(n, _, _)| n.as_str()).collect();
+        assert_eq!(names, ["urban-08", "town-08", "rural-08", "urban-09", "town-09", "rural-09"]);
+        assert_eq!(extra[4].1, ScenarioKind::ALL[1]);
+        assert_eq!((extra[0].2, extra[5].2), (7, 8), "indices within the kind follow the validation one");
+        let taken: Vec<String> = scenario_list(6)
+            .into_iter()
+            .map(|(n, _)| n)
+            .chain(validation_list(6, 1).into_iter().map(|(n, _, _)| n))
+            .collect();
+        assert!(extra.iter().all(|(n, _, _)| !taken.contains(n)), "no name is used twice");
     }
 
     #[test]
