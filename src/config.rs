@@ -1022,6 +1022,16 @@ mod tests {
         assert_eq!((full.dataset.val_scenarios_per_kind, smoke.dataset.val_scenarios_per_kind), (1, 1));
         let dccl = ExperimentConfig::load(&root.join("configs/dccl-full.json")).unwrap();
         assert_eq!(dccl.dccl.steps, 130_000);
+        // The larger benchmark: the default's 18 + 3 and 90 more training scenes, its detector
+        // on the paper-sized 11; otherwise the default's settings.
+        let large = ExperimentConfig::load(&root.join("configs/large.json")).unwrap();
+        assert_eq!((large.dataset.extra_train_scenarios_per_kind, large.detector.train_scenarios), (30, Some(11)));
+        let same = |mut c: ExperimentConfig| {
+            (c.name, c.dataset.dir, c.dataset.extra_train_scenarios_per_kind) = (String::new(), PathBuf::new(), 0);
+            (c.detector.train_scenarios, c.bc.epoch_samples) = (None, None);
+            c
+        };
+        assert_eq!(same(large), same(full));
     }
 
     #[test]
