@@ -366,8 +366,9 @@ pub struct HeldoutConfig {
     /// k >= 2: the training scenarios are dealt into k folds and k more detectors trained, each
     /// without one fold, which it then detects on, so every training scenario's M comes from a
     /// detector that never saw it. 0 (the default): from the main detector, which trained on
-    /// them (its M saturates there). On the default benchmark 2 folds gave every policy a lower
-    /// test mAP: the fold detectors, on 5 or 6 scenarios, are much weaker than the main one.
+    /// them (its M saturates there). Chosen on the val scenarios: with 2 folds DQN's best val
+    /// mAP@0.5 fell from 0.8125 to 0.726 and DCCL's from 0.728 to 0.696 (the fold detectors,
+    /// on 5 or 6 scenarios, are much weaker than the main one).
     pub folds: usize,
 }
 
