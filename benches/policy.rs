@@ -129,7 +129,7 @@ fn bench_bc(c: &mut Criterion) {
     c.bench_function("policy/bc_step_batch16", |b| {
         b.iter(|| {
             let (next, _) =
-                bc_step(model.take().expect("a policy"), &mut optim, cfg.learning_rate, &table, &grid, &refs, &ad);
+                bc_step(model.take().expect("a policy"), &mut optim, cfg.learning_rate, &table, &grid, &refs, &[], &ad);
             model = Some(next);
         })
     });

@@ -30,6 +30,11 @@ pub struct GlobalArgs {
     /// another dataset instead: it sets `dataset.seed`).
     #[arg(long, global = true)]
     pub seed: Option<u64>,
+    /// Change one setting of the config: a dotted key and a JSON value (a string when it is not
+    /// JSON), for example `--set dqn.updates=5000`; repeatable, applied in order after the file
+    /// and before `--seed`. `aod config show` prints the result.
+    #[arg(long = "set", global = true, value_name = "KEY.PATH=VALUE")]
+    pub set: Vec<String>,
     /// No progress bars and no informational output, only errors and the final summary.
     #[arg(long, short, global = true)]
     pub quiet: bool,
@@ -61,10 +66,40 @@ pub enum Command {
     Report(ReportArgs),
     /// Studies over many trainings: `seeds` (the verdict over seeds, with intervals).
     Study(StudyArgs),
+    /// The effective config: `show` prints it after the file, `--set` and `--seed`.
+    Config(ConfigArgs),
     /// Every stage in order (dataset, detector, cache, folds, experts, bc, dqn, dccl, eval,
     /// report), skipping those that are current (same config, inputs and build, outputs in
     /// place), continuing after a kill.
     Run(RunArgs),
+}
+
+/// `aod config`
+#[derive(Debug, Args)]
+pub struct ConfigArgs {
+    /// What to do with the config.
+    #[command(subcommand)]
+    pub command: ConfigCommand,
+}
+
+/// The subcommands of `aod config`.
+#[derive(Debug, Subcommand)]
+pub enum ConfigCommand {
+    /// Print the effective config as JSON: the file (`--config`), then every `--set`, then
+    /// `--seed`; every setting is spelt, those the file leaves out at their defaults. Saved
+    /// with `--out`, it runs as it is.
+    Show(ConfigShowArgs),
+}
+
+/// `aod config show`
+#[derive(Debug, Args)]
+pub struct ConfigShowArgs {
+    /// Also write it to this file (refused where a file is, unless --force).
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Replace the file at --out.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `aod run`
@@ -111,6 +146,15 @@ pub struct AblateArgs {
     pub force: bool,
 }
 
+/// The split `aod eval` reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum EvalSplit {
+    /// The test split: the protocol's figures.
+    Test,
+    /// The val split: what to decide on.
+    Val,
+}
+
 /// `aod eval`
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -123,11 +167,15 @@ pub struct EvalArgs {
     /// trained one must have finished training.
     #[arg(long, value_delimiter = ',')]
     pub policy: Option<Vec<String>>,
+    /// The run's split to evaluate on: `test` (the protocol's) or `val` (what defaults and
+    /// checkpoints are chosen on; its results go to `runs/<experiment>/eval-val`).
+    #[arg(long, value_enum, default_value_t = EvalSplit::Test)]
+    pub split: EvalSplit,
     /// Evaluate on another dataset of the same grid and classes (all its scenarios count as
     /// test); its cache and mAP matrix are built on the way, under the eval folder.
     #[arg(long)]
     pub dataset: Option<PathBuf>,
-    /// The eval folder; defaults to `runs/<experiment>/eval`.
+    /// The eval folder; defaults to `runs/<experiment>/eval` (`eval-val` with `--split val`).
     #[arg(long, short)]
     pub out: Option<PathBuf>,
     /// Episodes of the deployed loop (detector on the live image + policy) to time, per thread count (0 = skip).

@@ -219,11 +219,17 @@ pub struct PolicyConfig {
     pub boxes_input: bool,
     /// Feed C_t (the camera state one-hot) to the policy; off, the input is zeros.
     pub camera_input: bool,
+    /// Let C_t say the camera's longitude (on, the paper's). Off, C_t is the one-hot of the
+    /// camera's latitude and distance at the first longitude, whatever the camera's is: the
+    /// limit of augmenting by every longitude rotation of the scene, each equally likely, so
+    /// that where around the target to go must be read from F_t and D_t, not learnt as the
+    /// training scenes' best side.
+    pub camera_longitude: bool,
 }
 
 impl Default for PolicyConfig {
     fn default() -> Self {
-        Self { feature_levels: 1, boxes_input: true, camera_input: true }
+        Self { feature_levels: 1, boxes_input: true, camera_input: true, camera_longitude: true }
     }
 }
 
@@ -339,11 +345,24 @@ pub struct BcConfig {
     pub learning_rate: f64,
     /// Adam weight decay (L2 added to the gradient).
     pub weight_decay: f64,
+    /// Probability that a training sample is mirrored left to right (drawn per sample and
+    /// epoch, seeded): F_t and F_{t+1} flipped along their width, D_t's box centres x -> 1 - x,
+    /// and `left` and `right` swapped in the expert's action and in HA_t (the mirrored world's
+    /// expert goes the other way round). A sample whose swapped action the grid does not allow
+    /// there (a longitude edge of a grid that does not wrap) is never mirrored. 0: the paper's.
+    pub hflip_probability: f64,
 }
 
 impl Default for BcConfig {
     fn default() -> Self {
-        Self { epochs: 3, epoch_samples: None, batch_size: 16, learning_rate: 1e-3, weight_decay: 0.01 }
+        Self {
+            epochs: 3,
+            epoch_samples: None,
+            batch_size: 16,
+            learning_rate: 1e-3,
+            weight_decay: 0.01,
+            hflip_probability: 0.0,
+        }
     }
 }
 
@@ -595,6 +614,27 @@ impl Default for DetectorConfig {
     }
 }
 
+/// Sets the setting at the dotted `key` of `value` to `new`; an error names the first part of
+/// the key that is not a setting, and the settings there are.
+fn set_path(value: &mut serde_json::Value, key: &str, new: serde_json::Value) -> Result<()> {
+    let mut at = value;
+    let mut walked = String::new();
+    for part in key.split('.') {
+        let here = if walked.is_empty() { "the config".to_string() } else { format!("`{walked}`") };
+        let serde_json::Value::Object(map) = at else {
+            anyhow::bail!("{here} is a setting, not a section: `{key}` does not exist");
+        };
+        if !map.contains_key(part) {
+            let known: Vec<&str> = map.keys().map(String::as_str).collect();
+            anyhow::bail!("unknown key `{part}` in {here} (its keys: {})", known.join(", "));
+        }
+        walked = if walked.is_empty() { part.to_string() } else { format!("{walked}.{part}") };
+        at = map.get_mut(part).expect("checked above");
+    }
+    *at = new;
+    Ok(())
+}
+
 impl ExperimentConfig {
     /// Reads and validates a config file.
     pub fn load(path: &Path) -> Result<Self> {
@@ -629,6 +669,27 @@ impl ExperimentConfig {
         })?;
         cfg.validate()?;
         Ok(cfg)
+    }
+
+    /// This config with `--set KEY.PATH=VALUE` overrides applied in order, as MMDetection's
+    /// `--cfg-options` does: each key is a dotted path to a setting that exists (every setting
+    /// does, spelt in the file or not), each value JSON (`5000`, `true`, `null`, `[1, 2]`,
+    /// `"x"`) or, when it does not parse as JSON, a string. The result is checked as a file
+    /// is: a wrong type or a bad value names its key.
+    pub fn with_overrides(&self, sets: &[String]) -> Result<Self> {
+        if sets.is_empty() {
+            return Ok(self.clone());
+        }
+        let mut value = serde_json::to_value(self).context("the config as JSON")?;
+        for set in sets {
+            let (key, raw) = set
+                .split_once('=')
+                .with_context(|| format!("--set {set}: expected KEY.PATH=VALUE, for example --set dqn.updates=5000"))?;
+            let new = serde_json::from_str(raw).unwrap_or_else(|_| serde_json::Value::String(raw.to_string()));
+            set_path(&mut value, key.trim(), new).with_context(|| format!("--set {set}"))?;
+        }
+        let text = serde_json::to_string(&value).context("the config as JSON")?;
+        Self::from_json(&text).with_context(|| format!("after --set {}", sets.join(" --set ")))
     }
 
     /// The run folder `<runs_dir>/<name>`.
@@ -845,7 +906,8 @@ impl BcConfig {
         }
         at_least_one("bc.batch_size", self.batch_size)?;
         positive("bc.learning_rate", self.learning_rate)?;
-        non_negative("bc.weight_decay", self.weight_decay)
+        non_negative("bc.weight_decay", self.weight_decay)?;
+        share("bc.hflip_probability", self.hflip_probability)
     }
 }
 
@@ -1010,6 +1072,31 @@ mod tests {
         c.validate().unwrap();
         assert_eq!(c.dataset.grid.len(), 120);
         assert_eq!(c.dataset.scenarios_per_kind * 3, 18);
+    }
+
+    #[test]
+    fn overrides_set_one_setting_each_and_name_a_bad_key() {
+        let c = ExperimentConfig::default();
+        let sets = |v: &[&str]| c.with_overrides(&v.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        let o = sets(&["dqn.updates=5000", "name=other", "environment.train_scenarios=4", "bc.epoch_samples=null"])
+            .unwrap();
+        assert_eq!((o.dqn.updates, o.name.as_str(), o.environment.train_scenarios), (5000, "other", Some(4)));
+        assert_eq!(o.bc.epoch_samples, None);
+        // Later wins; a JSON list reaches a nested setting; nothing else moves.
+        let o = sets(&["dqn.updates=1", "dqn.updates=2", "dataset.grid.distances_m=[40, 80]"]).unwrap();
+        assert_eq!((o.dqn.updates, o.dataset.grid.distances_m.clone()), (2, vec![40.0, 80.0]));
+        assert_eq!(ExperimentConfig { dqn: c.dqn.clone(), dataset: c.dataset.clone(), ..o }, c);
+        let err = |v: &[&str]| format!("{:#}", sets(v).unwrap_err());
+        let e = err(&["dqn.updatez=5"]);
+        assert!(e.contains("--set dqn.updatez=5") && e.contains("unknown key `updatez` in `dqn`"), "{e}");
+        assert!(e.contains("updates"), "the keys there are listed: {e}");
+        assert!(err(&["nope=1"]).contains("unknown key `nope` in the config"));
+        assert!(err(&["dqn.updates.x=1"]).contains("`dqn.updates` is a setting, not a section"));
+        assert!(err(&["dqn.updates"]).contains("expected KEY.PATH=VALUE"));
+        let e = err(&["dqn.updates=many"]);
+        assert!(e.contains("at `dqn.updates`") && e.contains("invalid type"), "{e}");
+        let e = err(&["bc.hflip_probability=2"]);
+        assert!(e.contains("bc.hflip_probability"), "validated as a file is: {e}");
     }
 
     #[test]

@@ -64,7 +64,7 @@ pub mod cli;
 
 pub mod commands;
 
-use cli::{Cli, Command, DatasetCommand, StudyCommand};
+use cli::{Cli, Command, ConfigCommand, DatasetCommand, StudyCommand};
 
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
@@ -86,6 +86,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Study(s) => match &s.command {
             StudyCommand::Seeds(args) => commands::study::seeds(global, args),
             StudyCommand::Scenes(args) => commands::study::scenes(global, args),
+        },
+        Command::Config(c) => match &c.command {
+            ConfigCommand::Show(args) => commands::config::show(global, args),
         },
         Command::Run(args) => commands::run::run(global, args),
     }

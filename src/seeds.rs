@@ -8,6 +8,9 @@ pub const DETECTOR_EPOCH: u64 = 0xDE7;
 pub const HELDOUT_FOLD: u64 = 0xF01D;
 /// Behaviour cloning: its training device (initialisation) and, with the epoch, its shuffles.
 pub const BC: u64 = 0xBC;
+/// Behaviour cloning: which samples are mirrored (`bc.hflip_probability`), mixed after [`BC`]
+/// and the epoch.
+pub const BC_MIRROR: u64 = 0xF11B;
 /// Double DQN from behaviour cloning: the training device.
 pub const DQN_DEVICE: u64 = 0xD9;
 /// Double DQN: the exploration and replay draws, mixed after [`DQN_DEVICE`].

@@ -13,4 +13,5 @@ pub use build::{
 };
 pub use store::{
     BOX_VALUES, CacheError, CacheHeader, CacheRecord, CacheWriter, FORMAT, FeatureCache, LevelShape, TOP_BOXES,
+    VALUES_PER_BOX,
 };

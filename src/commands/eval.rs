@@ -1,8 +1,9 @@
 //! `aod eval`: the evaluation protocol over the cache, every policy side by side, into
 //! `runs/<exp>/eval/results.json`; and the speed of the deployed loop.
 
-use crate::cli::{EvalArgs, GlobalArgs};
+use crate::cli::{EvalArgs, EvalSplit, GlobalArgs};
 use crate::config::ExperimentConfig;
+use crate::dataset::split::SplitList;
 use crate::eval::{EvalOptions, evaluate};
 use anyhow::Result;
 
@@ -11,6 +12,10 @@ pub fn options(args: &EvalArgs, cfg: &ExperimentConfig) -> EvalOptions {
     EvalOptions {
         max_steps: args.max_steps.unwrap_or(cfg.dqn.max_steps),
         policies: args.policy.clone(),
+        split: match args.split {
+            EvalSplit::Test => SplitList::Test,
+            EvalSplit::Val => SplitList::Val,
+        },
         dataset: args.dataset.clone(),
         out: args.out.clone(),
         speed_episodes: args.speed_episodes,

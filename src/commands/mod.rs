@@ -4,6 +4,7 @@
 pub mod ablate;
 pub mod astar;
 pub mod cache;
+pub mod config;
 pub mod detect;
 pub mod eval;
 pub mod generate;
@@ -17,12 +18,20 @@ pub mod train;
 
 use crate::cli::GlobalArgs;
 use crate::config::ExperimentConfig;
-use anyhow::Result;
+use anyhow::{Context, Result};
 
-/// Loads the config named by the global options and applies `--seed` (see
+/// Loads the config named by the global options with their `--set` overrides
+/// ([`ExperimentConfig::with_overrides`]); `--seed` is not applied.
+pub fn load_file(global: &GlobalArgs) -> Result<ExperimentConfig> {
+    ExperimentConfig::load(&global.config)?
+        .with_overrides(&global.set)
+        .with_context(|| format!("in config {}", global.config.display()))
+}
+
+/// Loads the config named by the global options, applies `--set` and then `--seed` (see
 /// [`ExperimentConfig::with_seed`]: another seed than the config's gets its own run folder).
 pub fn load_config(global: &GlobalArgs) -> Result<ExperimentConfig> {
-    let cfg = ExperimentConfig::load(&global.config)?;
+    let cfg = load_file(global)?;
     Ok(match global.seed {
         Some(seed) => cfg.with_seed(seed),
         None => cfg,

@@ -20,7 +20,10 @@ pub fn run(global: &GlobalArgs, args: &RunArgs) -> Result<()> {
     let s = run_all(&cfg, args.from, args.force, global.quiet)?;
     let run = cfg.run();
     let results = run.eval().results();
-    print!("{}", EvalResults::load(&results)?.table());
+    if !s.ran.contains(&crate::pipeline::RunStage::Eval) {
+        // The eval stage prints its table when it runs; when it was current, the table is its.
+        print!("{}", EvalResults::load(&results)?.table());
+    }
     println!(
         "run: {} stages ({} run, {} up to date) in {:.1} s (content checks {:.1} s); results {}, report {}",
         STAGES.len(),

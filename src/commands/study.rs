@@ -9,7 +9,7 @@ use anyhow::Result;
 /// Runs `aod study seeds`.
 pub fn seeds(global: &GlobalArgs, args: &SeedsArgs) -> Result<()> {
     // The run's own config: the seeds share its folder, and `--seed` only moves the first seed.
-    let cfg = crate::config::ExperimentConfig::load(&global.config)?;
+    let cfg = super::load_file(global)?;
     let first = global.seed.unwrap_or(cfg.seed);
     let dir = study_dir(&cfg, args.out.as_deref());
     if let Some(seed) = args.one {
@@ -39,7 +39,7 @@ pub fn seeds(global: &GlobalArgs, args: &SeedsArgs) -> Result<()> {
 
 /// Runs `aod study scenes`.
 pub fn scenes(global: &GlobalArgs, args: &ScenesArgs) -> Result<()> {
-    let cfg = crate::config::ExperimentConfig::load(&global.config)?;
+    let cfg = super::load_file(global)?;
     let first = global.seed.unwrap_or(cfg.seed);
     let opts = ScenesOptions {
         sizes: args.sizes.clone(),

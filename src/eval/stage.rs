@@ -10,7 +10,7 @@ use super::{
     Chooser, PolicyResult, SEQUENCE_BEAM, WorldData, best_fixed_sequence, best_fixed_view, fill_gap_closed,
     q_values_along, random_chooser, rollout, score, train_means,
 };
-use crate::artifacts::{CacheFiles, EvalFiles, MAKE_CACHE, MAKE_DATASET, TrainedPolicy};
+use crate::artifacts::{CacheFiles, EvalFiles, MAKE_CACHE, MAKE_DATASET, RunDir, TrainedPolicy};
 use crate::cache::{CacheOutcome, FeatureCache, dataset_checksum, ensure_cache};
 use crate::config::{ExperimentConfig, PolicyConfig};
 use crate::dataset::Dataset;
@@ -40,6 +40,9 @@ pub struct EvalOptions {
     /// The policies by name; `None`: the baselines and every trained policy (each must have
     /// finished training: a missing one is an error, never a dropped row).
     pub policies: Option<Vec<String>>,
+    /// The run's split to evaluate on: `Test` (the protocol's) or `Val` (to decide on, as every
+    /// default and checkpoint is; never `Train`).
+    pub split: SplitList,
     /// Another dataset of the same grid and classes (all its scenarios count as test).
     pub dataset: Option<PathBuf>,
     /// The eval folder; `None`: `runs/<exp>/eval`.
@@ -63,6 +66,7 @@ impl EvalOptions {
         Self {
             max_steps,
             policies: None,
+            split: SplitList::Test,
             dataset: None,
             out: None,
             speed_episodes: 16,
@@ -119,18 +123,42 @@ impl EvalOutput {
     }
 }
 
+/// The eval folder of `split` in `run`: `eval/` for the test split, `eval-val/` for val.
+pub fn eval_dir(run: &RunDir, split: SplitList) -> PathBuf {
+    match split {
+        SplitList::Test => run.eval().dir,
+        other => run.dir.join(format!("eval-{}", other.key())),
+    }
+}
+
 /// Runs the evaluation protocol of `opts` for the run of `cfg`.
 pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Result<EvalOutput> {
     let run = cfg.run();
-    let out = EvalFiles::new(&opts.out.clone().unwrap_or_else(|| run.eval().dir));
+    match (opts.split, &opts.dataset) {
+        (SplitList::Train, _) => {
+            bail!("--split train: the evaluation reads `val` or `test`, never the scenarios the policies learnt on")
+        }
+        (SplitList::Val, Some(d)) => bail!(
+            "--split val with --dataset {}: every scenario of another dataset counts as test; drop one of them",
+            d.display()
+        ),
+        _ => {}
+    }
+    // Which policies: the named ones, or the baselines and every trained one. A recording of
+    // a policy that is not evaluated is refused before any work.
+    let names = policy_names(opts.policies.as_deref())?;
+    if let Some(p) = &opts.record_policy
+        && !names.contains(p)
+    {
+        bail!("--record-policy {p}: not among the evaluated policies ({})", names.join(", "));
+    }
+    let out = EvalFiles::new(&opts.out.clone().unwrap_or_else(|| eval_dir(&run, opts.split)));
     let _lock = crate::outputs::begin_output_dir(&out.dir, crate::outputs::Kind::Eval, "aod eval", &run, opts.force)?;
     if let Some(record) = &opts.record {
         crate::outputs::claim_output_file(record, opts.force)?;
     }
     let det = TrainedDetector::load(&run.detector().dir)?;
 
-    // Which policies: the named ones, or the baselines and every trained one.
-    let names = policy_names(opts.policies.as_deref())?;
     require_trained(&run, &names, opts.policies.is_none())?;
     // The inputs the evaluated trained policies read: the paper's policies their `policy`
     // section, DCCL its `dccl.feature_levels`.
@@ -161,7 +189,7 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
             built = Some((files.dir.clone(), outcome));
             (d.clone(), files, "all")
         }
-        None => (cfg.dataset.dir.clone(), run.cache(), "test"),
+        None => (cfg.dataset.dir.clone(), run.cache(), opts.split.key()),
     };
     let cache = FeatureCache::open(&cache_files.dir)?;
     cache.verify(&det.checksum, &dataset_checksum(&ds_dir)?, levels_needed)?;
@@ -194,11 +222,12 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
 
     let data = WorldData::load(&ds, &cache, &matrix, &cache_files.detections())?;
     let n = grid.len();
-    if split == "test" {
-        require_scenarios(&ds.split, &ds.root, &[SplitList::Test], "`aod eval` rolls out every policy")?;
+    if opts.dataset.is_none() {
+        require_scenarios(&ds.split, &ds.root, &[opts.split], "`aod eval` rolls out every policy")?;
     }
+    let listed = opts.split.scenarios(&ds.split);
     let scenarios: Vec<usize> =
-        (0..ds.scenarios.len()).filter(|&k| split == "all" || ds.split.test.contains(&ds.scenarios[k].name)).collect();
+        (0..ds.scenarios.len()).filter(|&k| opts.dataset.is_some() || listed.contains(&ds.scenarios[k].name)).collect();
     if scenarios.is_empty() {
         bail!("{} has no {split} scenarios to evaluate on", ds_dir.display());
     }

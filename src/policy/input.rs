@@ -83,6 +83,22 @@ pub fn concat_levels(maps: &[&[f32]], shapes: &[LevelShape], out: &mut [f32]) {
     }
 }
 
+/// `left` and `right` swapped: the move of the world mirrored left to right; every other
+/// action as it is.
+pub fn mirror_action(a: Action) -> Action {
+    match a {
+        Action::Left => Action::Right,
+        Action::Right => Action::Left,
+        other => other,
+    }
+}
+
+/// The observation of the mirrored world: `left` and `right` swapped in its history (the
+/// record and the camera state are the same: the camera has not moved).
+pub fn mirror_observation(o: &Observation) -> Observation {
+    Observation { history: o.history.map(|a| a.map(mirror_action)), ..*o }
+}
+
 /// Every record's F_t and D_t, in memory, ready to batch.
 pub struct FeatureTable {
     /// Channels of each level, in the order they are concatenated.
@@ -95,6 +111,8 @@ pub struct FeatureTable {
     pub box_values: usize,
     /// Whether C_t reaches the policy (zeros otherwise).
     pub camera_input: bool,
+    /// Whether C_t says the longitude (`policy.camera_longitude`; otherwise the first one's).
+    pub camera_longitude: bool,
     features: Vec<f32>,
     boxes: Vec<f32>,
 }
@@ -123,7 +141,16 @@ impl FeatureTable {
             let maps: Vec<&[f32]> = rec.levels[..levels].iter().map(Vec::as_slice).collect();
             concat_levels(&maps, &h.levels[..levels], &mut features[r * per..(r + 1) * per]);
         }
-        Ok(Self { level_channels, height, width, box_values: h.box_values, camera_input: true, features, boxes })
+        Ok(Self {
+            level_channels,
+            height,
+            width,
+            box_values: h.box_values,
+            camera_input: true,
+            camera_longitude: true,
+            features,
+            boxes,
+        })
     }
 
     /// The inputs a policy trained with `policy` reads from `cache`: its levels, and D_t and
@@ -133,13 +160,18 @@ impl FeatureTable {
         if !policy.boxes_input {
             t.boxes.fill(0.0);
         }
-        t.camera_input = policy.camera_input;
+        (t.camera_input, t.camera_longitude) = (policy.camera_input, policy.camera_longitude);
         Ok(t)
     }
 
-    /// C_t of `s` as the policy sees it: the one-hot, or zeros when the camera input is off.
+    /// C_t of `s` as the policy sees it: the one-hot (at the first longitude when the longitude
+    /// is withheld), or zeros when the camera input is off.
     pub fn camera(&self, grid: &ViewGrid, s: CameraState) -> Vec<f32> {
-        if self.camera_input { camera_one_hot(grid, s) } else { vec![0.0; grid.n_views() + grid.n_scale()] }
+        match (self.camera_input, self.camera_longitude) {
+            (false, _) => vec![0.0; grid.n_views() + grid.n_scale()],
+            (true, true) => camera_one_hot(grid, s),
+            (true, false) => camera_one_hot(grid, CameraState { lon_idx: 0, ..s }),
+        }
     }
 
     /// A table of one level from its parts: `features` holds `[channels, height, width]` per
@@ -156,7 +188,16 @@ impl FeatureTable {
         let per = channels * height * width;
         assert!(per > 0 && features.len().is_multiple_of(per), "features of whole records");
         assert_eq!(features.len() / per * box_values, boxes.len(), "one D_t per record");
-        Self { level_channels: vec![channels], height, width, box_values, camera_input: true, features, boxes }
+        Self {
+            level_channels: vec![channels],
+            height,
+            width,
+            box_values,
+            camera_input: true,
+            camera_longitude: true,
+            features,
+            boxes,
+        }
     }
 
     /// Channels of F_t after concatenating the levels.
@@ -191,6 +232,37 @@ impl FeatureTable {
     }
 
     /// A `[b, channels, height, width]` tensor of the records `rs`.
+    /// F_t of records `rs` as `[len, channels, height, width]`, those rows where `mirror` is
+    /// true (an empty `mirror`: none) flipped along their width.
+    pub fn features_tensor_mirrored(&self, rs: &[usize], mirror: &[bool], device: &Device) -> Tensor<4> {
+        let channels = self.channels();
+        let mut data = Vec::with_capacity(rs.len() * channels * self.height * self.width);
+        for (i, &r) in rs.iter().enumerate() {
+            if mirror.get(i).copied().unwrap_or(false) {
+                for row in self.features(r).chunks(self.width) {
+                    data.extend(row.iter().rev());
+                }
+            } else {
+                data.extend_from_slice(self.features(r));
+            }
+        }
+        Tensor::from_data(TensorData::new(data, [rs.len(), channels, self.height, self.width]), device)
+    }
+
+    /// D_t of record `r`, mirrored left to right when `mirror`: each detected box's centre x
+    /// becomes 1 - x (the zero padding after the last box stays zero).
+    pub fn boxes_mirrored(&self, r: usize, mirror: bool) -> Vec<f32> {
+        let mut v = self.boxes(r).to_vec();
+        if mirror {
+            for b in v.chunks_mut(crate::cache::VALUES_PER_BOX) {
+                if b.iter().any(|&x| x != 0.0) {
+                    b[0] = 1.0 - b[0];
+                }
+            }
+        }
+        v
+    }
+
     pub fn features_tensor(&self, rs: &[usize], device: &Device) -> Tensor<4> {
         let channels = self.channels();
         let mut data = Vec::with_capacity(rs.len() * channels * self.height * self.width);
@@ -234,6 +306,33 @@ pub fn batch_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], d
 
 /// The policy input of a batch without F_t (a `[b, 1, 1, 1]` placeholder): for
 /// [`Policy::head`](super::Policy::head) on precomputed embeddings.
+/// [`batch_input`] with the rows where `mirror` is true mirrored left to right (the input of
+/// the mirrored world, for `bc.hflip_probability`): F_t flipped along its width, D_t by
+/// [`FeatureTable::boxes_mirrored`], HA_t by [`mirror_observation`]; C_t as it is.
+pub fn batch_input_mirrored(
+    table: &FeatureTable,
+    grid: &ViewGrid,
+    obs: &[Observation],
+    mirror: &[bool],
+    device: &Device,
+) -> PolicyInput {
+    let flip = |i: usize| mirror.get(i).copied().unwrap_or(false);
+    let rs: Vec<usize> = obs.iter().map(|o| o.record).collect();
+    let boxes: Vec<Vec<f32>> = obs.iter().enumerate().map(|(i, o)| table.boxes_mirrored(o.record, flip(i))).collect();
+    let camera: Vec<Vec<f32>> = obs.iter().map(|o| table.camera(grid, o.state)).collect();
+    let history: Vec<Vec<f32>> = obs
+        .iter()
+        .enumerate()
+        .map(|(i, o)| history_one_hot(&if flip(i) { mirror_observation(o) } else { *o }.history))
+        .collect();
+    PolicyInput {
+        features: table.features_tensor_mirrored(&rs, mirror, device),
+        boxes: rows_tensor(&boxes, table.box_values, device),
+        camera: rows_tensor(&camera, grid.n_views() + grid.n_scale(), device),
+        history: rows_tensor(&history, HISTORY * Action::COUNT, device),
+    }
+}
+
 pub fn side_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], device: &Device) -> PolicyInput {
     let boxes: Vec<Vec<f32>> = obs.iter().map(|o| table.boxes(o.record).to_vec()).collect();
     let camera: Vec<Vec<f32>> = obs.iter().map(|o| table.camera(grid, o.state)).collect();
@@ -256,6 +355,24 @@ pub fn embedding_tensor(embeddings: &[f32], width: usize, obs: &[Observation], d
 }
 
 /// The `[b, 7]` mask tensor of a batch of observations.
+/// [`mask_tensor`] with `left` and `right` swapped in the rows where `mirror` is true: the
+/// moves the mirrored world allows (the same on a grid whose longitude wraps).
+pub fn mask_tensor_mirrored(grid: &ViewGrid, obs: &[Observation], mirror: &[bool], device: &Device) -> Tensor<2> {
+    let rows: Vec<Vec<f32>> = obs
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let m = action_mask(grid, o.state);
+            if mirror.get(i).copied().unwrap_or(false) {
+                Action::ALL.iter().map(|&a| m[mirror_action(a).index()]).collect()
+            } else {
+                m.to_vec()
+            }
+        })
+        .collect();
+    rows_tensor(&rows, Action::COUNT, device)
+}
+
 pub fn mask_tensor(grid: &ViewGrid, obs: &[Observation], device: &Device) -> Tensor<2> {
     let rows: Vec<Vec<f32>> = obs.iter().map(|o| action_mask(grid, o.state).to_vec()).collect();
     rows_tensor(&rows, Action::COUNT, device)
@@ -277,6 +394,56 @@ mod tests {
         let v = history_one_hot(&h);
         assert_eq!(v.iter().sum::<f32>(), 2.0);
         assert_eq!((v[7 + Action::Up.index()], v[14 + Action::Left.index()]), (1.0, 1.0));
+    }
+
+    #[test]
+    fn the_mirrored_input_flips_f_t_the_box_centres_and_left_and_right() {
+        let device = crate::backend::device(crate::backend::BackendKind::Flex, 0);
+        let (c, h, w) = (1, 2, 3);
+        let features: Vec<f32> = (0..6).map(|i| i as f32).collect();
+        let mut boxes = vec![0.0; crate::cache::BOX_VALUES];
+        boxes[..5].copy_from_slice(&[0.25, 0.5, 0.1, 0.2, 0.9]);
+        let table = FeatureTable::from_parts((c, h, w), crate::cache::BOX_VALUES, features, boxes.clone());
+        let f = table.features_tensor_mirrored(&[0, 0], &[true, false], &device);
+        let v: Vec<f32> = f.into_data().try_to_vec().unwrap();
+        assert_eq!(&v[..6], &[2.0, 1.0, 0.0, 5.0, 4.0, 3.0], "each row reversed");
+        assert_eq!(&v[6..], &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0], "the unmirrored row as it is");
+        let m = table.boxes_mirrored(0, true);
+        assert_eq!(&m[..5], &[0.75, 0.5, 0.1, 0.2, 0.9]);
+        assert!(m[5..].iter().all(|&x| x == 0.0), "the padding stays zero");
+        assert_eq!(table.boxes_mirrored(0, false), boxes);
+        let o = Observation {
+            record: 0,
+            state: CameraState::new(0, 0, 0),
+            history: [None, Some(Action::Left), Some(Action::Up)],
+        };
+        assert_eq!(mirror_observation(&o).history, [None, Some(Action::Right), Some(Action::Up)]);
+        assert_eq!(Action::ALL.map(mirror_action)[2..4], [Action::Right, Action::Left]);
+        // On a grid that does not wrap, the mirrored world's allowed moves are swapped too.
+        let g = ViewGrid {
+            longitudes_deg: vec![0.0, 45.0],
+            wrap_longitude: false,
+            latitudes_deg: vec![30.0],
+            distances_m: vec![40.0],
+        };
+        let rows = |mirror: bool| -> Vec<f32> {
+            mask_tensor_mirrored(&g, &[o], &[mirror], &device).into_data().try_to_vec().unwrap()
+        };
+        let (plain, mirrored) = (rows(false), rows(true));
+        assert_eq!((plain[Action::Left.index()], plain[Action::Right.index()]), (MASK_PENALTY, 0.0));
+        assert_eq!((mirrored[Action::Left.index()], mirrored[Action::Right.index()]), (0.0, MASK_PENALTY));
+    }
+
+    #[test]
+    fn withholding_the_longitude_puts_every_camera_at_the_first() {
+        let g = ViewGrid::carla_aod();
+        let mut table = FeatureTable::from_parts((1, 1, 1), 100, vec![0.0; 2], vec![0.0; 200]);
+        table.camera_longitude = false;
+        for lon in 0..g.n_lon() {
+            assert_eq!(table.camera(&g, CameraState::new(lon, 2, 3)), camera_one_hot(&g, CameraState::new(0, 2, 3)));
+        }
+        table.camera_longitude = true;
+        assert_eq!(table.camera(&g, CameraState::new(5, 2, 3)), camera_one_hot(&g, CameraState::new(5, 2, 3)));
     }
 
     #[test]

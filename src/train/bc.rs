@@ -12,9 +12,11 @@ use super::{actions_one_hot, cross_entropy};
 use crate::config::{BcConfig, ExperimentConfig};
 use crate::grid::{Action, ViewGrid};
 use crate::planning::{ExpertPath, triple_state};
-use crate::policy::input::{FeatureTable, Observation, batch_input, mask_tensor};
+use crate::policy::input::{
+    FeatureTable, Observation, batch_input, batch_input_mirrored, mask_tensor, mask_tensor_mirrored, mirror_action,
+};
 use crate::policy::net::{HISTORY, Policy};
-use crate::seeds::{BC, mix_seed};
+use crate::seeds::{BC, BC_MIRROR, mix_seed};
 use crate::training::{
     Cell, MetricsLog, ResumeRules, check_finite, clear_finished_marker, load_module, load_optimizer,
     save_module_atomic, save_optimizer_atomic,
@@ -24,9 +26,9 @@ use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
-use rand::SeedableRng;
 use rand::rngs::StdRng;
 use rand::seq::SliceRandom;
+use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 /// One behaviour-cloning sample: an expert step.
@@ -172,10 +174,17 @@ pub struct BcStep {
     pub logits: Tensor<2>,
 }
 
+/// The expert's action of `s`, as the mirrored world's expert takes it when `mirrored`.
+fn target_action(s: &BcSample, mirrored: bool) -> Action {
+    if mirrored { mirror_action(s.action) } else { s.action }
+}
+
 /// One step of behaviour cloning on `samples` (the training loop's, and the bench's): F_t and
 /// F_{t+1} through the encoder in one pass, L1 = L_BC + L_P (Eqs. 1 to 3) with the invalid moves
-/// masked out of the logits, backward, one Adam step at `lr`. `policy` is on the autodiff
-/// `device`.
+/// masked out of the logits, backward, one Adam step at `lr`. The samples where `mirror` is
+/// true (an empty `mirror`: none) are those of the world mirrored left to right
+/// (`bc.hflip_probability`). `policy` is on the autodiff `device`.
+#[allow(clippy::too_many_arguments)]
 pub fn bc_step(
     policy: Policy,
     optim: &mut ModuleOptimizer,
@@ -183,18 +192,20 @@ pub fn bc_step(
     table: &FeatureTable,
     grid: &ViewGrid,
     samples: &[&BcSample],
+    mirror: &[bool],
     device: &Device,
 ) -> (Policy, BcStep) {
     let obs: Vec<Observation> = samples.iter().map(|s| s.obs).collect();
     let nb = samples.len();
-    let input = batch_input(table, grid, &obs, device);
+    let input = batch_input_mirrored(table, grid, &obs, mirror, device);
     let next: Vec<usize> = samples.iter().map(|s| s.next_record).collect();
-    let both = Tensor::cat(vec![input.features.clone(), table.features_tensor(&next, device)], 0);
+    let both = Tensor::cat(vec![input.features.clone(), table.features_tensor_mirrored(&next, mirror, device)], 0);
     let enc = policy.encode(both); // [2b, 256 L]
     let enc_now = enc.clone().narrow(0, 0, nb);
     let enc_next = enc.narrow(0, nb, nb);
-    let logits = policy.head(enc_now.clone(), &input) + mask_tensor(grid, &obs, device);
-    let targets = actions_one_hot(samples.iter().map(|s| s.action), device);
+    let logits = policy.head(enc_now.clone(), &input) + mask_tensor_mirrored(grid, &obs, mirror, device);
+    let flipped = |i: usize| mirror.get(i).copied().unwrap_or(false);
+    let targets = actions_one_hot(samples.iter().enumerate().map(|(i, s)| target_action(s, flipped(i))), device);
     let l_bc = cross_entropy(logits.clone(), targets.clone());
     let l_p = cross_entropy(policy.predict_action(enc_now, enc_next), targets);
     let loss = l_bc.clone() + l_p.clone();
@@ -283,6 +294,9 @@ pub fn train_bc(
         let mut order: Vec<usize> = (0..train.len()).collect();
         order.shuffle(&mut rng);
         order.truncate(per_epoch);
+        // The mirror draws: a stream of their own, so that the shuffle is the same with and without.
+        let mut flips = StdRng::seed_from_u64(mix_seed(&[cfg.seed, BC, epoch as u64, BC_MIRROR]));
+        let p_flip = b.hflip_probability.clamp(0.0, 1.0);
         let (mut sums, mut hits, mut count, mut n) = ([0.0f64; 3], 0usize, 0usize, 0usize);
         for batch in order.chunks(b.batch_size) {
             if taken >= total {
@@ -290,8 +304,13 @@ pub fn train_bc(
             }
             let samples: Vec<&BcSample> = batch.iter().map(|&i| &train[i]).collect();
             let nb = samples.len();
+            let mirror: Vec<bool> = if b.hflip_probability > 0.0 {
+                samples.iter().map(|_| flips.random_bool(p_flip)).collect()
+            } else {
+                vec![]
+            };
             let (next_policy, BcStep { parts, logits }) =
-                bc_step(policy, &mut optim, b.learning_rate, table, grid, &samples, &device);
+                bc_step(policy, &mut optim, b.learning_rate, table, grid, &samples, &mirror, &device);
             check_finite(parts[0], |loss| {
                 format!(
                     "the BC loss became {loss} at epoch {epoch}; the last good checkpoint (after {} epochs) is kept in {}",
@@ -300,8 +319,8 @@ pub fn train_bc(
                 )
             })?;
             policy = next_policy;
-            for (s, a) in samples.iter().zip(row_argmax(logits)) {
-                hits += usize::from(a == s.action.index());
+            for (i, (s, a)) in samples.iter().zip(row_argmax(logits)).enumerate() {
+                hits += usize::from(a == target_action(s, mirror.get(i).copied().unwrap_or(false)).index());
             }
             for (sum, p) in sums.iter_mut().zip(parts) {
                 *sum += p as f64;
@@ -419,6 +438,50 @@ mod tests {
         assert_eq!((first.action, first.obs.history), (Action::Up, [None; 3]));
         let after = samples.iter().find(|s| s.obs.history == [None, None, Some(Action::Up)]).unwrap();
         assert_eq!((after.obs.state, after.action), (CameraState::new(0, 1, 1), Action::Stop));
+    }
+
+    #[test]
+    fn mirrored_samples_teach_the_other_way_round() {
+        let _rng = crate::backend::rng_lock();
+        // Three longitudes on a full circle; every record's F_t is the same along its width (so
+        // mirroring leaves F_t as it is) and every expert goes left: mirrored, the expert goes
+        // right, so a policy trained only on mirrored samples learns right.
+        let grid = ViewGrid {
+            longitudes_deg: vec![0.0, 120.0, 240.0],
+            wrap_longitude: true,
+            latitudes_deg: vec![30.0],
+            distances_m: vec![40.0],
+        };
+        let (c, h, w) = (2, 8, 8);
+        let features: Vec<f32> =
+            (0..3).flat_map(|r| (0..c * h * w).map(move |i| (r * 2 + i / (h * w)) as f32)).collect();
+        let table = FeatureTable::from_parts((c, h, w), 100, features, vec![0.0; 300]);
+        let samples: Vec<BcSample> = grid
+            .states()
+            .into_iter()
+            .map(|s| {
+                let next = grid.step(s, Action::Left).unwrap();
+                let record = grid.index_of(s).unwrap();
+                let obs = Observation { record, state: s, history: [None; HISTORY] };
+                BcSample { obs, next_record: grid.index_of(next).unwrap(), action: Action::Left }
+            })
+            .collect();
+        let train: Vec<BcSample> = samples.iter().cycle().take(48).copied().collect();
+        let mut cfg = ExperimentConfig::default();
+        cfg.bc.epochs = 6;
+        let accuracy = |p: f64| {
+            cfg.bc.hflip_probability = p;
+            let dir = tempfile::tempdir().unwrap();
+            let files = PolicyFiles::new(&dir.path().join("bc"));
+            let (_, report) = train_bc(&cfg, &table, &grid, &train, &samples, &files, false, None, true).unwrap();
+            let last = *report.epochs.last().unwrap();
+            (last.train_accuracy, last.test_accuracy)
+        };
+        let (train_plain, test_plain) = accuracy(0.0);
+        assert!(train_plain > 0.8 && test_plain > 0.8, "unmirrored it learns left: {train_plain} {test_plain}");
+        let (train_mirrored, test_mirrored) = accuracy(1.0);
+        assert!(train_mirrored > 0.8, "the mirrored targets are learnt: {train_mirrored}");
+        assert!(test_mirrored < 0.2, "and they are right, not left: {test_mirrored}");
     }
 
     #[test]

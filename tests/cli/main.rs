@@ -2,6 +2,7 @@
 //! Bad-input cases use hand-made datasets; `generate.rs` runs the built-in benchmark.
 
 mod cache;
+mod config;
 mod degenerate;
 mod fuzz;
 mod generate;

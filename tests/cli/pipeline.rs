@@ -103,8 +103,28 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     }
 
     // Unchanged: nothing runs.
+    let first_out = out;
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
     assert!(out.contains("run: 10 stages (0 run, 10 up to date)"), "{out}");
+    // The table once, whether the eval stage ran or was current.
+    for o in [&first_out, &out] {
+        assert_eq!(o.lines().filter(|l| l.starts_with("oracle")).count(), 1, "{o}");
+    }
+
+    // The same protocol on val, beside the test figures, which stay as they are.
+    let o = td.aod(&["--config", SMOKE, "-q", "eval", "--split", "val", "--speed-episodes", "0"]).success().to_string();
+    assert!(o.contains("(val split of"), "{o}");
+    let v = json(&td, "runs/smoke/eval-val/results.json");
+    assert_eq!(
+        (v["split"].as_str(), v["episodes"].as_u64()),
+        (Some("val"), Some(3 * 120)),
+        "3 val scenarios x 120 views"
+    );
+    assert_eq!(figures(&td), first);
+    // A recording of a policy not evaluated is refused before any work.
+    td.aod(&["--config", SMOKE, "-q", "eval", "--policy", "original", "--record", "x.mcap", "--record-policy", "dqn"])
+        .fails_with(&["--record-policy dqn: not among the evaluated policies (original)"]);
+    assert!(!td.join("x.mcap").exists());
 
     // DCCL ran in a process of its own beside bc and dqn (2 threads: one each); on one thread
     // `aod run` runs it in its own process, after the others. Same weights, same figures.
