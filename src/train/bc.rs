@@ -470,6 +470,7 @@ mod tests {
         let mut cfg = ExperimentConfig::default();
         cfg.bc.epochs = 6;
         let accuracy = |p: f64| {
+            let mut cfg = cfg.clone();
             cfg.bc.hflip_probability = p;
             let dir = tempfile::tempdir().unwrap();
             let files = PolicyFiles::new(&dir.path().join("bc"));
