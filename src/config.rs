@@ -1083,8 +1083,8 @@ mod tests {
         assert_eq!((o.dqn.updates, o.name.as_str(), o.environment.train_scenarios), (5000, "other", Some(4)));
         assert_eq!(o.bc.epoch_samples, None);
         // Later wins; a JSON list reaches a nested setting; nothing else moves.
-        let o = sets(&["dqn.updates=1", "dqn.updates=2", "dataset.grid.distances_m=[40, 80]"]).unwrap();
-        assert_eq!((o.dqn.updates, o.dataset.grid.distances_m.clone()), (2, vec![40.0, 80.0]));
+        let o = sets(&["dqn.updates=100", "dqn.updates=200", "dataset.grid.distances_m=[40, 80]"]).unwrap();
+        assert_eq!((o.dqn.updates, o.dataset.grid.distances_m.clone()), (200, vec![40.0, 80.0]));
         assert_eq!(ExperimentConfig { dqn: c.dqn.clone(), dataset: c.dataset.clone(), ..o }, c);
         let err = |v: &[&str]| format!("{:#}", sets(v).unwrap_err());
         let e = err(&["dqn.updatez=5"]);

@@ -458,7 +458,6 @@ mod tests {
         let table = FeatureTable::from_parts((c, h, w), 100, features, vec![0.0; 300]);
         let samples: Vec<BcSample> = grid
             .states()
-            .into_iter()
             .map(|s| {
                 let next = grid.step(s, Action::Left).unwrap();
                 let record = grid.index_of(s).unwrap();

@@ -5,10 +5,10 @@ use crate::util::TestDir;
 #[test]
 fn config_show_prints_the_effective_config_after_set_and_seed() {
     let td = TestDir::new();
-    td.write("exp.json", r#"{"name": "t", "dqn": {"updates": 9}}"#);
-    let run = td.aod(&["--config", "exp.json", "--set", "dqn.updates=7", "--set", "bc.epochs=2", "config", "show"]);
+    td.write("exp.json", r#"{"name": "t", "dqn": {"updates": 900}}"#);
+    let run = td.aod(&["--config", "exp.json", "--set", "dqn.updates=700", "--set", "bc.epochs=2", "config", "show"]);
     let shown: serde_json::Value = serde_json::from_str(run.success()).unwrap();
-    assert_eq!((shown["dqn"]["updates"].as_u64(), shown["bc"]["epochs"].as_u64()), (Some(7), Some(2)));
+    assert_eq!((shown["dqn"]["updates"].as_u64(), shown["bc"]["epochs"].as_u64()), (Some(700), Some(2)));
     assert_eq!(shown["name"], "t");
     // Every setting is spelt, those the file leaves out at their defaults.
     assert!(shown["dccl"]["steps"].is_u64() && shown["policy"]["camera_longitude"] == true);
@@ -17,7 +17,19 @@ fn config_show_prints_the_effective_config_after_set_and_seed() {
         serde_json::from_str(td.aod(&["-c", "exp.json", "--seed", "3", "config", "show"]).success()).unwrap();
     assert_eq!((seeded["seed"].as_u64(), seeded["name"].as_str()), (Some(3), Some("t-seed3")));
     // Saved, it loads as it is; the file is not replaced without --force.
-    td.aod(&["-c", "exp.json", "--set", "dqn.updates=7", "config", "show", "--out", "eff.json"]).success();
+    td.aod(&[
+        "-c",
+        "exp.json",
+        "--set",
+        "dqn.updates=700",
+        "--set",
+        "bc.epochs=2",
+        "config",
+        "show",
+        "--out",
+        "eff.json",
+    ])
+    .success();
     let again: serde_json::Value =
         serde_json::from_str(td.aod(&["-c", "eff.json", "config", "show"]).success()).unwrap();
     assert_eq!(again, shown);
