@@ -21,7 +21,7 @@ pub fn run(global: &GlobalArgs, args: &RunArgs) -> Result<()> {
     let run = cfg.run();
     let results = run.eval().results();
     if !s.ran.contains(&crate::pipeline::RunStage::Eval) {
-        // The eval stage prints its table when it runs; when it was current, the table is its.
+        // The eval stage printed its table if it ran; if it was current, this prints the one it made.
         print!("{}", EvalResults::load(&results)?.table());
     }
     println!(
