@@ -264,12 +264,7 @@ impl FeatureTable {
     }
 
     pub fn features_tensor(&self, rs: &[usize], device: &Device) -> Tensor<4> {
-        let channels = self.channels();
-        let mut data = Vec::with_capacity(rs.len() * channels * self.height * self.width);
-        for &r in rs {
-            data.extend_from_slice(self.features(r));
-        }
-        Tensor::from_data(TensorData::new(data, [rs.len(), channels, self.height, self.width]), device)
+        self.features_tensor_mirrored(rs, &[], device)
     }
 }
 
@@ -292,16 +287,7 @@ pub fn rows_tensor(rows: &[Vec<f32>], width: usize, device: &Device) -> Tensor<2
 
 /// The policy input of a batch of observations.
 pub fn batch_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], device: &Device) -> PolicyInput {
-    let rs: Vec<usize> = obs.iter().map(|o| o.record).collect();
-    let boxes: Vec<Vec<f32>> = obs.iter().map(|o| table.boxes(o.record).to_vec()).collect();
-    let camera: Vec<Vec<f32>> = obs.iter().map(|o| table.camera(grid, o.state)).collect();
-    let history: Vec<Vec<f32>> = obs.iter().map(|o| history_one_hot(&o.history)).collect();
-    PolicyInput {
-        features: table.features_tensor(&rs, device),
-        boxes: rows_tensor(&boxes, table.box_values, device),
-        camera: rows_tensor(&camera, grid.n_views() + grid.n_scale(), device),
-        history: rows_tensor(&history, HISTORY * Action::COUNT, device),
-    }
+    batch_input_mirrored(table, grid, obs, &[], device)
 }
 
 /// The policy input of a batch without F_t (a `[b, 1, 1, 1]` placeholder): for
@@ -374,8 +360,7 @@ pub fn mask_tensor_mirrored(grid: &ViewGrid, obs: &[Observation], mirror: &[bool
 }
 
 pub fn mask_tensor(grid: &ViewGrid, obs: &[Observation], device: &Device) -> Tensor<2> {
-    let rows: Vec<Vec<f32>> = obs.iter().map(|o| action_mask(grid, o.state).to_vec()).collect();
-    rows_tensor(&rows, Action::COUNT, device)
+    mask_tensor_mirrored(grid, obs, &[], device)
 }
 
 #[cfg(test)]
