@@ -47,31 +47,74 @@ pub struct GlobalArgs {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Generate, inspect or preview a view-grid dataset.
+    #[command(
+        after_help = "Examples:\n  aod --config configs/smoke.json dataset generate\n  aod dataset inspect datasets/carla-aod-synth\n  aod dataset preview --scenario urban-01"
+    )]
     Dataset(DatasetArgs),
     /// Evaluate COCO-format detections against COCO-style ground truth (mAP@0.5, COCO mAP, per-class AP).
+    #[command(
+        after_help = "Example:\n  aod map --gt annotations.json --detections detections.json --per-image --out map.json"
+    )]
     Map(MapArgs),
     /// Train one stage (the detector; the policy by behaviour cloning, then Double DQN; DCCL) and evaluate it.
+    #[command(
+        after_help = "Examples:\n  aod train --stage detector\n  aod --set dqn.updates=2000 --set detector.epochs=1 train --stage dqn"
+    )]
     Train(TrainArgs),
     /// Detect vehicles in one image with the trained detector: boxes as JSON, and drawn.
+    #[command(
+        after_help = "Example:\n  aod detect --image datasets/carla-aod-synth/images/urban-01/0_1_0.png --out boxes.png"
+    )]
     Detect(DetectArgs),
     /// Run the trained detector once over the dataset: FPN features, detections, D_t and the mAP matrix.
+    #[command(after_help = "Example:\n  aod --config configs/smoke.json cache")]
     Cache(CacheArgs),
     /// Plan the A-star expert path (Algorithm 1) from every start state over the mAP matrix.
+    #[command(after_help = "Example:\n  aod --config configs/smoke.json astar-experts")]
     AstarExperts(AstarArgs),
     /// Roll out every policy from every test image and report mAP per step, side by side.
+    #[command(
+        after_help = "Examples:\n  aod eval\n  aod eval --split val --policy original,best-fixed-view,dqn --speed-episodes 0\n  aod eval --record episodes.mcap --record-policy bc --set record.choose=spread"
+    )]
     Eval(EvalArgs),
     /// The paper's ablations (Tables IV to VI): train and evaluate one policy per row, resumably.
+    #[command(after_help = "Example:\n  aod ablate --study components")]
     Ablate(AblateArgs),
     /// The report: figures (mAP per step, mAP matrices, trajectories) and the tables beside the paper's.
+    #[command(after_help = "Example:\n  aod report --out my-report")]
     Report(ReportArgs),
     /// Studies over many trainings: `seeds` (the verdict over seeds, with intervals).
+    #[command(
+        after_help = "Examples:\n  aod study seeds --seeds 5 --jobs 2\n  aod --config configs/large.json study scenes --sizes 11,33,99 --seeds 3 --jobs 2"
+    )]
     Study(StudyArgs),
     /// The effective config: `show` prints it after the file, `--set` and `--seed`.
+    #[command(
+        after_help = "Example:\n  aod --config configs/smoke.json --set dqn.updates=2000 --seed 3 config show --out my.json"
+    )]
     Config(ConfigArgs),
     /// Every stage in order (dataset, detector, cache, folds, experts, bc, dqn, dccl, eval,
     /// report), skipping those that are current (same config, inputs and build, outputs in
     /// place), continuing after a kill.
+    #[command(after_help = "Examples:\n  aod run\n  aod run --config configs/smoke.json\n  aod run --from dqn")]
     Run(RunArgs),
+    /// Shell completions for bash, zsh, fish, elvish or PowerShell, to stdout (or --out).
+    #[command(after_help = "Example:\n  aod completions bash > ~/.local/share/bash-completion/completions/aod")]
+    Completions(CompletionsArgs),
+}
+
+/// `aod completions`
+#[derive(Debug, Args)]
+pub struct CompletionsArgs {
+    /// The shell.
+    #[arg(value_enum)]
+    pub shell: clap_complete::Shell,
+    /// Write the script to this file instead of stdout (refused where a file is, unless --force).
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Replace the file at --out.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `aod config`
@@ -184,10 +227,13 @@ pub struct EvalArgs {
     /// Also write the logged episodes of `--record-policy` to this MCAP file, for Foxglove.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
-    /// Episodes per test scenario to log (in `episodes.json`, and in the MCAP file), from starts spread over the grid.
-    #[arg(long, default_value_t = 2)]
-    pub record_episodes: usize,
-    /// The policy whose episodes go into the MCAP file; default: dqn if evaluated, else the last policy.
+    /// Episodes per evaluated scenario and policy to log (in `episodes.json`, and in the MCAP
+    /// file), chosen as the config's `record.choose` says; default: the config's
+    /// `record.episodes_per_scenario`.
+    #[arg(long)]
+    pub record_episodes: Option<usize>,
+    /// The policy whose episodes go into the MCAP file; default: the config's `record.policy`,
+    /// else dqn if evaluated, else the last policy.
     #[arg(long)]
     pub record_policy: Option<String>,
     /// Replace what is at --out (or --record) though aod did not make it there (never a run

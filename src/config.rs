@@ -59,6 +59,39 @@ pub struct ExperimentConfig {
     pub dccl: DcclConfig,
     /// Budgets of the ablation studies (`aod ablate`).
     pub ablate: AblateConfig,
+    /// Which evaluated episodes are logged (`episodes.json`) and recorded for Foxglove.
+    pub record: RecordConfig,
+}
+
+/// Which evaluated episodes `aod eval` logs and records (`aod run` records its eval's into
+/// `runs/<exp>/eval/episodes.mcap`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RecordConfig {
+    /// Episodes logged per evaluated scenario and policy (`aod eval --record-episodes`).
+    pub episodes_per_scenario: usize,
+    /// Which of a scenario's episodes (one per start state) are logged.
+    pub choose: RecordChoice,
+    /// The policy whose episodes go into the MCAP file (`aod eval --record-policy`); null, the
+    /// default: dqn if evaluated, else the last policy evaluated.
+    pub policy: Option<String>,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        Self { episodes_per_scenario: 2, choose: RecordChoice::LargestGain, policy: None }
+    }
+}
+
+/// How `record.choose` picks a scenario's logged episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RecordChoice {
+    /// Largest mAP@0.5 gain of the final image over the start image first (ties: the lower
+    /// start state): the episodes where the policy did most, to look at.
+    LargestGain,
+    /// Starts spread evenly over the grid: what the policy typically does.
+    Spread,
 }
 
 /// FPN levels of the detector (P3 to P7): the most a cache or a policy can read.
@@ -436,6 +469,7 @@ impl Default for ExperimentConfig {
             dqn: DqnConfig::default(),
             dccl: DcclConfig::default(),
             ablate: AblateConfig::default(),
+            record: RecordConfig::default(),
         }
     }
 }
@@ -1144,6 +1178,7 @@ mod tests {
             dqn,
             dccl,
             ablate,
+            record,
         } = file;
         assert_eq!(name, code.name);
         assert_eq!(seed, code.seed);
@@ -1158,6 +1193,7 @@ mod tests {
         assert_eq!(dqn, code.dqn);
         assert_eq!(dccl, code.dccl);
         assert_eq!(ablate, code.ablate);
+        assert_eq!(record, code.record);
         // README's number.
         assert_eq!(bc.epochs, 3);
     }

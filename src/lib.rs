@@ -91,5 +91,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             ConfigCommand::Show(args) => commands::config::show(global, args),
         },
         Command::Run(args) => commands::run::run(global, args),
+        Command::Completions(args) => commands::completions::run(args),
     }
 }

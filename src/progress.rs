@@ -1,4 +1,5 @@
-//! Progress bars: drawn on stderr, hidden under `--quiet` or when stderr is not a terminal.
+//! Progress bars: drawn on stderr, hidden under `--quiet` or when stderr is not a terminal;
+//! a line per epoch or evaluation ([`say`]) either way, but under `--quiet`.
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::sync::Mutex;
@@ -30,10 +31,17 @@ pub fn bar(len: u64, message: &str, quiet: bool) -> ProgressBar {
     pb
 }
 
-/// Prints `line` above `pb`, or logs it (info) when the bar is hidden: a line per epoch or
-/// evaluation whether or not stderr is a terminal.
-pub fn say(pb: &ProgressBar, line: String) {
-    if pb.is_hidden() { log::info!("{line}") } else { pb.println(line) }
+/// Prints `line` above `pb`; when the bar is hidden because stderr is not a terminal (a log
+/// file, CI), prints it to stderr as a plain line: a line per epoch or evaluation whether or not
+/// stderr is a terminal, at the default verbosity. Nothing under `quiet`.
+pub fn say(pb: &ProgressBar, quiet: bool, line: String) {
+    if quiet {
+        log::debug!("{line}");
+    } else if pb.is_hidden() {
+        eprintln!("{line}");
+    } else {
+        pb.println(line);
+    }
 }
 
 /// Peak resident memory of this process in MB, for end-of-command summaries (Linux's

@@ -14,13 +14,16 @@
 //!   killed half-way never looks finished (to `aod ablate`, say, which reuses finished folders).
 //! - [`MetricsLog`]: `train_log.csv`, a header then one row per step (or per logged update);
 //!   a value not measured at a row is an empty cell. Resumed, it drops the rows a killed run
-//!   logged after its last checkpoint, so the log has each step once.
+//!   logged after its last checkpoint, so the log has each step once. Beside it,
+//!   `events.out.tfevents.aod` holds the same rows as TensorBoard scalars ([`events`]).
 //! - The resumed config: [`check_resume_config`] compares the config a checkpoint was made
 //!   with (its folder's `config.json`) with the current one, field by field, and refuses a
 //!   difference in a setting that changes the result, naming the field. Each loop says which
 //!   fields may differ ([`ResumeRules`]); everything else must be equal.
 //! - [`tensor_digest`]: a weights file's tensors (names, dtypes, shapes, data) as one BLAKE3
 //!   digest, the same for the same weights whatever the file's parameter ids and tensor order.
+
+pub mod events;
 
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
@@ -332,15 +335,23 @@ pub struct MetricsLog {
     writer: csv::Writer<File>,
     path: PathBuf,
     width: usize,
+    events: events::EventFile,
 }
 
 impl MetricsLog {
-    /// Starts the log `path` afresh with `header`, replacing any older one.
-    pub fn create(path: &Path, header: &[&str]) -> Result<Self> {
+    /// Starts the log `path` afresh with `header`, replacing any older one (and its event file,
+    /// whose steps are the `step_column`'s).
+    pub fn create(path: &Path, header: &[&str], step_column: &str) -> Result<Self> {
         let file = File::create(path).with_context(|| format!("writing {}", path.display()))?;
-        let mut log = Self::over(file, path, header.len());
+        let events = events::EventFile::create(&Self::events_path(path), header, step_column, &[])?;
+        let mut log = Self::over(file, path, header.len(), events);
         log.write(header.iter().copied())?;
         Ok(log)
+    }
+
+    /// The event file beside the log `path`.
+    pub fn events_path(path: &Path) -> PathBuf {
+        path.with_file_name(events::EVENTS_FILE)
     }
 
     /// Continues the log `path` of a run resumed from a checkpoint that covers the steps up to
@@ -349,7 +360,7 @@ impl MetricsLog {
     /// A missing log is started afresh; one with another header is an error.
     pub fn resume(path: &Path, header: &[&str], step_column: &str, last_step: usize) -> Result<Self> {
         if !path.exists() {
-            return Self::create(path, header);
+            return Self::create(path, header, step_column);
         }
         let step = header.iter().position(|&h| h == step_column).expect("the step column is in the header");
         let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
@@ -366,8 +377,9 @@ impl MetricsLog {
         // Keep complete rows (ending in a newline) up to the checkpoint's step; cut at the first other.
         let mut keep = reader.position().byte();
         if !bytes[..keep as usize].ends_with(b"\n") {
-            return Self::create(path, header); // the header itself was cut short
+            return Self::create(path, header, step_column); // the header itself was cut short
         }
+        let mut kept: Vec<Vec<String>> = Vec::new();
         while let Ok(true) = reader.read_record(&mut record) {
             let end = reader.position().byte();
             let complete = bytes.get(end as usize - 1) == Some(&b'\n');
@@ -375,26 +387,31 @@ impl MetricsLog {
             if !(complete && covered) {
                 break;
             }
+            kept.push(record.iter().map(str::to_string).collect());
             keep = end;
         }
+        // The event file is rewritten from the rows kept: it holds each step once too.
+        let events = events::EventFile::create(&Self::events_path(path), header, step_column, &kept)?;
         let file = std::fs::OpenOptions::new()
             .append(true)
             .open(path)
             .with_context(|| format!("opening {} to append", path.display()))?;
         file.set_len(keep).with_context(|| format!("truncating {}", path.display()))?;
-        Ok(Self::over(file, path, header.len()))
+        Ok(Self::over(file, path, header.len(), events))
     }
 
-    fn over(file: File, path: &Path, width: usize) -> Self {
+    fn over(file: File, path: &Path, width: usize, events: events::EventFile) -> Self {
         // NOTE: the header is written by hand, so the writer keeps no header state of its own.
         let writer = csv::WriterBuilder::new().has_headers(false).from_writer(file);
-        Self { writer, path: path.to_path_buf(), width }
+        Self { writer, path: path.to_path_buf(), width, events }
     }
 
-    /// Appends one row (as many cells as the header has columns) and flushes it to the file.
+    /// Appends one row (as many cells as the header has columns) and flushes it to the file,
+    /// and its scalars to the event file.
     pub fn row(&mut self, cells: &[Cell]) -> Result<()> {
         assert_eq!(cells.len(), self.width, "a row of {} has one cell per column", self.path.display());
-        self.write(cells.iter().map(|c| c.0.as_str()))
+        self.write(cells.iter().map(|c| c.0.as_str()))?;
+        self.events.row(&cells.iter().map(|c| c.0.as_str()).collect::<Vec<_>>())
     }
 
     fn write<'a>(&mut self, fields: impl IntoIterator<Item = &'a str>) -> Result<()> {
@@ -494,7 +511,7 @@ mod tests {
     fn the_log_has_a_header_and_empty_cells_for_values_not_measured() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("train_log.csv");
-        let mut log = MetricsLog::create(&path, &["update", "loss", "validation_map", "seconds"]).unwrap();
+        let mut log = MetricsLog::create(&path, &["update", "loss", "validation_map", "seconds"], "update").unwrap();
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "update,loss,validation_map,seconds\n");
         log.row(&[100usize.into(), 0.25f32.into(), None::<f64>.into(), Cell::fixed(1.26, 1)]).unwrap();
         log.row(&[200usize.into(), 0.125f32.into(), Some(0.5f64).into(), Cell::fixed(2.0, 1)]).unwrap();
@@ -504,6 +521,12 @@ mod tests {
         assert_eq!(
             std::fs::read_to_string(&path).unwrap(),
             "update,loss,validation_map,seconds\n100,0.25,,1.3\n200,0.125,0.5,2.0\n300,,,\n"
+        );
+        // The same rows as TensorBoard scalars, by update.
+        let scalars = events::read_scalars(&MetricsLog::events_path(&path)).unwrap();
+        assert_eq!(
+            scalars,
+            vec![(100, "loss".into(), 0.25), (200, "loss".into(), 0.125), (200, "validation_map".into(), 0.5)]
         );
     }
 
@@ -519,6 +542,14 @@ mod tests {
         log.row(&[1usize.into(), 3usize.into(), 0.75f32.into()]).unwrap();
         drop(log);
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "epoch,step,loss\n0,1,0.9\n0,2,0.8\n1,3,0.75\n");
+        // The event file holds each step once, the resumed run's row 3 and not the killed one's.
+        let losses: Vec<(i64, f32)> = events::read_scalars(&MetricsLog::events_path(&path))
+            .unwrap()
+            .into_iter()
+            .filter(|(_, tag, _)| tag == "loss")
+            .map(|(s, _, v)| (s, v))
+            .collect();
+        assert_eq!(losses, vec![(1, 0.9), (2, 0.8), (3, 0.75)]);
         // A complete log of a finished run keeps every row; a cut last row is dropped even if covered.
         MetricsLog::resume(&path, &header, "step", 3).unwrap();
         assert_eq!(std::fs::read_to_string(&path).unwrap().lines().count(), 4);

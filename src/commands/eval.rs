@@ -11,6 +11,9 @@ use anyhow::Result;
 pub fn options(args: &EvalArgs, cfg: &ExperimentConfig) -> EvalOptions {
     EvalOptions {
         max_steps: args.max_steps.unwrap_or(cfg.dqn.max_steps),
+        record_episodes: args.record_episodes.unwrap_or(cfg.record.episodes_per_scenario),
+        record_choice: cfg.record.choose,
+        record_policy: args.record_policy.clone().or_else(|| cfg.record.policy.clone()),
         policies: args.policy.clone(),
         split: match args.split {
             EvalSplit::Test => SplitList::Test,
@@ -20,8 +23,6 @@ pub fn options(args: &EvalArgs, cfg: &ExperimentConfig) -> EvalOptions {
         out: args.out.clone(),
         speed_episodes: args.speed_episodes,
         record: args.record.clone(),
-        record_episodes: args.record_episodes,
-        record_policy: args.record_policy.clone(),
         force: args.force,
     }
 }

@@ -4,6 +4,7 @@
 pub mod ablate;
 pub mod astar;
 pub mod cache;
+pub mod completions;
 pub mod config;
 pub mod detect;
 pub mod eval;

@@ -4,6 +4,7 @@
 
 use super::coco::{CocoAnnotation, CocoCategory, CocoFile, CocoImage};
 use super::split::split_scenarios;
+use super::world_file::{CameraInfo, ScenarioWorld, WorldFile, WorldVehicle};
 use super::write::DatasetWriter;
 use crate::config::{ExperimentConfig, RenderConfig};
 use crate::grid::{CameraState, ViewGrid};
@@ -123,6 +124,33 @@ pub fn build_screened_scene(
             return (scene, attempt + 1);
         }
         attempt += 1;
+    }
+}
+
+/// `world.json` of the generated scenes: the renderer's field of view and every target
+/// vehicle's 3-D box (millimetres and hundredths of a degree are ample for a viewer).
+fn world_file(scenes: &[(Scene, u32)], hfov_deg: f64) -> WorldFile {
+    let mm = |v: f32| (f64::from(v) * 1000.0).round() / 1000.0;
+    WorldFile {
+        camera: Some(CameraInfo { hfov_deg }),
+        scenarios: scenes
+            .iter()
+            .map(|(s, _)| {
+                let vehicles = s
+                    .vehicles
+                    .iter()
+                    .enumerate()
+                    .map(|(k, v)| WorldVehicle {
+                        instance_id: Some(k as u64 + 1),
+                        category_id: v.class.category_id(),
+                        center_m: [mm(v.position[0]), mm(v.position[1]), mm(v.size[2] / 2.0)],
+                        size_m: v.size.map(mm),
+                        yaw_deg: (f64::from(v.yaw).to_degrees() * 100.0).round() / 100.0,
+                    })
+                    .collect();
+                (s.name.clone(), ScenarioWorld { vehicles })
+            })
+            .collect(),
     }
 }
 
@@ -251,7 +279,8 @@ pub fn generate_dataset(
     // The extra training scenarios after the split's own, in their turn-taking order (what
     // `detector.train_scenarios` and `environment.train_scenarios` count in).
     split.train.extend(scenes[n_split + n_val..].iter().map(|(s, _)| s.name.clone()));
-    let dir = writer.finish(&coco, &d.grid, &split)?;
+    let world = world_file(&scenes, d.render.hfov_deg);
+    let dir = writer.finish(&coco, &d.grid, &split, Some(&world))?;
     Ok(GenerateReport {
         dir,
         scenarios: scenes.len(),

@@ -7,6 +7,7 @@ pub mod load;
 pub mod preview;
 pub mod split;
 pub mod stats;
+pub mod world_file;
 pub mod write;
 
 use crate::grid::{CameraState, ViewGrid};
@@ -32,6 +33,9 @@ pub struct Dataset {
     pub height: u32,
     /// The scenarios, sorted by name.
     pub scenarios: Vec<Scenario>,
+    /// `world.json`, where the dataset has one (else empty): the camera's field of view and
+    /// the vehicles' 3-D boxes, for viewers only.
+    pub world: world_file::WorldFile,
 }
 
 /// One scenario (target area): one image per grid state.

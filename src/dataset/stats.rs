@@ -505,6 +505,7 @@ mod tests {
             split: SplitFile { train: vec!["a".into()], val: vec![], test: vec!["b".into()] },
             width: 64,
             height: 32,
+            world: Default::default(),
             scenarios: vec![
                 Scenario { name: "a".into(), images: images(objects_a.to_vec(), "a") },
                 Scenario { name: "b".into(), images: images(objects_b, "b") },

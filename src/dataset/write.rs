@@ -2,6 +2,7 @@
 //! the JSON files last, and the finished folder is renamed into place in one step.
 
 use super::coco::{ANNOTATIONS_FILE, CocoFile, GRID_FILE, SPLIT_FILE, SplitFile, image_file_name};
+use super::world_file::{WORLD_FILE, WorldFile};
 use crate::fsutil::{StagingDir, write_json_atomic};
 use crate::grid::{CameraState, ViewGrid};
 use crate::outputs::Marker;
@@ -36,11 +37,21 @@ impl DatasetWriter {
         Ok(file_name)
     }
 
-    /// Writes `annotations.json`, `grid.json` and `split.json` and moves the folder into place.
-    pub fn finish(self, coco: &CocoFile, grid: &ViewGrid, split: &SplitFile) -> Result<PathBuf> {
+    /// Writes `annotations.json`, `grid.json`, `split.json` and, when given, `world.json`, and
+    /// moves the folder into place.
+    pub fn finish(
+        self,
+        coco: &CocoFile,
+        grid: &ViewGrid,
+        split: &SplitFile,
+        world: Option<&WorldFile>,
+    ) -> Result<PathBuf> {
         let dir = self.staging.path();
         write_json_atomic(&dir.join(GRID_FILE), grid)?;
         write_json_atomic(&dir.join(SPLIT_FILE), split)?;
+        if let Some(world) = world {
+            write_json_atomic(&dir.join(WORLD_FILE), world)?;
+        }
         // Compact: the annotations of the full benchmark are several MB pretty-printed.
         let bytes = serde_json::to_vec(coco).context("serialising annotations")?;
         crate::fsutil::write_atomic(&dir.join(ANNOTATIONS_FILE), &bytes)?;
@@ -94,7 +105,7 @@ mod tests {
         let coco = CocoFile { info: None, licenses: None, images, annotations, categories };
         let split = SplitFile { train: vec![], val: vec![], test: vec!["park-01".into()] };
         assert!(!target.exists(), "nothing appears before finish");
-        writer.finish(&coco, &grid, &split).unwrap();
+        writer.finish(&coco, &grid, &split, None).unwrap();
 
         let ds = Dataset::load(&target).unwrap();
         assert_eq!(ds.grid, grid);

@@ -283,7 +283,7 @@ pub fn train_detector(
         // Rows a killed run logged after this checkpoint are dropped.
         MetricsLog::resume(&files.log(), &log_header, "step", state.steps)?
     } else {
-        MetricsLog::create(&files.log(), &log_header)?
+        MetricsLog::create(&files.log(), &log_header, "step")?
     };
     crate::fsutil::write_json_atomic(&files.config(), cfg)?;
 
@@ -398,7 +398,7 @@ pub fn train_detector(
         };
         crate::fsutil::write_json_atomic(&files.state(), &state)?;
         let line = format!("epoch {}/{}: loss {last_loss:.4}", epoch + 1, d.epochs);
-        crate::progress::say(&pb, line);
+        crate::progress::say(&pb, quiet, line);
     }
     pb.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();

@@ -5,7 +5,35 @@
 use super::{Episode, EvalWorld};
 use crate::dataset::Dataset;
 use crate::metrics::{Detection, GtBox};
-pub use crate::record::{EpisodeLog, LOGGED_SCORE, LoggedBox, LoggedEpisode, LoggedStep};
+pub use crate::record::{
+    EpisodeLog, LOGGED_SCORE, LoggedBox, LoggedEpisode, LoggedScene, LoggedStep, LoggedVehicle, LoggedView,
+};
+
+/// What the recording draws of scenario `k` of `ds` (records `k * n .. (k + 1) * n` of
+/// `world`): every view with its mAP, and the vehicles `world.json` gives for it.
+pub fn log_scene(ds: &Dataset, world: &EvalWorld, k: usize) -> LoggedScene {
+    let grid = world.grid;
+    let n = grid.len();
+    let views = (0..n)
+        .map(|i| {
+            let (lon, lat, dist) = grid.pose(grid.state_at(i).expect("on the grid")).expect("on the grid");
+            LoggedView { pose: [lon, lat, dist], map: world.matrix[k * n + i] }
+        })
+        .collect();
+    let label = |id: u64| ds.categories.iter().find(|c| c.id == id).map_or_else(|| id.to_string(), |c| c.name.clone());
+    let vehicles = ds.world.scenarios.get(&ds.scenarios[k].name).map_or_else(Vec::new, |w| {
+        w.vehicles
+            .iter()
+            .map(|v| LoggedVehicle {
+                label: label(v.category_id),
+                center_m: v.center_m,
+                size_m: v.size_m,
+                yaw_deg: v.yaw_deg,
+            })
+            .collect()
+    });
+    LoggedScene { views, vehicles }
+}
 
 /// The log of `episode` (a rollout over `world`, whose records are `ds`'s scenarios in order).
 /// `q_values[t]`, when given, are the Q-values at step t.

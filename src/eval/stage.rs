@@ -3,16 +3,16 @@
 //! logged episodes (and their MCAP recording), the deployed loop's speed, and `results.json`,
 //! written last.
 
-use super::episodes::{EpisodeLog, log_episode};
+use super::episodes::{EpisodeLog, log_episode, log_scene};
 use super::results::{Controls, EvalResults, FixedSequence, FixedView, PolicySpeed, Pose};
 use super::speed::{deployed_speed, speed_starts};
 use super::{
-    Chooser, PolicyResult, SEQUENCE_BEAM, WorldData, best_fixed_sequence, best_fixed_view, fill_gap_closed,
+    Chooser, Episode, PolicyResult, SEQUENCE_BEAM, WorldData, best_fixed_sequence, best_fixed_view, fill_gap_closed,
     q_values_along, random_chooser, rollout, score, train_means,
 };
 use crate::artifacts::{CacheFiles, EvalFiles, MAKE_CACHE, MAKE_DATASET, RunDir, TrainedPolicy};
 use crate::cache::{CacheOutcome, FeatureCache, dataset_checksum, ensure_cache};
-use crate::config::{ExperimentConfig, PolicyConfig};
+use crate::config::{ExperimentConfig, PolicyConfig, RecordChoice};
 use crate::dataset::Dataset;
 use crate::dataset::split::{SplitList, require_scenarios};
 use crate::detector::trained::TrainedDetector;
@@ -51,8 +51,10 @@ pub struct EvalOptions {
     pub speed_episodes: usize,
     /// Write the logged episodes of `record_policy` to this MCAP file.
     pub record: Option<PathBuf>,
-    /// Episodes per test scenario to log.
+    /// Episodes per evaluated scenario and policy to log.
     pub record_episodes: usize,
+    /// Which of a scenario's episodes are logged.
+    pub record_choice: RecordChoice,
     /// The policy whose episodes go into the MCAP file; `None`: dqn if evaluated, else the last.
     pub record_policy: Option<String>,
     /// Replace what is at the eval folder (or the MCAP file) though aod did not make it.
@@ -60,19 +62,21 @@ pub struct EvalOptions {
 }
 
 impl EvalOptions {
-    /// The protocol's defaults for a step cap of `max_steps`: every policy, the run's test
-    /// split, 16 timed episodes, 2 logged episodes per scenario, no recording.
-    pub fn new(max_steps: usize) -> Self {
+    /// The protocol's defaults for `cfg`: its step cap (`dqn.max_steps`), every policy, the
+    /// run's test split, 16 timed episodes, the episodes `cfg.record` asks for logged, no
+    /// recording.
+    pub fn new(cfg: &ExperimentConfig) -> Self {
         Self {
-            max_steps,
+            max_steps: cfg.dqn.max_steps,
             policies: None,
             split: SplitList::Test,
             dataset: None,
             out: None,
             speed_episodes: 16,
             record: None,
-            record_episodes: 2,
-            record_policy: None,
+            record_episodes: cfg.record.episodes_per_scenario,
+            record_choice: cfg.record.choose,
+            record_policy: cfg.record.policy.clone(),
             force: false,
         }
     }
@@ -148,9 +152,10 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     // a policy that is not evaluated is refused before any work.
     let names = policy_names(opts.policies.as_deref())?;
     if let Some(p) = &opts.record_policy
+        && opts.record.is_some()
         && !names.contains(p)
     {
-        bail!("--record-policy {p}: not among the evaluated policies ({})", names.join(", "));
+        bail!("--record-policy (or record.policy) {p}: not among the evaluated policies ({})", names.join(", "));
     }
     let out = EvalFiles::new(&opts.out.clone().unwrap_or_else(|| eval_dir(&run, opts.split)));
     let _lock = crate::outputs::begin_output_dir(&out.dir, crate::outputs::Kind::Eval, "aod eval", &run, opts.force)?;
@@ -290,11 +295,11 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         };
         let episodes = rollout(&world, &scenarios, &mut chooser, opts.max_steps);
         rows.push((name.clone(), score(&world, &episodes, opts.max_steps, start.elapsed().as_secs_f64())));
-        // Log a few episodes per scenario, from starts spread over the grid.
-        let per = opts.record_episodes.min(n);
+        // Log a few episodes per scenario, as `record_choice` picks them.
         for (j, &k) in scenarios.iter().enumerate() {
-            for i in 0..per {
-                let e = &episodes[j * n + (i * n + n / 2) / per.max(1) % n];
+            let of_scenario = &episodes[j * n..(j + 1) * n];
+            for i in pick_logged(of_scenario, world.matrix, opts.record_episodes, opts.record_choice) {
+                let e = &of_scenario[i];
                 debug_assert_eq!(e.start_record / n, k);
                 let q = loaded
                     .get(name)
@@ -339,6 +344,12 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         image_size: [ds.width, ds.height],
         classes: ds.categories.iter().map(|c| c.name.clone()).collect(),
         episodes: logged,
+        hfov_deg: ds.world.camera.map(|c| c.hfov_deg),
+        scenes: scenarios
+            .iter()
+            .filter(|_| opts.record_episodes > 0 && n > 0)
+            .map(|&k| (ds.scenarios[k].name.clone(), log_scene(&ds, &world, k)))
+            .collect(),
     };
     // `results.json` last: it marks the evaluation done.
     let _ = std::fs::remove_file(out.results());
@@ -347,7 +358,10 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     if let Some(path) = &opts.record {
         let policy = match &opts.record_policy {
             Some(p) if results.policies.contains_key(p) => p.clone(),
-            Some(p) => bail!("--record-policy {p}: not among the evaluated policies ({})", results.order.join(", ")),
+            Some(p) => bail!(
+                "--record-policy (or record.policy) {p}: not among the evaluated policies ({})",
+                results.order.join(", ")
+            ),
             None if results.policies.contains_key("dqn") => "dqn".into(),
             None => results.order.last().cloned().unwrap_or_default(),
         };
@@ -359,6 +373,24 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
     let path = out.results();
     crate::fsutil::write_json_atomic(&path, &results)?;
     Ok(EvalOutput { results, path, cache: built, recorded })
+}
+
+/// Which of one scenario's `episodes` (one per start state, in grid order) to log: `count` of
+/// them (at most all), by `choice`; `matrix` is the per-record mAP@0.5.
+fn pick_logged(episodes: &[Episode], matrix: &[f64], count: usize, choice: RecordChoice) -> Vec<usize> {
+    let n = episodes.len();
+    let count = count.min(n);
+    match choice {
+        RecordChoice::Spread => (0..count).map(|i| (i * n + n / 2) / count % n).collect(),
+        RecordChoice::LargestGain => {
+            let gain = |e: &Episode| matrix[*e.records.last().expect("the start is a record")] - matrix[e.start_record];
+            let mut order: Vec<usize> = (0..n).collect();
+            // Stable: equal gains keep the lower start state first.
+            order.sort_by(|&a, &b| gain(&episodes[b]).total_cmp(&gain(&episodes[a])));
+            order.truncate(count);
+            order
+        }
+    }
 }
 
 /// The blind controls, each learnt by the mean `cfg.environment.metric` (the figure the

@@ -225,6 +225,8 @@ pub const STAGES: [StageDef; 10] = [
                 "max_steps": o.max_steps,
                 "speed_episodes": o.speed_episodes,
                 "record_episodes": o.record_episodes,
+                "record_choice": o.record_choice,
+                "record_policy": o.record_policy,
             }))
         },
         encoder_levels: |_| None,
@@ -309,7 +311,7 @@ fn run_policy(ctx: &StageContext, p: TrainedPolicy) -> Result<bool> {
 /// The evaluation `aod run` makes: the protocol's defaults at the DQN step cap, recorded to
 /// `eval/episodes.mcap` (`run` given).
 fn eval_options(cfg: &ExperimentConfig, run: Option<&RunDir>) -> EvalOptions {
-    EvalOptions { record: run.map(|r| r.eval().mcap()), ..EvalOptions::new(cfg.dqn.max_steps) }
+    EvalOptions { record: run.map(|r| r.eval().mcap()), ..EvalOptions::new(cfg) }
 }
 
 /// The dataset stage. The folder's marker decides: none there, or one that says `aod run` made

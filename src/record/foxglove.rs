@@ -1,7 +1,8 @@
 //! The Foxglove message types the recording uses, as serde structs whose JSON matches the
-//! official JSON schemas (foxglove/schemas, `schemas/jsonschema/` at commit dd8b4f3, February
-//! 2025), which are embedded verbatim under `src/record/schemas/` and written into the MCAP file
-//! next to their channels.
+//! official JSON schemas (foxglove/foxglove-sdk, `schemas/jsonschema/` at commit d3fce12, July
+//! 2026, MIT licence), which are embedded verbatim under `src/record/schemas/` and written into
+//! the MCAP file next to their channels. Every field a schema lists as `required` is written;
+//! the recording test validates every message against its schema.
 //!
 //! Field names are the schemas' (snake_case); `bytes` fields are base64 strings, as the
 //! schemas' `"contentEncoding": "base64"` says.
@@ -27,6 +28,22 @@ pub const IMAGE_ANNOTATIONS_SCHEMA: JsonSchema =
 /// `foxglove.FrameTransform` (with `Vector3`, `Quaternion` and `time` inlined).
 pub const FRAME_TRANSFORM_SCHEMA: JsonSchema =
     JsonSchema { name: "foxglove.FrameTransform", text: include_str!("schemas/FrameTransform.json") };
+/// `foxglove.CameraCalibration`.
+pub const CAMERA_CALIBRATION_SCHEMA: JsonSchema =
+    JsonSchema { name: "foxglove.CameraCalibration", text: include_str!("schemas/CameraCalibration.json") };
+/// `foxglove.SceneUpdate` (with `SceneEntity`, its primitives, `Pose`, `Point3` and `Color`
+/// inlined).
+pub const SCENE_UPDATE_SCHEMA: JsonSchema =
+    JsonSchema { name: "foxglove.SceneUpdate", text: include_str!("schemas/SceneUpdate.json") };
+/// Every schema a recording embeds.
+pub const SCHEMAS: [JsonSchema; 6] = [
+    COMPRESSED_IMAGE_SCHEMA,
+    IMAGE_ANNOTATIONS_SCHEMA,
+    FRAME_TRANSFORM_SCHEMA,
+    CAMERA_CALIBRATION_SCHEMA,
+    SCENE_UPDATE_SCHEMA,
+    STEP_SCHEMA,
+];
 /// `aod.Step`: this crate's own per-step record (see [`super::StepMessage`]).
 pub const STEP_SCHEMA: JsonSchema = JsonSchema { name: "aod.Step", text: include_str!("schemas/aod.Step.json") };
 
@@ -128,6 +145,9 @@ pub struct TextAnnotation {
 /// `foxglove.ImageAnnotations` (no circles are drawn; the field is kept, empty).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ImageAnnotations {
+    /// The image's timestamp: Foxglove pairs the annotations with their image by it, also when
+    /// there is no box to draw.
+    pub timestamp: Time,
     /// Circle annotations (always empty here).
     pub circles: Vec<serde_json::Value>,
     /// Polygons.
@@ -176,13 +196,235 @@ pub struct FrameTransform {
     pub rotation: Quaternion,
 }
 
+/// `foxglove.CameraCalibration` of a pinhole camera without distortion.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CameraCalibration {
+    /// Timestamp of the image it calibrates.
+    pub timestamp: Time,
+    /// The camera's optical frame.
+    pub frame_id: String,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// `plumb_bob` with zero coefficients: no distortion.
+    pub distortion_model: String,
+    /// Distortion coefficients (k1, k2, p1, p2, k3).
+    #[serde(rename = "D")]
+    pub d: Vec<f64>,
+    /// Intrinsic matrix, 3x3 row-major.
+    #[serde(rename = "K")]
+    pub k: [f64; 9],
+    /// Rectification matrix (identity), 3x3 row-major.
+    #[serde(rename = "R")]
+    pub r: [f64; 9],
+    /// Projection matrix, 3x4 row-major.
+    #[serde(rename = "P")]
+    pub p: [f64; 12],
+}
+
+impl CameraCalibration {
+    /// The calibration of an ideal pinhole camera `width` x `height` pixels with horizontal
+    /// field of view `hfov_deg`, square pixels and its principal point at the image centre (the
+    /// renderer's camera, `render::camera::Camera`).
+    pub fn pinhole(timestamp: Time, frame_id: &str, width: u32, height: u32, hfov_deg: f64) -> Self {
+        let f = f64::from(width) / 2.0 / (hfov_deg.to_radians() / 2.0).tan();
+        let (cx, cy) = (f64::from(width) / 2.0, f64::from(height) / 2.0);
+        Self {
+            timestamp,
+            frame_id: frame_id.into(),
+            width,
+            height,
+            distortion_model: "plumb_bob".into(),
+            d: vec![0.0; 5],
+            k: [f, 0.0, cx, 0.0, f, cy, 0.0, 0.0, 1.0],
+            r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            p: [f, 0.0, cx, 0.0, 0.0, f, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        }
+    }
+}
+
+/// `foxglove.Point3`, metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Point3 {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+}
+
+/// `foxglove.Pose`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Pose {
+    /// Position.
+    pub position: Vector3,
+    /// Orientation.
+    pub orientation: Quaternion,
+}
+
+impl Pose {
+    /// At `p`, not rotated.
+    pub fn at(p: [f64; 3]) -> Self {
+        Self { position: Vector3 { x: p[0], y: p[1], z: p[2] }, orientation: Quaternion::IDENTITY }
+    }
+}
+
+impl Quaternion {
+    /// No rotation.
+    pub const IDENTITY: Self = Self { x: 0.0, y: 0.0, z: 0.0, w: 1.0 };
+
+    /// A rotation by `yaw` radians about +z.
+    pub fn yaw(yaw: f64) -> Self {
+        let (s, c) = (yaw / 2.0).sin_cos();
+        Self { x: 0.0, y: 0.0, z: s, w: c }
+    }
+}
+
+/// `foxglove.Duration`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Duration {
+    /// Whole seconds.
+    pub sec: i32,
+    /// Nanoseconds, `0..1e9`.
+    pub nsec: u32,
+}
+
+/// `foxglove.SpherePrimitive` (and `foxglove.CubePrimitive`, which has the same fields).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Solid {
+    /// Centre and orientation.
+    pub pose: Pose,
+    /// Extent along each axis, metres.
+    pub size: Vector3,
+    /// Colour.
+    pub color: Color,
+}
+
+/// `foxglove.LineType::LINE_STRIP`: connected segments.
+pub const LINE_STRIP: u8 = 0;
+
+/// `foxglove.LinePrimitive`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LinePrimitive {
+    /// A `foxglove.LineType` value ([`LINE_STRIP`] here).
+    #[serde(rename = "type")]
+    pub kind: u8,
+    /// Origin of the points.
+    pub pose: Pose,
+    /// Width in metres (or pixels when `scale_invariant`).
+    pub thickness: f64,
+    /// Whether `thickness` is in pixels.
+    pub scale_invariant: bool,
+    /// The points.
+    pub points: Vec<Point3>,
+    /// Colour of the whole line.
+    pub color: Color,
+    /// Per-point colours (empty: `color`).
+    pub colors: Vec<Color>,
+    /// Indices into `points` (empty: in order).
+    pub indices: Vec<u32>,
+}
+
+/// `foxglove.TextPrimitive`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TextPrimitive {
+    /// Where the text is anchored.
+    pub pose: Pose,
+    /// Whether it always faces the viewer.
+    pub billboard: bool,
+    /// Font size (pixels when `scale_invariant`).
+    pub font_size: f64,
+    /// Whether `font_size` is in pixels.
+    pub scale_invariant: bool,
+    /// Colour.
+    pub color: Color,
+    /// The text.
+    pub text: String,
+}
+
+/// `foxglove.KeyValuePair`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct KeyValuePair {
+    /// Key.
+    pub key: String,
+    /// Value.
+    pub value: String,
+}
+
+/// `foxglove.SceneEntity`: the primitives this recording draws (spheres, cubes, lines, texts);
+/// the kinds it never draws are written as empty lists, as the schema requires them.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SceneEntity {
+    /// Timestamp of the entity.
+    pub timestamp: Time,
+    /// The frame its poses are in.
+    pub frame_id: String,
+    /// Its id: an entity replaces the earlier one of the same id on the topic.
+    pub id: String,
+    /// Zero: shown until replaced.
+    pub lifetime: Duration,
+    /// Whether it moves with its frame.
+    pub frame_locked: bool,
+    /// Key-value pairs shown on selection.
+    pub metadata: Vec<KeyValuePair>,
+    /// Never drawn.
+    pub arrows: Vec<serde_json::Value>,
+    /// Boxes.
+    pub cubes: Vec<Solid>,
+    /// Spheres.
+    pub spheres: Vec<Solid>,
+    /// Never drawn.
+    pub cylinders: Vec<serde_json::Value>,
+    /// Lines.
+    pub lines: Vec<LinePrimitive>,
+    /// Never drawn.
+    pub triangles: Vec<serde_json::Value>,
+    /// Labels.
+    pub texts: Vec<TextPrimitive>,
+    /// Never drawn.
+    pub models: Vec<serde_json::Value>,
+}
+
+impl SceneEntity {
+    /// An entity `id` in `frame_id` at `timestamp` with nothing in it yet, shown until replaced.
+    pub fn new(timestamp: Time, frame_id: &str, id: &str) -> Self {
+        Self {
+            timestamp,
+            frame_id: frame_id.into(),
+            id: id.into(),
+            lifetime: Duration { sec: 0, nsec: 0 },
+            frame_locked: false,
+            metadata: Vec::new(),
+            arrows: Vec::new(),
+            cubes: Vec::new(),
+            spheres: Vec::new(),
+            cylinders: Vec::new(),
+            lines: Vec::new(),
+            triangles: Vec::new(),
+            texts: Vec::new(),
+            models: Vec::new(),
+        }
+    }
+}
+
+/// `foxglove.SceneUpdate` (this recording never deletes: every entity is replaced by id).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SceneUpdate {
+    /// Always empty.
+    pub deletions: Vec<serde_json::Value>,
+    /// The entities.
+    pub entities: Vec<SceneEntity>,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn embedded_schemas_parse_and_carry_their_names() {
-        for s in [COMPRESSED_IMAGE_SCHEMA, IMAGE_ANNOTATIONS_SCHEMA, FRAME_TRANSFORM_SCHEMA, STEP_SCHEMA] {
+        for s in SCHEMAS {
             let v: serde_json::Value = serde_json::from_str(s.text).unwrap();
             assert_eq!(v["title"], s.name);
             assert_eq!(v["type"], "object");
@@ -216,7 +458,7 @@ mod tests {
                 }
             }
         }
-        for s in [COMPRESSED_IMAGE_SCHEMA, IMAGE_ANNOTATIONS_SCHEMA, FRAME_TRANSFORM_SCHEMA, STEP_SCHEMA] {
+        for s in SCHEMAS {
             check(&serde_json::from_str(s.text).unwrap(), s.name);
         }
     }
@@ -237,6 +479,7 @@ mod tests {
         keys_within(&serde_json::to_value(&img).unwrap(), COMPRESSED_IMAGE_SCHEMA.text);
         let c = Color { r: 0.0, g: 1.0, b: 0.0, a: 1.0 };
         let ann = ImageAnnotations {
+            timestamp: t,
             circles: vec![],
             points: vec![PointsAnnotation {
                 timestamp: t,

@@ -4,6 +4,7 @@
 
 use crate::grid::{Action, CameraState};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 /// Detections below this score are left out of the log (they would only clutter a picture).
@@ -23,6 +24,48 @@ pub struct EpisodeLog {
     pub classes: Vec<String>,
     /// The episodes, grouped by policy in evaluation order.
     pub episodes: Vec<LoggedEpisode>,
+    /// The camera's horizontal field of view in degrees, where the dataset gives it
+    /// (`world.json`): the recording's camera calibration.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hfov_deg: Option<f64>,
+    /// Per scenario of an episode here: every view of the grid with its mAP, and the target
+    /// vehicles where the dataset knows them (the recording's 3-D scene).
+    #[serde(default)]
+    pub scenes: BTreeMap<String, LoggedScene>,
+}
+
+/// What the recording draws of one scenario in 3-D.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoggedScene {
+    /// Every camera state of the grid, in grid order.
+    pub views: Vec<LoggedView>,
+    /// The target vehicles (empty when the dataset has no `world.json` entry for it).
+    pub vehicles: Vec<LoggedVehicle>,
+}
+
+/// One view of the grid.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoggedView {
+    /// (longitude deg, latitude deg, distance m).
+    pub pose: [f64; 3],
+    /// The image's mAP@0.5.
+    pub map: f64,
+}
+
+/// A target vehicle's 3-D box in the target frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoggedVehicle {
+    /// The class name.
+    pub label: String,
+    /// Centre in metres.
+    pub center_m: [f64; 3],
+    /// Length, width, height in metres.
+    pub size_m: [f64; 3],
+    /// Heading in degrees from +x, counter-clockwise.
+    pub yaw_deg: f64,
 }
 
 /// One episode.

@@ -1,14 +1,17 @@
-//! Writing an [`EpisodeLog`] as MCAP: five JSON channels per step, on a deterministic clock.
+//! Writing an [`EpisodeLog`] as MCAP: seven JSON channels, a message on each per step (the
+//! calibration only when the field of view is known), on a deterministic clock.
 
 use super::foxglove::{
-    COMPRESSED_IMAGE_SCHEMA, Color, CompressedImage, FRAME_TRANSFORM_SCHEMA, FrameTransform, IMAGE_ANNOTATIONS_SCHEMA,
-    ImageAnnotations, JsonSchema, LINE_LOOP, Point2, PointsAnnotation, Quaternion, STEP_SCHEMA, TextAnnotation, Time,
-    Vector3,
+    CAMERA_CALIBRATION_SCHEMA, COMPRESSED_IMAGE_SCHEMA, CameraCalibration, Color, CompressedImage,
+    FRAME_TRANSFORM_SCHEMA, FrameTransform, IMAGE_ANNOTATIONS_SCHEMA, ImageAnnotations, JsonSchema, KeyValuePair,
+    LINE_LOOP, LINE_STRIP, LinePrimitive, Point2, Point3, PointsAnnotation, Pose, Quaternion, SCENE_UPDATE_SCHEMA,
+    STEP_SCHEMA, SceneEntity, SceneUpdate, Solid, TextAnnotation, TextPrimitive, Time, Vector3,
 };
 use super::pose::camera_pose;
 use super::{
-    CAMERA_FRAME, DETECTIONS_TOPIC, EPISODE_GAP_NS, EPOCH_NS, EpisodeLog, GROUND_TRUTH_TOPIC, IMAGE_TOPIC, LoggedBox,
-    LoggedStep, STEP_NS, STEP_TOPIC, StepMessage, StepPose, TARGET_FRAME, TF_TOPIC, TOPICS,
+    CALIBRATION_TOPIC, CAMERA_FRAME, DETECTIONS_TOPIC, EPISODE_GAP_NS, EPOCH_NS, EpisodeLog, GROUND_TRUTH_TOPIC,
+    IMAGE_TOPIC, LoggedBox, LoggedEpisode, LoggedScene, LoggedStep, SCENE_TOPIC, STEP_NS, STEP_TOPIC, StepMessage,
+    StepPose, TARGET_FRAME, TF_TOPIC, TOPICS,
 };
 use crate::grid::Action;
 use anyhow::{Context, Result, bail, ensure};
@@ -64,14 +67,25 @@ pub fn write_mcap(path: &Path, log: &EpisodeLog) -> Result<RecordSummary> {
     })
 }
 
-/// The channel ids of the five topics.
+/// The channel ids of the topics.
 struct Channels {
     image: u16,
     detections: u16,
     ground_truth: u16,
+    calibration: u16,
     tf: u16,
+    scene: u16,
     step: u16,
 }
+
+/// Diameter of a view's sphere on the hemisphere, metres (the views are 10 m or more apart).
+const VIEW_SPHERE_M: f64 = 2.5;
+/// Width of the trajectory line, metres.
+const TRAJECTORY_M: f64 = 0.6;
+/// The trajectory: white, so it reads over the viridis spheres.
+const TRAJECTORY_COLOR: Color = Color { r: 1.0, g: 1.0, b: 1.0, a: 1.0 };
+/// Label size in the 3-D panel, pixels.
+const SCENE_FONT_PX: f64 = 14.0;
 
 /// The MCAP bytes of `log` and the number of messages in them.
 fn encode(log: &EpisodeLog) -> Result<(Vec<u8>, u64)> {
@@ -91,9 +105,14 @@ fn encode(log: &EpisodeLog) -> Result<(Vec<u8>, u64)> {
         image: channel(IMAGE_TOPIC, COMPRESSED_IMAGE_SCHEMA)?,
         detections: channel(DETECTIONS_TOPIC, IMAGE_ANNOTATIONS_SCHEMA)?,
         ground_truth: channel(GROUND_TRUTH_TOPIC, IMAGE_ANNOTATIONS_SCHEMA)?,
+        calibration: channel(CALIBRATION_TOPIC, CAMERA_CALIBRATION_SCHEMA)?,
         tf: channel(TF_TOPIC, FRAME_TRANSFORM_SCHEMA)?,
+        scene: channel(SCENE_TOPIC, SCENE_UPDATE_SCHEMA)?,
         step: channel(STEP_TOPIC, STEP_SCHEMA)?,
     };
+    if let Some(h) = log.hfov_deg {
+        ensure!(h > 0.0 && h < 180.0, "a field of view of {h} degrees (expected one in (0, 180))");
+    }
 
     let mut messages = 0u64;
     let mut sequence = 0u32;
@@ -134,15 +153,23 @@ fn encode(log: &EpisodeLog) -> Result<(Vec<u8>, u64)> {
             let height = f64::from(log.image_size[1]);
             let detections = annotations(&step.detections, stamp, DETECTION_COLOR, LabelAt::Above, height);
             let ground_truth = annotations(&step.ground_truth, stamp, GROUND_TRUTH_COLOR, LabelAt::Below, height);
+            let scene = scene_update(stamp, episode, i, log.scenes.get(&episode.scenario));
 
-            // The transform first, so a viewer knows the camera frame when the image arrives.
-            let payloads: [(u16, Vec<u8>); 5] = [
-                (ch.tf, serde_json::to_vec(&tf)?),
+            // The transform and calibration first, so a viewer knows the camera frame when the
+            // image arrives.
+            let mut payloads: Vec<(u16, Vec<u8>)> = vec![(ch.tf, serde_json::to_vec(&tf)?)];
+            if let Some(hfov) = log.hfov_deg {
+                let [w, h] = log.image_size;
+                let calibration = CameraCalibration::pinhole(stamp, CAMERA_FRAME, w, h, hfov);
+                payloads.push((ch.calibration, serde_json::to_vec(&calibration)?));
+            }
+            payloads.extend([
                 (ch.image, serde_json::to_vec(&image)?),
                 (ch.detections, serde_json::to_vec(&detections)?),
                 (ch.ground_truth, serde_json::to_vec(&ground_truth)?),
+                (ch.scene, serde_json::to_vec(&scene)?),
                 (ch.step, serde_json::to_vec(&step_msg)?),
-            ];
+            ]);
             for (channel_id, data) in payloads {
                 let header = MessageHeader { channel_id, sequence, log_time, publish_time: log_time };
                 w.write_to_known_channel(&header, &data).with_context(|| at("writing a message"))?;
@@ -152,19 +179,28 @@ fn encode(log: &EpisodeLog) -> Result<(Vec<u8>, u64)> {
         }
     }
 
-    let meta = BTreeMap::from([
+    let mut meta = BTreeMap::from([
         ("episodes".to_string(), log.episodes.len().to_string()),
         ("max_steps".to_string(), log.max_steps.to_string()),
         ("image_size".to_string(), format!("{}x{}", log.image_size[0], log.image_size[1])),
         ("classes".to_string(), serde_json::to_string(&log.classes)?),
     ]);
+    if let Some(h) = log.hfov_deg {
+        meta.insert("hfov_deg".into(), h.to_string());
+    }
     w.write_metadata(&Metadata { name: "aod".into(), metadata: meta }).context("writing the metadata record")?;
     w.finish().context("finishing the MCAP file")?;
     Ok((w.into_inner().into_inner(), messages))
 }
 
 /// The `/aod/step` record of `step`.
-fn step_message(log_time: u64, episode: usize, policy: &str, scenario: &str, step: &LoggedStep) -> Result<StepMessage> {
+pub(super) fn step_message(
+    log_time: u64,
+    episode: usize,
+    policy: &str,
+    scenario: &str,
+    step: &LoggedStep,
+) -> Result<StepMessage> {
     let q_values = match &step.q_values {
         None => None,
         Some(q) => {
@@ -193,6 +229,88 @@ fn step_message(log_time: u64, episode: usize, policy: &str, scenario: &str, ste
         q_values,
         map: step.map,
     })
+}
+
+/// The 3-D scene at step `upto` of `episode`: the views of its scenario as spheres coloured by
+/// their mAP@0.5 (viridis, 0 dark purple to 1 yellow), the camera's path from the start image
+/// to this one, and the target vehicles' boxes. Every entity keeps its id across steps, so
+/// each message replaces the last; without a [`LoggedScene`] only the path is drawn.
+fn scene_update(stamp: Time, episode: &LoggedEpisode, upto: usize, scene: Option<&LoggedScene>) -> SceneUpdate {
+    let position = |pose: [f64; 3]| {
+        let (t, _) = camera_pose(pose[0], pose[1], pose[2]);
+        Vector3 { x: t.x, y: t.y, z: t.z }
+    };
+    let meta = |key: &str, value: String| KeyValuePair { key: key.into(), value };
+    let mut views = SceneEntity::new(stamp, TARGET_FRAME, "views");
+    let mut vehicles = SceneEntity::new(stamp, TARGET_FRAME, "vehicles");
+    if let Some(scene) = scene {
+        views.metadata.push(meta("scenario", episode.scenario.clone()));
+        views.spheres = scene
+            .views
+            .iter()
+            .map(|v| Solid {
+                pose: Pose { position: position(v.pose), orientation: Quaternion::IDENTITY },
+                size: Vector3 { x: VIEW_SPHERE_M, y: VIEW_SPHERE_M, z: VIEW_SPHERE_M },
+                color: viridis(v.map),
+            })
+            .collect();
+        for v in &scene.vehicles {
+            let [x, y, z] = v.center_m;
+            let pose = Pose { position: Vector3 { x, y, z }, orientation: Quaternion::yaw(v.yaw_deg.to_radians()) };
+            let [l, w, h] = v.size_m;
+            vehicles.cubes.push(Solid { pose, size: Vector3 { x: l, y: w, z: h }, color: GROUND_TRUTH_COLOR });
+            vehicles.texts.push(TextPrimitive {
+                pose: Pose::at([x, y, z + h / 2.0 + 1.0]),
+                billboard: true,
+                font_size: SCENE_FONT_PX,
+                scale_invariant: true,
+                color: GROUND_TRUTH_COLOR,
+                text: v.label.clone(),
+            });
+        }
+    }
+    let mut path = SceneEntity::new(stamp, TARGET_FRAME, "trajectory");
+    let points: Vec<Point3> = episode.steps[..=upto]
+        .iter()
+        .map(|s| {
+            let p = position(s.pose);
+            Point3 { x: p.x, y: p.y, z: p.z }
+        })
+        .collect();
+    let here = episode.steps[upto].pose;
+    path.metadata = vec![
+        meta("policy", episode.policy.clone()),
+        meta("scenario", episode.scenario.clone()),
+        meta("step", upto.to_string()),
+    ];
+    path.lines.push(LinePrimitive {
+        kind: LINE_STRIP,
+        pose: Pose::at([0.0; 3]),
+        thickness: TRAJECTORY_M,
+        scale_invariant: false,
+        points,
+        color: TRAJECTORY_COLOR,
+        colors: Vec::new(),
+        indices: Vec::new(),
+    });
+    let p = position(here);
+    path.texts.push(TextPrimitive {
+        pose: Pose::at([p.x, p.y, p.z + 2.0]),
+        billboard: true,
+        font_size: SCENE_FONT_PX,
+        scale_invariant: true,
+        color: TRAJECTORY_COLOR,
+        text: format!("{} step {}: mAP {:.2}", episode.policy, upto, episode.steps[upto].map),
+    });
+    SceneUpdate { deletions: Vec::new(), entities: vec![views, vehicles, path] }
+}
+
+/// `v` in [0, 1] on viridis (plotters' colour map), opaque.
+fn viridis(v: f64) -> Color {
+    use plotters::style::colors::colormaps::ViridisRGB;
+    let c =
+        if v.is_finite() { ViridisRGB::get_color(v.clamp(0.0, 1.0)) } else { plotters::style::RGBColor(128, 128, 128) };
+    Color { r: f64::from(c.0) / 255.0, g: f64::from(c.1) / 255.0, b: f64::from(c.2) / 255.0, a: 1.0 }
 }
 
 /// Where a box's label goes.
@@ -251,5 +369,5 @@ fn annotations(boxes: &[LoggedBox], stamp: Time, color: Color, label_at: LabelAt
             }
         })
         .collect();
-    ImageAnnotations { circles: Vec::new(), points, texts }
+    ImageAnnotations { timestamp: stamp, circles: Vec::new(), points, texts }
 }

@@ -14,6 +14,7 @@ pub mod heatmap;
 pub mod markdown;
 pub mod paper;
 pub mod plot;
+pub mod scalars;
 pub mod scenes;
 pub mod seed_study;
 pub mod strips;
@@ -54,6 +55,8 @@ impl ReportSummary {
 pub const SEED_FIGURE: &str = "seed_intervals.png";
 /// The RL stages' training curves.
 pub const TRAINING_FIGURE: &str = "training_curves.png";
+/// Every stage's logged losses, Q-values, epsilon and accuracy.
+pub const SCALARS_FIGURE: &str = "training_scalars.png";
 /// The scenes study's figure.
 pub const SCENES_FIGURE: &str = "scenes.png";
 
@@ -65,6 +68,8 @@ struct Extra<'a> {
     scenes: Option<&'a crate::study::scenes::ScenesSummary>,
     /// The RL stages' training logs that exist.
     curves: &'a [training::TrainingCurve],
+    /// Whether the scalars figure was drawn.
+    scalars: bool,
 }
 
 /// A figure of the report and its caption.
@@ -131,6 +136,7 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
     let seeds = seed_study::load_summary(&layout)?;
     let scenes = scenes::load_summary(&layout)?;
     let curves = training::load_curves(&layout)?;
+    let scalar_panels = scalars::load_panels(&layout)?;
 
     // What is at `out` is checked (`force` replaces what is not a report aod made).
     let _lock = crate::outputs::begin_output_dir(out, crate::outputs::Kind::Report, "aod report", &layout, force)?;
@@ -142,7 +148,8 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
         + usize::from(policy.is_some())
         + usize::from(seeds.is_some())
         + usize::from(scenes.is_some())
-        + usize::from(!curves.is_empty());
+        + usize::from(!curves.is_empty())
+        + usize::from(!scalar_panels.is_empty());
     let pb = crate::progress::bar(n_figures as u64, "report", quiet);
     // In the order the report shows them.
     let mut figures: Vec<Figure> = Vec::new();
@@ -226,6 +233,27 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
         pb.inc(1);
     }
 
+    // Every stage's logged scalars besides the checkpoints' mAP.
+    if !scalar_panels.is_empty() {
+        pb.set_message("training scalars");
+        let file = SCALARS_FIGURE.to_string();
+        scalars::draw_scalars(&scalar_panels, &fig_dir.join(&file))?;
+        let logs: Vec<String> = {
+            let mut l: Vec<String> = scalar_panels.iter().map(|p| format!("`{}`", p.log_file)).collect();
+            l.dedup();
+            l
+        };
+        figures.push(Figure {
+            file,
+            alt: "losses, mean max-Q, epsilon and accuracy of every training stage".into(),
+            caption: format!(
+                "What the training stages logged besides the checkpoints' mAP ({}), one panel per quantity                  against the stage's step (update for dqn): the losses (for BC and DQN L_BC or the TD loss and                  L_P beside their sum), BC's accuracy on its training batches, DQN's and DCCL's mean max-Q                  over a batch and their epsilon. Lines of a panel differ by dash and marker too. The same                  rows are TensorBoard scalars in each stage folder's `events.out.tfevents.aod`.",
+                logs.join(", ")
+            ),
+        });
+        pb.inc(1);
+    }
+
     // Section III-D: the mAP matrix of a test scenario or two.
     let mut matrix_notes = Vec::new();
     for name in &scenarios {
@@ -291,7 +319,8 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
     pb.finish_and_clear();
     remove_stale_figures(&fig_dir, &figures)?;
 
-    let extra = Extra { seeds: seeds.as_ref(), scenes: scenes.as_ref(), curves: &curves };
+    let extra =
+        Extra { seeds: seeds.as_ref(), scenes: scenes.as_ref(), curves: &curves, scalars: !scalar_panels.is_empty() };
     let md = render(
         run,
         &results,
@@ -318,6 +347,7 @@ fn remove_stale_figures(dir: &Path, keep: &[Figure]) -> Result<()> {
         let ours = name == "map_per_step.png"
             || name == SEED_FIGURE
             || name == TRAINING_FIGURE
+            || name == SCALARS_FIGURE
             || (name.ends_with(".png") && (name.starts_with("matrix_") || name.starts_with("trajectories_")));
         if ours && !keep.iter().any(|f| f.file == name) {
             std::fs::remove_file(e.path()).with_context(|| format!("removing {}", e.path().display()))?;
@@ -491,6 +521,9 @@ fn render(
             "Checkpoints are chosen on the val scenarios (the best validation figure); the test curve is shown \
              to be read, never used to choose.\n"
         );
+    }
+    if extra.scalars {
+        next_figure(&mut md, SCALARS_FIGURE);
     }
 
     let _ = writeln!(md, "## Speed (Table III)\n");

@@ -52,31 +52,13 @@ pub fn padded_range(values: &[f64], step: f64) -> (f64, f64) {
     (y0, y1)
 }
 
-/// Viridis at a few stops (matplotlib's colour map, sampled every 1/8): perceptually uniform,
-/// readable in grey and by most colour-blind readers.
-const VIRIDIS: [(u8, u8, u8); 9] = [
-    (68, 1, 84),
-    (71, 44, 122),
-    (59, 81, 139),
-    (44, 113, 142),
-    (33, 144, 141),
-    (39, 173, 129),
-    (92, 200, 99),
-    (170, 220, 50),
-    (253, 231, 37),
-];
-
-/// The colour of `v` in [0, 1] (clamped; NaN maps to grey).
+/// The colour of `v` in [0, 1] on viridis (plotters' colour map, matplotlib's default:
+/// perceptually uniform, readable in grey and by most colour-blind readers); clamped, NaN grey.
 pub fn colour_of(v: f64) -> RGBColor {
     if !v.is_finite() {
         return RGBColor(128, 128, 128);
     }
-    let x = v.clamp(0.0, 1.0) * (VIRIDIS.len() - 1) as f64;
-    let i = (x.floor() as usize).min(VIRIDIS.len() - 2);
-    let f = x - i as f64;
-    let mix = |a: u8, b: u8| (f64::from(a) + (f64::from(b) - f64::from(a)) * f).round() as u8;
-    let (a, b) = (VIRIDIS[i], VIRIDIS[i + 1]);
-    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+    plotters::style::colors::colormaps::ViridisRGB::get_color(v.clamp(0.0, 1.0))
 }
 
 /// Whether text on `c` should be dark (the background is light).
@@ -109,7 +91,7 @@ mod tests {
     #[test]
     fn colour_map_runs_from_dark_purple_to_yellow() {
         assert_eq!(colour_of(0.0), RGBColor(68, 1, 84));
-        assert_eq!(colour_of(1.0), RGBColor(253, 231, 37));
+        assert_eq!(colour_of(1.0), RGBColor(254, 232, 37));
         assert_eq!(colour_of(2.0), colour_of(1.0));
         assert!(!dark_text_on(colour_of(0.0)));
         assert!(dark_text_on(colour_of(1.0)));

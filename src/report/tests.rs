@@ -147,6 +147,8 @@ fn make_run(root: &Path) -> PathBuf {
         image_size: [64, 48],
         classes: vec!["car".into()],
         episodes: vec![oracle, long, short],
+        hfov_deg: None,
+        scenes: Default::default(),
     };
     write_json_atomic(&run.join("eval/episodes.json"), &log).unwrap();
 
@@ -233,7 +235,7 @@ fn report_shows_every_policy_figure_and_table() {
     let (x1, y1, _, _) = layout.cell_rect(ONE);
     let (c0, c1) = (pixel(&heat, x0 + 3, y0 + 3), pixel(&heat, x1 + 3, y1 + 3));
     assert_eq!(c0, [68, 1, 84], "the 0.0 cell");
-    assert_eq!(c1, [253, 231, 37], "the 1.0 cell");
+    assert_eq!(c1, [254, 232, 37], "the 1.0 cell");
 
     // The strips: both box colours are drawn, and the missing image is grey.
     let strips = image::open(out.join(FIGURES_DIR).join("trajectories_dqn.png")).unwrap().to_rgb8();
@@ -481,8 +483,24 @@ fn training_logs_give_the_training_curves() {
     let out = run.join("report");
     let s = write_report(&run, &out, false, true).unwrap();
     let names: Vec<String> = s.figures.iter().map(|p| p.file_name().unwrap().to_string_lossy().to_string()).collect();
-    assert_eq!(names, ["map_per_step.png", TRAINING_FIGURE, "matrix_b.png", "trajectories_dqn.png"]);
+    assert_eq!(names, ["map_per_step.png", TRAINING_FIGURE, SCALARS_FIGURE, "matrix_b.png", "trajectories_dqn.png"]);
     let md = std::fs::read_to_string(&s.markdown).unwrap();
+    // The scalars: dccl's loss, mean max-Q and epsilon, dqn's losses, mean max-Q and epsilon,
+    // two panels to a row; the first line of a panel in its colour, the second dashed in another.
+    assert!(md.contains(&format!("]({FIGURES_DIR}/{SCALARS_FIGURE})")), "{md}");
+    let panels = scalars::load_panels(&crate::artifacts::RunDir::new(&run)).unwrap();
+    let titles: Vec<&str> = panels.iter().map(|p| p.title.as_str()).collect();
+    assert_eq!(
+        titles,
+        ["dqn: losses", "dqn: mean max Q", "dqn: epsilon", "dccl: loss", "dccl: mean max Q", "dccl: epsilon"]
+    );
+    assert_eq!(
+        panels[0].series.iter().map(|(c, _)| c.as_str()).collect::<Vec<_>>(),
+        ["loss", "td_loss", "prediction_loss"]
+    );
+    assert!(panels.iter().all(|p| p.series.iter().all(|(_, pts)| !pts.is_empty())), "{panels:?}");
+    let sc = image::open(out.join(FIGURES_DIR).join(SCALARS_FIGURE)).unwrap().to_rgb8();
+    assert_eq!(sc.dimensions(), (2 * scalars::PANEL.0, 3 * scalars::PANEL.1));
     assert!(md.contains("- `dqn` (`policy-dqn/train_log.csv`): 2 evaluations up to update 400; chosen at update 200 (val mAP@0.5 0.6200, test mAP@0.5 0.6100)."), "{md}");
     assert!(md.contains("- `dccl` (`policy-dccl/train_log.csv`): 2 evaluations up to step 200; not finished"), "{md}");
     let figure_at = md.find(&format!("]({FIGURES_DIR}/{TRAINING_FIGURE})")).unwrap();

@@ -227,7 +227,7 @@ pub(super) fn run_side_by_side(
             cmd.env("RAYON_NUM_THREADS", "1").stdin(std::process::Stdio::null()).stdout(out).stderr(err);
             let child = cmd.spawn().with_context(|| format!("starting seed {seed}"))?;
             let line = format!("seed {seed}: in a process of its own on 1 thread (pid {})", child.id());
-            crate::progress::say(&pb, format!("{line}, log {}", log.display()));
+            crate::progress::say(&pb, quiet, format!("{line}, log {}", log.display()));
             running.push((seed, child, log));
         }
         std::thread::sleep(std::time::Duration::from_millis(200));
@@ -240,7 +240,7 @@ pub(super) fn run_side_by_side(
                     let last = text.lines().last().unwrap_or("").to_string();
                     pb.inc(1);
                     if status.success() {
-                        crate::progress::say(&pb, last);
+                        crate::progress::say(&pb, quiet, last);
                     } else {
                         failed.push(format!("seed {seed} failed ({status}; log {}): {last}", log.display()));
                     }
@@ -303,7 +303,7 @@ pub fn make_seed(
                 TrainedPolicy::Dccl => dccl_stage(&c, &opts, quiet).map(|_| ())?,
             }
         }
-        let mut eval = EvalOptions::new(c.dqn.max_steps);
+        let mut eval = EvalOptions::new(&c);
         (eval.speed_episodes, eval.record_episodes, eval.force) = (0, 0, force);
         evaluate(&c, &eval, quiet)?.results
     };

@@ -279,7 +279,7 @@ pub fn train_bc(
         // Rows a killed run logged after this checkpoint are dropped.
         MetricsLog::resume(&files.log(), &log_header, "step", state.steps)?
     } else {
-        MetricsLog::create(&files.log(), &log_header)?
+        MetricsLog::create(&files.log(), &log_header, "step")?
     };
     crate::fsutil::write_json_atomic(&files.config(), cfg)?;
 
@@ -373,7 +373,7 @@ pub fn train_bc(
             figures.test_accuracy,
             figures.test_prediction_accuracy
         );
-        crate::progress::say(&pb, line);
+        crate::progress::say(&pb, quiet, line);
     }
     pb.finish_and_clear();
     let seconds = start.elapsed().as_secs_f64();

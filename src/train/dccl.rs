@@ -334,7 +334,7 @@ pub fn train_dccl(
     let start_validation_map = protocol_map(online.valid(), inputs, &inputs.validation, max_t, val_metric, &plain);
     let mut best = BestCheckpoint::default();
     best.offer(start_validation_map, 0, online.valid(), &files.weights())?;
-    let mut log = MetricsLog::create(&files.log(), &LOG_COLUMNS)?;
+    let mut log = MetricsLog::create(&files.log(), &LOG_COLUMNS, "step")?;
 
     let total = c.steps.min(max_steps.unwrap_or(usize::MAX));
     let first_update = c.warmup_steps.max(c.batch_size) + 1;
@@ -411,6 +411,7 @@ pub fn train_dccl(
                 best.offer(v, step, eval, &files.weights())?;
                 crate::progress::say(
                     &pb,
+                    quiet,
                     format!(
                         "step {step}: validation mAP {v:.4} (best {:.4} at {}), test mAP {t:.4}",
                         best.value, best.at

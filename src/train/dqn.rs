@@ -457,7 +457,7 @@ fn run_dqn<M: QModel>(
         protocol_map(start.clone(), inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
     let mut best = BestCheckpoint::default();
     best.offer(start_validation_map, 0, start, &files.weights())?;
-    let mut log = MetricsLog::create(&files.log(), &LOG_COLUMNS)?;
+    let mut log = MetricsLog::create(&files.log(), &LOG_COLUMNS, "update")?;
 
     let total = q.updates.min(max_updates.unwrap_or(usize::MAX));
     let pb = crate::progress::bar(total as u64, "dqn", quiet);
@@ -537,6 +537,7 @@ fn run_dqn<M: QModel>(
                 best.offer(v, update, eval, &files.weights())?;
                 crate::progress::say(
                     &pb,
+                    quiet,
                     format!(
                         "update {update}: validation mAP {v:.4} (best {:.4} at {}), test mAP {t:.4}",
                         best.value, best.at

@@ -41,7 +41,7 @@ fn smoke_benchmark_is_deterministic_valid_and_poses_an_active_problem() {
     td.aod_env(&[("RAYON_NUM_THREADS", "1")], &["--config", SMOKE, "-q", "dataset", "generate", "--out", "b"])
         .success();
     let (a, b) = (files(&td.join("a")), files(&td.join("b")));
-    assert_eq!(a.len(), 720 + 4, "720 PNGs + annotations, grid, split and the .aod.json marker");
+    assert_eq!(a.len(), 720 + 5, "720 PNGs + annotations, grid, split, world and the .aod.json marker");
     assert!(a == b, "the same config and seed must give identical files, on any number of threads");
     // Nothing but the two datasets and their lock files is left in the folder (no staging leftovers).
     let mut names: Vec<_> = std::fs::read_dir(td.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
@@ -51,6 +51,37 @@ fn smoke_benchmark_is_deterministic_valid_and_poses_an_active_problem() {
     // The written dataset loads and validates; its statistics show the active problem.
     let stats: Value = serde_json::from_str(td.aod(&["dataset", "inspect", "a", "--json"]).success()).unwrap();
     assert_eq!(stats["n_images"], 720);
+    // world.json: the renderer's field of view and every scenario's vehicles, on the ground,
+    // with as many vehicles as the scenario's annotations have instances.
+    let world: Value = serde_json::from_slice(&std::fs::read(td.join("a/world.json")).unwrap()).unwrap();
+    assert_eq!(world["camera"]["hfov_deg"], 48.0);
+    let coco: Value = serde_json::from_slice(&std::fs::read(td.join("a/annotations.json")).unwrap()).unwrap();
+    let scenarios = world["scenarios"].as_object().unwrap();
+    assert_eq!(scenarios.len(), 6);
+    for (name, sc) in scenarios {
+        let vehicles = sc["vehicles"].as_array().unwrap();
+        let image_ids: std::collections::HashSet<u64> = coco["images"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|i| i["scenario"] == name.as_str())
+            .map(|i| i["id"].as_u64().unwrap())
+            .collect();
+        let instances: std::collections::BTreeSet<u64> = coco["annotations"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|a| image_ids.contains(&a["image_id"].as_u64().unwrap()))
+            .map(|a| a["instance_id"].as_u64().unwrap())
+            .collect();
+        let ids: std::collections::BTreeSet<u64> =
+            vehicles.iter().map(|v| v["instance_id"].as_u64().unwrap()).collect();
+        assert!(instances.is_subset(&ids) && !ids.is_empty(), "{name}: boxes of {instances:?}, vehicles {ids:?}");
+        for v in vehicles {
+            let (z, h) = (v["center_m"][2].as_f64().unwrap(), v["size_m"][2].as_f64().unwrap());
+            assert!((z - h / 2.0).abs() < 1e-3 && h > 0.5, "{name}: {v}");
+        }
+    }
     for s in stats["per_scenario"].as_array().unwrap() {
         let occ = &s["occlusion"];
         assert!(occ["n_views_heavily_occluded"].as_u64().unwrap() >= 1, "{}: no view hides >= 30%: {occ}", s["name"]);

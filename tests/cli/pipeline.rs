@@ -60,7 +60,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
         assert!(td.join(f).exists(), "{f} missing");
     }
     let back = aod::record::read_summary(&td.join("runs/smoke/eval/episodes.mcap")).unwrap();
-    assert!(back.images_decoded > 0 && back.messages.len() == 5, "{:?}", back.messages);
+    assert!(back.images_decoded > 0 && back.messages.len() == 7, "{:?}", back.messages);
     let first = figures(&td);
     let p = &first["policies"];
     assert!(p["oracle"]["map"].as_f64() >= p["original"]["map"].as_f64());
@@ -123,7 +123,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     assert_eq!(figures(&td), first);
     // A recording of a policy not evaluated is refused before any work.
     td.aod(&["--config", SMOKE, "-q", "eval", "--policy", "original", "--record", "x.mcap", "--record-policy", "dqn"])
-        .fails_with(&["--record-policy dqn: not among the evaluated policies (original)"]);
+        .fails_with(&["--record-policy (or record.policy) dqn: not among the evaluated policies (original)"]);
     assert!(!td.join("x.mcap").exists());
 
     // DCCL ran in a process of its own beside bc and dqn (2 threads: one each); on one thread

@@ -106,10 +106,42 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
             assert_eq!(st.q_values.as_ref().map(Vec::len), trained.then_some(7), "{}", e.policy);
         }
     }
-    // The MCAP file, read back: five channels, one message per step on each, every image decodes.
+    // The MCAP file, read back: seven channels, one message per step on each (the generated
+    // dataset gives the field of view, so the calibration too), every image decodes, and every
+    // message matches the schema of its channel.
     let back = aod::record::read_summary(&td.join("runs/smoke/eval/episodes.mcap")).unwrap();
     let dqn_steps: u64 = log.episodes.iter().filter(|e| e.policy == "dqn").map(|e| e.steps.len() as u64).sum();
-    assert_eq!(back.messages.len(), 5, "{:?}", back.messages);
+    assert_eq!(back.messages.len(), 7, "{:?}", back.messages);
+    assert_eq!(crate::util::validate_mcap(&td.join("runs/smoke/eval/episodes.mcap")), 7 * dqn_steps);
+    // The episodes logged are the largest gains first (`record.choose`): of a policy's two on
+    // the test scenario, the first gains no less than the second.
+    for pair in log.episodes.chunks(2) {
+        let gain = |e: &aod::eval::episodes::LoggedEpisode| e.steps.last().unwrap().map - e.steps[0].map;
+        assert_eq!(pair[0].scenario, pair[1].scenario);
+        assert!(gain(&pair[0]) >= gain(&pair[1]), "{} on {}", pair[0].policy, pair[0].scenario);
+    }
+    assert!(log.hfov_deg == Some(48.0) && !log.scenes.is_empty() && log.scenes.values().all(|s| s.views.len() == 120));
+    // An untrained policy's recording (no Q-values; the step-cap frames of `random`) is valid too.
+    td.aod(&[
+        "--config",
+        config,
+        "-q",
+        "eval",
+        "--policy",
+        "random,oracle",
+        "--record-policy",
+        "random",
+        "--record",
+        "random.mcap",
+        "--speed-episodes",
+        "0",
+        "--out",
+        "eval-random",
+        "--set",
+        "dqn.max_steps=2",
+    ])
+    .success();
+    assert!(crate::util::validate_mcap(&td.join("random.mcap")) > 0);
     assert!(back.messages.values().all(|&n| n == dqn_steps), "{:?}", back.messages);
     assert_eq!(back.schemas["/camera/image"], "foxglove.CompressedImage");
     assert_eq!(back.schemas["/tf"], "foxglove.FrameTransform");

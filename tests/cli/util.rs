@@ -213,3 +213,24 @@ pub fn write_png(path: &Path, width: u32, height: u32) {
 pub fn json(td: &TestDir, path: &str) -> Value {
     serde_json::from_slice(&std::fs::read(td.join(path)).unwrap_or_else(|e| panic!("{path}: {e}"))).unwrap()
 }
+
+/// Validates every message of the MCAP file `path` against the JSON schema embedded beside its
+/// channel, panicking on the first invalid one; returns how many were checked.
+pub fn validate_mcap(path: &Path) -> u64 {
+    let bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary section");
+    let mut validators = std::collections::BTreeMap::new();
+    for (&id, c) in &summary.channels {
+        let schema: Value = serde_json::from_slice(&c.schema.as_ref().expect("a schema").data).unwrap();
+        validators.insert(id, jsonschema::validator_for(&schema).unwrap());
+    }
+    let mut checked = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let message: Value = serde_json::from_slice(&m.data).unwrap();
+        let errors: Vec<String> = validators[&m.channel.id].iter_errors(&message).map(|e| e.to_string()).collect();
+        assert!(errors.is_empty(), "{}: {} at {}: {errors:?}", path.display(), m.channel.topic, m.log_time);
+        checked += 1;
+    }
+    checked
+}

@@ -13,6 +13,8 @@
 //!   category, a finite box with w, h > 0 inside its image (within [`BOX_TOLERANCE_PX`]),
 //!   visibility in [0, 1];
 //! - `split.json`: every scenario in exactly one of `train` / `test`, no unknown names;
+//! - `world.json`, when there is one: no unknown keys, known scenarios and categories, sizes
+//!   > 0, a field of view in (0, 180) degrees;
 //! - every image file exists, decodes fully and has its declared size.
 //!
 //! Checks run cheapest first (JSON, then ids and boxes, then the split) and the images are
@@ -31,6 +33,7 @@ pub use errors::{BoxProblem, DatasetError};
 pub use validate::BOX_TOLERANCE_PX;
 
 use super::coco::{ANNOTATIONS_FILE, CocoFile, CocoImage, GRID_FILE, SPLIT_FILE, SplitFile};
+use super::world_file::{WORLD_FILE, WorldFile, check_world};
 use super::{Dataset, ImageEntry, Scenario};
 use crate::grid::{CameraState, ViewGrid};
 use indicatif::ProgressBar;
@@ -174,6 +177,11 @@ impl Dataset {
         let mut objects = check_annotations(&coco)?;
         let names: Vec<&str> = layout.keys().map(String::as_str).collect();
         check_split(&split, &names)?;
+        let world = match read_json::<WorldFile>(root, WORLD_FILE) {
+            Err(DatasetError::MissingFile { .. }) => WorldFile::default(),
+            other => other?,
+        };
+        check_world(&world, &names, &coco.categories)?;
         let held = crate::dataset::split::hold_out_validation(&mut split);
         if !held.is_empty() {
             log::warn!(
@@ -221,7 +229,16 @@ impl Dataset {
             .collect();
         // check_images returned an error when `images` was empty.
         let (width, height) = coco.images.first().map(|img| (img.width, img.height)).unwrap_or_default();
-        Ok(Dataset { root: root.to_path_buf(), grid, categories: coco.categories, split, width, height, scenarios })
+        Ok(Dataset {
+            root: root.to_path_buf(),
+            grid,
+            categories: coco.categories,
+            split,
+            width,
+            height,
+            scenarios,
+            world,
+        })
     }
 }
 
