@@ -10,6 +10,7 @@
 //! Every file is written atomically; the same inputs give the same bytes.
 
 pub mod curves;
+pub mod detector;
 pub mod heatmap;
 pub mod markdown;
 pub mod paper;
@@ -57,6 +58,8 @@ pub const SEED_FIGURE: &str = "seed_intervals.png";
 pub const TRAINING_FIGURE: &str = "training_curves.png";
 /// Every stage's logged losses, Q-values, epsilon and accuracy.
 pub const SCALARS_FIGURE: &str = "training_scalars.png";
+/// The detector's AP per class, distance and latitude.
+pub const DETECTOR_FIGURE: &str = "detector_ap.png";
 /// The scenes study's figure.
 pub const SCENES_FIGURE: &str = "scenes.png";
 
@@ -70,6 +73,8 @@ struct Extra<'a> {
     curves: &'a [training::TrainingCurve],
     /// Whether the scalars figure was drawn.
     scalars: bool,
+    /// Whether the detector's figure was drawn.
+    detector: bool,
 }
 
 /// A figure of the report and its caption.
@@ -137,6 +142,7 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
     let scenes = scenes::load_summary(&layout)?;
     let curves = training::load_curves(&layout)?;
     let scalar_panels = scalars::load_panels(&layout)?;
+    let detector_bars = detector::load_bars(&layout)?;
 
     // What is at `out` is checked (`force` replaces what is not a report aod made).
     let _lock = crate::outputs::begin_output_dir(out, crate::outputs::Kind::Report, "aod report", &layout, force)?;
@@ -149,7 +155,8 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
         + usize::from(seeds.is_some())
         + usize::from(scenes.is_some())
         + usize::from(!curves.is_empty())
-        + usize::from(!scalar_panels.is_empty());
+        + usize::from(!scalar_panels.is_empty())
+        + usize::from(detector_bars.is_some());
     let pb = crate::progress::bar(n_figures as u64, "report", quiet);
     // In the order the report shows them.
     let mut figures: Vec<Figure> = Vec::new();
@@ -254,6 +261,24 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
         pb.inc(1);
     }
 
+    // The detector's test figures by class, distance and latitude.
+    if let Some(bars) = &detector_bars {
+        pb.set_message("detector");
+        let file = DETECTOR_FIGURE.to_string();
+        detector::draw_bars(bars, &fig_dir.join(&file))?;
+        figures.push(Figure {
+            file,
+            alt: "the detector's test AP@0.5 per class, per distance and per latitude".into(),
+            caption: format!(
+                "The frozen detector on the test images (`detector/metrics.json`): AP@0.5 per class, and \
+                 mAP@0.5 of the images at each camera distance and each latitude; the dashed line is the \
+                 overall mAP@0.5, {:.3}. Where the detector is weak (far, low) is where moving can help.",
+                bars.map50
+            ),
+        });
+        pb.inc(1);
+    }
+
     // Section III-D: the mAP matrix of a test scenario or two.
     let mut matrix_notes = Vec::new();
     for name in &scenarios {
@@ -319,8 +344,13 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
     pb.finish_and_clear();
     remove_stale_figures(&fig_dir, &figures)?;
 
-    let extra =
-        Extra { seeds: seeds.as_ref(), scenes: scenes.as_ref(), curves: &curves, scalars: !scalar_panels.is_empty() };
+    let extra = Extra {
+        seeds: seeds.as_ref(),
+        scenes: scenes.as_ref(),
+        curves: &curves,
+        scalars: !scalar_panels.is_empty(),
+        detector: detector_bars.is_some(),
+    };
     let md = render(
         run,
         &results,
@@ -348,6 +378,7 @@ fn remove_stale_figures(dir: &Path, keep: &[Figure]) -> Result<()> {
             || name == SEED_FIGURE
             || name == TRAINING_FIGURE
             || name == SCALARS_FIGURE
+            || name == DETECTOR_FIGURE
             || (name.ends_with(".png") && (name.starts_with("matrix_") || name.starts_with("trajectories_")));
         if ours && !keep.iter().any(|f| f.file == name) {
             std::fs::remove_file(e.path()).with_context(|| format!("removing {}", e.path().display()))?;
@@ -524,6 +555,13 @@ fn render(
     }
     if extra.scalars {
         next_figure(&mut md, SCALARS_FIGURE);
+    }
+
+    let _ = writeln!(md, "## The detector\n");
+    if extra.detector {
+        next_figure(&mut md, DETECTOR_FIGURE);
+    } else {
+        let _ = writeln!(md, "_Not drawn: no `detector/metrics.json` (`aod train --stage detector`)._\n");
     }
 
     let _ = writeln!(md, "## Speed (Table III)\n");
