@@ -63,6 +63,9 @@ pub fn load_bars(run: &RunDir) -> Result<Option<DetectorBars>> {
     }))
 }
 
+/// A panel: its title, its x axis and its (label, value) bars.
+type Panel = (String, &'static str, Vec<(String, Option<f64>)>);
+
 /// Draws `bars` into `path`.
 pub fn draw_bars(bars: &DetectorBars, path: &Path) -> Result<()> {
     let (w, h) = (PANEL.0 * 3, PANEL.1);
@@ -74,7 +77,7 @@ pub fn draw_bars(bars: &DetectorBars, path: &Path) -> Result<()> {
 fn draw(bars: &DetectorBars, buf: &mut [u8], size: (u32, u32)) -> Result<(), Box<dyn std::error::Error>> {
     let root = BitMapBackend::with_buffer(buf, size).into_drawing_area();
     root.fill(&WHITE)?;
-    let panels: [(String, &str, Vec<(String, Option<f64>)>); 3] = [
+    let panels: [Panel; 3] = [
         ("AP@0.5 per class".into(), "class", bars.per_class.clone()),
         (
             "mAP@0.5 per distance".into(),
