@@ -98,7 +98,8 @@ fn draw(bars: &DetectorBars, buf: &mut [u8], size: (u32, u32)) -> Result<(), Box
             .margin(14)
             .x_label_area_size(45)
             .y_label_area_size(55)
-            .build_cartesian_2d((0..n).into_segmented(), 0.0..1.0)?;
+            // NOTE: a segmented range `0..k` has k + 1 slots, one per value of `0..=k`.
+            .build_cartesian_2d((0..n - 1).into_segmented(), 0.0..1.0)?;
         chart
             .configure_mesh()
             .disable_x_mesh()
@@ -112,6 +113,7 @@ fn draw(bars: &DetectorBars, buf: &mut [u8], size: (u32, u32)) -> Result<(), Box
             .y_desc("AP@0.5")
             .label_style((FONT, 14))
             .axis_desc_style((FONT, 15))
+            .max_light_lines(1)
             .light_line_style(RGBColor(240, 240, 240))
             .draw()?;
         chart.draw_series(values.iter().enumerate().filter_map(|(i, (_, v))| {
@@ -135,7 +137,7 @@ fn draw(bars: &DetectorBars, buf: &mut [u8], size: (u32, u32)) -> Result<(), Box
             )])?;
         }
         chart.draw_series(DashedLineSeries::new(
-            [(SegmentValue::Exact(0), bars.map50), (SegmentValue::Exact(n), bars.map50)],
+            [(SegmentValue::Exact(0), bars.map50), (SegmentValue::Last, bars.map50)],
             8,
             5,
             RGBColor(90, 90, 90).stroke_width(2),
