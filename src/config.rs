@@ -83,6 +83,11 @@ impl Default for RecordConfig {
     }
 }
 
+/// Every policy `aod eval` knows, in its table order: what `record.policy` may name (the
+/// evaluation's own list, `eval::stage`, is tested to be this one).
+pub const POLICY_NAMES: [&str; 9] =
+    ["original", "random", "best-fixed-view", "best-fixed-sequence", "greedy", "oracle", "dccl", "bc", "dqn"];
+
 /// How `record.choose` picks a scenario's logged episodes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -749,6 +754,12 @@ impl ExperimentConfig {
         if let Some(n) = self.environment.train_scenarios {
             at_least_one("environment.train_scenarios", n)?;
         }
+        // Checked here, so that `aod run` does not find out at its eval stage, hours in.
+        if let Some(p) = &self.record.policy
+            && !POLICY_NAMES.contains(&p.as_str())
+        {
+            return Err(ConfigError::new("record.policy", p, &format!("null or one of {}", POLICY_NAMES.join(", "))));
+        }
         self.detector.validate()
     }
 }
@@ -1252,6 +1263,7 @@ mod tests {
             (|c| c.bc.epochs = 0, "bc.epochs"),
             (|c| c.detector.epochs = 0, "detector.epochs"),
             (|c| c.ablate.bc_epochs = 0, "ablate.bc_epochs"),
+            (|c| c.record.policy = Some("dqnn".into()), "record.policy"),
             (|c| c.dqn.updates = 0, "dqn.updates"),
             (|c| c.dccl.steps = 0, "dccl.steps"),
             (|c| c.ablate.dqn_updates = 0, "ablate.dqn_updates"),

@@ -423,6 +423,10 @@ pub struct DetectorMetrics {
     pub map50: f64,
     /// AP@0.5 per class name (`null` without ground truth).
     pub ap50_per_class: std::collections::BTreeMap<String, Option<f64>>,
+    /// Per class with ground truth, its precision-recall curve at IoU 0.5 as `[recall,
+    /// precision]` after each detection by descending score, thinned to at most
+    /// [`PR_POINTS`] points (every k-th, the last kept).
+    pub pr50_per_class: std::collections::BTreeMap<String, Vec<[f64; 2]>>,
     /// mAP@0.5 per distance (metres), nearest first.
     pub map50_per_distance: Vec<(f64, f64)>,
     /// mAP@0.5 per latitude (degrees), lowest first.
@@ -433,6 +437,16 @@ pub struct DetectorMetrics {
     pub n_images: usize,
     /// Inference images per second during the evaluation (batch 8, all threads).
     pub images_per_s: f64,
+}
+
+/// Points kept of each class's precision-recall curve in `metrics.json`.
+pub const PR_POINTS: usize = 200;
+
+/// Every k-th point of `curve` so that at most [`PR_POINTS`] remain, the last one always.
+fn thin_curve(curve: &[(f64, f64)]) -> Vec<[f64; 2]> {
+    let k = curve.len().div_ceil(PR_POINTS).max(1);
+    let last = curve.len().saturating_sub(1);
+    curve.iter().enumerate().filter(|&(i, _)| i % k == 0 || i == last).map(|(_, &(r, p))| [r, p]).collect()
 }
 
 /// Evaluates `model` on the test scenarios of `ds`.
@@ -483,6 +497,14 @@ pub fn evaluate_detector(cfg: &ExperimentConfig, ds: &Dataset, model: &Fcos, qui
     Ok(DetectorMetrics {
         map50: all.map,
         ap50_per_class: ds.categories.iter().map(|c| c.name.clone()).zip(all.per_class).collect(),
+        pr50_per_class: ds
+            .categories
+            .iter()
+            .enumerate()
+            .filter_map(|(k, c)| {
+                crate::metrics::ap::class_pr_curve(&views, k, IOU_50).map(|pr| (c.name.clone(), thin_curve(&pr)))
+            })
+            .collect(),
         map50_per_distance,
         map50_per_latitude,
         mean_best_minus_mean_view_map: gains.iter().sum::<f64>() / gains.len().max(1) as f64,

@@ -546,3 +546,28 @@ fn check_cache_matches(ds: &Dataset, cache: &FeatureCache, files: &CacheFiles) -
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_configs_policy_names_are_the_evaluations() {
+        assert_eq!(all_policy_names(), crate::config::POLICY_NAMES.to_vec());
+    }
+
+    fn episode(start: usize, records: &[usize]) -> Episode {
+        Episode { start_record: start, records: records.to_vec(), actions: vec![] }
+    }
+
+    #[test]
+    fn logged_episodes_are_the_largest_gains_or_spread_starts() {
+        // Four starts: gains 0.0, +0.5, -0.2, +0.5 (ties keep the lower start).
+        let matrix = [0.2, 0.1, 0.6, 0.3, 0.4, 0.8];
+        let eps = [episode(0, &[0]), episode(1, &[1, 2]), episode(2, &[2, 4]), episode(3, &[3, 5])];
+        assert_eq!(pick_logged(&eps, &matrix, 2, RecordChoice::LargestGain), vec![1, 3]);
+        assert_eq!(pick_logged(&eps, &matrix, 9, RecordChoice::LargestGain), vec![1, 3, 0, 2]);
+        assert_eq!(pick_logged(&eps, &matrix, 2, RecordChoice::Spread), vec![1, 3]);
+        assert_eq!(pick_logged(&eps, &matrix, 0, RecordChoice::Spread), Vec::<usize>::new());
+    }
+}

@@ -145,9 +145,52 @@ pub fn class_ap(images: &[ImageBoxes], class: usize, iou_threshold: f64) -> Opti
     average_precision(&all, n_gt)
 }
 
+/// The precision-recall curve of `class` over `images` at `iou_threshold`: `(recall,
+/// precision)` after each counted detection, in descending score order (ties keep image
+/// order), without the envelope AP integrates; `None` without ground truth.
+pub fn class_pr_curve(images: &[ImageBoxes], class: usize, iou_threshold: f64) -> Option<Vec<(f64, f64)>> {
+    let mut all = Vec::new();
+    let mut n_gt = 0;
+    for &img in images {
+        let (matched, n) = match_image(img, class, iou_threshold);
+        all.extend(matched);
+        n_gt += n;
+    }
+    if n_gt == 0 {
+        return None;
+    }
+    all.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let (mut tp, mut fp) = (0usize, 0usize);
+    let mut curve = Vec::with_capacity(all.len());
+    for d in &all {
+        match d.hit {
+            Some(true) => tp += 1,
+            Some(false) => fp += 1,
+            None => continue,
+        }
+        curve.push((tp as f64 / n_gt as f64, tp as f64 / (tp + fp) as f64));
+    }
+    Some(curve)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_pr_curve_steps_through_the_detections_by_score() {
+        // Two boxes; by score: a hit, a miss, a hit on the second box, then a duplicate (a miss).
+        let gts = [gt(0.0), gt(100.0)];
+        let dets = [det(0.0, 0.9), det(50.0, 0.8), det(100.0, 0.7), det(0.5, 0.6)];
+        let images = [ImageBoxes { gt: &gts, dets: &dets }];
+        let curve = class_pr_curve(&images, 0, 0.5).unwrap();
+        let want = [(0.5, 1.0), (0.5, 0.5), (1.0, 2.0 / 3.0), (1.0, 0.5)];
+        assert_eq!(curve.len(), want.len());
+        for (got, want) in curve.iter().zip(want) {
+            assert!((got.0 - want.0).abs() < 1e-12 && (got.1 - want.1).abs() < 1e-12, "{curve:?}");
+        }
+        assert_eq!(class_pr_curve(&[ImageBoxes { gt: &[], dets: &dets }], 0, 0.5), None);
+    }
 
     fn gt(x: f64) -> GtBox {
         GtBox { class: 0, bbox: [x, 0.0, 10.0, 10.0], crowd: false }

@@ -1,6 +1,8 @@
 //! `detector_ap.png`: the trained detector's test figures from `detector/metrics.json` as bars:
 //! AP@0.5 per class, mAP@0.5 per camera distance and per latitude, each panel with the overall
-//! mAP@0.5 as a dashed line.
+//! mAP@0.5 as a dashed line; and, where the file has them (detectors trained since they are
+//! logged), the precision-recall curve of each class at IoU 0.5, the classes told apart by
+//! dash and marker as well as colour.
 
 use super::plot::{FONT, save_png, white_canvas};
 use crate::artifacts::RunDir;
@@ -10,7 +12,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use serde_json::Value;
 use std::path::Path;
 
-/// One panel's size in pixels; three side by side.
+/// One panel's size in pixels; three or four side by side.
 pub const PANEL: (u32, u32) = (520, 380);
 /// The bars' colour.
 pub const BAR: RGBColor = RGBColor(0, 114, 178);
@@ -26,6 +28,15 @@ pub struct DetectorBars {
     pub per_distance: Vec<(f64, f64)>,
     /// (latitude in degrees, mAP@0.5), lowest first.
     pub per_latitude: Vec<(f64, f64)>,
+    /// (class, its precision-recall curve as (recall, precision)); empty when not logged.
+    pub pr: Vec<(String, Vec<(f64, f64)>)>,
+}
+
+impl DetectorBars {
+    /// Panels in the figure: the three bar panels, and the curves when there are some.
+    pub fn panels(&self) -> u32 {
+        if self.pr.is_empty() { 3 } else { 4 }
+    }
 }
 
 /// The bars of `run`'s detector; `None` when it has no `metrics.json` (not trained). A file
@@ -55,11 +66,28 @@ pub fn load_bars(run: &RunDir) -> Result<Option<DetectorBars>> {
             })
             .collect()
     };
+    let mut pr = Vec::new();
+    if let Some(curves) = t.get("pr50_per_class").and_then(Value::as_object) {
+        for (class, points) in curves {
+            let bad =
+                || format!("{}: `test.pr50_per_class.{class}` is not a list of [recall, precision]", path.display());
+            let pts = points.as_array().with_context(bad)?;
+            let curve = pts
+                .iter()
+                .map(|p| match (p[0].as_f64(), p[1].as_f64()) {
+                    (Some(r), Some(q)) => Ok((r, q)),
+                    _ => Err(anyhow::anyhow!(bad())),
+                })
+                .collect::<Result<Vec<_>>>()?;
+            pr.push((class.clone(), curve));
+        }
+    }
     Ok(Some(DetectorBars {
         map50,
         per_class,
         per_distance: pairs("map50_per_distance")?,
         per_latitude: pairs("map50_per_latitude")?,
+        pr,
     }))
 }
 
@@ -68,7 +96,7 @@ type Panel = (String, &'static str, Vec<(String, Option<f64>)>);
 
 /// Draws `bars` into `path`.
 pub fn draw_bars(bars: &DetectorBars, path: &Path) -> Result<()> {
-    let (w, h) = (PANEL.0 * 3, PANEL.1);
+    let (w, h) = (PANEL.0 * bars.panels(), PANEL.1);
     let mut buf = white_canvas(w, h);
     draw(bars, &mut buf, (w, h)).map_err(|e| anyhow::anyhow!("drawing {}: {e}", path.display()))?;
     save_png(path, &buf, w, h)
@@ -90,7 +118,11 @@ fn draw(bars: &DetectorBars, buf: &mut [u8], size: (u32, u32)) -> Result<(), Box
             bars.per_latitude.iter().map(|&(l, m)| (format!("{l:.0}"), Some(m))).collect(),
         ),
     ];
-    for ((title, x_desc, values), area) in panels.into_iter().zip(root.split_evenly((1, 3))) {
+    let areas = root.split_evenly((1, bars.panels() as usize));
+    if let Some(area) = areas.get(3) {
+        draw_pr(&bars.pr, area)?;
+    }
+    for ((title, x_desc, values), area) in panels.into_iter().zip(areas) {
         let n = values.len().max(1);
         let labels: Vec<String> = values.iter().map(|(l, _)| l.clone()).collect();
         let mut chart = ChartBuilder::on(&area)
@@ -147,6 +179,78 @@ fn draw(bars: &DetectorBars, buf: &mut [u8], size: (u32, u32)) -> Result<(), Box
     Ok(())
 }
 
+/// Curve styles by class position: colour, dash and gap (`None`: solid).
+const CURVES: [(RGBColor, Option<(u32, u32)>); 4] = [
+    (RGBColor(0, 114, 178), None),
+    (RGBColor(213, 94, 0), Some((10, 6))),
+    (RGBColor(0, 158, 115), Some((3, 4))),
+    (RGBColor(204, 121, 167), Some((14, 4))),
+];
+
+/// The precision-recall panel.
+fn draw_pr(
+    pr: &[(String, Vec<(f64, f64)>)],
+    area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let mut chart = ChartBuilder::on(area)
+        .caption("precision-recall per class (IoU 0.5)", (FONT, 20))
+        .margin(14)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..1.0, 0.0..1.02)?;
+    chart
+        .configure_mesh()
+        .x_desc("recall")
+        .y_desc("precision")
+        .x_label_formatter(&|x| format!("{x:.1}"))
+        .y_label_formatter(&|y| format!("{y:.1}"))
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 15))
+        .max_light_lines(1)
+        .light_line_style(RGBColor(240, 240, 240))
+        .draw()?;
+    for (k, (class, curve)) in pr.iter().enumerate() {
+        let (colour, dash) = CURVES[k % CURVES.len()];
+        let style = colour.stroke_width(2);
+        let series = match dash {
+            None => chart.draw_series(LineSeries::new(curve.clone(), style))?,
+            Some((d, g)) => chart.draw_series(DashedLineSeries::new(curve.clone(), d, g, style))?,
+        };
+        // The class's marker at its curve's end (its recall at the score threshold), and in the legend.
+        let end = curve.last().copied();
+        match k % 4 {
+            0 => {
+                series.label(class.as_str()).legend(move |p| Circle::new((p.0 + 10, p.1), 4, colour.filled()));
+                chart.draw_series(end.map(|e| Circle::new(e, 5, colour.filled())))?;
+            }
+            1 => {
+                series.label(class.as_str()).legend(move |p| TriangleMarker::new((p.0 + 10, p.1), 5, colour.filled()));
+                chart.draw_series(end.map(|e| TriangleMarker::new(e, 6, colour.filled())))?;
+            }
+            2 => {
+                series.label(class.as_str()).legend(move |p| Cross::new((p.0 + 10, p.1), 4, colour.stroke_width(2)));
+                chart.draw_series(end.map(|e| Cross::new(e, 5, colour.stroke_width(2))))?;
+            }
+            _ => {
+                series
+                    .label(class.as_str())
+                    .legend(move |p| Rectangle::new([(p.0 + 6, p.1 - 4), (p.0 + 14, p.1 + 4)], colour.filled()));
+                chart.draw_series(
+                    end.map(|e| EmptyElement::at(e) + Rectangle::new([(-4, -4), (4, 4)], colour.filled())),
+                )?;
+            }
+        }
+    }
+    chart
+        .configure_series_labels()
+        .border_style(RGBColor(200, 200, 200))
+        .background_style(WHITE.mix(0.85))
+        .label_font((FONT, 14))
+        .position(SeriesLabelPosition::LowerLeft)
+        .draw()?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -160,7 +264,8 @@ mod tests {
             "map50": 0.6,
             "ap50_per_class": {"bus": 0.9, "car": 0.5, "van": null},
             "map50_per_distance": [[40.0, 0.8], [80.0, 0.3]],
-            "map50_per_latitude": [[30.0, 0.4], [60.0, 0.7]]
+            "map50_per_latitude": [[30.0, 0.4], [60.0, 0.7]],
+            "pr50_per_class": {"bus": [[0.5, 1.0], [1.0, 0.8]], "car": [[0.2, 1.0], [0.4, 0.5], [0.6, 0.3]]}
         }});
         crate::fsutil::write_json_atomic(&run.detector().metrics(), &m).unwrap();
         let bars = load_bars(&run).unwrap().unwrap();
@@ -170,7 +275,13 @@ mod tests {
         super::super::plot::register_fonts().unwrap();
         draw_bars(&bars, &png).unwrap();
         let img = image::open(&png).unwrap().to_rgb8();
-        assert_eq!(img.dimensions(), (3 * PANEL.0, PANEL.1));
+        assert_eq!(img.dimensions(), (4 * PANEL.0, PANEL.1));
+        assert_eq!(bars.pr[1].1, vec![(0.2, 1.0), (0.4, 0.5), (0.6, 0.3)]);
+        // The curves' panel draws both classes' colours.
+        let has = |c: RGBColor| {
+            (3 * PANEL.0..4 * PANEL.0).any(|x| (0..PANEL.1).any(|y| img.get_pixel(x, y).0 == [c.0, c.1, c.2]))
+        };
+        assert!(has(CURVES[0].0) && has(CURVES[1].0));
         // Bars in each of the three panels; the 0.8 bar (near) is taller than the 0.3 one (far).
         let bar_rows = |x0: u32, x1: u32| {
             (0..PANEL.1).filter(|&y| (x0..x1).any(|x| img.get_pixel(x, y).0 == [BAR.0, BAR.1, BAR.2])).count()

@@ -60,6 +60,8 @@ pub const TRAINING_FIGURE: &str = "training_curves.png";
 pub const SCALARS_FIGURE: &str = "training_scalars.png";
 /// The detector's AP per class, distance and latitude.
 pub const DETECTOR_FIGURE: &str = "detector_ap.png";
+/// Test images with the detector's boxes beside the ground truth.
+pub const PREDICTIONS_FIGURE: &str = "predictions.png";
 /// The scenes study's figure.
 pub const SCENES_FIGURE: &str = "scenes.png";
 
@@ -75,6 +77,8 @@ struct Extra<'a> {
     scalars: bool,
     /// Whether the detector's figure was drawn.
     detector: bool,
+    /// Whether the predictions mosaic was drawn.
+    predictions: bool,
 }
 
 /// A figure of the report and its caption.
@@ -156,7 +160,8 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
         + usize::from(scenes.is_some())
         + usize::from(!curves.is_empty())
         + usize::from(!scalar_panels.is_empty())
-        + usize::from(detector_bars.is_some());
+        + usize::from(detector_bars.is_some())
+        + usize::from(log.as_ref().is_some_and(|l| !l.episodes.is_empty()));
     let pb = crate::progress::bar(n_figures as u64, "report", quiet);
     // In the order the report shows them.
     let mut figures: Vec<Figure> = Vec::new();
@@ -272,10 +277,35 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
             caption: format!(
                 "The frozen detector on the test images (`detector/metrics.json`): AP@0.5 per class, and \
                  mAP@0.5 of the images at each camera distance and each latitude; the dashed line is the \
-                 overall mAP@0.5, {:.3}. Where the detector is weak (far, low) is where moving can help.",
-                bars.map50
+                 overall mAP@0.5, {:.3}. Where the detector is weak (far, low) is where moving can help.{}",
+                bars.map50,
+                if bars.pr.is_empty() {
+                    " (No precision-recall curves: this detector's metrics.json predates them.)"
+                } else {
+                    " Right: each class's precision-recall curve at IoU 0.5 over the test images' detections by \
+                     descending score, its marker at the curve's end (the recall at the score threshold)."
+                }
             ),
         });
+        pb.inc(1);
+    }
+
+    // A mosaic of the logged test images, the detector's boxes beside the ground truth.
+    let mut predictions = false;
+    if let Some(log) = log.as_ref().filter(|l| !l.episodes.is_empty()) {
+        pb.set_message("predictions");
+        let file = PREDICTIONS_FIGURE.to_string();
+        let n = strips::draw_predictions(log, &fig_dir.join(&file))?;
+        figures.push(Figure {
+            file,
+            alt: "test images with the detector's boxes beside the ground truth".into(),
+            caption: format!(
+                "{n} of the images the evaluated episodes saw (`eval/episodes.json`, every policy's, spread \
+                 evenly over them), each twice: the detector's boxes with class and score (score >= 0.3, green) \
+                 on the left, the ground truth (yellow; amodal, so a hidden vehicle keeps its box) on the right."
+            ),
+        });
+        predictions = true;
         pb.inc(1);
     }
 
@@ -350,6 +380,7 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
         curves: &curves,
         scalars: !scalar_panels.is_empty(),
         detector: detector_bars.is_some(),
+        predictions,
     };
     let md = render(
         run,
@@ -379,6 +410,7 @@ fn remove_stale_figures(dir: &Path, keep: &[Figure]) -> Result<()> {
             || name == TRAINING_FIGURE
             || name == SCALARS_FIGURE
             || name == DETECTOR_FIGURE
+            || name == PREDICTIONS_FIGURE
             || (name.ends_with(".png") && (name.starts_with("matrix_") || name.starts_with("trajectories_")));
         if ours && !keep.iter().any(|f| f.file == name) {
             std::fs::remove_file(e.path()).with_context(|| format!("removing {}", e.path().display()))?;
@@ -562,6 +594,9 @@ fn render(
         next_figure(&mut md, DETECTOR_FIGURE);
     } else {
         let _ = writeln!(md, "_Not drawn: no `detector/metrics.json` (`aod train --stage detector`)._\n");
+    }
+    if extra.predictions {
+        next_figure(&mut md, PREDICTIONS_FIGURE);
     }
 
     let _ = writeln!(md, "## Speed (Table III)\n");

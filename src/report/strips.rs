@@ -149,6 +149,129 @@ pub fn draw_trajectories(log: &EpisodeLog, policy: &str, path: &Path) -> Result<
     Ok(StripSummary { policy: policy.to_string(), shown: episodes.len(), logged, missing_images: missing })
 }
 
+/// Image pairs a predictions mosaic shows at most.
+pub const MOSAIC_IMAGES: usize = 8;
+/// Image pairs per row of the mosaic.
+const MOSAIC_COLUMNS: usize = 2;
+
+/// `predictions.png`: up to [`MOSAIC_IMAGES`] distinct images of the episode log (every
+/// policy's steps in log order, spread evenly over them), each twice side by side: the
+/// detector's boxes with their class and score on the left, the ground truth on the right.
+/// Returns how many images it shows; missing images are grey.
+pub fn draw_predictions(log: &EpisodeLog, path: &Path) -> Result<usize> {
+    let mut seen = std::collections::HashSet::new();
+    let distinct: Vec<&crate::record::LoggedStep> = log
+        .episodes
+        .iter()
+        .flat_map(|e| e.steps.iter().map(move |s| (e, s)))
+        .filter(|(_, s)| seen.insert(s.image.clone()))
+        .map(|(_, s)| s)
+        .collect();
+    anyhow::ensure!(!distinct.is_empty(), "the episode log has no image to show");
+    let n = distinct.len().min(MOSAIC_IMAGES);
+    let chosen: Vec<&crate::record::LoggedStep> = (0..n).map(|i| distinct[i * distinct.len() / n]).collect();
+    let (tw, th) = thumb_size(log.image_size);
+    let cols = MOSAIC_COLUMNS.min(n) as u32;
+    let rows = n.div_ceil(MOSAIC_COLUMNS) as u32;
+    let pair_w = 2 * tw + GAP;
+    let width = (2 * MARGIN + cols * (pair_w + 2 * GAP)).max(760);
+    let row_h = th + CAPTION_H / 2 + GAP + ROW_TITLE_H / 2;
+    let height = HEADER_H + rows * row_h;
+    let mut canvas = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
+    let mut placed = Vec::new();
+    for (i, step) in chosen.iter().enumerate() {
+        let (r, c) = ((i / MOSAIC_COLUMNS) as u32, (i % MOSAIC_COLUMNS) as u32);
+        let y = HEADER_H + r * row_h;
+        let x0 = MARGIN + c * (pair_w + 2 * GAP);
+        let file = log.dataset.join(&step.image);
+        let thumb = image::open(&file).ok().map(|img| {
+            let rgb = img.to_rgb8();
+            let scale = (f64::from(tw) / f64::from(rgb.width()), f64::from(th) / f64::from(rgb.height()));
+            (imageops::resize(&rgb, tw, th, imageops::FilterType::Triangle), scale)
+        });
+        for x in [x0, x0 + tw + GAP] {
+            let scale = match &thumb {
+                Some((t, scale)) => {
+                    imageops::replace(&mut canvas, t, i64::from(x), i64::from(y));
+                    Some(*scale)
+                }
+                None => {
+                    imageops::replace(
+                        &mut canvas,
+                        &RgbImage::from_pixel(tw, th, Rgb([200, 200, 200])),
+                        i64::from(x),
+                        i64::from(y),
+                    );
+                    None
+                }
+            };
+            placed.push(Placed { x, y, scale });
+        }
+    }
+    let (w, h) = canvas.dimensions();
+    draw_mosaic_overlay(&mut canvas, (w, h), &chosen, &placed, (tw, th))
+        .map_err(|e| anyhow::anyhow!("drawing {}: {e}", path.display()))?;
+    save_png(path, canvas.as_raw(), w, h)?;
+    Ok(n)
+}
+
+fn draw_mosaic_overlay(
+    canvas: &mut RgbImage,
+    size: (u32, u32),
+    steps: &[&crate::record::LoggedStep],
+    placed: &[Placed],
+    (tw, th): (u32, u32),
+) -> Result<(), Box<dyn std::error::Error>> {
+    let buf: &mut [u8] = canvas;
+    let root = BitMapBackend::with_buffer(buf, size).into_drawing_area();
+    let px = |v: u32| v as i32;
+    let left = Pos::new(HPos::Left, VPos::Center);
+    let centre = Pos::new(HPos::Center, VPos::Center);
+    let title = "Test images: the detector's boxes (left, score ≥ 0.3) beside the ground truth (right)";
+    root.draw(&Text::new(title.to_string(), (px(MARGIN), 20), (FONT, 20).into_font().color(&BLACK).pos(left)))?;
+    let mut x = MARGIN;
+    for (colour, label) in [(DETECTION, "detection"), (GROUND_TRUTH, "ground truth")] {
+        root.draw(&Rectangle::new([(px(x), 42), (px(x + 26), 58)], colour.filled()))?;
+        root.draw(&Text::new(label.to_string(), (px(x + 34), 50), (FONT, 16).into_font().color(&BLACK).pos(left)))?;
+        x += 200;
+    }
+    let small = (FONT, 13).into_font();
+    for (step, pair) in steps.iter().zip(placed.chunks(2)) {
+        for (p, (boxes, colour)) in pair.iter().zip([(&step.detections, DETECTION), (&step.ground_truth, GROUND_TRUTH)])
+        {
+            root.draw(&Rectangle::new(
+                [(px(p.x) - 1, px(p.y) - 1), (px(p.x + tw), px(p.y + th))],
+                RGBColor(90, 90, 90).stroke_width(1),
+            ))?;
+            let Some(scale) = p.scale else {
+                root.draw(&Text::new(
+                    "image missing".to_string(),
+                    (px(p.x + tw / 2), px(p.y + th / 2)),
+                    small.clone().color(&BLACK).pos(centre),
+                ))?;
+                continue;
+            };
+            for b in boxes.iter() {
+                if let Some(r) = box_on_canvas(b, p, scale, (tw, th)) {
+                    root.draw(&Rectangle::new(r, colour.stroke_width(2)))?;
+                    let label = match b.score {
+                        Some(s) => format!("{} {s:.2}", b.label),
+                        None => b.label.clone(),
+                    };
+                    let at = (r[0].0 + 1, (r[0].1 - 7).max(px(p.y) + 6));
+                    root.draw(&Text::new(label, at, small.clone().color(&colour).pos(left)))?;
+                }
+            }
+        }
+        let [lon, lat, dist] = step.pose;
+        let caption = format!("{}  δ {lon}° θ {lat}° λ {dist} m  mAP@0.5 {:.2}", step.image, step.map);
+        let p = &pair[0];
+        root.draw(&Text::new(caption, (px(p.x), px(p.y + th + 12)), small.clone().color(&BLACK).pos(left)))?;
+    }
+    root.present()?;
+    Ok(())
+}
+
 /// Where one image went on the canvas.
 struct Placed {
     x: u32,

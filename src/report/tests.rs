@@ -195,8 +195,12 @@ fn report_shows_every_policy_figure_and_table() {
     assert_eq!(summary.markdown, out.join(REPORT_FILE));
     let names: Vec<String> =
         summary.figures.iter().map(|p| p.file_name().unwrap().to_string_lossy().to_string()).collect();
-    assert_eq!(names, ["map_per_step.png", "matrix_b.png", "trajectories_dqn.png"]);
+    assert_eq!(names, ["map_per_step.png", PREDICTIONS_FIGURE, "matrix_b.png", "trajectories_dqn.png"]);
     assert!(!out.join(FIGURES_DIR).join("trajectories_old.png").exists());
+    // The mosaic: each logged image twice (detections | ground truth), both box colours drawn.
+    let mosaic = image::open(out.join(FIGURES_DIR).join(PREDICTIONS_FIGURE)).unwrap().to_rgb8();
+    let has = |c: [u8; 3]| mosaic.pixels().any(|p| p.0 == c);
+    assert!(has([0, 200, 60]) && has([255, 214, 0]), "detection and ground-truth boxes");
 
     let md = std::fs::read_to_string(&summary.markdown).unwrap();
     for p in ["original", "oracle", "dqn"] {
@@ -264,7 +268,15 @@ fn reports_are_deterministic() {
     files.sort();
     assert_eq!(
         files,
-        [".aod.json", "figures", "map_per_step.png", "matrix_b.png", "report.md", "trajectories_dqn.png"]
+        [
+            ".aod.json",
+            "figures",
+            "map_per_step.png",
+            "matrix_b.png",
+            "predictions.png",
+            "report.md",
+            "trajectories_dqn.png"
+        ]
     );
 }
 
@@ -393,7 +405,7 @@ fn a_seed_study_gets_its_section_and_figure() {
     let out = run.join("report");
     let s = write_report(&run, &out, false, true).unwrap();
     let names: Vec<String> = s.figures.iter().map(|p| p.file_name().unwrap().to_string_lossy().to_string()).collect();
-    assert_eq!(names, [SEED_FIGURE, "map_per_step.png", "matrix_b.png", "trajectories_dqn.png"]);
+    assert_eq!(names, [SEED_FIGURE, "map_per_step.png", PREDICTIONS_FIGURE, "matrix_b.png", "trajectories_dqn.png"]);
     let md = std::fs::read_to_string(&s.markdown).unwrap();
     assert!(md.contains("## Seed study\n\nFrom `seeds/summary.json` (`aod study seeds`)"), "{md}");
     // The study's own table, verbatim, and its figure under it.
@@ -483,7 +495,17 @@ fn training_logs_give_the_training_curves() {
     let out = run.join("report");
     let s = write_report(&run, &out, false, true).unwrap();
     let names: Vec<String> = s.figures.iter().map(|p| p.file_name().unwrap().to_string_lossy().to_string()).collect();
-    assert_eq!(names, ["map_per_step.png", TRAINING_FIGURE, SCALARS_FIGURE, "matrix_b.png", "trajectories_dqn.png"]);
+    assert_eq!(
+        names,
+        [
+            "map_per_step.png",
+            TRAINING_FIGURE,
+            SCALARS_FIGURE,
+            PREDICTIONS_FIGURE,
+            "matrix_b.png",
+            "trajectories_dqn.png"
+        ]
+    );
     let md = std::fs::read_to_string(&s.markdown).unwrap();
     // The scalars: dccl's loss, mean max-Q and epsilon, dqn's losses, mean max-Q and epsilon,
     // two panels to a row; the first line of a panel in its colour, the second dashed in another.
