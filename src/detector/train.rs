@@ -442,13 +442,6 @@ pub struct DetectorMetrics {
 /// Points kept of each class's precision-recall curve in `metrics.json`.
 pub const PR_POINTS: usize = 200;
 
-/// Every k-th point of `curve` so that at most [`PR_POINTS`] remain, the last one always.
-fn thin_curve(curve: &[(f64, f64)]) -> Vec<[f64; 2]> {
-    let k = curve.len().div_ceil(PR_POINTS).max(1);
-    let last = curve.len().saturating_sub(1);
-    curve.iter().enumerate().filter(|&(i, _)| i % k == 0 || i == last).map(|(_, &(r, p))| [r, p]).collect()
-}
-
 /// Evaluates `model` on the test scenarios of `ds`.
 pub fn evaluate_detector(cfg: &ExperimentConfig, ds: &Dataset, model: &Fcos, quiet: bool) -> Result<DetectorMetrics> {
     let d = &cfg.detector;
@@ -502,7 +495,10 @@ pub fn evaluate_detector(cfg: &ExperimentConfig, ds: &Dataset, model: &Fcos, qui
             .iter()
             .enumerate()
             .filter_map(|(k, c)| {
-                crate::metrics::ap::class_pr_curve(&views, k, IOU_50).map(|pr| (c.name.clone(), thin_curve(&pr)))
+                crate::metrics::ap::class_pr_curve(&views, k, IOU_50).map(|pr| {
+                    let points = crate::metrics::thin(&pr, PR_POINTS).into_iter().map(|(r, p)| [r, p]).collect();
+                    (c.name.clone(), points)
+                })
             })
             .collect(),
         map50_per_distance,

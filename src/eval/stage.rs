@@ -338,6 +338,12 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         controls,
         made_by: Some(super::results::MadeBy::new(cfg)),
     };
+    // The 3-D scene of each scenario an episode was logged on.
+    let scenes = scenarios
+        .iter()
+        .filter(|&&k| logged.iter().any(|e| e.scenario == ds.scenarios[k].name))
+        .map(|&k| (ds.scenarios[k].name.clone(), log_scene(&ds, &world, k)))
+        .collect();
     let log = EpisodeLog {
         max_steps: opts.max_steps,
         dataset: ds_dir.clone(),
@@ -345,11 +351,7 @@ pub fn evaluate(cfg: &ExperimentConfig, opts: &EvalOptions, quiet: bool) -> Resu
         classes: ds.categories.iter().map(|c| c.name.clone()).collect(),
         episodes: logged,
         hfov_deg: ds.world.camera.map(|c| c.hfov_deg),
-        scenes: scenarios
-            .iter()
-            .filter(|_| opts.record_episodes > 0 && n > 0)
-            .map(|&k| (ds.scenarios[k].name.clone(), log_scene(&ds, &world, k)))
-            .collect(),
+        scenes,
     };
     // `results.json` last: it marks the evaluation done.
     let _ = std::fs::remove_file(out.results());

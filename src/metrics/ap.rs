@@ -101,19 +101,14 @@ pub fn average_precision(sorted: &[MatchedDetection], n_gt: usize) -> Option<f64
     if n_gt == 0 {
         return None;
     }
-    let (mut tp, mut fp) = (0usize, 0usize);
-    let mut recall = Vec::with_capacity(sorted.len() + 2);
-    let mut precision = Vec::with_capacity(sorted.len() + 2);
+    let curve = pr_points(sorted, n_gt);
+    let mut recall = Vec::with_capacity(curve.len() + 2);
+    let mut precision = Vec::with_capacity(curve.len() + 2);
     recall.push(0.0);
     precision.push(0.0);
-    for d in sorted {
-        match d.hit {
-            Some(true) => tp += 1,
-            Some(false) => fp += 1,
-            None => continue,
-        }
-        recall.push(tp as f64 / n_gt as f64);
-        precision.push(tp as f64 / (tp + fp) as f64);
+    for (r, p) in curve {
+        recall.push(r);
+        precision.push(p);
     }
     recall.push(1.0);
     precision.push(0.0);
@@ -130,39 +125,12 @@ pub fn average_precision(sorted: &[MatchedDetection], n_gt: usize) -> Option<f64
     Some(ap)
 }
 
-/// AP of `class` over a set of images at `iou_threshold`; `None` without ground truth.
-/// Images are taken in the order given (pycocotools: ascending image id), which decides
-/// ties in score across images.
-pub fn class_ap(images: &[ImageBoxes], class: usize, iou_threshold: f64) -> Option<f64> {
-    let mut all = Vec::new();
-    let mut n_gt = 0;
-    for &img in images {
-        let (matched, n) = match_image(img, class, iou_threshold);
-        all.extend(matched);
-        n_gt += n;
-    }
-    all.sort_by(|a, b| b.score.total_cmp(&a.score)); // stable: ties keep image order
-    average_precision(&all, n_gt)
-}
-
-/// The precision-recall curve of `class` over `images` at `iou_threshold`: `(recall,
-/// precision)` after each counted detection, in descending score order (ties keep image
-/// order), without the envelope AP integrates; `None` without ground truth.
-pub fn class_pr_curve(images: &[ImageBoxes], class: usize, iou_threshold: f64) -> Option<Vec<(f64, f64)>> {
-    let mut all = Vec::new();
-    let mut n_gt = 0;
-    for &img in images {
-        let (matched, n) = match_image(img, class, iou_threshold);
-        all.extend(matched);
-        n_gt += n;
-    }
-    if n_gt == 0 {
-        return None;
-    }
-    all.sort_by(|a, b| b.score.total_cmp(&a.score));
+/// `(recall, precision)` after each counted detection of `sorted` (descending score; crowd
+/// hits skipped) against `n_gt` > 0 boxes, without an envelope.
+fn pr_points(sorted: &[MatchedDetection], n_gt: usize) -> Vec<(f64, f64)> {
     let (mut tp, mut fp) = (0usize, 0usize);
-    let mut curve = Vec::with_capacity(all.len());
-    for d in &all {
+    let mut curve = Vec::with_capacity(sorted.len());
+    for d in sorted {
         match d.hit {
             Some(true) => tp += 1,
             Some(false) => fp += 1,
@@ -170,7 +138,37 @@ pub fn class_pr_curve(images: &[ImageBoxes], class: usize, iou_threshold: f64) -
         }
         curve.push((tp as f64 / n_gt as f64, tp as f64 / (tp + fp) as f64));
     }
-    Some(curve)
+    curve
+}
+
+/// Every image's detections of `class` matched at `iou_threshold`, in descending score order
+/// over the set (a stable sort: ties keep image order), and the boxes that count.
+fn match_set(images: &[ImageBoxes], class: usize, iou_threshold: f64) -> (Vec<MatchedDetection>, usize) {
+    let mut all = Vec::new();
+    let mut n_gt = 0;
+    for &img in images {
+        let (matched, n) = match_image(img, class, iou_threshold);
+        all.extend(matched);
+        n_gt += n;
+    }
+    all.sort_by(|a, b| b.score.total_cmp(&a.score));
+    (all, n_gt)
+}
+
+/// AP of `class` over a set of images at `iou_threshold`; `None` without ground truth.
+/// Images are taken in the order given (pycocotools: ascending image id), which decides
+/// ties in score across images.
+pub fn class_ap(images: &[ImageBoxes], class: usize, iou_threshold: f64) -> Option<f64> {
+    let (all, n_gt) = match_set(images, class, iou_threshold);
+    average_precision(&all, n_gt)
+}
+
+/// The precision-recall curve of `class` over `images` at `iou_threshold`: `(recall,
+/// precision)` after each counted detection, in descending score order (ties keep image
+/// order), without the envelope AP integrates; `None` without ground truth.
+pub fn class_pr_curve(images: &[ImageBoxes], class: usize, iou_threshold: f64) -> Option<Vec<(f64, f64)>> {
+    let (all, n_gt) = match_set(images, class, iou_threshold);
+    (n_gt > 0).then(|| pr_points(&all, n_gt))
 }
 
 #[cfg(test)]

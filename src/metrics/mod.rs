@@ -15,6 +15,14 @@ pub use ap::{Detection, GtBox, ImageBoxes};
 pub use coco::{CocoFigures, CocoResult, EvalSet, GtFile, MapInputError, coco_figures};
 pub use map::{IOU_50, IOU_50_95, ImageMetric, MapReport, image_map50, voc_map};
 
+/// Every k-th item of `items`, k the smallest that leaves at most `max` (at least 1), the last
+/// item always kept: a long curve thinned for a figure or a file.
+pub fn thin<T: Clone>(items: &[T], max: usize) -> Vec<T> {
+    let k = items.len().div_ceil(max.max(1)).max(1);
+    let last = items.len().saturating_sub(1);
+    items.iter().enumerate().filter(|&(i, _)| i % k == 0 || i == last).map(|(_, t)| t.clone()).collect()
+}
+
 /// The best value of `m` minus its mean (0 for an empty slice): how much a scenario's best view
 /// beats its average view, the room a policy has.
 pub fn best_minus_mean(m: &[f64]) -> f64 {

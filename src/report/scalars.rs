@@ -73,7 +73,10 @@ pub fn load_panels(run: &RunDir) -> Result<Vec<ScalarPanel>> {
         let columns: Vec<&str> = wanted.iter().flat_map(|(_, c)| c.iter().copied()).collect();
         let mut data = read_columns(&path, x, &columns)?;
         for (title, cols) in wanted {
-            let series = cols.iter().map(|c| (c.to_string(), thin(data.remove(*c).unwrap_or_default()))).collect();
+            let series = cols
+                .iter()
+                .map(|c| (c.to_string(), crate::metrics::thin(&data.remove(*c).unwrap_or_default(), MAX_POINTS)))
+                .collect();
             panels.push(ScalarPanel {
                 title: format!("{stage}: {title}"),
                 log_file: rel.clone(),
@@ -83,13 +86,6 @@ pub fn load_panels(run: &RunDir) -> Result<Vec<ScalarPanel>> {
         }
     }
     Ok(panels)
-}
-
-/// Every `k`-th point so that at most [`MAX_POINTS`] remain, the last one always.
-fn thin(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
-    let k = points.len().div_ceil(MAX_POINTS).max(1);
-    let last = points.len().saturating_sub(1);
-    points.into_iter().enumerate().filter(|&(i, _)| i % k == 0 || i == last).map(|(_, p)| p).collect()
 }
 
 /// `columns` of the CSV log `path` against its `x` column: per column, the rows with a filled,

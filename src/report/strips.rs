@@ -107,32 +107,11 @@ pub fn draw_trajectories(log: &EpisodeLog, policy: &str, path: &Path) -> Result<
         for (c, step) in ep.steps.iter().enumerate() {
             let x = MARGIN + c as u32 * (tw + GAP);
             let file = log.dataset.join(&step.image);
-            let scale = match image::open(&file) {
-                Ok(img) => {
-                    let rgb = img.to_rgb8();
-                    let scale = (f64::from(tw) / f64::from(rgb.width()), f64::from(th) / f64::from(rgb.height()));
-                    // Whole-multiple enlargements repeat pixels; reductions average them.
-                    let filter = if tw >= rgb.width() && tw % rgb.width() == 0 && th % rgb.height() == 0 {
-                        imageops::FilterType::Nearest
-                    } else {
-                        imageops::FilterType::Triangle
-                    };
-                    let thumb = imageops::resize(&rgb, tw, th, filter);
-                    imageops::replace(&mut canvas, &thumb, i64::from(x), i64::from(y));
-                    Some(scale)
-                }
-                Err(_) => {
-                    imageops::replace(
-                        &mut canvas,
-                        &RgbImage::from_pixel(tw, th, Rgb([200, 200, 200])),
-                        i64::from(x),
-                        i64::from(y),
-                    );
-                    missing.push(file);
-                    None
-                }
-            };
-            row.push(Placed { x, y, scale });
+            let thumb = load_thumb(&file, (tw, th));
+            if thumb.is_none() {
+                missing.push(file);
+            }
+            row.push(paste(&mut canvas, thumb.as_ref(), x, y, (tw, th)));
         }
         placed.push(row);
     }
@@ -183,29 +162,9 @@ pub fn draw_predictions(log: &EpisodeLog, path: &Path) -> Result<usize> {
         let (r, c) = ((i / MOSAIC_COLUMNS) as u32, (i % MOSAIC_COLUMNS) as u32);
         let y = HEADER_H + r * row_h;
         let x0 = MARGIN + c * (pair_w + 2 * GAP);
-        let file = log.dataset.join(&step.image);
-        let thumb = image::open(&file).ok().map(|img| {
-            let rgb = img.to_rgb8();
-            let scale = (f64::from(tw) / f64::from(rgb.width()), f64::from(th) / f64::from(rgb.height()));
-            (imageops::resize(&rgb, tw, th, imageops::FilterType::Triangle), scale)
-        });
+        let thumb = load_thumb(&log.dataset.join(&step.image), (tw, th));
         for x in [x0, x0 + tw + GAP] {
-            let scale = match &thumb {
-                Some((t, scale)) => {
-                    imageops::replace(&mut canvas, t, i64::from(x), i64::from(y));
-                    Some(*scale)
-                }
-                None => {
-                    imageops::replace(
-                        &mut canvas,
-                        &RgbImage::from_pixel(tw, th, Rgb([200, 200, 200])),
-                        i64::from(x),
-                        i64::from(y),
-                    );
-                    None
-                }
-            };
-            placed.push(Placed { x, y, scale });
+            placed.push(paste(&mut canvas, thumb.as_ref(), x, y, (tw, th)));
         }
     }
     let (w, h) = canvas.dimensions();
@@ -270,6 +229,40 @@ fn draw_mosaic_overlay(
     }
     root.present()?;
     Ok(())
+}
+
+/// The image `file` as a `tw` x `th` thumbnail, with canvas pixels per image pixel (x, y);
+/// `None` when it cannot be read. Whole-multiple enlargements repeat pixels; other sizes are
+/// filtered.
+fn load_thumb(file: &Path, (tw, th): (u32, u32)) -> Option<(RgbImage, (f64, f64))> {
+    let rgb = image::open(file).ok()?.to_rgb8();
+    let scale = (f64::from(tw) / f64::from(rgb.width()), f64::from(th) / f64::from(rgb.height()));
+    let filter = if tw >= rgb.width() && tw % rgb.width() == 0 && th % rgb.height() == 0 {
+        imageops::FilterType::Nearest
+    } else {
+        imageops::FilterType::Triangle
+    };
+    Some((imageops::resize(&rgb, tw, th, filter), scale))
+}
+
+/// Pastes `thumb` (a grey placeholder when `None`) at (`x`, `y`) on `canvas`.
+fn paste(
+    canvas: &mut RgbImage,
+    thumb: Option<&(RgbImage, (f64, f64))>,
+    x: u32,
+    y: u32,
+    (tw, th): (u32, u32),
+) -> Placed {
+    match thumb {
+        Some((t, scale)) => {
+            imageops::replace(canvas, t, i64::from(x), i64::from(y));
+            Placed { x, y, scale: Some(*scale) }
+        }
+        None => {
+            imageops::replace(canvas, &RgbImage::from_pixel(tw, th, Rgb([200, 200, 200])), i64::from(x), i64::from(y));
+            Placed { x, y, scale: None }
+        }
+    }
 }
 
 /// Where one image went on the canvas.
