@@ -1,7 +1,7 @@
 //! The cost of the content checks on the default benchmark's sizes: the dataset fingerprint
 //! (every file of a folder shaped like the default dataset: 2,160 images of about 41 KB, the
 //! size the renderer's PNGs have at 160 x 128, and its JSON files) and the cache verification
-//! (`features.bin`, 237.5 MB on the default benchmark, hashed when a cache is opened).
+//! (`features.npy`, 237.5 MB on the default benchmark, hashed when a cache is opened).
 //! `cargo bench --bench digest`; `AOD_BENCH_DATASET=<folder>` hashes a real dataset instead.
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -36,7 +36,7 @@ fn bench_digest(c: &mut Criterion) {
             d
         }
     };
-    let features = root.path().join("features.bin");
+    let features = root.path().join("features.npy");
     let mut f = std::fs::File::create(&features).unwrap();
     for i in 0..95 {
         f.write_all(&noise(2_500_000, 100 + i)).unwrap();

@@ -31,7 +31,7 @@ pub const CACHE_STATS_FILE: &str = "stats.json";
 /// The header of a cache folder: written last, it marks the cache complete.
 pub const CACHE_HEADER_FILE: &str = "cache.json";
 /// The records of a cache folder.
-pub const CACHE_FEATURES_FILE: &str = "features.bin";
+pub const CACHE_FEATURES_FILE: &str = "features.npy";
 /// The summary that marks the held-out environment complete.
 pub const FOLDS_FILE: &str = "folds.json";
 /// The marker of a finished training folder (and its final figures).

@@ -221,9 +221,10 @@ pub struct EvalArgs {
     /// The eval folder; defaults to `runs/<experiment>/eval` (`eval-val` with `--split val`).
     #[arg(long, short)]
     pub out: Option<PathBuf>,
-    /// Episodes of the deployed loop (detector on the live image + policy) to time, per thread count (0 = skip).
-    #[arg(long, default_value_t = 16)]
-    pub speed_episodes: usize,
+    /// Episodes of the deployed loop (detector on the live image + policy) to time, per thread
+    /// count (0 = skip); default: the config's `eval.speed_episodes`.
+    #[arg(long)]
+    pub speed_episodes: Option<usize>,
     /// Also write the logged episodes of `--record-policy` to this MCAP file, for Foxglove.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,

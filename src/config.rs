@@ -61,6 +61,23 @@ pub struct ExperimentConfig {
     pub ablate: AblateConfig,
     /// Which evaluated episodes are logged (`episodes.json`) and recorded for Foxglove.
     pub record: RecordConfig,
+    /// The evaluation's timing of the deployed loop (`aod eval`).
+    pub eval: EvalConfig,
+}
+
+/// What `aod eval` (and `aod run`'s eval stage) times besides the protocol's figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Episodes of the deployed loop (detector on the live image, then the policy) timed per
+    /// trained policy and thread count, for Table III (`aod eval --speed-episodes`; 0: none).
+    pub speed_episodes: usize,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self { speed_episodes: 16 }
+    }
 }
 
 /// Which evaluated episodes `aod eval` logs and records (`aod run` records its eval's into
@@ -475,6 +492,7 @@ impl Default for ExperimentConfig {
             dccl: DcclConfig::default(),
             ablate: AblateConfig::default(),
             record: RecordConfig::default(),
+            eval: EvalConfig::default(),
         }
     }
 }
@@ -1190,6 +1208,7 @@ mod tests {
             dccl,
             ablate,
             record,
+            eval,
         } = file;
         assert_eq!(name, code.name);
         assert_eq!(seed, code.seed);
@@ -1205,6 +1224,7 @@ mod tests {
         assert_eq!(dccl, code.dccl);
         assert_eq!(ablate, code.ablate);
         assert_eq!(record, code.record);
+        assert_eq!(eval, code.eval);
         // README's number.
         assert_eq!(bc.epochs, 3);
     }

@@ -6,13 +6,14 @@
 // Layered bottom to top: a module uses only the modules listed before it (the
 // `layering` test checks it). The CLI comes last: nothing below `commands` knows it.
 
-// Plumbing: run-folder layout, files, what may be overwritten and locks, seeds, progress, logging, the training-run helpers.
+// Plumbing: run-folder layout, files, what may be overwritten and locks, seeds, progress, logging, tables, the training-run helpers.
 pub mod artifacts;
 pub mod fsutil;
 pub mod logging;
 pub mod outputs;
 pub mod progress;
 pub mod seeds;
+pub mod table;
 pub mod training;
 
 // What a trained artifact was made from (weights digests use the training helpers).

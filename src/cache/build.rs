@@ -72,7 +72,7 @@ pub struct CacheStats {
     pub n_scenarios: usize,
     /// FPN levels per image.
     pub levels: usize,
-    /// Size of `features.bin` in bytes.
+    /// Size of `features.npy` in bytes.
     pub feature_bytes: u64,
     /// Wall time of the build in seconds.
     pub seconds: f64,
@@ -93,7 +93,7 @@ pub struct CacheStats {
     pub mean_best_minus_mean_view_map: f64,
 }
 
-/// Builds the cache of `ds` with `det` into the (empty) folder `dir`: `features.bin`,
+/// Builds the cache of `ds` with `det` into the (empty) folder `dir`: `features.npy`,
 /// `cache.json`, `detections.json`, `map_matrix.json` and `stats.json`.
 pub fn build_cache(
     ds: &Dataset,
@@ -137,6 +137,7 @@ pub fn build_cache(
         scenarios: ds.scenarios.iter().map(|s| s.name.clone()).collect(),
         levels: LevelShape::of_levels(&specs, levels, det.config.detector.fpn_channels),
         box_values: BOX_VALUES,
+        fields: BTreeMap::new(),
         files: BTreeMap::new(),
     };
     let mut writer = CacheWriter::create(dir, header.clone())?;
@@ -225,7 +226,9 @@ pub fn build_cache(
         n_images: header.n_records(),
         n_scenarios: header.scenarios.len(),
         levels,
-        feature_bytes: header.n_records() as u64 * header.record_bytes(),
+        feature_bytes: std::fs::metadata(dir.join(crate::artifacts::CACHE_FEATURES_FILE))
+            .map_err(|e| anyhow::anyhow!("reading {}: {e}", dir.display()))?
+            .len(),
         seconds,
         images_per_s: header.n_records() as f64 / seconds.max(1e-9),
         peak_memory_mb: crate::progress::peak_memory_mb(),

@@ -12,6 +12,6 @@ pub use build::{
     CacheOutcome, CacheStats, boxes_vector, build_cache, checked_cache, dataset_checksum, ensure_cache, scenario_images,
 };
 pub use store::{
-    BOX_VALUES, CacheError, CacheHeader, CacheRecord, CacheWriter, FORMAT, FeatureCache, LevelShape, TOP_BOXES,
-    VALUES_PER_BOX,
+    BOX_VALUES, CacheError, CacheHeader, CacheRecord, CacheWriter, DTYPE, FORMAT, FeatureCache, LevelShape,
+    RecordField, TOP_BOXES, VALUES_PER_BOX, VERSION,
 };

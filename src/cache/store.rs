@@ -1,14 +1,18 @@
 //! The feature store: per image, D_t (the top boxes, Section III-C) and the N shallowest FPN
-//! feature maps, as little-endian f32 records of one fixed size in `features.bin`, described by
-//! a small JSON header `cache.json`. A record is read by its offset, so nothing needs the whole
-//! file in memory.
+//! feature maps, as one row of a NumPy `.npy` file, `features.npy` (dtype `<f4`, C order, shape
+//! `(records, record_floats)`), indexed by a JSON header `cache.json`. Python reads it with
+//! `numpy.load(path, mmap_mode="r")`; aod maps it into memory (memmap2) and checks its NumPy
+//! header with ndarray-npy, so nothing needs the whole file in memory.
 //!
 //! Record `r` belongs to scenario `header.scenarios[r / n_states]` at the state of flat index
 //! `r % n_states` ([`ViewGrid::index_of`]). Inside a record: D_t (`box_values` floats), then
-//! each level's `[channels, height, width]` map in row-major order.
+//! each level's `[channels, height, width]` map in row-major order; `cache.json`'s `fields` give
+//! each one's start, stop and shape.
 
 use crate::artifacts::{CACHE_FEATURES_FILE as FEATURES_FILE, CACHE_HEADER_FILE as HEADER_FILE, MAKE_CACHE};
 use crate::grid::{CameraState, ViewGrid};
+use ndarray::ArrayView2;
+use ndarray_npy::ViewNpyExt;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -17,10 +21,11 @@ use std::path::{Path, PathBuf};
 
 /// The `format` field of every header.
 pub const FORMAT: &str = "aod-feature-cache";
-/// The header version this code reads and writes (2: the files' content digests).
-pub const VERSION: u32 = 2;
-/// The only element type: IEEE f32, little-endian.
-pub const DTYPE: &str = "f32-le";
+/// The header version this code reads and writes (2: the files' content digests; 3: the records
+/// as a NumPy `.npy` file, and `fields`).
+pub const VERSION: u32 = 3;
+/// The only element type: IEEE f32, little-endian (NumPy's `<f4`).
+pub const DTYPE: &str = "<f4";
 /// Boxes in D_t.
 pub const TOP_BOXES: usize = 20;
 /// Values per box in D_t: centre x, centre y, width, height (over the image size), score.
@@ -92,6 +97,18 @@ impl LevelShape {
     }
 }
 
+/// One part of a record: floats `start..stop` of the row, `shape` in C order.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordField {
+    /// First float of the part in the record.
+    pub start: usize,
+    /// One past its last float.
+    pub stop: usize,
+    /// Its shape: `[boxes, values per box]` or `[channels, height, width]`.
+    pub shape: Vec<usize>,
+}
+
 /// `cache.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -122,13 +139,31 @@ pub struct CacheHeader {
     pub levels: Vec<LevelShape>,
     /// Floats of D_t at the start of every record.
     pub box_values: usize,
+    /// Where each part of a record lies, for readers that do not know the layout: `boxes`
+    /// (D_t, `[20, 5]`) and `P3`, `P4`, ... (`[channels, height, width]`); always
+    /// [`CacheHeader::layout`] of the fields above.
+    pub fields: BTreeMap<String, RecordField>,
     /// The content digest ([`crate::fsutil::digest_file`]) of every other file of the folder
-    /// that readers use (`features.bin`, the mAP matrix, the detections; not the statistics),
+    /// that readers use (`features.npy`, the mAP matrix, the detections; not the statistics),
     /// checked on open.
     pub files: BTreeMap<String, String>,
 }
 
 impl CacheHeader {
+    /// The `fields` of a record of D_t (`box_values` floats) then `levels`, the first named P3.
+    pub fn layout(box_values: usize, levels: &[LevelShape]) -> BTreeMap<String, RecordField> {
+        let mut fields = BTreeMap::new();
+        let shape = vec![box_values / VALUES_PER_BOX, VALUES_PER_BOX];
+        fields.insert("boxes".to_string(), RecordField { start: 0, stop: box_values, shape });
+        let mut start = box_values;
+        for (l, s) in levels.iter().enumerate() {
+            let field = RecordField { start, stop: start + s.len(), shape: vec![s.channels, s.height, s.width] };
+            start = field.stop;
+            fields.insert(format!("P{}", l + 3), field);
+        }
+        fields
+    }
+
     /// Floats in one record.
     pub fn record_floats(&self) -> usize {
         self.box_values + self.levels.iter().map(LevelShape::len).sum::<usize>()
@@ -181,6 +216,9 @@ impl CacheHeader {
         if header.box_values != BOX_VALUES || header.levels.is_empty() {
             return Err(corrupt(format!("expected {BOX_VALUES} box values and at least one level")));
         }
+        if header.fields != Self::layout(header.box_values, &header.levels) {
+            return Err(corrupt("`fields` do not describe `box_values` and `levels`".into()));
+        }
         if !header.files.contains_key(FEATURES_FILE) {
             return Err(corrupt(format!("`files` lacks {FEATURES_FILE}'s digest")));
         }
@@ -225,18 +263,30 @@ pub struct CacheWriter {
     header: CacheHeader,
     file: BufWriter<File>,
     written: usize,
-    /// The digest of `features.bin`, computed as it is written.
+    /// The digest of `features.npy`, computed as it is written.
     hasher: blake3::Hasher,
 }
 
 impl CacheWriter {
-    /// Starts writing `features.bin` in `dir` for `header`.
-    pub fn create(dir: &Path, header: CacheHeader) -> anyhow::Result<Self> {
+    /// Starts writing `features.npy` in `dir` for `header` (its `fields` are set from its
+    /// levels): the NumPy header (by ndarray-npy), then the records as they come.
+    pub fn create(dir: &Path, mut header: CacheHeader) -> anyhow::Result<Self> {
+        header.fields = CacheHeader::layout(header.box_values, &header.levels);
         let path = dir.join(FEATURES_FILE);
-        let file = File::create(&path).map_err(|e| anyhow::anyhow!("creating {}: {e}", path.display()))?;
+        let io = |e: std::io::Error| anyhow::anyhow!("writing {}: {e}", path.display());
+        let mut file =
+            std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(true).open(&path).map_err(io)?;
+        let data_bytes = header.n_records() as u64 * header.record_bytes();
+        ndarray_npy::write_zeroed_npy::<f32, _>(&file, (header.n_records(), header.record_floats()))
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))?;
+        let len = file.metadata().map_err(io)?.len();
+        let mut npy_header = vec![0u8; (len - data_bytes) as usize];
+        file.seek(SeekFrom::Start(0)).and_then(|_| file.read_exact(&mut npy_header)).map_err(io)?;
         // The same digest as `fsutil::digest_file`: the length, then the bytes.
         let mut hasher = blake3::Hasher::new();
-        hasher.update(&(header.n_records() as u64 * header.record_bytes()).to_le_bytes());
+        hasher.update(&len.to_le_bytes());
+        hasher.update(&npy_header);
+        file.seek(SeekFrom::Start(npy_header.len() as u64)).map_err(io)?;
         Ok(Self { dir: dir.to_path_buf(), header, file: BufWriter::with_capacity(1 << 20, file), written: 0, hasher })
     }
 
@@ -265,12 +315,13 @@ impl CacheWriter {
         Ok(())
     }
 
-    /// The header being written (its `files` are filled in by [`CacheWriter::finish`]).
+    /// The header being written (its `fields` set; its `files` are filled in by
+    /// [`CacheWriter::finish`]).
     pub fn header(&self) -> &CacheHeader {
         &self.header
     }
 
-    /// Flushes the records and writes the header last, with the digest of `features.bin` and
+    /// Flushes the records and writes the header last, with the digest of `features.npy` and
     /// of each file of `others` (already written in the folder); checks that every record was
     /// written.
     pub fn finish(mut self, others: &[&str]) -> anyhow::Result<CacheHeader> {
@@ -291,41 +342,51 @@ impl CacheWriter {
     }
 }
 
-/// An open cache: the header in memory, the records read by offset on demand.
+/// An open cache: the header in memory, the records mapped into memory and read on demand.
 #[derive(Debug)]
 pub struct FeatureCache {
     /// The cache folder.
     pub dir: PathBuf,
     /// Its header.
     pub header: CacheHeader,
-    file: File,
+    map: memmap2::Mmap,
+    /// Where the records start in `map` (after the NumPy header).
+    data_start: usize,
 }
 
 impl FeatureCache {
-    /// Opens the cache in `dir`, checking the header, the size of the records file and the
-    /// content of every file against the digests the header recorded (a changed byte anywhere
-    /// is refused, naming the file).
+    /// Opens the cache in `dir`, checking the header, the NumPy header and shape of the records
+    /// file and the content of every file against the digests the header recorded (a changed
+    /// byte anywhere is refused, naming the file).
     pub fn open(dir: &Path) -> Result<Self, CacheError> {
         let header = CacheHeader::read(dir)?;
-        let corrupt = |file: &Path, message: String| CacheError::Corrupt { file: file.to_path_buf(), message };
         let path = dir.join(FEATURES_FILE);
-        let file = File::open(&path).map_err(|e| corrupt(&path, e.to_string()))?;
-        let len = file.metadata().map_err(|e| corrupt(&path, e.to_string()))?.len();
-        let expected = header.n_records() as u64 * header.record_bytes();
-        if len != expected {
-            return Err(corrupt(
-                &path,
-                format!(
-                    "{len} bytes, expected {expected} ({} records of {} bytes)",
-                    header.n_records(),
-                    header.record_bytes()
-                ),
-            ));
+        let corrupt = |message: String| CacheError::Corrupt { file: path.clone(), message };
+        let file = File::open(&path).map_err(|e| corrupt(e.to_string()))?;
+        // SAFETY: the mapping is read-only and aod never writes a cache folder it has open (a
+        // cache is written once, into a staging folder, under the run's writer lock). A file
+        // truncated by another program while mapped would fault the reader, not corrupt memory.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| corrupt(format!("mapping it: {e}")))?;
+        let (n, m) = (header.n_records(), header.record_floats());
+        let view = ArrayView2::<f32>::view_npy(&map).map_err(|e| {
+            corrupt(format!(
+                "{} bytes are not a NumPy array of {n} x {m} <f4 ({} records of {} bytes): {e}; rebuild it with `{MAKE_CACHE} --force`",
+                map.len(),
+                n,
+                header.record_bytes()
+            ))
+        })?;
+        if view.dim() != (n, m) || !view.is_standard_layout() {
+            return Err(corrupt(format!(
+                "its array has shape {:?}, expected ({n}, {m}) in C order ({n} records of {m} floats)",
+                view.dim()
+            )));
         }
+        let data_start = map.len() - n * m * 4;
         for name in header.files.keys() {
             header.verify_file(dir, name)?;
         }
-        Ok(Self { dir: dir.to_path_buf(), header, file })
+        Ok(Self { dir: dir.to_path_buf(), header, map, data_start })
     }
 
     /// Refuses a cache built by another detector, from another dataset, or with fewer than
@@ -359,13 +420,8 @@ impl FeatureCache {
                 message: format!("record {r} out of range ({} records)", self.header.n_records()),
             });
         }
-        let at = r as u64 * self.header.record_bytes() + offset as u64 * 4;
-        let mut bytes = vec![0u8; n * 4];
-        // NOTE: `&File` implements Read + Seek; one cache is read from one thread at a time.
-        let mut f = &self.file;
-        f.seek(SeekFrom::Start(at))
-            .and_then(|_| f.read_exact(&mut bytes))
-            .map_err(|e| CacheError::Corrupt { file: path.clone(), message: format!("reading record {r}: {e}") })?;
+        let at = self.data_start + r * self.header.record_floats() * 4 + offset * 4;
+        let bytes = &self.map[at..at + n * 4];
         let floats: Vec<f32> = bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
         if let Some(k) = floats.iter().position(|v| !v.is_finite()) {
             return Err(CacheError::Corrupt {
@@ -430,6 +486,7 @@ mod tests {
                 .map(|&(stride, channels, height, width)| LevelShape { stride, channels, height, width })
                 .collect(),
             box_values: BOX_VALUES,
+            fields: BTreeMap::new(),
             files: BTreeMap::new(),
         }
     }
@@ -481,6 +538,23 @@ mod tests {
         }
         assert_eq!(h.record_index(1, CameraState::new(1, 0, 1)), Some(7));
         assert!(c.read_record(h.n_records()).is_err());
+
+        // Any NumPy reader reads the records file: one row per record, `fields` slice it.
+        let all: ndarray::Array2<f32> = ndarray_npy::read_npy(dir.path().join(FEATURES_FILE)).unwrap();
+        assert_eq!(all.dim(), (h.n_records(), h.record_floats()));
+        let p4 = &done.fields["P4"];
+        assert_eq!((p4.start, p4.stop, p4.shape.clone()), (BOX_VALUES + 60, BOX_VALUES + 84, vec![4, 2, 3]));
+        assert_eq!(done.fields["boxes"].shape, vec![TOP_BOXES, VALUES_PER_BOX]);
+        for (r, want) in records.iter().enumerate() {
+            let row = all.row(r);
+            assert_eq!(bits(&row.as_slice().unwrap()[..BOX_VALUES]), bits(&want.boxes));
+            assert_eq!(bits(&row.as_slice().unwrap()[p4.start..p4.stop]), bits(&want.levels[1]));
+        }
+        // A header whose `fields` disagree with its levels is refused.
+        let mut bad = done.clone();
+        bad.fields.get_mut("P3").unwrap().stop += 1;
+        crate::fsutil::write_json_atomic(&dir.path().join(HEADER_FILE), &bad).unwrap();
+        assert!(FeatureCache::open(dir.path()).unwrap_err().to_string().contains("`fields`"));
     }
 
     #[test]
@@ -513,7 +587,7 @@ mod tests {
         let f = std::fs::OpenOptions::new().write(true).open(dir.path().join(FEATURES_FILE)).unwrap();
         f.set_len(h.record_bytes() * 3).unwrap();
         let e = FeatureCache::open(dir.path()).unwrap_err();
-        assert!(e.to_string().contains("features.bin") && e.to_string().contains("expected"), "{e}");
+        assert!(e.to_string().contains(FEATURES_FILE) && e.to_string().contains("NumPy array of"), "{e}");
         let mut h2 = h.clone();
         h2.version = 99;
         crate::fsutil::write_json_atomic(&dir.path().join(HEADER_FILE), &h2).unwrap();
@@ -538,7 +612,7 @@ mod tests {
         bad[good.len() / 2] ^= 0x40;
         std::fs::write(&path, &bad).unwrap();
         let e = FeatureCache::open(dir.path()).unwrap_err().to_string();
-        assert!(e.contains("features.bin") && e.contains("changed after the cache was built"), "{e}");
+        assert!(e.contains(FEATURES_FILE) && e.contains("changed after the cache was built"), "{e}");
         std::fs::write(&path, &good).unwrap();
         // An edited matrix value.
         std::fs::write(dir.path().join("map_matrix.json"), "{\"a\": 0.6}").unwrap();
@@ -547,9 +621,11 @@ mod tests {
         std::fs::write(dir.path().join("map_matrix.json"), "{\"a\": 0.5}").unwrap();
         let c = FeatureCache::open(dir.path()).unwrap();
         // NaN bytes behind a matching digest (a header edited by hand) are still refused on read.
-        let mut nan = good.clone();
-        nan[..4].copy_from_slice(&f32::NAN.to_le_bytes());
-        std::fs::write(&path, &nan).unwrap();
+        // (Written in place: the file is mapped.)
+        let data_start = good.len() as u64 - h.n_records() as u64 * h.record_bytes();
+        let mut f = std::fs::OpenOptions::new().write(true).open(&path).unwrap();
+        f.seek(SeekFrom::Start(data_start)).and_then(|_| f.write_all(&f32::NAN.to_le_bytes())).unwrap();
+        drop(f);
         let e = c.read_boxes(0).unwrap_err().to_string();
         assert!(e.contains("non-finite"), "{e}");
         // The writer refuses non-finite values.

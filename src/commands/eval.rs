@@ -7,7 +7,8 @@ use crate::dataset::split::SplitList;
 use crate::eval::{EvalOptions, evaluate};
 use anyhow::Result;
 
-/// The stage's options from the command line (the step cap defaults to `cfg`'s `dqn.max_steps`).
+/// The stage's options from the command line (the step cap defaults to `cfg`'s `dqn.max_steps`, the
+/// timed and logged episodes to its `eval` and `record` sections).
 pub fn options(args: &EvalArgs, cfg: &ExperimentConfig) -> EvalOptions {
     EvalOptions {
         max_steps: args.max_steps.unwrap_or(cfg.dqn.max_steps),
@@ -21,7 +22,7 @@ pub fn options(args: &EvalArgs, cfg: &ExperimentConfig) -> EvalOptions {
         },
         dataset: args.dataset.clone(),
         out: args.out.clone(),
-        speed_episodes: args.speed_episodes,
+        speed_episodes: args.speed_episodes.unwrap_or(cfg.eval.speed_episodes),
         record: args.record.clone(),
         force: args.force,
     }

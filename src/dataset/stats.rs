@@ -7,6 +7,7 @@
 
 use super::Dataset;
 use crate::grid::ViewGrid;
+use crate::table::Table;
 use serde::Serialize;
 use std::collections::{BTreeMap, HashSet};
 
@@ -286,41 +287,6 @@ pub fn dataset_stats(ds: &Dataset) -> DatasetStats {
     }
 }
 
-/// Lays out rows as a text table: a header, then rows; `right[i]` right-aligns column `i`.
-fn table(header: &[&str], rows: &[Vec<String>], right: &[bool]) -> String {
-    let mut widths: Vec<usize> = header.iter().map(|h| h.chars().count()).collect();
-    for row in rows {
-        for (w, cell) in widths.iter_mut().zip(row) {
-            *w = (*w).max(cell.chars().count());
-        }
-    }
-    let line = |cells: Vec<&str>| {
-        let mut out = String::new();
-        for (i, cell) in cells.iter().enumerate() {
-            let w = widths[i];
-            let pad = w - cell.chars().count().min(w);
-            if i > 0 {
-                out.push_str("  ");
-            }
-            if right.get(i).copied().unwrap_or(false) {
-                out.extend(std::iter::repeat_n(' ', pad));
-                out.push_str(cell);
-            } else {
-                out.push_str(cell);
-                out.extend(std::iter::repeat_n(' ', pad));
-            }
-        }
-        out.truncate(out.trim_end().len());
-        out.push('\n');
-        out
-    };
-    let mut out = line(header.to_vec());
-    for row in rows {
-        out.push_str(&line(row.iter().map(String::as_str).collect()));
-    }
-    out
-}
-
 /// `1 state`, `3 states`.
 fn count(n: usize, noun: &str) -> String {
     if n == 1 { format!("{n} {noun}") } else { format!("{n} {noun}s") }
@@ -384,7 +350,7 @@ impl DatasetStats {
             .collect();
         out.push_str("\ninstances per class\n");
         let header = ["class", "instances", "share", &nearest, "objects train / val / test"];
-        out.push_str(&table(&header, &rows, &[false, true, true, true, true]));
+        out.push_str(&Table::new(header).align_right(&[false, true, true, true, true]).with_rows(&rows).text());
 
         let rows: Vec<Vec<String>> = self
             .per_scale
@@ -400,7 +366,12 @@ impl DatasetStats {
             })
             .collect();
         out.push_str("\nbox size per scale\n");
-        out.push_str(&table(&["scale", "distance (m)", "boxes", "mean w (px)", "mean h (px)"], &rows, &[true; 5]));
+        out.push_str(
+            &Table::new(["scale", "distance (m)", "boxes", "mean w (px)", "mean h (px)"])
+                .align_right(&[true; 5])
+                .with_rows(&rows)
+                .text(),
+        );
 
         let heavy = format!("views >= {HEAVY_VIEW_PERCENT}%");
         let rows: Vec<Vec<String>> = self
@@ -430,11 +401,23 @@ impl DatasetStats {
         out.push_str(&format!(
             "\nocclusion per scenario (share of instances with visibility < {OCCLUDED_BELOW} in each view)\n"
         ));
-        out.push_str(&table(
-            &["scenario", "split", "images", "instances", "targets", "min", "mean", "max", "views at 0", &heavy],
-            &rows,
-            &[false, false, true, true, true, true, true, true, true, true],
-        ));
+        out.push_str(
+            &Table::new([
+                "scenario",
+                "split",
+                "images",
+                "instances",
+                "targets",
+                "min",
+                "mean",
+                "max",
+                "views at 0",
+                &heavy,
+            ])
+            .align_right(&[false, false, true, true, true, true, true, true, true, true])
+            .with_rows(&rows)
+            .text(),
+        );
         out
     }
 }

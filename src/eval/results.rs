@@ -7,6 +7,7 @@ use super::PolicyResult;
 use super::speed::SpeedReport;
 use crate::artifacts::MAKE_EVAL;
 use crate::grid::{Action, CameraState};
+use crate::table::Table;
 use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -217,33 +218,27 @@ impl EvalResults {
     /// The results as the text table `aod eval` prints: one line per policy in table order, the
     /// mAP at t = 1..3 and at the step cap.
     pub fn table(&self) -> String {
-        let w = self.policies.keys().map(String::len).max().unwrap_or(0).max(10);
-        let mut s = format!(
-            "{:<w$} {:>8} {:>7} {:>6} {:>10} {:>20} {:>10}",
-            "policy", "mAP@0.5", "t=0", "steps", "gap closed", "better/same/worse", "steps/s"
-        );
         let shown: Vec<usize> = (1..=self.max_steps).filter(|t| *t <= 3 || *t == self.max_steps).collect();
-        for t in &shown {
-            s.push_str(&format!(" {:>7}", format!("t={t}")));
-        }
-        s.push('\n');
+        let mut header: Vec<String> =
+            ["policy", "mAP@0.5", "t=0", "steps", "gap closed", "better/same/worse", "steps/s"]
+                .map(String::from)
+                .to_vec();
+        header.extend(shown.iter().map(|t| format!("t={t}")));
+        let mut table = Table::new(header).figures();
         for (name, r) in self.ordered() {
-            s.push_str(&format!(
-                "{:<w$} {:>8.4} {:>7.4} {:>6.2} {:>10} {:>20} {:>10.0}",
-                name,
-                r.map,
-                r.map_per_step[0],
-                r.mean_steps,
+            let mut row = vec![
+                name.to_string(),
+                format!("{:.4}", r.map),
+                format!("{:.4}", r.map_per_step[0]),
+                format!("{:.2}", r.mean_steps),
                 r.gap_closed.map_or("-".into(), |g| format!("{g:.3}")),
                 format!("{:.2}/{:.2}/{:.2}", r.improved, r.same, r.worse),
-                r.steps_per_s
-            ));
-            for &t in &shown {
-                s.push_str(&format!(" {:>7.4}", r.map_per_step[t]));
-            }
-            s.push('\n');
+                format!("{:.0}", r.steps_per_s),
+            ];
+            row.extend(shown.iter().map(|&t| format!("{:.4}", r.map_per_step[t])));
+            table.push(row);
         }
-        s
+        table.text()
     }
 
     /// What the controls chose, one line each, as `aod eval` prints them.

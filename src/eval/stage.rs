@@ -63,8 +63,8 @@ pub struct EvalOptions {
 
 impl EvalOptions {
     /// The protocol's defaults for `cfg`: its step cap (`dqn.max_steps`), every policy, the
-    /// run's test split, 16 timed episodes, the episodes `cfg.record` asks for logged, no
-    /// recording.
+    /// run's test split, the timed episodes `cfg.eval` asks for, the episodes `cfg.record`
+    /// asks for logged, no recording.
     pub fn new(cfg: &ExperimentConfig) -> Self {
         Self {
             max_steps: cfg.dqn.max_steps,
@@ -72,7 +72,7 @@ impl EvalOptions {
             split: SplitList::Test,
             dataset: None,
             out: None,
-            speed_episodes: 16,
+            speed_episodes: cfg.eval.speed_episodes,
             record: None,
             record_episodes: cfg.record.episodes_per_scenario,
             record_choice: cfg.record.choose,

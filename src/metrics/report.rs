@@ -2,6 +2,7 @@
 //! ground truth: mAP@0.5 (VOC-style, the paper's), COCO's figures, per class and per image.
 
 use super::{CocoFigures, CocoResult, EvalSet, GtFile, IOU_50, coco_figures, image_map50, voc_map};
+use crate::table::Table;
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::path::Path;
@@ -129,26 +130,20 @@ impl MapOutput {
             "mAP@0.5 {:.4} (VOC-style, all-point)   COCO AP50 {:.4} (101-point)   COCO mAP@[.5:.95] {:.4}\n\n",
             o.map50, o.coco.ap50, o.coco.map
         );
-        let w = o.per_class.iter().map(|c| c.name.len()).max().unwrap_or(5).max(5);
-        out.push_str(&format!(
-            "{:<w$}  {:>6}  {:>10}  {:>8}  {:>10}\n",
-            "class", "boxes", "detections", "AP50", "COCO AP50"
-        ));
-        for c in &o.per_class {
-            out.push_str(&format!(
-                "{:<w$}  {:>6}  {:>10}  {:>8}  {:>10}\n",
-                c.name,
-                c.n_gt,
-                c.n_detections,
-                ap(c.ap50),
-                ap(c.coco_ap50)
-            ));
-        }
+        let classes = Table::new(["class", "boxes", "detections", "AP50", "COCO AP50"]).figures().with_rows(
+            o.per_class
+                .iter()
+                .map(|c| [c.name.clone(), c.n_gt.to_string(), c.n_detections.to_string(), ap(c.ap50), ap(c.coco_ap50)]),
+        );
+        out.push_str(&classes.text());
         if let Some(rows) = &o.per_image {
-            out.push_str(&format!("\n{:>10}  {:>6}  {:>10}  {:>8}\n", "image", "boxes", "detections", "mAP@0.5"));
-            for r in rows {
-                out.push_str(&format!("{:>10}  {:>6}  {:>10}  {:>8.4}\n", r.image_id, r.n_gt, r.n_detections, r.map50));
-            }
+            let images = Table::new(["image", "boxes", "detections", "mAP@0.5"]).align_right(&[true; 4]).with_rows(
+                rows.iter().map(|r| {
+                    [r.image_id.to_string(), r.n_gt.to_string(), r.n_detections.to_string(), format!("{:.4}", r.map50)]
+                }),
+            );
+            out.push('\n');
+            out.push_str(&images.text());
         }
         out
     }

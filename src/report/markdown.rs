@@ -5,20 +5,9 @@ use super::paper;
 use crate::eval::EvalResults;
 use crate::study::summary::SeedSummary;
 use crate::study::{StudyRow, StudyTable};
+use crate::table::Table;
 use serde_json::Value;
 use std::fmt::Write;
-
-/// A markdown table from a header and rows (cells are escaped).
-pub fn table(header: &[String], rows: &[Vec<String>]) -> String {
-    let esc = |s: &str| s.replace('|', "\\|").replace('\n', " ");
-    let mut out = String::new();
-    let _ = writeln!(out, "| {} |", header.iter().map(|h| esc(h)).collect::<Vec<_>>().join(" | "));
-    let _ = writeln!(out, "|{}", header.iter().map(|_| " --- |").collect::<String>());
-    for r in rows {
-        let _ = writeln!(out, "| {} |", r.iter().map(|c| esc(c)).collect::<Vec<_>>().join(" | "));
-    }
-    out
-}
 
 /// A number as a table shows it: integers bare, three decimals below 10 (shortest form when
 /// that is shorter, e.g. a learning rate 0.0005), one decimal above.
@@ -113,7 +102,7 @@ pub fn policies_table(results: &EvalResults) -> String {
             rows.push(row);
         }
     }
-    table(&header, &rows)
+    Table::new(&header).with_rows(&rows).markdown()
 }
 
 /// Table II over seeds: per policy the mean test mAP@0.5 over the study's seeds, its 95%
@@ -137,7 +126,7 @@ pub fn seed_policies_table(s: &SeedSummary) -> String {
             paper_map.map_or("–".into(), |m| signed(m - paper_original)),
         ]);
     }
-    let mut out = table(&header, &rows);
+    let mut out = Table::new(&header).with_rows(&rows).markdown();
     out.push('\n');
     for c in &s.comparisons {
         let p = &c.probability_of_improvement;
@@ -192,7 +181,7 @@ pub fn speed_section(results: &EvalResults) -> String {
             row.extend(["–"; 2].map(String::from));
             rows.push(row);
         }
-        out.push_str(&table(&header, &rows));
+        out.push_str(&Table::new(&header).with_rows(&rows).markdown());
         // The paper's claim is a ratio (ours over DCCL); set ours beside it where both ran.
         let one_thread =
             |name: &str| timed.iter().find(|s| s.policy == name).and_then(|s| s.runs.iter().find(|r| r.threads == 1));
@@ -319,7 +308,7 @@ pub fn ablation_section(study: &str, ours: Option<&StudyTable>, file: &str) -> S
                 }
             }
             let _ = writeln!(out, "Ours (`{file}`):\n");
-            out.push_str(&table(&header, &rows));
+            out.push_str(&Table::new(&header).with_rows(&rows).markdown());
             if let Some(note) = Some(t.note.as_str()).filter(|n| !n.trim().is_empty()) {
                 let _ = writeln!(out, "\n_{}_", note.trim());
             }
@@ -352,7 +341,7 @@ fn paper_ablation(study: &str) -> String {
                     std::iter::once(fmt_number(c[0].0)).chain(c.iter().map(|&(_, _, m)| format!("{m:.3}"))).collect()
                 })
                 .collect();
-            out.push_str(&table(&header, &rows));
+            out.push_str(&Table::new(&header).with_rows(&rows).markdown());
         }
         "layers" => {
             let _ = writeln!(
@@ -376,7 +365,7 @@ fn paper_ablation(study: &str) -> String {
                     ]
                 })
                 .collect();
-            out.push_str(&table(&header, &rows));
+            out.push_str(&Table::new(&header).with_rows(&rows).markdown());
             out.push_str(
                 "\n(The paper's one-layer CARLA-AOD entry, 0.830, differs from the 0.873 its Tables II and VI \
                  give for the same final model; quoted as printed.)\n",
@@ -391,7 +380,7 @@ fn paper_ablation(study: &str) -> String {
                     vec![name.to_string(), format!("{:.3}", m[0]), format!("{:.3}", m[1]), format!("{:.3}", m[2])]
                 })
                 .collect();
-            out.push_str(&table(&header, &rows));
+            out.push_str(&Table::new(&header).with_rows(&rows).markdown());
         }
         _ => {}
     }
@@ -411,11 +400,5 @@ mod tests {
         assert_eq!(fmt_number(0.000_123_456_7), "1.23e-4");
         assert_eq!(fmt_number(48.123), "48.1");
         assert_eq!(fmt_number(f64::NAN), "–");
-    }
-
-    #[test]
-    fn tables_escape_pipes() {
-        let t = table(&["a|b".to_string()], &[vec!["x".to_string()]]);
-        assert_eq!(t, "| a\\|b |\n| --- |\n| x |\n");
     }
 }

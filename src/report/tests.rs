@@ -96,8 +96,8 @@ fn make_run(root: &Path) -> PathBuf {
     // The cache's header, which records the matrix's digest (one tiny level of zeros).
     let header = crate::cache::CacheHeader {
         format: crate::cache::FORMAT.into(),
-        version: 2,
-        dtype: "f32-le".into(),
+        version: crate::cache::VERSION,
+        dtype: crate::cache::DTYPE.into(),
         detector_checksum: "d".into(),
         dataset_checksum: "s".into(),
         dataset_dir: ds_dir(root),
@@ -108,6 +108,7 @@ fn make_run(root: &Path) -> PathBuf {
         scenarios: vec!["a".into(), "b".into()],
         levels: vec![crate::cache::LevelShape { stride: 8, channels: 1, height: 1, width: 1 }],
         box_values: crate::cache::BOX_VALUES,
+        fields: BTreeMap::new(),
         files: BTreeMap::new(),
     };
     let mut w = crate::cache::CacheWriter::create(&run.join("cache"), header.clone()).unwrap();
@@ -202,7 +203,7 @@ fn report_shows_every_policy_figure_and_table() {
     let has = |c: [u8; 3]| mosaic.pixels().any(|p| p.0 == c);
     assert!(has([0, 200, 60]) && has([255, 214, 0]), "detection and ground-truth boxes");
 
-    let md = std::fs::read_to_string(&summary.markdown).unwrap();
+    let md = crate::table::squeezed(&std::fs::read_to_string(&summary.markdown).unwrap());
     for p in ["original", "oracle", "dqn"] {
         assert!(md.contains(&format!("| {p}")), "{p} missing from the policies table:\n{md}");
     }
@@ -305,7 +306,7 @@ fn without_episodes_the_report_says_what_makes_them() {
     std::fs::remove_file(run.join("eval/episodes.json")).unwrap();
     let s = write_report(&run, &run.join("report"), false, true).unwrap();
     assert_eq!(s.figures.len(), 2);
-    let md = std::fs::read_to_string(&s.markdown).unwrap();
+    let md = crate::table::squeezed(&std::fs::read_to_string(&s.markdown).unwrap());
     assert!(md.contains("`eval/episodes.json` is missing; `aod eval` makes it"));
 }
 
@@ -384,7 +385,7 @@ fn without_a_seed_study_or_training_logs_the_report_says_what_makes_them() {
     let root = tempfile::tempdir().unwrap();
     let run = make_run(root.path());
     let s = write_report(&run, &run.join("report"), false, true).unwrap();
-    let md = std::fs::read_to_string(&s.markdown).unwrap();
+    let md = crate::table::squeezed(&std::fs::read_to_string(&s.markdown).unwrap());
     assert!(
         md.contains("## Seed study\n\n_Not run: `seeds/summary.json` is missing; `aod study seeds` makes it._"),
         "{md}"
@@ -406,11 +407,11 @@ fn a_seed_study_gets_its_section_and_figure() {
     let s = write_report(&run, &out, false, true).unwrap();
     let names: Vec<String> = s.figures.iter().map(|p| p.file_name().unwrap().to_string_lossy().to_string()).collect();
     assert_eq!(names, [SEED_FIGURE, "map_per_step.png", PREDICTIONS_FIGURE, "matrix_b.png", "trajectories_dqn.png"]);
-    let md = std::fs::read_to_string(&s.markdown).unwrap();
+    let md = crate::table::squeezed(&std::fs::read_to_string(&s.markdown).unwrap());
     assert!(md.contains("## Seed study\n\nFrom `seeds/summary.json` (`aod study seeds`)"), "{md}");
     // The study's own table, verbatim, and its figure under it.
     let summary: SeedSummary = serde_json::from_value(seed_summary()).unwrap();
-    assert!(md.contains(&summary.markdown()), "{md}");
+    assert!(md.contains(&crate::table::squeezed(&summary.markdown())), "{md}");
     assert!(md.contains("| dqn | 0.7100 | 0.7000 to 0.7200 |"), "{md}");
     // Table II is the study's: its means and intervals come first, the one run under them.
     let table_ii = &md[md.find("## Policies (Table II)").unwrap()..md.find("## Seed study").unwrap()];
@@ -506,7 +507,7 @@ fn training_logs_give_the_training_curves() {
             "trajectories_dqn.png"
         ]
     );
-    let md = std::fs::read_to_string(&s.markdown).unwrap();
+    let md = crate::table::squeezed(&std::fs::read_to_string(&s.markdown).unwrap());
     // The scalars: dccl's loss, mean max-Q and epsilon, dqn's losses, mean max-Q and epsilon,
     // two panels to a row; the first line of a panel in its colour, the second dashed in another.
     assert!(md.contains(&format!("]({FIGURES_DIR}/{SCALARS_FIGURE})")), "{md}");
@@ -651,9 +652,9 @@ fn a_scenes_study_gets_its_section_and_figure() {
     let s = write_report(&run, &out, false, true).unwrap();
     let names: Vec<String> = s.figures.iter().map(|p| p.file_name().unwrap().to_string_lossy().to_string()).collect();
     assert_eq!(names[0], SCENES_FIGURE);
-    let md = std::fs::read_to_string(&s.markdown).unwrap();
+    let md = crate::table::squeezed(&std::fs::read_to_string(&s.markdown).unwrap());
     assert!(md.contains("## More worlds\n\nFrom `scenes/summary.json` (`aod study scenes`)"), "{md}");
-    assert!(md.contains(&summary.markdown()), "the study's own table, verbatim: {md}");
+    assert!(md.contains(&crate::table::squeezed(&summary.markdown())), "the study's own table, verbatim: {md}");
     let img = image::open(out.join(FIGURES_DIR).join(SCENES_FIGURE)).unwrap().to_rgb8();
     assert_eq!(img.dimensions(), scenes::SIZE);
     // dqn's markers: in the left panel only, and higher (smaller y) at 99 scenes than at 11.

@@ -22,6 +22,7 @@ use super::summary::{RESAMPLES, SeedSummary, summarise};
 use crate::config::ExperimentConfig;
 use crate::outputs::Kind;
 use crate::stats::{Bootstrap, Summary};
+use crate::table::Table;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -338,32 +339,35 @@ impl ScenesSummary {
             self.budget,
             self.bc_epoch_samples
         );
-        s.push_str("| scenes | policy | test mAP@0.5 | perception gain | share of control-to-oracle gap | control | oracle |\n");
-        s.push_str("|---|---|---|---|---|---|---|\n");
+        let mut sizes = Table::new([
+            "scenes",
+            "policy",
+            "test mAP@0.5",
+            "perception gain",
+            "share of control-to-oracle gap",
+            "control",
+            "oracle",
+        ]);
         for p in &self.sizes {
             for name in LEARNED {
                 let Some(q) = p.policies.get(name) else { continue };
-                s.push_str(&format!(
-                    "| {} | {name} | {} | {} | {} | {} {:.4} | {:.4} |\n",
-                    p.scenes,
+                sizes.push([
+                    p.scenes.to_string(),
+                    name.to_string(),
                     plain(&q.map),
                     ci(&q.perception_gain),
                     q.control_gap_closed.as_ref().map_or("-".into(), ci),
-                    p.control.0,
-                    p.control.1,
-                    p.oracle
-                ));
+                    format!("{} {:.4}", p.control.0, p.control.1),
+                    format!("{:.4}", p.oracle),
+                ]);
             }
         }
-        s.push_str("\n| scenes | BC accuracy, training experts | BC accuracy, test experts |\n|---|---|---|\n");
-        for p in &self.sizes {
-            s.push_str(&format!(
-                "| {} | {} | {} |\n",
-                p.scenes,
-                plain(&p.bc_train_accuracy),
-                plain(&p.bc_test_accuracy)
-            ));
-        }
+        s.push_str(&sizes.markdown());
+        let accuracy = Table::new(["scenes", "BC accuracy, training experts", "BC accuracy, test experts"]).with_rows(
+            self.sizes.iter().map(|p| [p.scenes.to_string(), plain(&p.bc_train_accuracy), plain(&p.bc_test_accuracy)]),
+        );
+        s.push('\n');
+        s.push_str(&accuracy.markdown());
         s.push_str(
             "\nPerception gain: the policy less the strongest blind control (which sees nothing). A policy uses \
              what it sees where the interval of its gain lies above 0.\n",
@@ -420,7 +424,7 @@ mod tests {
         assert!(!p.policies.contains_key("bc"), "a policy no seed evaluated is left out");
         assert!((p.bc_test_accuracy.mean - 0.3).abs() < 1e-12);
         let s = ScenesSummary { seeds: vec![0, 1, 2], budget: "b".into(), bc_epoch_samples: 5, sizes: vec![p] };
-        let md = s.markdown();
+        let md = crate::table::squeezed(&s.markdown());
         assert!(md.contains("| 11 | dqn | 0.7200 ("), "{md}");
         assert!(md.contains("| +0.0600 ("), "{md}");
         assert!(md.contains("best-fixed-sequence 0.6600 | 0.8600 |"), "{md}");

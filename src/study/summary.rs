@@ -6,6 +6,7 @@
 
 use super::seeds::SeedFile;
 use crate::stats::{Bootstrap, Interval, Summary, aggregate_mean, bootstrap_replicates, poi_ci, single_task};
+use crate::table::Table;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -136,37 +137,37 @@ impl SeedSummary {
             self.seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(", "),
             self.resamples
         );
-        s.push_str("| policy | mean | 95% CI | std | IQM | IQM 95% CI | gap closed | per seed |\n");
-        s.push_str("|---|---|---|---|---|---|---|---|\n");
         let ci = |i: &Interval| format!("{:.4} to {:.4}", i.lo, i.hi);
+        let mut policies =
+            Table::new(["policy", "mean", "95% CI", "std", "IQM", "IQM 95% CI", "gap closed", "per seed"]);
         for name in &self.order {
             let Some(p) = self.policies.get(name) else { continue };
             let gap = self.mean_gap_closed.get(name).copied().flatten().map_or("-".into(), |g| format!("{g:.3}"));
-            s.push_str(&format!(
-                "| {name} | {:.4} | {} | {} | {:.4} | {} | {gap} | {} |\n",
-                p.mean,
+            policies.push([
+                name.clone(),
+                format!("{:.4}", p.mean),
                 ci(&p.mean_ci),
                 p.std.map_or("-".into(), |v| format!("{v:.4}")),
-                p.iqm,
+                format!("{:.4}", p.iqm),
                 ci(&p.iqm_ci),
-                p.per_seed.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(" / ")
-            ));
+                gap,
+                p.per_seed.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(" / "),
+            ]);
         }
-        s.push_str("\n| X vs Y | P(X > Y) | 95% CI | mean(X) - mean(Y) | 95% CI | verdict |\n");
-        s.push_str("|---|---|---|---|---|---|\n");
+        s.push_str(&policies.markdown());
+        let mut pairs = Table::new(["X vs Y", "P(X > Y)", "95% CI", "mean(X) - mean(Y)", "95% CI", "verdict"]);
         for c in &self.comparisons {
-            s.push_str(&format!(
-                "| {} vs {} | {:.3} | {} | {:+.4} | {:+.4} to {:+.4} | {} |\n",
-                c.x,
-                c.y,
-                c.probability_of_improvement.point,
+            pairs.push([
+                format!("{} vs {}", c.x, c.y),
+                format!("{:.3}", c.probability_of_improvement.point),
                 ci(&c.probability_of_improvement),
-                c.mean_difference.point,
-                c.mean_difference.lo,
-                c.mean_difference.hi,
-                c.verdict
-            ));
+                format!("{:+.4}", c.mean_difference.point),
+                format!("{:+.4} to {:+.4}", c.mean_difference.lo, c.mean_difference.hi),
+                c.verdict.clone(),
+            ]);
         }
+        s.push('\n');
+        s.push_str(&pairs.markdown());
         s.push_str("\nAn ordering is claimed only where the interval of P(X > Y) excludes 1/2.\n");
         s
     }
@@ -214,7 +215,7 @@ mod tests {
         assert_eq!(s.policies["original"].mean_ci.lo, s.policies["original"].mean_ci.hi);
         assert_eq!(get("bc", "original").verdict, "bc > original");
         assert!(s.comparisons.iter().all(|c| c.y != "best-fixed-view"), "a pair with a missing policy is left out");
-        let md = s.markdown();
+        let md = crate::table::squeezed(&s.markdown());
         assert!(md.contains("| dqn vs dccl | 1.000 |") && md.contains("| dqn vs bc | 0.611 |"), "{md}");
         assert_eq!(summarise(&seeds, 0), s, "seeded: the same intervals again");
     }

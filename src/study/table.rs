@@ -3,6 +3,7 @@
 //! are ignored on reading).
 
 use crate::artifacts::make_study;
+use crate::table::Table;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -46,26 +47,19 @@ impl StudyTable {
     /// The table as markdown, as `table.md` holds it.
     pub fn markdown(&self) -> String {
         let t = self;
-        let mut s = format!("| row | {} |\n|---|{}\n", t.columns.join(" | "), "---|".repeat(t.columns.len()));
+        let mut table = Table::new(std::iter::once("row").chain(t.columns.iter().map(String::as_str)));
         for r in &t.rows {
-            let cells: Vec<String> = t
-                .columns
-                .iter()
-                .map(|c| match r.values.get(c) {
-                    Some(Value::Number(n)) => {
-                        let x = n.as_f64().unwrap_or(f64::NAN);
-                        if n.is_f64() && c != "learning rate" && c != "gamma" {
-                            format!("{x:.4}")
-                        } else {
-                            n.to_string()
-                        }
-                    }
-                    Some(Value::String(v)) => v.clone(),
-                    _ => "-".into(),
-                })
-                .collect();
-            s.push_str(&format!("| {} | {} |\n", r.name, cells.join(" | ")));
+            let cells = t.columns.iter().map(|c| match r.values.get(c) {
+                Some(Value::Number(n)) => {
+                    let x = n.as_f64().unwrap_or(f64::NAN);
+                    if n.is_f64() && c != "learning rate" && c != "gamma" { format!("{x:.4}") } else { n.to_string() }
+                }
+                Some(Value::String(v)) => v.clone(),
+                _ => "-".into(),
+            });
+            table.push(std::iter::once(r.name.clone()).chain(cells));
         }
+        let mut s = table.markdown();
         s.push_str(&format!("\n{}\n", t.note));
         s
     }
@@ -87,7 +81,7 @@ mod tests {
             rows: vec![row("a", Value::from(0.65432)), row("b", Value::Null)],
             note: "budget".into(),
         };
-        let md = t.markdown();
+        let md = crate::table::squeezed(&t.markdown());
         assert!(md.contains("| row | levels | mAP |"), "{md}");
         assert!(md.contains("| a | 2 | 0.6543 |"), "{md}");
         assert!(md.contains("| b | 2 | - |"), "{md}");

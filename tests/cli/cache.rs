@@ -14,13 +14,21 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
     let out = td.aod(&["--config", config, "-q", "cache"]).success().to_string();
     assert!(out.contains("cache: 720 images of 6 scenarios, 5 level(s) (64x16x20, 64x8x10,"), "{out}");
     let dir = td.join("runs/smoke/cache");
-    for f in ["cache.json", "features.bin", "detections.json", "map_matrix.json", "stats.json"] {
+    for f in ["cache.json", "features.npy", "detections.json", "map_matrix.json", "stats.json"] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
     let cache = FeatureCache::open(&dir).unwrap();
     assert_eq!(cache.header.n_records(), 720);
     let per_record = 100 + 64 * (16 * 20 + 8 * 10 + 4 * 5 + 2 * 3 + 2);
-    assert_eq!(std::fs::metadata(dir.join("features.bin")).unwrap().len(), 720 * per_record * 4);
+    // A NumPy file: its 128-byte header (a multiple of 64), then the records.
+    assert_eq!(std::fs::metadata(dir.join("features.npy")).unwrap().len(), 128 + 720 * per_record * 4);
+    let npy = std::fs::read(dir.join("features.npy")).unwrap();
+    let npy_header = String::from_utf8_lossy(&npy[10..128]);
+    assert!(npy.starts_with(b"\x93NUMPY"), "{npy_header}");
+    assert!(
+        npy_header.contains(&format!("'shape': (720, {per_record})")) && npy_header.contains("'<f4'"),
+        "{npy_header}"
+    );
     let boxes = cache.read_boxes(5).unwrap();
     assert!(boxes.iter().all(|v| (0.0..=1.0).contains(v)));
 

@@ -35,7 +35,7 @@ fn snapshot(td: &TestDir) -> BTreeMap<String, Value> {
         out.insert(f.into(), Value::from(aod::training::tensor_digest(&td.join(f)).unwrap()));
     }
     for f in [
-        "runs/smoke/cache/features.bin",
+        "runs/smoke/cache/features.npy",
         "runs/smoke/cache/map_matrix.json",
         "runs/smoke/cache/detections.json",
         "runs/smoke/heldout/map_matrix.json",

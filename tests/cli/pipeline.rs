@@ -128,7 +128,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
 
     // DCCL ran in a process of its own beside bc and dqn (2 threads: one each); on one thread
     // `aod run` runs it in its own process, after the others. Same weights, same figures.
-    assert!(std::fs::read_to_string(td.join("runs/smoke/stages/dccl.log")).unwrap().contains("dccl: 300 steps"));
+    assert!(std::fs::read_to_string(td.join("runs/smoke/stages/dccl.log")).unwrap().contains("dccl: 160 steps"));
     let dccl = td.join("runs/smoke/policy-dccl/policy.bpk");
     let beside = aod::training::tensor_digest(&dccl).unwrap();
     let out = td.aod_env(&[("RAYON_NUM_THREADS", "1")], &["--config", SMOKE, "-q", "run", "--from", "dccl"]);
@@ -154,7 +154,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
 
     // Changed bytes in the cache's records (same size): the cache is built again; the same
     // detector gives the same bytes, so what reads it stays current.
-    let features = td.join("runs/smoke/cache/features.bin");
+    let features = td.join("runs/smoke/cache/features.npy");
     let good = std::fs::read(&features).unwrap();
     let mut bad = good.clone();
     for b in &mut bad[good.len() / 3..good.len() / 3 + 4096] {
@@ -162,7 +162,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     }
     std::fs::write(&features, &bad).unwrap();
     td.aod(&["--config", SMOKE, "-q", "train", "--stage", "bc", "--out", "bc-x"]).fails_with(&[
-        "features.bin",
+        "features.npy",
         "changed after the cache was built",
         "aod cache --force",
     ]);
@@ -301,7 +301,7 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     // Run again, it is kept. (A seed that trains anew runs the stages the tests above cover,
     // in a process of its own with `--jobs`; CI does not pay for one.)
     let study = ["--config", SMOKE, "-q", "study", "seeds", "--seeds", "1"];
-    let out = td.aod(&study).success().to_string();
+    let out = crate::util::squeezed(td.aod(&study).success());
     assert!(out.contains("study seeds: 1 seeds (1 made, 0 kept)"), "{out}");
     assert!(out.contains("| dqn vs dccl |") && out.contains("| bc vs original |"), "{out}");
     let summary = json(&td, "runs/smoke/seeds/summary.json");
@@ -319,8 +319,9 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     assert!(out.contains("study seeds: 1 seeds (0 made, 1 kept)"), "{out}");
 
     // A config change reruns what depends on it only.
-    let cfg = std::fs::read_to_string(SMOKE).unwrap().replace("\"mu_rate\": 0.0001", "\"mu_rate\": 0.001");
+    let cfg =
+        std::fs::read_to_string(SMOKE).unwrap().replace("\"stop_mean_rate\": 0.0001", "\"stop_mean_rate\": 0.001");
     td.write("smoke2.json", cfg);
     let out = td.aod(&["--config", "smoke2.json", "-q", "run"]).success().to_string();
-    assert!(out.contains("run: 10 stages (3 run, 7 up to date)"), "dccl, eval, report: {out}");
+    assert!(out.contains("run: 10 stages (3 run, 7 up to date)"), "dqn, eval, report: {out}");
 }

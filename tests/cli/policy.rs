@@ -49,13 +49,13 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     let log = std::fs::read_to_string(td.join("runs/smoke/policy-dqn/train_log.csv")).unwrap();
     assert_eq!(log.lines().count(), 1 + 4, "a header and a line every 100 updates");
 
-    // DCCL: Double DQN end to end from a fresh network of five towers (the smoke config: 300
-    // steps, 150 of them the warm-up), and the benefit matrix it learned from.
+    // DCCL: Double DQN end to end from a fresh network of five towers (the smoke config: 160
+    // steps, 80 of them the warm-up), and the benefit matrix it learned from.
     let out = td.aod(&["--config", config, "-q", "train", "--stage", "dccl"]).success().to_string();
-    assert!(out.contains("dccl: 300 steps (150 updates, "), "{out}");
+    assert!(out.contains("dccl: 160 steps (80 updates, "), "{out}");
     let dccl = results(td, "runs/smoke/policy-dccl/metrics.json");
     let best_step = dccl["best_step"].as_u64().unwrap();
-    assert!(best_step == 0 || best_step > 150, "the fresh network or a checkpoint after the warm-up: {best_step}");
+    assert!(best_step == 0 || best_step > 80, "the fresh network or a checkpoint after the warm-up: {best_step}");
     let shares: f64 = dccl["warmup_action_shares"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).sum();
     assert!((shares - 1.0).abs() < 1e-9);
     let benefit = results(td, "runs/smoke/policy-dccl/benefit_matrix.json");
@@ -162,6 +162,7 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
 
     // The components ablation at the smoke budget, then again: every row is kept.
     let out = td.aod(&["--config", config, "-q", "ablate", "--study", "components"]).success().to_string();
+    let out = crate::util::squeezed(&out);
     assert!(out.contains("ablate components: 5 rows (5 made, 0 kept)"), "{out}");
     for row in ["original", "+ shallow features (RL only)", "+ action prediction", "+ behaviour cloning"] {
         assert!(out.contains(&format!("| {row} |")), "{row} missing in {out}");

@@ -234,3 +234,8 @@ pub fn validate_mcap(path: &Path) -> u64 {
     }
     checked
 }
+
+/// `s` with every run of spaces made one: a padded markdown table as its cells read.
+pub fn squeezed(s: &str) -> String {
+    s.split(' ').filter(|w| !w.is_empty()).collect::<Vec<_>>().join(" ")
+}
