@@ -32,6 +32,10 @@ pub const TOP_BOXES: usize = 20;
 pub const VALUES_PER_BOX: usize = 5;
 /// Length of D_t.
 pub const BOX_VALUES: usize = TOP_BOXES * VALUES_PER_BOX;
+/// How far behind a read [`FeatureCache`] drops mapped pages from the resident set: the kernel
+/// maps a whole page-cache folio on a fault (up to 2 MB with huge pages), so pages read before
+/// are mapped again by the reads after them.
+const DROP_BEHIND: usize = 4 << 20;
 
 /// Why a cache cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -423,6 +427,22 @@ impl FeatureCache {
         let at = self.data_start + r * self.header.record_floats() * 4 + offset * 4;
         let bytes = &self.map[at..at + n * 4];
         let floats: Vec<f32> = bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+        // Readers copy what they read (the policies' tables hold every record), so the pages just
+        // read leave this process's resident set (they stay in the page cache): a whole-cache
+        // load keeps one copy in memory, not two. From `DROP_BEHIND` before the read, as a fault
+        // maps a whole folio. (`benches/cache.rs`' P3 load peaked at 420 MB without this, 188 MB
+        // with it, 187 MB when the file was read by offset.)
+        #[cfg(unix)]
+        {
+            let from = at.saturating_sub(DROP_BEHIND);
+            // SAFETY: `map` is a shared read-only mapping of a file nothing writes while it is
+            // open, and no slice of it outlives this function; a page dropped by MADV_DONTNEED
+            // is read again from the same file on its next access.
+            let dropped =
+                unsafe { self.map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, from, at + n * 4 - from) };
+            // Only the resident set is at stake, never the values read.
+            drop(dropped);
+        }
         if let Some(k) = floats.iter().position(|v| !v.is_finite()) {
             return Err(CacheError::Corrupt {
                 file: path,
