@@ -26,6 +26,8 @@ fn header() -> CacheHeader {
             wrap_longitude: true,
             latitudes_deg: vec![30.0, 45.0, 60.0],
             distances_m: vec![40.0, 50.0, 60.0, 70.0, 80.0],
+            nadir: false,
+            brightness: Vec::new(),
         },
         classes: vec!["car".into()],
         image_width: 160,

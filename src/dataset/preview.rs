@@ -215,6 +215,8 @@ mod tests {
             wrap_longitude: false,
             latitudes_deg: vec![30.0, 60.0],
             distances_m: vec![40.0, 80.0],
+            nadir: false,
+            brightness: Vec::new(),
         }
     }
 

@@ -445,6 +445,8 @@ mod tests {
             wrap_longitude: false,
             latitudes_deg: vec![45.0],
             distances_m: vec![40.0, 80.0],
+            nadir: false,
+            brightness: Vec::new(),
         };
         let objects_a = [
             // (0,0,0): 1 of 2 occluded = 50 %

@@ -584,6 +584,8 @@ mod tests {
             wrap_longitude: false,
             latitudes_deg: vec![30.0],
             distances_m: vec![40.0, 80.0],
+            nadir: false,
+            brightness: Vec::new(),
         };
         let gt = GtBox { class: 0, bbox: [10.0, 10.0, 20.0, 20.0], crowd: false };
         let gts = vec![vec![gt]; 4];
@@ -637,6 +639,8 @@ mod tests {
             wrap_longitude: wrap,
             latitudes_deg: vec![30.0],
             distances_m: (0..n_scale).map(|k| 40.0 + 10.0 * k as f64).collect(),
+            nadir: false,
+            brightness: Vec::new(),
         };
         (grid, vec![Vec::new(); m.len()], vec![Vec::new(); m.len()], m)
     }

@@ -224,6 +224,8 @@ mod tests {
             wrap_longitude: wrap,
             latitudes_deg: vec![30.0, 45.0, 60.0],
             distances_m: vec![40.0, 60.0],
+            nadir: false,
+            brightness: Vec::new(),
         }
     }
 
@@ -254,7 +256,15 @@ mod tests {
 
     #[test]
     fn the_path_costs_what_a_brute_force_search_finds_and_replays_to_the_endpoint() {
-        for (grid, seeds) in [(small(4, true), 0..40u64), (small(5, false), 40..80), (ViewGrid::carla_aod(), 80..90)] {
+        // DCCL's spaces too: Small Airport's nadir (moves that are not their own inverse, a
+        // distance that is not symmetric) and Virtual Park's brightness levels.
+        for (grid, seeds) in [
+            (small(4, true), 0..40u64),
+            (small(5, false), 40..80),
+            (ViewGrid::carla_aod(), 80..90),
+            (ViewGrid::small_airport(), 90..120),
+            (ViewGrid::virtual_park(), 120..124),
+        ] {
             for seed in seeds {
                 let m = matrix(grid.len(), seed);
                 for start in grid.states() {
@@ -310,6 +320,8 @@ mod tests {
             wrap_longitude: false,
             latitudes_deg: vec![30.0, 45.0, 60.0],
             distances_m: vec![40.0, 60.0],
+            nadir: false,
+            brightness: Vec::new(),
         };
         let at = |lat, scale| grid.index_of(CameraState::new(0, lat, scale)).unwrap();
         let mut m = vec![0.0; grid.len()];

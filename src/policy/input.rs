@@ -410,6 +410,8 @@ mod tests {
             wrap_longitude: false,
             latitudes_deg: vec![30.0],
             distances_m: vec![40.0],
+            nadir: false,
+            brightness: Vec::new(),
         };
         let rows = |mirror: bool| -> Vec<f32> {
             mask_tensor_mirrored(&g, &[o], &[mirror], &device).into_data().try_to_vec().unwrap()

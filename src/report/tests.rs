@@ -18,6 +18,8 @@ fn grid() -> ViewGrid {
         wrap_longitude: true,
         latitudes_deg: vec![30.0, 45.0, 60.0],
         distances_m: vec![40.0, 60.0],
+        nadir: false,
+        brightness: Vec::new(),
     }
 }
 

@@ -405,6 +405,8 @@ mod tests {
             wrap_longitude: false,
             latitudes_deg: vec![30.0, 60.0],
             distances_m: vec![40.0, 80.0],
+            nadir: false,
+            brightness: Vec::new(),
         };
         // Endpoints: the three best, (0,1,0), (0,1,1), (0,0,0); only (0,0,1) moves: up to (0,1,1),
         // the better of its two nearest endpoints.
@@ -451,6 +453,8 @@ mod tests {
             wrap_longitude: true,
             latitudes_deg: vec![30.0],
             distances_m: vec![40.0],
+            nadir: false,
+            brightness: Vec::new(),
         };
         let (c, h, w) = (2, 8, 8);
         let features: Vec<f32> =

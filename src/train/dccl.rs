@@ -477,6 +477,8 @@ mod tests {
             wrap_longitude: false,
             latitudes_deg: vec![30.0],
             distances_m: vec![40.0],
+            nadir: false,
+            brightness: Vec::new(),
         }
     }
 
@@ -552,6 +554,8 @@ mod tests {
             wrap_longitude: false,
             latitudes_deg: vec![45.0],
             distances_m: vec![60.0],
+            nadir: false,
+            brightness: Vec::new(),
         };
         let f = vec![0.1, 0.4, 0.7, 0.95];
         let shapes = vec![LevelShape { stride: 64, channels: 2, height: 2, width: 2 }];

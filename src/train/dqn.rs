@@ -603,6 +603,8 @@ pub(crate) mod tests {
             wrap_longitude: false,
             latitudes_deg: vec![45.0],
             distances_m: vec![40.0, 80.0],
+            nadir: false,
+            brightness: Vec::new(),
         };
         let corner = Observation { record: 0, state: CameraState::new(0, 0, 0), history: [None; 3] };
         let t = |reward, done| Transition { obs: corner, action: Action::Right, reward, next: corner, done };
@@ -719,6 +721,8 @@ pub(crate) mod tests {
             wrap_longitude: false,
             latitudes_deg: vec![45.0],
             distances_m: vec![60.0],
+            nadir: false,
+            brightness: Vec::new(),
         };
         let m = vec![0.0, 0.3, 0.6, 0.9];
         let (c, h, w) = (2, 4, 4);

@@ -198,6 +198,8 @@ mod tests {
             wrap_longitude: false,
             latitudes_deg: vec![30.0],
             distances_m: vec![40.0],
+            nadir: false,
+            brightness: Vec::new(),
         };
         (g, vec![0.2, 0.5, 0.5])
     }
