@@ -212,6 +212,14 @@ pub enum GridError {
         /// The offending value.
         value: f64,
     },
+    /// The space is valid, but aod's stages do not handle it yet.
+    #[error("{what} are not supported by aod's stages yet: {why}")]
+    Unsupported {
+        /// What the grid has.
+        what: &'static str,
+        /// What is missing.
+        why: &'static str,
+    },
     /// A nadir needs a last latitude of 90 degrees and one below it.
     #[error(
         "`nadir` is true, so `latitudes_deg` must end at 90 (the view straight down) with at least one latitude below it; it is {latitudes:?}"
@@ -304,6 +312,18 @@ impl ViewGrid {
         Ok(())
     }
 
+    /// Refuses what the stages cannot use yet: brightness levels (the renderer has no exposure,
+    /// image files no brightness in their name, the policies seven outputs). A nadir works.
+    pub fn check_supported(&self) -> Result<(), GridError> {
+        if !self.brightness.is_empty() {
+            return Err(GridError::Unsupported {
+                what: "brightness levels (DCCL's Virtual Park space)",
+                why: "the renderer has no exposure, image names no brightness and the policies seven outputs; the Small Airport space (`nadir`, no `brightness`) is",
+            });
+        }
+        Ok(())
+    }
+
     /// Number of longitudes.
     pub fn n_lon(&self) -> usize {
         self.longitudes_deg.len()
@@ -348,6 +368,11 @@ impl ViewGrid {
     /// Number of actions (7, or 9 with brightness levels).
     pub fn n_actions(&self) -> usize {
         self.actions().len()
+    }
+
+    /// Whether this is a plain product grid (no nadir, one brightness level).
+    pub fn is_product(&self) -> bool {
+        !self.nadir && self.brightness.is_empty()
     }
 
     /// Whether `s` is at the nadir.
@@ -655,6 +680,7 @@ mod tests {
         };
         assert_eq!(read("carla-aod.json"), paper());
         assert_eq!(read("quarter-hemisphere.json"), ViewGrid::quarter_hemisphere());
+        assert_eq!(read("small-airport.json"), ViewGrid::small_airport());
     }
 
     #[test]
@@ -806,5 +832,8 @@ mod tests {
         let mut g = ViewGrid::virtual_park();
         g.brightness = vec![1.0, 0.5];
         assert!(g.validate().unwrap_err().to_string().contains("brightness"));
+        // Valid, but not for the stages yet; the nadir is.
+        assert!(ViewGrid::virtual_park().check_supported().unwrap_err().to_string().contains("not supported"));
+        ViewGrid::small_airport().check_supported().unwrap();
     }
 }

@@ -96,7 +96,8 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
     // `--matrix` plans over instead.
     let m_of = |p: &ExpertPath, i: usize| {
         let st = p.states[i];
-        matrix.scenarios[&p.scenario][st[0]][st[1]][st[2]]
+        matrix.flat(&p.scenario).unwrap()
+            [matrix.grid.index_of(aod::grid::CameraState::new(st[0], st[1], st[2])).unwrap()]
     };
     assert!(paths.iter().any(|p| (p.map[0] - m_of(p, 0)).abs() > 1e-9), "the default experts plan over M itself");
     let m50 = td.join("m50.json");

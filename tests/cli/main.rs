@@ -13,6 +13,7 @@ mod pipeline;
 mod policy;
 mod resume;
 mod safety;
+mod space;
 mod train;
 mod util;
 
