@@ -394,8 +394,14 @@ impl ViewGrid {
             && !(self.is_nadir(s) && s.lon_idx != 0)
     }
 
-    /// The view of `s` (inside the grid): longitude-major, `lon * n_lat + lat` on a product grid;
-    /// with a nadir, the first longitude's latitudes then every other's below the nadir.
+    /// The view of `s` in `0..n_views()` (longitude-major: `lon * n_lat + lat` on a product
+    /// grid; with a nadir, the first longitude's latitudes then every other's below the nadir);
+    /// `None` outside the grid.
+    pub fn view_of(&self, s: CameraState) -> Option<usize> {
+        self.contains(s).then(|| self.view_index(s))
+    }
+
+    /// [`ViewGrid::view_of`] for a state known to be inside the grid.
     fn view_index(&self, s: CameraState) -> usize {
         match (self.nadir, s.lon_idx) {
             (false, _) => s.lon_idx * self.n_lat() + s.lat_idx,

@@ -13,10 +13,14 @@ use burn::tensor::{Device, Tensor, TensorData};
 /// What an invalid action's value is pushed down by before an argmax or a softmax.
 pub const MASK_PENALTY: f32 = -1.0e9;
 
-/// C_t: one-hot over the grid's views (`lon * n_lat + lat`) then one-hot over its scales.
+/// C_t: one-hot over the grid's views ([`ViewGrid::view_of`]: `lon * n_lat + lat` on a product
+/// grid, the nadir once on DCCL's spaces) then one-hot over its scales.
+///
+/// # Panics
+/// If `s` is off the grid.
 pub fn camera_one_hot(grid: &ViewGrid, s: CameraState) -> Vec<f32> {
     let mut v = vec![0.0; grid.n_views() + grid.n_scale()];
-    v[s.lon_idx * grid.n_lat() + s.lat_idx] = 1.0;
+    v[grid.view_of(s).unwrap_or_else(|| panic!("state {s} is off the grid"))] = 1.0;
     v[grid.n_views() + s.scale_idx] = 1.0;
     v
 }
@@ -374,6 +378,15 @@ mod tests {
         assert_eq!(c.len(), 29);
         assert_eq!(c.iter().sum::<f32>(), 2.0);
         assert_eq!((c[2 * 3 + 1], c[24 + 4]), (1.0, 1.0));
+        // On Small Airport's space (the nadir once: 10 views) every state has its own C_t, one
+        // view and one scale set.
+        let sa = ViewGrid::small_airport();
+        let all: Vec<Vec<f32>> = sa.states().map(|s| camera_one_hot(&sa, s)).collect();
+        assert!(
+            all.iter()
+                .all(|c| c.len() == 15 && c[..10].iter().sum::<f32>() == 1.0 && c[10..].iter().sum::<f32>() == 1.0)
+        );
+        assert!(all.iter().enumerate().all(|(i, c)| all[..i].iter().all(|d| d != c)), "distinct per state");
         let h = push_history(&[None, None, Some(Action::Up)], Action::Left);
         assert_eq!(h, [None, Some(Action::Up), Some(Action::Left)]);
         let v = history_one_hot(&h);
