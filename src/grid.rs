@@ -646,19 +646,7 @@ mod tests {
     fn distance_is_the_fewest_moves_by_breadth_first_search() {
         for g in [paper(), ViewGrid::quarter_hemisphere()] {
             let start = CameraState::new(1, 0, 3);
-            let mut dist = vec![usize::MAX; g.len()];
-            let mut queue = std::collections::VecDeque::from([start]);
-            dist[g.index_of(start).unwrap()] = 0;
-            while let Some(s) = queue.pop_front() {
-                let d = dist[g.index_of(s).unwrap()];
-                for (_, n) in g.neighbours(s) {
-                    let slot = &mut dist[g.index_of(n).unwrap()];
-                    if *slot == usize::MAX {
-                        *slot = d + 1;
-                        queue.push_back(n);
-                    }
-                }
-            }
+            let dist = bfs(&g, start);
             for s in g.states() {
                 assert_eq!(g.distance(start, s), dist[g.index_of(s).unwrap()], "to {s}");
             }

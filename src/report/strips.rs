@@ -174,6 +174,30 @@ pub fn draw_predictions(log: &EpisodeLog, path: &Path) -> Result<usize> {
     Ok(n)
 }
 
+/// A figure's title, then the legend of its two box colours (detections, ground truth) under
+/// it, `spacing` pixels apart, the swatches outlined in black when `outline`.
+fn title_and_legend(
+    root: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    title: &str,
+    labels: [&str; 2],
+    outline: bool,
+    spacing: u32,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let px = |v: u32| v as i32;
+    let left = Pos::new(HPos::Left, VPos::Center);
+    root.draw(&Text::new(title.to_string(), (px(MARGIN), 20), (FONT, 20).into_font().color(&BLACK).pos(left)))?;
+    let mut x = MARGIN;
+    for (colour, label) in [DETECTION, GROUND_TRUTH].into_iter().zip(labels) {
+        root.draw(&Rectangle::new([(px(x), 42), (px(x + 26), 58)], colour.filled()))?;
+        if outline {
+            root.draw(&Rectangle::new([(px(x), 42), (px(x + 26), 58)], BLACK.stroke_width(1)))?;
+        }
+        root.draw(&Text::new(label.to_string(), (px(x + 34), 50), (FONT, 16).into_font().color(&BLACK).pos(left)))?;
+        x += spacing;
+    }
+    Ok(())
+}
+
 fn draw_mosaic_overlay(
     canvas: &mut RgbImage,
     size: (u32, u32),
@@ -187,13 +211,7 @@ fn draw_mosaic_overlay(
     let left = Pos::new(HPos::Left, VPos::Center);
     let centre = Pos::new(HPos::Center, VPos::Center);
     let title = "Test images: the detector's boxes (left, score ≥ 0.3) beside the ground truth (right)";
-    root.draw(&Text::new(title.to_string(), (px(MARGIN), 20), (FONT, 20).into_font().color(&BLACK).pos(left)))?;
-    let mut x = MARGIN;
-    for (colour, label) in [(DETECTION, "detection"), (GROUND_TRUTH, "ground truth")] {
-        root.draw(&Rectangle::new([(px(x), 42), (px(x + 26), 58)], colour.filled()))?;
-        root.draw(&Text::new(label.to_string(), (px(x + 34), 50), (FONT, 16).into_font().color(&BLACK).pos(left)))?;
-        x += 200;
-    }
+    title_and_legend(&root, title, ["detection", "ground truth"], false, 200)?;
     let small = (FONT, 13).into_font();
     for (step, pair) in steps.iter().zip(placed.chunks(2)) {
         for (p, (boxes, colour)) in pair.iter().zip([(&step.detections, DETECTION), (&step.ground_truth, GROUND_TRUTH)])
@@ -286,15 +304,7 @@ fn draw_overlay(
     let px = |v: u32| v as i32;
     let left = Pos::new(HPos::Left, VPos::Center);
     let centre = Pos::new(HPos::Center, VPos::Center);
-    root.draw(&Text::new(title.to_string(), (px(MARGIN), 20), (FONT, 20).into_font().color(&BLACK).pos(left)))?;
-    // Legend.
-    let mut x = MARGIN;
-    for (colour, label) in [(DETECTION, "detection (score ≥ 0.3)"), (GROUND_TRUTH, "ground truth")] {
-        root.draw(&Rectangle::new([(px(x), 42), (px(x + 26), 58)], colour.filled()))?;
-        root.draw(&Rectangle::new([(px(x), 42), (px(x + 26), 58)], BLACK.stroke_width(1)))?;
-        root.draw(&Text::new(label.to_string(), (px(x + 34), 50), (FONT, 16).into_font().color(&BLACK).pos(left)))?;
-        x += 260;
-    }
+    title_and_legend(&root, title, ["detection (score ≥ 0.3)", "ground truth"], true, 260)?;
     let small = (FONT, 15).into_font().color(&BLACK);
     for (ep, row) in episodes.iter().zip(placed) {
         let (first, last) = (&ep.steps[0], &ep.steps[ep.steps.len() - 1]);
