@@ -119,6 +119,47 @@ pub enum RecordChoice {
 /// FPN levels of the detector (P3 to P7): the most a cache or a policy can read.
 pub const FPN_LEVELS: usize = 5;
 
+/// The detection head on the shared backbone and FPN (Table II's detectors).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DetectorHead {
+    /// FCOS (Tian et al. 2019): a box per location, centre sampling in regression ranges,
+    /// focal + GIoU + centerness losses.
+    #[default]
+    Fcos,
+    /// RetinaNet (Lin et al. 2017): 9 anchors per location, IoU assignment, focal + L1 on offsets.
+    Retinanet,
+    /// ATSS (Zhang et al. 2020): FCOS's head with adaptive training sample selection.
+    Atss,
+    /// CenterNet (Zhou et al. 2019): a class heatmap of box centres at stride 4, with sizes and offsets.
+    Centernet,
+}
+
+impl DetectorHead {
+    /// Every head, in Table II's order of ours.
+    pub const ALL: [DetectorHead; 4] = [Self::Fcos, Self::Retinanet, Self::Atss, Self::Centernet];
+
+    /// The config spelling (`fcos`, `retinanet`, `atss`, `centernet`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Fcos => "fcos",
+            Self::Retinanet => "retinanet",
+            Self::Atss => "atss",
+            Self::Centernet => "centernet",
+        }
+    }
+
+    /// The name as Table II prints it.
+    pub fn display_name(self) -> &'static str {
+        match self {
+            Self::Fcos => "FCOS",
+            Self::Retinanet => "RetinaNet",
+            Self::Atss => "ATSS",
+            Self::Centernet => "CenterNet",
+        }
+    }
+}
+
 /// How the GIoU loss weighs the foreground locations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -572,6 +613,10 @@ impl Default for RenderConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DetectorConfig {
+    /// The detection head: `fcos` (the default), `retinanet`, `atss` or `centernet`. The
+    /// backbone and FPN are the same for all, so P3 (what the policy reads) and P3 to P7
+    /// (what DCCL reads) mean the same whatever the head.
+    pub head: DetectorHead,
     /// Backbone channels: [stem (stride 2), stride 4, stride 8, stride 16, stride 32].
     pub backbone_channels: [usize; 5],
     /// Channels of every FPN level (P3 to P7) and of the head.
@@ -640,6 +685,7 @@ pub struct DetectorConfig {
 impl Default for DetectorConfig {
     fn default() -> Self {
         Self {
+            head: DetectorHead::Fcos,
             backbone_channels: [16, 32, 64, 96, 128],
             fpn_channels: 64,
             head_convs: 2,

@@ -143,6 +143,7 @@ pub fn build_cache(
     let mut writer = CacheWriter::create(dir, header.clone())?;
     let dc = decode_config(&det.config.detector);
     let n_classes = det.classes.len();
+    let plan = det.plan();
     let pb = crate::progress::bar(header.n_records() as u64, "cache", quiet);
 
     let mut all_dets: Vec<Vec<Detection>> = Vec::with_capacity(header.n_records());
@@ -153,7 +154,7 @@ pub fn build_cache(
         let mut m = Vec::with_capacity(entries.len());
         for (chunk, chunk_entries) in images.chunks(batch_size).zip(entries.chunks(batch_size)) {
             let refs: Vec<&image::RgbImage> = chunk.iter().collect();
-            let found = detect(&det.model, &refs, &specs, n_classes, &dc, &det.device);
+            let found = detect(&det.model, &refs, &plan, &dc, &det.device);
             let maps: Vec<Vec<f32>> = found.features[..levels]
                 .iter()
                 .map(|t| t.clone().into_data().try_to_vec::<f32>().expect("float features"))

@@ -22,7 +22,6 @@ use super::{FeatureCache, scenario_images};
 use crate::artifacts::{CacheFiles, HeldoutFiles, MAKE_HELDOUT, RunDir};
 use crate::config::ExperimentConfig;
 use crate::dataset::Dataset;
-use crate::detector::levels::level_specs;
 use crate::detector::train::{FOLD_RESUME, evaluate_detector, gt_boxes, train_detector};
 use crate::detector::{decode_config, detect};
 use crate::matrix::MapMatrix;
@@ -111,7 +110,7 @@ pub fn train_folds(
     let main_dets: Vec<CocoResult> = crate::fsutil::read_json_file(&main.detections())?;
     let classes: Vec<&str> = ds.categories.iter().map(|c| c.name.as_str()).collect();
     let n_classes = classes.len();
-    let specs = level_specs(ds.width as usize, ds.height as usize);
+    let plan = crate::detector::heads::HeadPlan::new(&cfg.detector, ds.width as usize, ds.height as usize, n_classes);
 
     let mut flat: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     let mut results: Vec<CocoResult> = Vec::new();
@@ -150,7 +149,7 @@ pub fn train_folds(
             for (chunk, chunk_entries) in images.chunks(cfg.cache.batch_size).zip(entries.chunks(cfg.cache.batch_size))
             {
                 let refs: Vec<&image::RgbImage> = chunk.iter().collect();
-                let found = detect(&model, &refs, &specs, n_classes, &dc, &device);
+                let found = detect(&model, &refs, &plan, &dc, &device);
                 for (boxes, entry) in found.boxes.into_iter().zip(chunk_entries) {
                     let gt = gt_boxes(entry);
                     m.push(image_map50(ImageBoxes { gt: &gt, dets: &boxes }, n_classes));

@@ -2,7 +2,6 @@
 
 use crate::cli::{DetectArgs, GlobalArgs};
 use crate::dataset::preview::{class_colour, draw_box, encode_png};
-use crate::detector::levels::level_specs;
 use crate::detector::trained::TrainedDetector;
 use crate::detector::{decode_config, detect};
 use anyhow::{Context, Result, bail};
@@ -23,9 +22,7 @@ pub fn run(global: &GlobalArgs, args: &DetectArgs) -> Result<()> {
         bail!("{} is {w}x{h} pixels; the detector was trained on {tw}x{th}", args.image.display());
     }
     let classes = &det.classes;
-    let levels = level_specs(w as usize, h as usize);
-    let found =
-        detect(&det.model, &[&image], &levels, classes.len(), &decode_config(&det.config.detector), &det.device);
+    let found = detect(&det.model, &[&image], &det.plan(), &decode_config(&det.config.detector), &det.device);
     let boxes = &found.boxes[0];
     let json: Vec<serde_json::Value> = boxes
         .iter()

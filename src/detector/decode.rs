@@ -112,7 +112,7 @@ pub fn decode(
 }
 
 /// The logistic function.
-fn sigmoid(x: f32) -> f32 {
+pub(super) fn sigmoid(x: f32) -> f32 {
     1.0 / (1.0 + (-x).exp())
 }
 
@@ -120,7 +120,12 @@ fn sigmoid(x: f32) -> f32 {
 /// `clip_boxes_to_image`), as `[x, y, w, h]`; `None` when it is empty after clipping or NaN.
 fn clip_to_image(x: f32, y: f32, ltrb: [f32; 4], image_w: f32, image_h: f32) -> Option<[f32; 4]> {
     // Corners first, so an infinite distance clips to the image edge instead of becoming NaN.
-    let corners = [x - ltrb[0], y - ltrb[1], x + ltrb[2], y + ltrb[3]];
+    clip_corners([x - ltrb[0], y - ltrb[1], x + ltrb[2], y + ltrb[3]], image_w, image_h)
+}
+
+/// The box with corners `[x0, y0, x1, y1]` clipped to the image, as `[x, y, w, h]`; `None`
+/// when it is empty after clipping or NaN (what every head's decoding keeps of a box).
+pub(super) fn clip_corners(corners: [f32; 4], image_w: f32, image_h: f32) -> Option<[f32; 4]> {
     if corners.iter().any(|c| c.is_nan()) {
         return None;
     }

@@ -18,18 +18,31 @@ pub struct ConvGnRelu {
     norm: GroupNorm,
 }
 
-fn conv3(c_in: usize, c_out: usize, device: &Device) -> Conv2d {
+/// A 3x3 convolution with padding 1.
+pub(super) fn conv3(c_in: usize, c_out: usize, device: &Device) -> Conv2d {
     Conv2dConfig::new([c_in, c_out], [3, 3]).with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1)).init(device)
 }
 
 impl ConvGnRelu {
-    fn new(channels: usize, groups: usize, device: &Device) -> Self {
+    /// A layer of `channels` in and out, GroupNorm of `groups`.
+    pub(super) fn new(channels: usize, groups: usize, device: &Device) -> Self {
         Self { conv: conv3(channels, channels, device), norm: GroupNormConfig::new(groups, channels).init(device) }
     }
 
-    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+    /// # Shapes
+    /// `[b, c, h, w]` -> `[b, c, h, w]`
+    pub(super) fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         relu(self.norm.forward(self.conv.forward(x)))
     }
+}
+
+/// `conv` with every bias at `-ln((1 - p) / p)`: a sigmoid output that starts at probability
+/// `p` (FCOS's and RetinaNet's 0.01, so that the many background locations do not swamp the
+/// first steps).
+pub(super) fn with_prior(mut conv: Conv2d, p: f32) -> Conv2d {
+    let prior = -((1.0 - p) / p).ln();
+    conv.bias = conv.bias.map(|b| Param::from_tensor(b.val().zeros_like() + prior));
+    conv
 }
 
 /// The shared head.
@@ -56,9 +69,7 @@ pub struct HeadOutput {
 impl FcosHead {
     /// A head for `channels`-wide levels with `convs` tower layers and `n_classes` classes.
     pub fn new(channels: usize, convs: usize, groups: usize, n_classes: usize, device: &Device) -> Self {
-        let mut cls_logits = conv3(channels, n_classes, device);
-        let prior = -((1.0f32 - 0.01) / 0.01).ln();
-        cls_logits.bias = cls_logits.bias.map(|b| Param::from_tensor(b.val().zeros_like() + prior));
+        let cls_logits = with_prior(conv3(channels, n_classes, device), 0.01);
         Self {
             cls_tower: (0..convs).map(|_| ConvGnRelu::new(channels, groups, device)).collect(),
             box_tower: (0..convs).map(|_| ConvGnRelu::new(channels, groups, device)).collect(),

@@ -26,11 +26,16 @@ pub struct FcosLoss {
 
 /// Sigmoid focal loss summed over all elements: `alpha_t (1 - p_t)^gamma BCE(x, t)`.
 pub fn focal_loss_sum(logits: Tensor<3>, targets: Tensor<3>, alpha: f32, gamma: f32) -> Tensor<1> {
+    focal_loss(logits, targets, alpha, gamma).sum()
+}
+
+/// Sigmoid focal loss per element, `[b, n, k]` -> `[b, n, k]`.
+pub fn focal_loss(logits: Tensor<3>, targets: Tensor<3>, alpha: f32, gamma: f32) -> Tensor<3> {
     let p = sigmoid(logits.clone());
     let bce = softplus(logits.clone(), 1.0) - logits * targets.clone(); // log(1 + e^x) - x t
     let p_t = p.clone() * targets.clone() + (p.neg() + 1.0) * (targets.clone().neg() + 1.0);
     let alpha_t = targets.clone() * alpha + (targets.neg() + 1.0) * (1.0 - alpha);
-    (alpha_t * bce * (p_t.neg() + 1.0).powf_scalar(gamma)).sum()
+    alpha_t * bce * (p_t.neg() + 1.0).powf_scalar(gamma)
 }
 
 /// GIoU loss summed over boxes given as (left, top, right, bottom) distances from the same

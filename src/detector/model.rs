@@ -1,12 +1,20 @@
-//! The whole FCOS-style detector: backbone, FPN (P3 to P7) and shared head. `forward` returns
-//! the head's outputs and the FPN feature maps (all levels, so the cache can keep the
-//! shallowest or several).
+//! The whole detector: backbone, FPN (P3 to P7) and the head `detector.head` names (FCOS,
+//! ATSS, RetinaNet or CenterNet; [`super::heads`]). `forward` returns the head's outputs and
+//! the FPN feature maps (all levels, so the cache can keep the shallowest or several), which
+//! are the same whatever the head.
+//!
+//! FCOS and ATSS share the field `head` (the FCOS head's layout, so the weights of a detector
+//! trained before the other heads existed load unchanged); RetinaNet and CenterNet have a
+//! field each. The fields of the other heads are `None` and hold no weights.
 
 use super::backbone::Backbone;
+use super::centernet::CenterNetHead;
 use super::fpn::Fpn;
-use super::head::{FcosHead, HeadOutput};
+use super::head::FcosHead;
+use super::heads::HeadOutputs;
 use super::levels::{N_LEVELS, P3_STRIDE};
-use crate::config::DetectorConfig;
+use super::retinanet::RetinaHead;
+use crate::config::{DetectorConfig, DetectorHead};
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 
@@ -17,17 +25,22 @@ pub const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
 
 /// The detector.
 #[derive(Module, Debug)]
-pub struct Fcos {
+pub struct Detector {
     backbone: Backbone,
     fpn: Fpn,
-    head: FcosHead,
+    /// FCOS's and ATSS's head.
+    head: Option<FcosHead>,
+    /// RetinaNet's head.
+    retina: Option<RetinaHead>,
+    /// CenterNet's head.
+    centernet: Option<CenterNetHead>,
 }
 
 /// What one forward pass gives.
 #[derive(Debug, Clone)]
-pub struct FcosOutput {
-    /// Class logits, box distances and centerness for every location.
-    pub head: HeadOutput,
+pub struct DetectorOutput {
+    /// The head's outputs.
+    pub head: HeadOutputs,
     /// P3 to P7, `[b, fpn_channels, h_l, w_l]`.
     pub features: Vec<Tensor<4>>,
 }
@@ -37,23 +50,43 @@ pub fn strides() -> [usize; N_LEVELS] {
     std::array::from_fn(|l| P3_STRIDE << l)
 }
 
-impl Fcos {
-    /// A freshly initialised detector for `n_classes` classes.
+impl Detector {
+    /// A freshly initialised detector with `cfg.head` for `n_classes` classes.
     pub fn new(cfg: &DetectorConfig, n_classes: usize, device: &Device) -> Self {
         let c = cfg.backbone_channels;
+        let (ch, convs, groups) = (cfg.fpn_channels, cfg.head_convs, cfg.group_norm_groups);
+        let (mut head, mut retina, mut centernet) = (None, None, None);
+        match cfg.head {
+            DetectorHead::Fcos | DetectorHead::Atss => head = Some(FcosHead::new(ch, convs, groups, n_classes, device)),
+            DetectorHead::Retinanet => {
+                let anchors = super::anchors::AnchorSpec::retinanet().per_location();
+                retina = Some(RetinaHead::new(ch, convs, groups, n_classes, anchors, device));
+            }
+            DetectorHead::Centernet => centernet = Some(CenterNetHead::new(ch, groups, n_classes, device)),
+        }
         Self {
             backbone: Backbone::new(c, device),
-            fpn: Fpn::new([c[2], c[3], c[4]], cfg.fpn_channels, device),
-            head: FcosHead::new(cfg.fpn_channels, cfg.head_convs, cfg.group_norm_groups, n_classes, device),
+            fpn: Fpn::new([c[2], c[3], c[4]], ch, device),
+            head,
+            retina,
+            centernet,
         }
     }
 
     /// # Shapes
-    /// images `[b, 3, h, w]` (normalised) -> head outputs over all locations, and P3..P7.
-    pub fn forward(&self, images: Tensor<4>) -> FcosOutput {
+    /// images `[b, 3, h, w]` (normalised) -> the head's outputs, and P3..P7.
+    pub fn forward(&self, images: Tensor<4>) -> DetectorOutput {
         let features = self.fpn.forward(self.backbone.forward(images));
-        let head = self.head.forward(&features, &strides());
-        FcosOutput { head, features }
+        let head = if let Some(h) = &self.head {
+            HeadOutputs::Dense(h.forward(&features, &strides()))
+        } else if let Some(h) = &self.retina {
+            HeadOutputs::Anchors(h.forward(&features))
+        } else if let Some(h) = &self.centernet {
+            HeadOutputs::Points(h.forward(features[0].clone()))
+        } else {
+            unreachable!("Detector::new always sets one head")
+        };
+        DetectorOutput { head, features }
     }
 }
 

@@ -99,7 +99,7 @@ fn in_center_region(x: f32, y: f32, b: [f32; 4], radius_px: f32) -> bool {
 
 /// FCOS Eq. 3: sqrt(min(l,r)/max(l,r) * min(t,b)/max(t,b)), for a location inside the box (all
 /// distances positive).
-fn centerness(ltrb: [f32; 4]) -> f32 {
+pub(super) fn centerness(ltrb: [f32; 4]) -> f32 {
     let [l, t, r, b] = ltrb;
     (l.min(r) / l.max(r) * (t.min(b) / t.max(b))).sqrt()
 }

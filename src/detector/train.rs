@@ -8,10 +8,8 @@
 //! `ema_decay` is on; checkpoint and log after every epoch.
 
 use super::ema::WeightEma;
-use super::levels::{LevelSpec, level_specs, with_range_scale};
-use super::loss::fcos_loss;
-use super::model::{Fcos, images_to_tensor};
-use super::targets::assign_targets;
+use super::heads::HeadPlan;
+use super::model::{Detector, images_to_tensor};
 use super::{decode_config, detect};
 use crate::config::ExperimentConfig;
 use crate::dataset::{Dataset, ImageEntry};
@@ -237,7 +235,7 @@ pub fn train_detector(
     resume: Option<&ResumeRules>,
     max_steps: Option<usize>,
     quiet: bool,
-) -> Result<(Fcos, TrainReport)> {
+) -> Result<(Detector, TrainReport)> {
     let d = &cfg.detector;
     let resume = match resume {
         // Checked before anything is written: a refused resume leaves the folder as it was.
@@ -251,9 +249,9 @@ pub fn train_detector(
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
     let device = crate::backend::training_device(d.backend, cfg.seed);
     let n_classes = ds.categories.len();
-    let levels = with_range_scale(level_specs(ds.width as usize, ds.height as usize), d.regression_range_scale as f32);
+    let plan = HeadPlan::new(d, ds.width as usize, ds.height as usize, n_classes);
 
-    let mut model = Fcos::new(d, n_classes, &device);
+    let mut model = Detector::new(d, n_classes, &device);
     let mut adam = AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(d.weight_decay as f32)));
     if d.grad_clip_norm > 0.0 {
         adam = adam.with_grad_clipping(Some(GradientClippingConfig::Norm(d.grad_clip_norm as f32)));
@@ -261,7 +259,9 @@ pub fn train_detector(
     let mut optim = adam.init();
     let mut ema = (d.ema_decay > 0.0).then(|| WeightEma::new(d.ema_decay));
     let mut state = TrainState { epochs_done: 0, steps: 0, last_epoch_loss: f64::NAN, ema_updates: 0 };
-    let log_header = ["epoch", "step", "loss", "cls", "bbox", "centerness", "seconds"];
+    // The loss parts are the head's (FCOS's: cls, bbox, centerness).
+    let log_header: Vec<&str> =
+        ["epoch", "step", "loss"].into_iter().chain(plan.loss_names().iter().copied()).chain(["seconds"]).collect();
     let mut log = if resume {
         state = crate::fsutil::read_json_file(&files.state())?;
         if let Some(ema) = &mut ema {
@@ -322,26 +322,13 @@ pub fn train_detector(
                     a
                 })
                 .collect();
-            let targets: Vec<_> = augmented
-                .iter()
-                .map(|a| assign_targets(&levels, &a.boxes, &a.classes, d.center_sampling_radius as f32))
-                .collect();
+            let targets: Vec<_> = augmented.iter().map(|a| plan.targets(&a.boxes, &a.classes)).collect();
             let images: Vec<&image::RgbImage> = augmented.iter().map(|a| &a.image).collect();
             let out = model.forward(images_to_tensor(&images, &device));
-            let loss = fcos_loss(
-                &out.head,
-                &targets,
-                d.focal_alpha as f32,
-                d.focal_gamma as f32,
-                d.box_loss_weighting,
-                &device,
-            );
-            let parts: [f32; 4] = [
-                loss.total.clone().into_scalar(),
-                loss.cls.clone().into_scalar(),
-                loss.bbox.clone().into_scalar(),
-                loss.centerness.clone().into_scalar(),
-            ];
+            let loss = plan.loss(&out.head, &targets, &device);
+            // The total first, then the head's parts.
+            let parts: Vec<f32> =
+                std::iter::once(&loss.total).chain(&loss.parts).map(|t| t.clone().into_scalar()).collect();
             check_finite(parts[0], |loss| {
                 format!(
                     "the loss became {loss} at epoch {epoch}, step {}; the last good checkpoint (after {} epochs) is kept in {}",
@@ -367,15 +354,12 @@ pub fn train_detector(
             count += 1;
             let step = state.steps + count;
             let seconds = Cell::fixed(start.elapsed().as_secs_f64(), 1);
-            log.row(&[
-                epoch.into(),
-                step.into(),
-                parts[0].into(),
-                parts[1].into(),
-                parts[2].into(),
-                parts[3].into(),
-                seconds,
-            ])?;
+            let row: Vec<Cell> = [epoch.into(), step.into()]
+                .into_iter()
+                .chain(parts.iter().map(|&p| p.into()))
+                .chain([seconds])
+                .collect();
+            log.row(&row)?;
             pb.set_message(format!("loss {:.3}", sum / count as f64));
             pb.inc(1);
             trained += batch.len();
@@ -419,6 +403,8 @@ pub fn train_detector(
 /// Test-split figures of a trained detector (`metrics.json`).
 #[derive(Debug, Clone, Serialize)]
 pub struct DetectorMetrics {
+    /// The head (`fcos`, `retinanet`, `atss`, `centernet`).
+    pub head: crate::config::DetectorHead,
     /// mAP@0.5 of the test split's images.
     pub map50: f64,
     /// AP@0.5 per class name (`null` without ground truth).
@@ -443,12 +429,17 @@ pub struct DetectorMetrics {
 pub const PR_POINTS: usize = 200;
 
 /// Evaluates `model` on the test scenarios of `ds`.
-pub fn evaluate_detector(cfg: &ExperimentConfig, ds: &Dataset, model: &Fcos, quiet: bool) -> Result<DetectorMetrics> {
+pub fn evaluate_detector(
+    cfg: &ExperimentConfig,
+    ds: &Dataset,
+    model: &Detector,
+    quiet: bool,
+) -> Result<DetectorMetrics> {
     let d = &cfg.detector;
     let device = crate::backend::device(d.backend, cfg.seed);
     let model = model.valid();
     let n_classes = ds.categories.len();
-    let levels: Vec<LevelSpec> = level_specs(ds.width as usize, ds.height as usize);
+    let plan = HeadPlan::new(d, ds.width as usize, ds.height as usize, n_classes);
     let dc = decode_config(d);
     let samples = load_samples(ds, &ds.split.test)?;
     let gts: Vec<Vec<GtBox>> = ds
@@ -462,7 +453,7 @@ pub fn evaluate_detector(cfg: &ExperimentConfig, ds: &Dataset, model: &Fcos, qui
     let mut dets: Vec<Vec<Detection>> = Vec::with_capacity(samples.len());
     for chunk in samples.chunks(8) {
         let images: Vec<&image::RgbImage> = chunk.iter().map(|s| &s.2.image).collect();
-        dets.extend(detect(&model, &images, &levels, n_classes, &dc, &device).boxes);
+        dets.extend(detect(&model, &images, &plan, &dc, &device).boxes);
         pb.inc(chunk.len() as u64);
     }
     pb.finish_and_clear();
@@ -488,6 +479,7 @@ pub fn evaluate_detector(cfg: &ExperimentConfig, ds: &Dataset, model: &Fcos, qui
         }
     }
     Ok(DetectorMetrics {
+        head: d.head,
         map50: all.map,
         ap50_per_class: ds.categories.iter().map(|c| c.name.clone()).zip(all.per_class).collect(),
         pr50_per_class: ds
@@ -513,8 +505,7 @@ pub fn evaluate_detector(cfg: &ExperimentConfig, ds: &Dataset, model: &Fcos, qui
 mod tests {
     use super::*;
     use crate::backend::{BackendKind, device, training_device};
-    use crate::config::DetectorConfig;
-    use crate::detector::loss::BoxLossWeighting;
+    use crate::config::{DetectorConfig, DetectorHead};
 
     fn tiny() -> DetectorConfig {
         DetectorConfig {
@@ -538,66 +529,101 @@ mod tests {
     }
 
     #[test]
-    fn a_few_adam_steps_on_one_batch_lower_the_loss() {
+    fn a_few_adam_steps_on_one_batch_lower_the_loss_of_every_head() {
         let _rng = crate::backend::rng_lock();
-        let dev = training_device(BackendKind::Flex, 3);
-        let cfg = tiny();
-        let mut model = Fcos::new(&cfg, 2, &dev);
-        let mut optim = AdamConfig::new().init();
-        let s = sample();
-        let levels = level_specs(64, 64);
-        let targets = vec![assign_targets(&levels, &s.boxes, &s.classes, 1.5)];
-        assert!(targets[0].n_positive > 0);
-        let mut losses = Vec::new();
-        for _ in 0..12 {
-            let out = model.forward(images_to_tensor(&[&s.image], &dev));
-            let loss = fcos_loss(&out.head, &targets, 0.25, 2.0, BoxLossWeighting::Uniform, &dev);
-            losses.push(loss.total.clone().into_scalar::<f32>());
-            let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-            model = optim.step(5e-3, model, grads);
+        for head in DetectorHead::ALL {
+            let dev = training_device(BackendKind::Flex, 3);
+            let cfg = DetectorConfig { head, ..tiny() };
+            let mut model = Detector::new(&cfg, 2, &dev);
+            let mut optim = AdamConfig::new().init();
+            let s = sample();
+            let plan = HeadPlan::new(&cfg, 64, 64, 2);
+            let targets = vec![plan.targets(&s.boxes, &s.classes)];
+            let mut losses = Vec::new();
+            for _ in 0..12 {
+                let out = model.forward(images_to_tensor(&[&s.image], &dev));
+                let loss = plan.loss(&out.head, &targets, &dev);
+                assert_eq!(loss.parts.len(), plan.loss_names().len());
+                losses.push(loss.total.clone().into_scalar::<f32>());
+                let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+                model = optim.step(5e-3, model, grads);
+            }
+            assert!(losses.iter().all(|l| l.is_finite()), "{head:?}: {losses:?}");
+            assert!(losses[11] < 0.85 * losses[0], "{head:?}: {losses:?}");
         }
-        assert!(losses.iter().all(|l| l.is_finite()));
-        assert!(losses[11] < 0.85 * losses[0], "{losses:?}");
+    }
+
+    #[test]
+    fn every_head_has_positives_for_the_sample_box() {
+        use crate::detector::heads::HeadTargets;
+        for head in DetectorHead::ALL {
+            let plan = HeadPlan::new(&DetectorConfig { head, ..tiny() }, 64, 64, 2);
+            let s = sample();
+            let n = match plan.targets(&s.boxes, &s.classes) {
+                HeadTargets::Dense(t) => t.n_positive,
+                HeadTargets::Anchors(t) => t.n_positive,
+                HeadTargets::Points(t) => t.objects.len(),
+            };
+            assert!(n > 0, "{head:?}");
+        }
     }
 
     #[test]
     fn a_checkpoint_saves_and_loads_to_the_same_outputs() {
         let _rng = crate::backend::rng_lock();
-        let dev = device(BackendKind::Flex, 5);
-        let cfg = tiny();
-        let model = Fcos::new(&cfg, 3, &dev);
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("m.bpk");
-        model.clone().save_file(&path).unwrap();
-        let loaded = Fcos::new(&cfg, 3, &device(BackendKind::Flex, 99)).try_load_file(&path).unwrap();
-        let s = sample();
-        let a =
-            model.forward(images_to_tensor(&[&s.image], &dev)).head.cls_logits.into_data().try_to_vec::<f32>().unwrap();
-        let b = loaded
-            .forward(images_to_tensor(&[&s.image], &dev))
-            .head
-            .cls_logits
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap();
-        assert_eq!(a, b);
+        for head in DetectorHead::ALL {
+            let dev = device(BackendKind::Flex, 5);
+            let cfg = DetectorConfig { head, ..tiny() };
+            let model = Detector::new(&cfg, 3, &dev);
+            let dir = tempfile::tempdir().unwrap();
+            let path = dir.path().join("m.bpk");
+            model.clone().save_file(&path).unwrap();
+            let loaded = Detector::new(&cfg, 3, &device(BackendKind::Flex, 99)).try_load_file(&path).unwrap();
+            let s = sample();
+            let plan = HeadPlan::new(&cfg, 64, 64, 3);
+            let dc = crate::detector::decode::DecodeConfig { score_threshold: 0.0, ..Default::default() };
+            let a = detect(&model, &[&s.image], &plan, &dc, &dev);
+            let b = detect(&loaded, &[&s.image], &plan, &dc, &dev);
+            assert!(!a.boxes[0].is_empty(), "{head:?}");
+            assert_eq!(a.boxes, b.boxes, "{head:?}");
+            // Another head's weights do not load.
+            let other = if head == DetectorHead::Retinanet { DetectorHead::Centernet } else { DetectorHead::Retinanet };
+            let cfg = DetectorConfig { head: other, ..tiny() };
+            assert!(Detector::new(&cfg, 3, &dev).try_load_file(&path).is_err(), "{head:?} loaded as {other:?}");
+        }
     }
 
     #[test]
     fn forward_gives_every_location_and_five_feature_levels() {
+        use crate::detector::heads::HeadOutputs;
         let _rng = crate::backend::rng_lock();
         let dev = device(BackendKind::Flex, 0);
-        let model = Fcos::new(&tiny(), 4, &dev);
         let s = sample();
-        let out = model.forward(images_to_tensor(&[&s.image, &s.image], &dev));
-        let n = crate::detector::levels::n_locations(&level_specs(64, 64));
-        assert_eq!(out.head.cls_logits.dims(), [2, n, 4]);
-        assert_eq!(out.head.ltrb.dims(), [2, n, 4]);
-        assert_eq!(out.head.centerness.dims(), [2, n]);
-        let sizes: Vec<[usize; 4]> = out.features.iter().map(|f| f.dims()).collect();
-        assert_eq!(sizes, [[2, 16, 8, 8], [2, 16, 4, 4], [2, 16, 2, 2], [2, 16, 1, 1], [2, 16, 1, 1]]);
-        // Distances are never negative (softplus x stride).
-        assert!(out.head.ltrb.into_data().try_to_vec::<f32>().unwrap().iter().all(|&v| v >= 0.0));
+        for head in DetectorHead::ALL {
+            let model = Detector::new(&DetectorConfig { head, ..tiny() }, 4, &dev);
+            let out = model.forward(images_to_tensor(&[&s.image, &s.image], &dev));
+            let n = crate::detector::levels::n_locations(&crate::detector::levels::level_specs(64, 64));
+            match out.head {
+                HeadOutputs::Dense(h) => {
+                    assert_eq!(h.cls_logits.dims(), [2, n, 4]);
+                    assert_eq!(h.ltrb.dims(), [2, n, 4]);
+                    assert_eq!(h.centerness.dims(), [2, n]);
+                    // Distances are never negative (softplus x stride).
+                    assert!(h.ltrb.into_data().try_to_vec::<f32>().unwrap().iter().all(|&v| v >= 0.0));
+                }
+                HeadOutputs::Anchors(h) => {
+                    assert_eq!(h.cls_logits.dims(), [2, 9 * n, 4]);
+                    assert_eq!(h.deltas.dims(), [2, 9 * n, 4]);
+                }
+                HeadOutputs::Points(h) => {
+                    assert_eq!(h.heatmap.dims(), [2, 4, 16, 16]);
+                    assert_eq!(h.size.dims(), [2, 2, 16, 16]);
+                    assert_eq!(h.offset.dims(), [2, 2, 16, 16]);
+                }
+            }
+            let sizes: Vec<[usize; 4]> = out.features.iter().map(|f| f.dims()).collect();
+            assert_eq!(sizes, [[2, 16, 8, 8], [2, 16, 4, 4], [2, 16, 2, 2], [2, 16, 1, 1], [2, 16, 1, 1]], "{head:?}");
+        }
     }
 
     #[test]

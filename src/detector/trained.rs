@@ -1,7 +1,8 @@
 //! A trained detector as later stages use it: its weights, the config it was trained with,
 //! its class names and a checksum of its weights (what a cache records it was built by).
 
-use super::model::Fcos;
+use super::heads::HeadPlan;
+use super::model::Detector;
 use crate::artifacts::DetectorFiles;
 use crate::config::ExperimentConfig;
 use anyhow::{Context, Result};
@@ -11,7 +12,7 @@ use std::path::Path;
 /// A trained detector, loaded for inference.
 pub struct TrainedDetector {
     /// The model, on [`TrainedDetector::device`].
-    pub model: Fcos,
+    pub model: Detector,
     /// The resolved config the weights were trained with (architecture, decoding, image size).
     pub config: ExperimentConfig,
     /// Class names, in class-index order.
@@ -36,10 +37,16 @@ impl TrainedDetector {
         .with_context(|| format!("parsing {}: expected a list of class names", classes_file.display()))?;
         let device = crate::backend::device(config.detector.backend, config.seed);
         let model =
-            crate::training::load_module(Fcos::new(&config.detector, classes.len(), &device), &files.weights())?;
+            crate::training::load_module(Detector::new(&config.detector, classes.len(), &device), &files.weights())?;
         // The weights as training finished them (a changed or swapped file is refused).
         let checksum = crate::provenance::check(dir, &[], crate::artifacts::MAKE_DETECTOR)?.weights;
         Ok(Self { model, config, classes, device, checksum })
+    }
+
+    /// How its head's outputs are decoded, for the images it was trained on.
+    pub fn plan(&self) -> HeadPlan {
+        let (w, h) = self.image_size();
+        HeadPlan::new(&self.config.detector, w as usize, h as usize, self.classes.len())
     }
 
     /// The image size the detector was trained on, (width, height).

@@ -5,7 +5,6 @@
 
 use crate::cache::boxes_vector;
 use crate::dataset::Dataset;
-use crate::detector::levels::level_specs;
 use crate::detector::trained::TrainedDetector;
 use crate::detector::{decode_config, detect};
 use crate::grid::{Action, CameraState, ViewGrid};
@@ -53,9 +52,8 @@ pub fn deployed_speed(
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().context("building a thread pool")?;
     let grid = &ds.grid;
     let levels = agent.levels();
-    let specs = level_specs(ds.width as usize, ds.height as usize);
+    let plan = det.plan();
     let dc = decode_config(&det.config.detector);
-    let n_classes = det.classes.len();
     let device = &det.device;
     // Decode every image an episode may see (its scenario's) before timing.
     let mut images: std::collections::HashMap<usize, Vec<image::RgbImage>> = std::collections::HashMap::new();
@@ -82,7 +80,7 @@ pub fn deployed_speed(
             for _ in 0..max_steps {
                 let t0 = Instant::now();
                 let img = &images[&k][grid.index_of(s).expect("on the grid")];
-                let found = detect(&det.model, &[img], &specs, n_classes, &dc, device);
+                let found = detect(&det.model, &[img], &plan, &dc, device);
                 let maps: Vec<Vec<f32>> = found.features[..levels]
                     .iter()
                     .map(|t| t.clone().into_data().try_to_vec::<f32>().expect("float features"))

@@ -52,8 +52,8 @@ fn paper_label(name: &str) -> String {
     }
 }
 
-/// The policies table (Table II) beside the paper's FCOS row on `dataset`.
-pub fn policies_table(results: &EvalResults, dataset: paper::PaperDataset) -> String {
+/// The policies table (Table II) beside the paper's row `dataset` (its dataset and detector).
+pub fn policies_table(results: &EvalResults, dataset: paper::PaperRow) -> String {
     let original = results.policies.get("original").map(|p| p.map);
     let paper_original = dataset.original();
     let header: Vec<String> = [
@@ -93,7 +93,7 @@ pub fn policies_table(results: &EvalResults, dataset: paper::PaperDataset) -> St
             paper_map.map_or("–".into(), |m| signed(m - paper_original)),
         ]);
     }
-    for (&(column, name), m) in paper::TABLE_II_COLUMNS.iter().zip(dataset.table_ii_fcos()) {
+    for (&(column, name), m) in paper::TABLE_II_COLUMNS.iter().zip(dataset.values()) {
         if !results.policies.contains_key(name) {
             let mut row = vec![format!("{name} ({column}): not evaluated here")];
             row.extend(["–"; 6].map(String::from));
@@ -106,9 +106,9 @@ pub fn policies_table(results: &EvalResults, dataset: paper::PaperDataset) -> St
 }
 
 /// Table II over seeds: per policy the mean test mAP@0.5 over the study's seeds, its 95%
-/// bootstrap interval, the mean gap closed, and the paper's FCOS figure on `dataset` beside it;
+/// bootstrap interval, the mean gap closed, and the paper's figure of row `dataset` beside it;
 /// then one line per compared pair saying whether the seeds resolve its order.
-pub fn seed_policies_table(s: &SeedSummary, dataset: paper::PaperDataset) -> String {
+pub fn seed_policies_table(s: &SeedSummary, dataset: paper::PaperRow) -> String {
     let paper_original = dataset.original();
     let header: Vec<String> = ["policy", "mean mAP@0.5", "95% CI", "gap closed", "paper mAP@0.5", "paper vs original"]
         .map(String::from)
@@ -146,8 +146,8 @@ pub fn seed_policies_table(s: &SeedSummary, dataset: paper::PaperDataset) -> Str
 }
 
 /// The speed section (Table III): the deployed loop of every timed policy per thread count,
-/// and the paper's FCOS row.
-pub fn speed_section(results: &EvalResults) -> String {
+/// and the paper's row of `head`.
+pub fn speed_section(results: &EvalResults, head: crate::config::DetectorHead) -> String {
     let mut out = String::new();
     let timed: Vec<_> = results.speed.iter().filter(|s| !s.runs.is_empty()).collect();
     if timed.is_empty() {
@@ -174,8 +174,8 @@ pub fn speed_section(results: &EvalResults) -> String {
                 ]);
             }
         }
-        for (name, fps) in paper::TABLE_III_FCOS {
-            let mut row = vec![format!("paper: {name} (FCOS)")];
+        for (name, fps) in paper::table_iii(head) {
+            let mut row = vec![format!("paper: {name} ({})", head.display_name())];
             row.extend(["–"; 3].map(String::from));
             row.push(format!("{fps:.1}"));
             row.extend(["–"; 2].map(String::from));
@@ -186,14 +186,15 @@ pub fn speed_section(results: &EvalResults) -> String {
         let one_thread =
             |name: &str| timed.iter().find(|s| s.policy == name).and_then(|s| s.runs.iter().find(|r| r.threads == 1));
         if let (Some(d), Some(c)) = (one_thread("dqn"), one_thread("dccl")) {
-            let [(_, paper_dccl), (_, paper_ours)] = paper::TABLE_III_FCOS;
+            let [(_, paper_dccl), (_, paper_ours)] = paper::table_iii(head);
             let _ = writeln!(
                 out,
                 "\nOn one thread `dqn` makes {:.2}x the steps per second of `dccl` ({:.1} against {:.1}); the \
-                 paper's FCOS row gives {:.2}x ({paper_ours:.1} against {paper_dccl:.1}).",
+                 paper's {} row gives {:.2}x ({paper_ours:.1} against {paper_dccl:.1}).",
                 d.steps_per_s / c.steps_per_s,
                 d.steps_per_s,
                 c.steps_per_s,
+                head.display_name(),
                 paper_ours / paper_dccl
             );
         }

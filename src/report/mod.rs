@@ -67,6 +67,8 @@ pub const SCENES_FIGURE: &str = "scenes.png";
 
 /// The optional inputs of our own sections (the paper has neither).
 struct Extra<'a> {
+    /// The run's detector head (`detector/config.json`; FCOS without one).
+    head: crate::config::DetectorHead,
     /// `seeds/summary.json`.
     seeds: Option<&'a SeedSummary>,
     /// `scenes/summary.json`.
@@ -110,6 +112,16 @@ pub fn matrix_scenarios(matrix: &MapMatrix) -> Vec<String> {
     matrix.scenarios.keys().take(MATRIX_SCENARIOS).cloned().collect()
 }
 
+/// The head of the run's detector, from `detector/config.json` (the config it was trained
+/// with); FCOS when the run has no detector folder (a report of copied eval results).
+fn detector_head(layout: &RunDir) -> Result<crate::config::DetectorHead> {
+    let path = layout.detector().config();
+    if !path.exists() {
+        return Ok(crate::config::DetectorHead::Fcos);
+    }
+    Ok(crate::config::ExperimentConfig::load(&path)?.detector.head)
+}
+
 /// Writes the report of `run` into `out` (normally `run/report`). Errors name the missing or
 /// invalid input file and the command that makes it (`results.json`: `aod eval`;
 /// `map_matrix.json`: `aod cache`).
@@ -147,6 +159,7 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
     let curves = training::load_curves(&layout)?;
     let scalar_panels = scalars::load_panels(&layout)?;
     let detector_bars = detector::load_bars(&layout)?;
+    let head = detector_head(&layout)?;
 
     // What is at `out` is checked (`force` replaces what is not a report aod made).
     let _lock = crate::outputs::begin_output_dir(out, crate::outputs::Kind::Report, "aod report", &layout, force)?;
@@ -375,6 +388,7 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
     remove_stale_figures(&fig_dir, &figures)?;
 
     let extra = Extra {
+        head,
         seeds: seeds.as_ref(),
         scenes: scenes.as_ref(),
         curves: &curves,
@@ -442,13 +456,15 @@ fn render(
     let run_name = run.file_name().map_or_else(|| run.display().to_string(), |n| n.to_string_lossy().to_string());
     let g = &matrix.grid;
     let paper_dataset = paper::PaperDataset::of_grid(g);
+    let paper_row = paper::PaperRow { dataset: paper_dataset, head: extra.head };
     let names: Vec<&str> = results.ordered().into_iter().map(|(n, _)| n).collect();
     let _ = writeln!(md, "# Active object detection: report of run `{run_name}`\n");
     let _ = writeln!(
         md,
         "Made by `aod report` from `eval/results.json`: {} policies ({}), {} episodes each on the `{}` split \
-         of `{}`, at most {} steps an episode; the view space has {}. The paper's numbers beside ours are \
-         those of its FCOS detector on {} (the dataset whose view space this one has).\n",
+         of `{}`, at most {} steps an episode; the view space has {}; the detector's head is {}. The paper's \
+         numbers beside ours are those of its {} detector on {} (the dataset whose view space this one \
+         has).\n",
         names.len(),
         names.join(", "),
         results.episodes,
@@ -456,6 +472,8 @@ fn render(
         results.dataset.display(),
         results.max_steps,
         g.describe(),
+        extra.head.display_name(),
+        extra.head.display_name(),
         paper_dataset.name()
     );
     let mut fig_no = 0;
@@ -476,14 +494,14 @@ fn render(
             s.seeds.len(),
             seed_study::SUMMARY_FILE
         );
-        md.push_str(&markdown::seed_policies_table(s, paper_dataset));
+        md.push_str(&markdown::seed_policies_table(s, paper_row));
         let _ = writeln!(
             md,
             "\n### This run (seed {})\n",
             results.made_by.as_ref().map_or("?".to_string(), |m| m.seed.to_string())
         );
     }
-    md.push_str(&markdown::policies_table(results, paper_dataset));
+    md.push_str(&markdown::policies_table(results, paper_row));
     md.push_str(
         "\nmAP@0.5 is that of the set of final images, one per start image; _vs original_ is the gain over \
          stopping at once; _gap closed_ is (policy − original) / (oracle − original); _better / same / worse_ \
@@ -599,7 +617,7 @@ fn render(
     }
 
     let _ = writeln!(md, "## Speed (Table III)\n");
-    md.push_str(&markdown::speed_section(results));
+    md.push_str(&markdown::speed_section(results, extra.head));
     md.push('\n');
 
     let _ = writeln!(md, "## The mAP matrix (Section III-D)\n");

@@ -1,7 +1,9 @@
-//! The paper's own numbers that the report sets ours beside, copied from its tables (FCOS
-//! detector; CARLA-AOD unless said otherwise). Table V's one-layer CARLA-AOD entry (0.830)
+//! The paper's own numbers that the report sets ours beside, copied from its tables (Table II
+//! and III for the four heads we have, FCOS, ATSS, CenterNet and RetinaNet; the others FCOS;
+//! CARLA-AOD unless said otherwise). Table V's one-layer CARLA-AOD entry (0.830)
 //! disagrees with Tables II and VI (0.873 for the same final model); both are quoted as printed.
 
+use crate::config::DetectorHead;
 use crate::grid::ViewGrid;
 
 /// Table II's four columns per dataset: the paper's column name and our policy's name.
@@ -74,8 +76,64 @@ pub fn table_ii(name: &str) -> Option<f64> {
     PaperDataset::CarlaAod.table_ii(name)
 }
 
-/// Table III, FCOS: steps per second of DCCL and of the paper's method.
-pub const TABLE_III_FCOS: [(&str, f64); 2] = [("DCCL", 12.7), ("Ours", 19.8)];
+/// Table II's row of `head` on `dataset`: mAP@0.5 of Original, DCCL, Behavior Clone and Ours.
+pub fn table_ii_row(dataset: PaperDataset, head: DetectorHead) -> [f64; 4] {
+    use PaperDataset::{CarlaAod, SmallAirport, VirtualPark};
+    match (head, dataset) {
+        (DetectorHead::Fcos, d) => d.table_ii_fcos(),
+        (DetectorHead::Atss, SmallAirport) => [0.699, 0.765, 0.798, 0.825],
+        (DetectorHead::Atss, VirtualPark) => [0.729, 0.871, 0.808, 0.833],
+        (DetectorHead::Atss, CarlaAod) => [0.809, 0.839, 0.847, 0.845],
+        (DetectorHead::Centernet, SmallAirport) => [0.719, 0.806, 0.783, 0.799],
+        (DetectorHead::Centernet, VirtualPark) => [0.768, 0.857, 0.868, 0.880],
+        (DetectorHead::Centernet, CarlaAod) => [0.752, 0.821, 0.783, 0.805],
+        (DetectorHead::Retinanet, SmallAirport) => [0.681, 0.833, 0.829, 0.841],
+        (DetectorHead::Retinanet, VirtualPark) => [0.622, 0.771, 0.770, 0.791],
+        (DetectorHead::Retinanet, CarlaAod) => [0.765, 0.795, 0.771, 0.844],
+    }
+}
+
+/// The row of Table II a run is set beside: its dataset's column and its detector's row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PaperRow {
+    /// The dataset (by the run's view space, [`PaperDataset::of_grid`]).
+    pub dataset: PaperDataset,
+    /// The run's `detector.head`.
+    pub head: DetectorHead,
+}
+
+impl PaperRow {
+    /// Original, DCCL, Behavior Clone and Ours.
+    pub fn values(self) -> [f64; 4] {
+        table_ii_row(self.dataset, self.head)
+    }
+
+    /// The paper's mAP@0.5 for our policy `name`, if it has one.
+    pub fn table_ii(self, name: &str) -> Option<f64> {
+        TABLE_II_COLUMNS.iter().position(|&(_, n)| n == name).map(|i| self.values()[i])
+    }
+
+    /// The paper's Original.
+    pub fn original(self) -> f64 {
+        self.values()[0]
+    }
+
+    /// `CARLA-AOD, FCOS`.
+    pub fn describe(self) -> String {
+        format!("{}, {}", self.dataset.name(), self.head.display_name())
+    }
+}
+
+/// Table III: steps per second of DCCL and of the paper's method with `head`'s detector.
+pub fn table_iii(head: DetectorHead) -> [(&'static str, f64); 2] {
+    let (dccl, ours) = match head {
+        DetectorHead::Fcos => (12.7, 19.8),
+        DetectorHead::Atss => (13.2, 18.3),
+        DetectorHead::Centernet => (12.7, 20.4),
+        DetectorHead::Retinanet => (10.8, 20.4),
+    };
+    [("DCCL", dccl), ("Ours", ours)]
+}
 
 /// Table IV (FCOS; its best entry, 0.873, is Table II's CARLA-AOD result): (discount factor γ,
 /// learning rate, mAP@0.5).
@@ -181,5 +239,22 @@ mod tests {
         assert_eq!(PaperDataset::of_grid(&ViewGrid::small_airport()), PaperDataset::SmallAirport);
         assert_eq!(PaperDataset::of_grid(&ViewGrid::virtual_park()), PaperDataset::VirtualPark);
         assert_eq!(PaperDataset::of_grid(&ViewGrid::carla_aod()), carla);
+    }
+
+    #[test]
+    fn table_ii_rows_of_the_heads_are_the_papers() {
+        let row = |dataset, head| PaperRow { dataset, head };
+        let r = row(PaperDataset::CarlaAod, DetectorHead::Retinanet);
+        assert_eq!(r.values(), [0.765, 0.795, 0.771, 0.844]);
+        assert_eq!(r.table_ii("dqn"), Some(0.844));
+        assert_eq!(r.original(), 0.765);
+        assert_eq!(r.describe(), "CARLA-AOD, RetinaNet");
+        assert_eq!(row(PaperDataset::VirtualPark, DetectorHead::Atss).table_ii("dccl"), Some(0.871));
+        assert_eq!(row(PaperDataset::SmallAirport, DetectorHead::Centernet).table_ii("bc"), Some(0.783));
+        for d in [PaperDataset::SmallAirport, PaperDataset::VirtualPark, PaperDataset::CarlaAod] {
+            assert_eq!(row(d, DetectorHead::Fcos).values(), d.table_ii_fcos());
+        }
+        assert_eq!(table_iii(DetectorHead::Retinanet), [("DCCL", 10.8), ("Ours", 20.4)]);
+        assert_eq!(table_iii(DetectorHead::Fcos), [("DCCL", 12.7), ("Ours", 19.8)]);
     }
 }

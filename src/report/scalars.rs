@@ -32,9 +32,27 @@ pub struct ScalarPanel {
 /// The stages' logs and what is drawn of them: (stage, log file, x column, [(title, columns)]).
 type Spec = (&'static str, PathBuf, &'static str, Vec<(&'static str, Vec<&'static str>)>);
 
+/// The detector's loss columns: the total, then its head's parts (FCOS's `cls`, `bbox`,
+/// `centerness`; RetinaNet's `cls`, `bbox`; CenterNet's `heatmap`, `size`, `offset`), named
+/// by the log's own header: every column but `epoch`, `step` and `seconds`.
+fn detector_losses(path: &Path) -> Vec<&'static str> {
+    const KNOWN: [&str; 7] = ["loss", "cls", "bbox", "centerness", "heatmap", "size", "offset"];
+    let header = std::fs::read_to_string(path).ok().and_then(|t| t.lines().next().map(str::to_string));
+    match header {
+        Some(h) => {
+            let names: Vec<&str> = h.split(',').map(str::trim).collect();
+            // The total always: a log without it is refused, naming the column.
+            std::iter::once("loss").chain(KNOWN[1..].iter().copied().filter(|k| names.contains(k))).collect()
+        }
+        // No log: nothing is read (the stage is skipped).
+        None => vec!["loss"],
+    }
+}
+
 fn specs(run: &RunDir) -> Vec<Spec> {
+    let detector_log = run.detector().log();
     vec![
-        ("detector", run.detector().log(), "step", vec![("losses", vec!["loss", "cls", "bbox", "centerness"])]),
+        ("detector", detector_log.clone(), "step", vec![("losses", detector_losses(&detector_log))]),
         (
             "bc",
             run.policy(TrainedPolicy::Bc).log(),
