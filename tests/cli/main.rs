@@ -6,6 +6,7 @@ mod config;
 mod degenerate;
 mod fuzz;
 mod generate;
+mod heads;
 mod import;
 mod kill;
 mod layering;
