@@ -151,6 +151,9 @@ pub struct RunArgs {
     /// Rerun this stage and every stage after it, even if up to date.
     #[arg(long, value_enum)]
     pub from: Option<crate::pipeline::RunStage>,
+    /// Stop after this stage (run or found up to date); the stages after it are left as they are.
+    #[arg(long, value_enum)]
+    pub until: Option<crate::pipeline::RunStage>,
     /// The run folder; defaults to `runs/<experiment>` (its last component becomes the experiment name).
     #[arg(long, short)]
     pub out: Option<PathBuf>,
@@ -387,6 +390,35 @@ pub enum StudyCommand {
     /// test mAP, perception gain over the strongest blind control and BC's expert accuracy per
     /// size (`runs/<exp>/scenes/summary.json`, `table.md`). Made for `configs/large.json`.
     Scenes(ScenesArgs),
+    /// The paper's Table II over datasets and detection heads: per cell (a dataset's config
+    /// with a `detector.head`) its whole run and its seed study, resumable cell by cell and
+    /// seed by seed; Table II (original, DCCL, BC, ours with 95% intervals beside the paper's)
+    /// and Table III (steps per second) as `runs/table2/table2.json` and `table2.md`.
+    Table2(Table2Args),
+}
+
+/// `aod study table2`
+#[derive(Debug, Args)]
+pub struct Table2Args {
+    /// One config per dataset, comma-separated (each cell is one of them with a head).
+    #[arg(long, value_delimiter = ',', default_values_t = ["configs/default.json".to_string()])]
+    pub configs: Vec<String>,
+    /// The heads, comma-separated: `fcos`, `retinanet`, `atss`, `centernet`.
+    #[arg(long, value_delimiter = ',', value_enum, default_values_t = crate::config::DetectorHead::ALL)]
+    pub heads: Vec<crate::config::DetectorHead>,
+    /// Seeds per cell: each config's `seed` and the next ones.
+    #[arg(long, default_value_t = 5)]
+    pub seeds: usize,
+    /// Cells made at once, each in a process of its own on one thread; default: the thread
+    /// count (1: one after another in this process, on every thread).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// The study's folder; defaults to `<runs_dir>/table2` of the first config.
+    #[arg(long, short)]
+    pub out: Option<PathBuf>,
+    /// Make the one cell whose config `--config` is (what the study runs in each child process).
+    #[arg(long, hide = true)]
+    pub cell: bool,
 }
 
 /// `aod study scenes`

@@ -120,7 +120,7 @@ pub enum RecordChoice {
 pub const FPN_LEVELS: usize = 5;
 
 /// The detection head on the shared backbone and FPN (Table II's detectors).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum DetectorHead {
     /// FCOS (Tian et al. 2019): a box per location, centre sampling in regression ranges,

@@ -88,6 +88,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Study(s) => match &s.command {
             StudyCommand::Seeds(args) => commands::study::seeds(global, args),
             StudyCommand::Scenes(args) => commands::study::scenes(global, args),
+            StudyCommand::Table2(args) => commands::study::table2(global, args),
         },
         Command::Config(c) => match &c.command {
             ConfigCommand::Show(args) => commands::config::show(global, args),

@@ -1,7 +1,8 @@
 //! `aod study seeds`: the verdict over seeds ([`crate::study::seeds`]); `aod study scenes`: the
 //! policies against the number of training scenes ([`crate::study::scenes`]).
 
-use crate::cli::{GlobalArgs, ScenesArgs, SeedsArgs};
+use crate::cli::{GlobalArgs, ScenesArgs, SeedsArgs, Table2Args};
+use crate::pipeline::table2::{Table2Options, make_cell, run_table2};
 use crate::study::scenes::{ScenesOptions, run_scenes_study};
 use crate::study::seeds::{SeedOptions, make_seed, run_seed_study, study_dir};
 use anyhow::Result;
@@ -58,6 +59,36 @@ pub fn scenes(global: &GlobalArgs, args: &ScenesArgs) -> Result<()> {
         o.kept,
         o.seconds,
         o.dir.join("table.md").display()
+    );
+    Ok(())
+}
+
+/// Runs `aod study table2`.
+pub fn table2(global: &GlobalArgs, args: &Table2Args) -> Result<()> {
+    if args.cell {
+        // One cell, as the study's child process makes it: its config file is the cell's.
+        let cfg = super::load_file(global)?;
+        make_cell(&cfg, args.seeds, global.quiet)?;
+        println!("cell {}: done", cfg.name);
+        return Ok(());
+    }
+    let opts = Table2Options {
+        configs: args.configs.iter().map(std::path::PathBuf::from).collect(),
+        heads: args.heads.clone(),
+        seeds: args.seeds,
+        jobs: args.jobs.unwrap_or_else(rayon::current_num_threads).max(1),
+        out: args.out.clone(),
+        overrides: global.set.clone(),
+        seed: global.seed,
+    };
+    let o = run_table2(&opts, global.quiet)?;
+    print!("{}", o.table.markdown());
+    println!(
+        "study table2: {} cells x {} seeds in {:.1} s; {}",
+        o.table.cells.len(),
+        o.table.seeds,
+        o.seconds,
+        o.dir.join("table2.md").display()
     );
     Ok(())
 }

@@ -28,6 +28,7 @@
 //! stages one after another.
 
 mod stages;
+pub mod table2;
 
 pub use stages::{RunStage, STAGES, StageDef};
 
@@ -155,9 +156,16 @@ struct Detached {
 }
 
 /// Runs every stage of [`STAGES`] for `cfg` that is not current (and every one from `from` on
-/// that reads it), holding the run folder's lock; `force` lets the stages replace what aod did
-/// not make in their places (never a dataset: see the dataset stage).
-pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, force: bool, quiet: bool) -> Result<RunSummary> {
+/// that reads it), up to `until` and no further when given, holding the run folder's lock;
+/// `force` lets the stages replace what aod did not make in their places (never a dataset: see
+/// the dataset stage).
+pub fn run_all(
+    cfg: &ExperimentConfig,
+    from: Option<RunStage>,
+    until: Option<RunStage>,
+    force: bool,
+    quiet: bool,
+) -> Result<RunSummary> {
     let run = cfg.run();
     let _lock = crate::outputs::WriterLock::acquire(&run.dir)?;
     crate::outputs::prepare_run_dir(&run, "aod run", force)?;
@@ -196,6 +204,9 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, force: bool, quie
                 eprintln!("{label}: up to date, skipped");
             }
             summary.skipped.push(def.stage);
+            if until == Some(def.stage) {
+                break;
+            }
             continue;
         }
         let (stamp_path, started_path) = (run.stamp(name), run.started_stamp(name));
@@ -216,6 +227,9 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, force: bool, quie
                 );
             }
             detached.push(Detached { i, child, started: t0, stamp, log });
+            if until == Some(def.stage) {
+                break;
+            }
             continue;
         }
         if !quiet {
@@ -232,6 +246,9 @@ pub fn run_all(cfg: &ExperimentConfig, from: Option<RunStage>, force: bool, quie
         }
         .with_context(|| format!("stage {name} of `aod run` failed; run it again to continue"))?;
         finish_stage(i, stamp, t0, found, cfg, &run, &mut summary)?;
+        if until == Some(def.stage) {
+            break;
+        }
     }
     for d in detached {
         finish_detached(d, cfg, &run, &mut summary, quiet)?;

@@ -263,6 +263,10 @@ pub const STAGES: [StageDef; 10] = [
             if seeds.exists() {
                 reads["seeds"] = json!(crate::fsutil::checksum_files(&[seeds])?);
             }
+            let table2 = run.dir.parent().unwrap_or(std::path::Path::new(".")).join(crate::report::TABLE2_FILE);
+            if table2.exists() {
+                reads["table2"] = json!(crate::fsutil::checksum_files(&[table2])?);
+            }
             Ok(reads)
         },
         encoder_levels: |_| None,

@@ -69,6 +69,8 @@ pub const SCENES_FIGURE: &str = "scenes.png";
 struct Extra<'a> {
     /// The run's detector head (`detector/config.json`; FCOS without one).
     head: crate::config::DetectorHead,
+    /// `../table2/table2.md` beside the run folder (`aod study table2`), as written.
+    table2: Option<&'a str>,
     /// `seeds/summary.json`.
     seeds: Option<&'a SeedSummary>,
     /// `scenes/summary.json`.
@@ -111,6 +113,9 @@ pub fn matrix_scenarios(matrix: &MapMatrix) -> Vec<String> {
     }
     matrix.scenarios.keys().take(MATRIX_SCENARIOS).cloned().collect()
 }
+
+/// `aod study table2`'s markdown, relative to the folder of the run folders.
+pub const TABLE2_FILE: &str = "table2/table2.md";
 
 /// The head of the run's detector, from `detector/config.json` (the config it was trained
 /// with); FCOS when the run has no detector folder (a report of copied eval results).
@@ -160,6 +165,12 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
     let scalar_panels = scalars::load_panels(&layout)?;
     let detector_bars = detector::load_bars(&layout)?;
     let head = detector_head(&layout)?;
+    let table2_path = run.parent().unwrap_or(Path::new(".")).join(TABLE2_FILE);
+    let table2 = match std::fs::read_to_string(&table2_path) {
+        Ok(t) => Some(t),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => bail!("reading {}: {e}", table2_path.display()),
+    };
 
     // What is at `out` is checked (`force` replaces what is not a report aod made).
     let _lock = crate::outputs::begin_output_dir(out, crate::outputs::Kind::Report, "aod report", &layout, force)?;
@@ -389,6 +400,7 @@ pub fn write_report(run: &Path, out: &Path, force: bool, quiet: bool) -> Result<
 
     let extra = Extra {
         head,
+        table2: table2.as_deref(),
         seeds: seeds.as_ref(),
         scenes: scenes.as_ref(),
         curves: &curves,
@@ -619,6 +631,12 @@ fn render(
     let _ = writeln!(md, "## Speed (Table III)\n");
     md.push_str(&markdown::speed_section(results, extra.head));
     md.push('\n');
+
+    if let Some(t) = extra.table2 {
+        let _ = writeln!(md, "## Table II over datasets and detectors (`{TABLE2_FILE}`, `aod study table2`)\n");
+        md.push_str(t);
+        md.push('\n');
+    }
 
     let _ = writeln!(md, "## The mAP matrix (Section III-D)\n");
     for note in matrix_notes {

@@ -202,47 +202,72 @@ pub(super) fn run_side_by_side(
     force: bool,
     quiet: bool,
 ) -> Result<()> {
-    let exe = std::env::current_exe().context("finding the aod binary to run a seed")?;
-    let mut queue: std::collections::VecDeque<(PathBuf, u64)> = seeds.iter().cloned().collect();
-    let mut running: Vec<(u64, std::process::Child, PathBuf)> = Vec::new();
-    let mut failed: Vec<String> = Vec::new();
-    let pb = crate::progress::bar(seeds.len() as u64, "seeds", quiet);
-    while !queue.is_empty() || !running.is_empty() {
-        while running.len() < jobs
-            && let Some((dir, seed)) = queue.pop_front()
-        {
-            let dir = dir.as_path();
-            let log = dir.join(format!("seed-{seed}.log"));
-            let out = std::fs::File::create(&log).with_context(|| format!("writing {}", log.display()))?;
-            let err = out.try_clone().with_context(|| format!("writing {}", log.display()))?;
-            let mut cmd = std::process::Command::new(&exe);
-            cmd.arg("--quiet").arg("--config").arg(dir.join("config.json")).args(["study", "seeds", "--one"]);
-            cmd.arg(seed.to_string()).arg("--out").arg(dir);
+    let children: Vec<ChildJob> = seeds
+        .iter()
+        .map(|(dir, seed)| {
+            let mut args: Vec<std::ffi::OsString> = vec!["--config".into(), dir.join("config.json").into()];
+            args.extend(["study", "seeds", "--one"].map(Into::into));
+            args.extend([seed.to_string().into(), "--out".into(), dir.clone().into_os_string()]);
             if reseed_detector {
-                cmd.arg("--reseed-detector");
+                args.push("--reseed-detector".into());
             }
             if force {
-                cmd.arg("--force");
+                args.push("--force".into());
             }
+            ChildJob { label: format!("seed {seed}"), args, log: dir.join(format!("seed-{seed}.log")) }
+        })
+        .collect();
+    run_children(&children, jobs, "seeds", quiet)
+}
+
+/// A command of this binary to run as a child process: what it is, its arguments (after
+/// `--quiet`) and its log file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChildJob {
+    /// `seed 3`, `cell default-atss`.
+    pub label: String,
+    /// The arguments after `aod --quiet`.
+    pub args: Vec<std::ffi::OsString>,
+    /// Its stdout and stderr.
+    pub log: PathBuf,
+}
+
+/// Runs `children`, `at_once` at a time, each in a process of its own on one thread
+/// (`RAYON_NUM_THREADS=1`), a progress bar named `what` over them; each one's last log line is
+/// printed as it ends, and the first failure is reported once all have ended.
+pub fn run_children(children: &[ChildJob], at_once: usize, what: &str, quiet: bool) -> Result<()> {
+    let exe = std::env::current_exe().context("finding the aod binary to run a child process")?;
+    let mut queue: std::collections::VecDeque<&ChildJob> = children.iter().collect();
+    let mut running: Vec<(&ChildJob, std::process::Child)> = Vec::new();
+    let mut failed: Vec<String> = Vec::new();
+    let pb = crate::progress::bar(children.len() as u64, what, quiet);
+    while !queue.is_empty() || !running.is_empty() {
+        while running.len() < at_once.max(1)
+            && let Some(job) = queue.pop_front()
+        {
+            let out = std::fs::File::create(&job.log).with_context(|| format!("writing {}", job.log.display()))?;
+            let err = out.try_clone().with_context(|| format!("writing {}", job.log.display()))?;
+            let mut cmd = std::process::Command::new(&exe);
+            cmd.arg("--quiet").args(&job.args);
             cmd.env("RAYON_NUM_THREADS", "1").stdin(std::process::Stdio::null()).stdout(out).stderr(err);
-            let child = cmd.spawn().with_context(|| format!("starting seed {seed}"))?;
-            let line = format!("seed {seed}: in a process of its own on 1 thread (pid {})", child.id());
-            crate::progress::say(&pb, quiet, format!("{line}, log {}", log.display()));
-            running.push((seed, child, log));
+            let child = cmd.spawn().with_context(|| format!("starting {}", job.label))?;
+            let line = format!("{}: in a process of its own on 1 thread (pid {})", job.label, child.id());
+            crate::progress::say(&pb, quiet, format!("{line}, log {}", job.log.display()));
+            running.push((job, child));
         }
         std::thread::sleep(std::time::Duration::from_millis(200));
         let mut still = Vec::new();
-        for (seed, mut child, log) in running {
-            match child.try_wait().with_context(|| format!("waiting for seed {seed}"))? {
-                None => still.push((seed, child, log)),
+        for (job, mut child) in running {
+            match child.try_wait().with_context(|| format!("waiting for {}", job.label))? {
+                None => still.push((job, child)),
                 Some(status) => {
-                    let text = std::fs::read_to_string(&log).unwrap_or_default();
+                    let text = std::fs::read_to_string(&job.log).unwrap_or_default();
                     let last = text.lines().last().unwrap_or("").to_string();
                     pb.inc(1);
                     if status.success() {
                         crate::progress::say(&pb, quiet, last);
                     } else {
-                        failed.push(format!("seed {seed} failed ({status}; log {}): {last}", log.display()));
+                        failed.push(format!("{} failed ({status}; log {}): {last}", job.label, job.log.display()));
                     }
                 }
             }

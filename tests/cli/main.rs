@@ -16,6 +16,7 @@ mod policy;
 mod resume;
 mod safety;
 mod space;
+mod table2;
 mod train;
 mod util;
 

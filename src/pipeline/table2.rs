@@ -1,0 +1,388 @@
+//! `aod study table2`: the paper's Table II (and Table III) over datasets and detection heads.
+//! Each cell is one dataset's config (`configs/default.json` for CARLA-AOD, `configs/sa.json`,
+//! `configs/vp.json`) with one `detector.head`: its whole pipeline (`aod run`, [`run_all`])
+//! and its seed study ([`run_seed_study`]), in the run folder `runs/<name>` for FCOS and
+//! `runs/<name>-<head>` for the others (so the FCOS cell of the default benchmark is
+//! `runs/default` itself, and `configs/retinanet.json` runs what the RetinaNet cell runs).
+//!
+//! Resumable cell by cell and seed by seed: a cell whose stages are current and whose seeds are
+//! made costs the content checks only; a killed cell continues where its run or its seed study
+//! stopped. With `--jobs` above 1, cells run side by side, each in a process of its own on one
+//! thread (`<out>/cells/<cell>.log`); every dataset is first made (or found current) once, in
+//! this process, so that no two cells write one dataset. Then `<out>/table2.json` and
+//! `table2.md`: per cell, the test mAP@0.5 of original, DCCL, BC and ours (DQN) over its seeds
+//! with 95% bootstrap intervals, whether the seeds resolve ours against DCCL and BC, the
+//! detector's own test mAP@0.5 and the paper's row of that head on that dataset; and Table
+//! III, the deployed loop's steps per second of ours and DCCL's on one thread, per cell,
+//! beside the paper's per head.
+
+use super::{RunStage, run_all};
+use crate::config::{DetectorHead, ExperimentConfig};
+use crate::eval::EvalResults;
+use crate::outputs::Kind;
+use crate::report::paper::{PaperDataset, PaperRow, TABLE_II_COLUMNS, table_iii};
+use crate::stats::Summary;
+use crate::study::seeds::{ChildJob, SeedOptions, run_children, run_seed_study};
+use crate::study::summary::SeedSummary;
+use crate::table::Table;
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// What `made by` says of the study's folder.
+pub const MAKE_TABLE2: &str = "aod study table2";
+
+/// The flags of `aod study table2`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table2Options {
+    /// One config per dataset.
+    pub configs: Vec<PathBuf>,
+    /// The heads, one cell each per dataset.
+    pub heads: Vec<DetectorHead>,
+    /// Seeds per cell: each config's `seed` and the next ones.
+    pub seeds: usize,
+    /// Cells made at once, each in a child process on one thread (1: one after another in this
+    /// process, on every thread).
+    pub jobs: usize,
+    /// The study's folder; `None`: `<runs_dir>/table2` of the first config.
+    pub out: Option<PathBuf>,
+    /// `--set` overrides, applied to every config.
+    pub overrides: Vec<String>,
+    /// `--seed`: every cell's master seed (as `--seed` sets it for a run).
+    pub seed: Option<u64>,
+}
+
+/// One cell: a dataset's config with a head.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cell {
+    /// `<name>` or `<name>-<head>`: the run folder's name.
+    pub key: String,
+    /// The config file it comes from.
+    pub source: PathBuf,
+    /// The cell's config.
+    pub config: ExperimentConfig,
+}
+
+/// The config of `base` with `head`: FCOS keeps the name, another head is `<name>-<head>`.
+pub fn cell_config(base: &ExperimentConfig, head: DetectorHead) -> ExperimentConfig {
+    let mut c = base.clone();
+    c.detector.head = head;
+    if head != DetectorHead::Fcos {
+        c.name = format!("{}-{}", base.name, head.name());
+    }
+    c
+}
+
+/// The cells of `opts`, dataset by dataset in the order of `configs`, heads in the order given.
+pub fn cells(opts: &Table2Options) -> Result<Vec<Cell>> {
+    if opts.configs.is_empty() || opts.heads.is_empty() {
+        bail!("--configs and --heads need at least one entry each");
+    }
+    if opts.seeds == 0 {
+        bail!("--seeds 0: each cell needs at least one seed");
+    }
+    let mut out: Vec<Cell> = Vec::new();
+    for path in &opts.configs {
+        let mut base = ExperimentConfig::load(path)?
+            .with_overrides(&opts.overrides)
+            .with_context(|| format!("in config {}", path.display()))?;
+        if let Some(seed) = opts.seed {
+            base = base.with_seed(seed);
+        }
+        for &head in &opts.heads {
+            let config = cell_config(&base, head);
+            if let Some(other) = out.iter().find(|c| c.key == config.name && c.config.runs_dir == config.runs_dir) {
+                bail!(
+                    "{} and {} both make the run `{}`: give each dataset's config its own `name`",
+                    other.source.display(),
+                    path.display(),
+                    config.name
+                );
+            }
+            out.push(Cell { key: config.name.clone(), source: path.clone(), config });
+        }
+    }
+    Ok(out)
+}
+
+/// A cell's figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellFigures {
+    /// The cell (its run folder's name).
+    pub key: String,
+    /// The config file of its dataset.
+    pub source: PathBuf,
+    /// The paper's name of the dataset (by the view space: SA, VP or CARLA-AOD).
+    pub dataset: String,
+    /// The head.
+    pub head: DetectorHead,
+    /// The detector's own test mAP@0.5 (`detector/metrics.json`).
+    pub detector_map50: f64,
+    /// The seeds.
+    pub seeds: Vec<u64>,
+    /// Test mAP@0.5 over the seeds of original, dccl, bc and dqn.
+    pub policies: BTreeMap<String, Summary>,
+    /// `dqn vs dccl`, `dqn vs bc`, `bc vs dccl`: the seed study's verdict (`x > y`, `y > x` or
+    /// `not resolved`).
+    pub verdicts: BTreeMap<String, String>,
+    /// The paper's Original, DCCL, Behavior Clone and Ours for this head and dataset.
+    pub paper: [f64; 4],
+    /// Steps per second of the deployed loop on one thread (`eval/results.json`'s speed of the
+    /// cell's own run): ours (dqn) and DCCL.
+    pub steps_per_s: BTreeMap<String, f64>,
+    /// The paper's Table III for this head: DCCL and Ours.
+    pub paper_steps_per_s: BTreeMap<String, f64>,
+}
+
+/// `table2.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Table2 {
+    /// Seeds per cell.
+    pub seeds: usize,
+    /// The cells, dataset by dataset.
+    pub cells: Vec<CellFigures>,
+}
+
+/// What [`run_table2`] made.
+#[derive(Debug, Clone)]
+pub struct Table2Outcome {
+    /// The table, as written.
+    pub table: Table2,
+    /// The study's folder.
+    pub dir: PathBuf,
+    /// Wall time in seconds.
+    pub seconds: f64,
+}
+
+/// The study's folder: `out`, or `<runs_dir>/table2` of the first cell.
+pub fn table2_dir(cells: &[Cell], out: Option<&Path>) -> PathBuf {
+    out.map_or_else(|| cells[0].config.runs_dir.join("table2"), Path::to_path_buf)
+}
+
+/// `cells/<key>.json` under the study's folder: the cell's config, which its child process reads.
+fn cell_file(dir: &Path, key: &str) -> PathBuf {
+    dir.join("cells").join(format!("{key}.json"))
+}
+
+/// Makes one cell in this process: its whole run, then its seed study (one seed after
+/// another, on every thread).
+pub fn make_cell(cfg: &ExperimentConfig, seeds: usize, quiet: bool) -> Result<()> {
+    run_all(cfg, None, None, false, quiet).with_context(|| format!("cell {}: its run", cfg.name))?;
+    let opts = SeedOptions {
+        seeds: (0..seeds as u64).map(|i| cfg.seed + i).collect(),
+        jobs: 1,
+        reseed_detector: false,
+        out: None,
+        force: false,
+    };
+    run_seed_study(cfg, &opts, quiet).with_context(|| format!("cell {}: its seed study", cfg.name))?;
+    Ok(())
+}
+
+/// Runs the study of `opts`.
+pub fn run_table2(opts: &Table2Options, quiet: bool) -> Result<Table2Outcome> {
+    let cells = cells(opts)?;
+    let dir = table2_dir(&cells, opts.out.as_deref());
+    let started = std::time::Instant::now();
+    let _lock =
+        crate::outputs::begin_output_dir(&dir, Kind::Study, MAKE_TABLE2, &crate::artifacts::RunDir::new(&dir), false)?;
+    std::fs::create_dir_all(dir.join("cells")).with_context(|| format!("creating {}", dir.join("cells").display()))?;
+    for c in &cells {
+        crate::fsutil::write_json_atomic(&cell_file(&dir, &c.key), &c.config)?;
+    }
+    if opts.jobs > 1 && cells.len() > 1 {
+        // Each dataset once, here: no two cells side by side write one dataset folder.
+        let mut made: Vec<&Path> = Vec::new();
+        for c in &cells {
+            if !made.contains(&c.config.dataset.dir.as_path()) {
+                run_all(&c.config, None, Some(RunStage::Dataset), false, quiet)
+                    .with_context(|| format!("cell {}: its dataset", c.key))?;
+                made.push(&c.config.dataset.dir);
+            }
+        }
+        let jobs: Vec<ChildJob> = cells
+            .iter()
+            .map(|c| ChildJob {
+                label: format!("cell {}", c.key),
+                args: vec![
+                    "--config".into(),
+                    cell_file(&dir, &c.key).into_os_string(),
+                    "study".into(),
+                    "table2".into(),
+                    "--cell".into(),
+                    "--seeds".into(),
+                    opts.seeds.to_string().into(),
+                ],
+                log: dir.join("cells").join(format!("{}.log", c.key)),
+            })
+            .collect();
+        run_children(&jobs, opts.jobs, "cells", quiet)?;
+    } else {
+        for (i, c) in cells.iter().enumerate() {
+            if !quiet {
+                eprintln!("[{}/{}] cell {}", i + 1, cells.len(), c.key);
+            }
+            make_cell(&c.config, opts.seeds, quiet)?;
+        }
+    }
+    let figures: Vec<CellFigures> = cells.iter().map(|c| cell_figures(c, opts.seeds)).collect::<Result<_>>()?;
+    let table = Table2 { seeds: opts.seeds, cells: figures };
+    crate::fsutil::write_json_atomic(&dir.join("table2.json"), &table)?;
+    crate::fsutil::write_atomic(&dir.join("table2.md"), table.markdown().as_bytes())?;
+    Ok(Table2Outcome { table, dir, seconds: started.elapsed().as_secs_f64() })
+}
+
+/// Reads a finished cell's figures from its run folder.
+fn cell_figures(cell: &Cell, seeds: usize) -> Result<CellFigures> {
+    let cfg = &cell.config;
+    let run = cfg.run();
+    let summary_path = crate::study::seeds::study_dir(cfg, None).join("summary.json");
+    let summary: SeedSummary = crate::fsutil::read_json_file(&summary_path)
+        .with_context(|| format!("cell {}: its seed study's summary", cell.key))?;
+    if summary.seeds.len() != seeds {
+        bail!("cell {}: {} holds {} seeds, not {seeds}", cell.key, summary_path.display(), summary.seeds.len());
+    }
+    let metrics: serde_json::Value = crate::fsutil::read_json_file(&run.detector().metrics())?;
+    let detector_map50 = metrics["test"]["map50"]
+        .as_f64()
+        .with_context(|| format!("{}: no `test.map50`", run.detector().metrics().display()))?;
+    let grid = crate::cache::CacheHeader::read(&run.cache().dir)?.grid;
+    let row = PaperRow { dataset: PaperDataset::of_grid(&grid), head: cfg.detector.head };
+    let policies = TABLE_II_COLUMNS
+        .iter()
+        .filter_map(|&(_, name)| summary.policies.get(name).map(|s| (name.to_string(), s.clone())))
+        .collect();
+    let verdicts = summary
+        .comparisons
+        .iter()
+        .filter(|c| matches!((c.x.as_str(), c.y.as_str()), ("dqn", "dccl") | ("dqn", "bc") | ("bc", "dccl")))
+        .map(|c| (format!("{} vs {}", c.x, c.y), c.verdict.clone()))
+        .collect();
+    let results = EvalResults::load(&run.eval().results())?;
+    let steps_per_s = results
+        .speed
+        .iter()
+        .filter(|s| s.policy == "dqn" || s.policy == "dccl")
+        .filter_map(|s| s.runs.iter().find(|r| r.threads == 1).map(|r| (s.policy.clone(), r.steps_per_s)))
+        .collect();
+    let paper_steps_per_s = table_iii(cfg.detector.head).iter().map(|&(n, v)| (n.to_string(), v)).collect();
+    Ok(CellFigures {
+        key: cell.key.clone(),
+        source: cell.source.clone(),
+        dataset: row.dataset.name().to_string(),
+        head: cfg.detector.head,
+        detector_map50,
+        seeds: summary.seeds.clone(),
+        policies,
+        verdicts,
+        paper: row.values(),
+        steps_per_s,
+        paper_steps_per_s,
+    })
+}
+
+impl Table2 {
+    /// Table II and Table III as markdown.
+    pub fn markdown(&self) -> String {
+        let mut header: Vec<String> = ["dataset", "head", "detector"].map(String::from).to_vec();
+        for &(column, _) in &TABLE_II_COLUMNS {
+            header.push(format!("{column} (95% CI)"));
+            header.push(format!("paper {column}"));
+        }
+        header.push("ours vs DCCL / BC".into());
+        let rows: Vec<Vec<String>> = self
+            .cells
+            .iter()
+            .map(|c| {
+                let mut row =
+                    vec![c.dataset.clone(), c.head.display_name().to_string(), format!("{:.3}", c.detector_map50)];
+                for (i, &(_, name)) in TABLE_II_COLUMNS.iter().enumerate() {
+                    row.push(c.policies.get(name).map_or("–".into(), |s| {
+                        format!("{:.3} ({:.3} to {:.3})", s.mean, s.mean_ci.lo, s.mean_ci.hi)
+                    }));
+                    row.push(format!("{:.3}", c.paper[i]));
+                }
+                let verdict = |k: &str| c.verdicts.get(k).map_or("–", String::as_str).to_string();
+                row.push(format!("{} / {}", verdict("dqn vs dccl"), verdict("dqn vs bc")));
+                row
+            })
+            .collect();
+        let mut out = format!(
+            "Table II: test mAP@0.5 over {} seeds per cell (mean and 95% stratified-bootstrap interval of the \
+             mean); _detector_ is the frozen detector's own test mAP@0.5; the paper's figures beside ours. An order \
+             between two policies is claimed only where the interval of P(X > Y) excludes 1/2.\n\n",
+            self.seeds
+        );
+        out.push_str(&Table::new(&header).with_rows(&rows).markdown());
+        let header: Vec<String> = [
+            "dataset",
+            "head",
+            "ours steps/s",
+            "DCCL steps/s",
+            "ours / DCCL",
+            "paper ours",
+            "paper DCCL",
+            "paper ratio",
+        ]
+        .map(String::from)
+        .to_vec();
+        let fmt = |v: Option<&f64>| v.map_or("–".into(), |v| format!("{v:.1}"));
+        let rows: Vec<Vec<String>> = self
+            .cells
+            .iter()
+            .map(|c| {
+                let (ours, dccl) = (c.steps_per_s.get("dqn"), c.steps_per_s.get("dccl"));
+                let (p_ours, p_dccl) = (c.paper_steps_per_s.get("Ours"), c.paper_steps_per_s.get("DCCL"));
+                let ratio = |a: Option<&f64>, b: Option<&f64>| match (a, b) {
+                    (Some(a), Some(b)) if *b > 0.0 => format!("{:.2}x", a / b),
+                    _ => "–".into(),
+                };
+                vec![
+                    c.dataset.clone(),
+                    c.head.display_name().to_string(),
+                    fmt(ours),
+                    fmt(dccl),
+                    ratio(ours, dccl),
+                    fmt(p_ours),
+                    fmt(p_dccl),
+                    ratio(p_ours, p_dccl),
+                ]
+            })
+            .collect();
+        out.push_str(
+            "\nTable III: decisions per second of the deployed loop (the detector on the live image and the \
+             policy) on one thread, from each cell's own run (`eval/results.json`), beside the paper's.\n\n",
+        );
+        out.push_str(&Table::new(&header).with_rows(&rows).markdown());
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cell_is_the_config_with_its_head_in_a_run_folder_of_its_own() {
+        let base = ExperimentConfig::default();
+        let fcos = cell_config(&base, DetectorHead::Fcos);
+        assert_eq!((fcos.name.as_str(), fcos.detector.head), ("default", DetectorHead::Fcos));
+        let retina = cell_config(&base, DetectorHead::Retinanet);
+        assert_eq!((retina.name.as_str(), retina.detector.head), ("default-retinanet", DetectorHead::Retinanet));
+        // Everything else is the dataset's config.
+        let mut back = retina.clone();
+        (back.name, back.detector.head) = (base.name.clone(), DetectorHead::Fcos);
+        assert_eq!(back, base);
+    }
+
+    #[test]
+    fn the_head_configs_are_the_cells_of_the_default_benchmark() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let base = ExperimentConfig::load(&root.join("configs/default.json")).unwrap();
+        for head in [DetectorHead::Retinanet, DetectorHead::Atss, DetectorHead::Centernet] {
+            let file = ExperimentConfig::load(&root.join(format!("configs/{}.json", head.name()))).unwrap();
+            assert_eq!(file, cell_config(&base, head), "configs/{}.json", head.name());
+        }
+    }
+}

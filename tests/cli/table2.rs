@@ -1,0 +1,62 @@
+//! `aod study table2` on a below-smoke benchmark (small images, tiny budgets): two heads of one
+//! dataset, two seeds each, side by side; the table names every cell with its seeds and the
+//! paper's row, and a second call keeps what is made.
+
+use crate::util::{TestDir, json};
+use serde_json::{Value, json};
+
+const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
+
+#[test]
+fn table2_runs_each_cell_and_its_seeds_and_keeps_them() {
+    let td = TestDir::new();
+    let mut cfg: Value = serde_json::from_str(&std::fs::read_to_string(SMOKE).unwrap()).unwrap();
+    cfg["name"] = json!("tiny");
+    cfg["dataset"]["dir"] = json!("datasets/tiny");
+    (cfg["dataset"]["render"]["width"], cfg["dataset"]["render"]["height"]) = (json!(96), json!(64));
+    cfg["dataset"]["render"]["supersample"] = json!(1);
+    cfg["heldout"]["folds"] = json!(0);
+    cfg["bc"]["epoch_samples"] = json!(160);
+    (cfg["dqn"]["updates"], cfg["dqn"]["eval_every_steps"], cfg["dqn"]["learning_starts"]) =
+        (json!(100), json!(100), json!(50));
+    for (key, v) in [("steps", 80), ("warmup_steps", 40), ("epsilon_decay_steps", 40), ("eval_every_steps", 80)] {
+        cfg["dccl"][key] = json!(v);
+    }
+    cfg["eval"]["speed_episodes"] = json!(1);
+    td.write("tiny.json", serde_json::to_string_pretty(&cfg).unwrap());
+
+    let args =
+        ["-q", "study", "table2", "--configs", "tiny.json", "--heads", "fcos,centernet", "--seeds", "2", "--jobs", "2"];
+    let out = td.aod(&args).success().to_string();
+    assert!(out.contains("study table2: 2 cells x 2 seeds"), "{out}");
+    let t = json(&td, "runs/table2/table2.json");
+    let cells = t["cells"].as_array().unwrap();
+    let keys: Vec<&str> = cells.iter().map(|c| c["key"].as_str().unwrap()).collect();
+    assert_eq!(keys, ["tiny", "tiny-centernet"]);
+    for c in cells {
+        assert_eq!(c["dataset"], "CARLA-AOD");
+        assert_eq!(c["seeds"], json!([0, 1]));
+        for p in ["original", "dccl", "bc", "dqn"] {
+            let s = &c["policies"][p];
+            assert_eq!(s["per_seed"].as_array().map(Vec::len), Some(2), "{p}: {c}");
+            assert!(s["mean_ci"]["lo"].as_f64().unwrap() <= s["mean_ci"]["hi"].as_f64().unwrap());
+        }
+        assert!(c["steps_per_s"]["dqn"].as_f64().unwrap() > 0.0, "{c}");
+    }
+    // The paper's rows of the two heads on CARLA-AOD.
+    assert_eq!(cells[0]["paper"], json!([0.808, 0.831, 0.857, 0.873]));
+    assert_eq!(cells[1]["paper"], json!([0.752, 0.821, 0.783, 0.805]));
+    // The cells are runs of their own, CenterNet's detector named in its metrics.
+    assert_eq!(json(&td, "runs/tiny-centernet/detector/metrics.json")["test"]["head"], "centernet");
+    let md = std::fs::read_to_string(td.join("runs/table2/table2.md")).unwrap();
+    assert!(md.contains("| CARLA-AOD | CenterNet |") && md.contains("Table III"), "{md}");
+
+    // Again: every cell's run and seeds are current, so the table is the same.
+    let before = std::fs::read(td.join("runs/table2/table2.json")).unwrap();
+    td.aod(&args).success();
+    assert_eq!(std::fs::read(td.join("runs/table2/table2.json")).unwrap(), before);
+    // A cell's report shows the table.
+    td.aod(&["--config", "tiny.json", "-q", "report"]).success();
+    let report = std::fs::read_to_string(td.join("runs/tiny/report/report.md")).unwrap();
+    assert!(report.contains("Table II over datasets and detectors"), "{report}");
+}
