@@ -205,11 +205,12 @@ mod tests {
         let both = assign_atss(&levels(), &[a, b], &[0, 1], s, ATSS_TOP_K);
         let anchors = AnchorSpec::atss().anchors(&levels(), s).boxes;
         let mut shared = 0;
-        for i in 0..428 {
+        assert_eq!(anchors.len(), 428);
+        for (i, &anchor) in anchors.iter().enumerate() {
             match (ta.labels[i], tb.labels[i]) {
                 (Some(_), Some(_)) => {
                     shared += 1;
-                    let want = if iou(anchors[i], b) > iou(anchors[i], a) { 1 } else { 0 };
+                    let want = if iou(anchor, b) > iou(anchor, a) { 1 } else { 0 };
                     assert_eq!(both.labels[i], Some(want));
                 }
                 (Some(c), None) | (None, Some(c)) => assert_eq!(both.labels[i], Some(c)),

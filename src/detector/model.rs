@@ -55,6 +55,10 @@ impl Detector {
     pub fn new(cfg: &DetectorConfig, n_classes: usize, device: &Device) -> Self {
         let c = cfg.backbone_channels;
         let (ch, convs, groups) = (cfg.fpn_channels, cfg.head_convs, cfg.group_norm_groups);
+        // In this order: the initial weights are drawn backbone, FPN, head, so an FCOS
+        // detector's are those of the builds before the other heads, seed for seed.
+        let backbone = Backbone::new(c, device);
+        let fpn = Fpn::new([c[2], c[3], c[4]], ch, device);
         let (mut head, mut retina, mut centernet) = (None, None, None);
         match cfg.head {
             DetectorHead::Fcos | DetectorHead::Atss => head = Some(FcosHead::new(ch, convs, groups, n_classes, device)),
@@ -64,13 +68,7 @@ impl Detector {
             }
             DetectorHead::Centernet => centernet = Some(CenterNetHead::new(ch, groups, n_classes, device)),
         }
-        Self {
-            backbone: Backbone::new(c, device),
-            fpn: Fpn::new([c[2], c[3], c[4]], ch, device),
-            head,
-            retina,
-            centernet,
-        }
+        Self { backbone, fpn, head, retina, centernet }
     }
 
     /// # Shapes
