@@ -59,12 +59,13 @@ fn every_head_trains_on_smoke_detects_and_one_feeds_the_cache() {
     assert!(out.contains("cache: 720 images of 6 scenarios, 5 level(s) (64x16x20, 64x8x10,"), "{out}");
     assert!(td.join("runs/centernet/cache/map_matrix.json").exists());
 
-    // Each head's config is the default benchmark with that head, in a run folder of its own.
+    // Each head's config is the default benchmark with that head, in a run folder of its own
+    // (`runs/default-<head>`, the name `aod study table2` gives its cell).
     for head in ["retinanet", "atss", "centernet"] {
         let cfg = format!("{}/configs/{head}.json", env!("CARGO_MANIFEST_DIR"));
         let shown: Value = serde_json::from_str(td.aod(&["--config", &cfg, "config", "show"]).success()).unwrap();
         assert_eq!(shown["detector"]["head"], head);
-        assert_eq!(shown["name"], head);
+        assert_eq!(shown["name"], format!("default-{head}"));
     }
     td.aod(&["--config", SMOKE, "--set", "detector.head=yolo", "config", "show"]).fails_with(&[
         "detector.head",
