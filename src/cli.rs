@@ -400,9 +400,10 @@ pub enum StudyCommand {
 /// `aod study table2`
 #[derive(Debug, Args)]
 pub struct Table2Args {
-    /// One config per dataset, comma-separated (each cell is one of them with a head).
-    #[arg(long, value_delimiter = ',', default_values_t = ["configs/default.json".to_string()])]
-    pub configs: Vec<String>,
+    /// One config per dataset, comma-separated (each cell is one of them with a head); default:
+    /// `--config`'s.
+    #[arg(long, value_delimiter = ',')]
+    pub configs: Vec<PathBuf>,
     /// The heads, comma-separated: `fcos`, `retinanet`, `atss`, `centernet`.
     #[arg(long, value_delimiter = ',', value_enum, default_values_t = crate::config::DetectorHead::ALL)]
     pub heads: Vec<crate::config::DetectorHead>,

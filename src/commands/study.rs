@@ -73,7 +73,7 @@ pub fn table2(global: &GlobalArgs, args: &Table2Args) -> Result<()> {
         return Ok(());
     }
     let opts = Table2Options {
-        configs: args.configs.iter().map(std::path::PathBuf::from).collect(),
+        configs: if args.configs.is_empty() { vec![global.config.clone()] } else { args.configs.clone() },
         heads: args.heads.clone(),
         seeds: args.seeds,
         jobs: args.jobs.unwrap_or_else(rayon::current_num_threads).max(1),

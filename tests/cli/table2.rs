@@ -51,10 +51,16 @@ fn table2_runs_each_cell_and_its_seeds_and_keeps_them() {
     let md = std::fs::read_to_string(td.join("runs/table2/table2.md")).unwrap();
     assert!(md.contains("| CARLA-AOD | CenterNet |") && md.contains("Table III"), "{md}");
 
-    // Again: every cell's run and seeds are current, so the table is the same.
+    // Again, the dataset's config given as `--config` (what `--configs` defaults to): every
+    // cell's run and seeds are current, so the table is the same.
     let before = std::fs::read(td.join("runs/table2/table2.json")).unwrap();
-    td.aod(&args).success();
+    let again =
+        ["--config", "tiny.json", "-q", "study", "table2", "--heads", "fcos,centernet", "--seeds", "2", "--jobs", "2"];
+    td.aod(&again).success();
     assert_eq!(std::fs::read(td.join("runs/table2/table2.json")).unwrap(), before);
+    // `aod run --until` stops after a stage: here every stage up to the cache is current.
+    let out = td.aod(&["--config", "tiny.json", "run", "--until", "cache"]).success().to_string();
+    assert!(out.contains("run: 3 of 10 stages, up to cache (0 run, 3 up to date)"), "{out}");
     // A cell's report shows the table.
     td.aod(&["--config", "tiny.json", "-q", "report"]).success();
     let report = std::fs::read_to_string(td.join("runs/tiny/report/report.md")).unwrap();
