@@ -195,16 +195,16 @@ pub fn centernet_targets(
 }
 
 /// The CenterNet losses of a batch: `(heatmap, size, offset)`, already weighted.
-pub fn centernet_loss(
+pub fn centernet_loss<T: std::borrow::Borrow<CenterNetTargets>>(
     out: &CenterNetOutput,
-    targets: &[CenterNetTargets],
+    targets: &[T],
     device: &Device,
 ) -> (Tensor<1>, Tensor<1>, Tensor<1>) {
     let [b, k, h, w] = out.heatmap.dims();
     assert_eq!(targets.len(), b, "one target set per image");
     let mut gauss = Vec::with_capacity(b * k * h * w);
     let (mut idx, mut size, mut offset) = (Vec::new(), Vec::new(), Vec::new());
-    for (i, t) in targets.iter().enumerate() {
+    for (i, t) in targets.iter().map(std::borrow::Borrow::borrow).enumerate() {
         assert_eq!((t.height, t.width, t.heatmap.len()), (h, w, k * h * w), "targets match the output map");
         gauss.extend_from_slice(&t.heatmap);
         for &(cell, s, o) in &t.objects {

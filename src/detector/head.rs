@@ -36,6 +36,16 @@ impl ConvGnRelu {
     }
 }
 
+/// A tower of `convs` [`ConvGnRelu`] layers of `channels`.
+pub(super) fn tower(convs: usize, channels: usize, groups: usize, device: &Device) -> Vec<ConvGnRelu> {
+    (0..convs).map(|_| ConvGnRelu::new(channels, groups, device)).collect()
+}
+
+/// `x` through every layer of `tower`, in order.
+pub(super) fn run_tower(tower: &[ConvGnRelu], x: Tensor<4>) -> Tensor<4> {
+    tower.iter().fold(x, |x, layer| layer.forward(x))
+}
+
 /// `conv` with every bias at `-ln((1 - p) / p)`: a sigmoid output that starts at probability
 /// `p` (FCOS's and RetinaNet's 0.01, so that the many background locations do not swamp the
 /// first steps).
@@ -71,8 +81,8 @@ impl FcosHead {
     pub fn new(channels: usize, convs: usize, groups: usize, n_classes: usize, device: &Device) -> Self {
         let cls_logits = with_prior(conv3(channels, n_classes, device), 0.01);
         Self {
-            cls_tower: (0..convs).map(|_| ConvGnRelu::new(channels, groups, device)).collect(),
-            box_tower: (0..convs).map(|_| ConvGnRelu::new(channels, groups, device)).collect(),
+            cls_tower: tower(convs, channels, groups, device),
+            box_tower: tower(convs, channels, groups, device),
             cls_logits,
             bbox_reg: conv3(channels, 4, device),
             centerness: conv3(channels, 1, device),
@@ -88,14 +98,8 @@ impl FcosHead {
             x.reshape([b, c, h * w]).swap_dims(1, 2) // [b, hw, c]
         };
         for (x, &stride) in levels.iter().zip(strides) {
-            let mut c = x.clone();
-            for layer in &self.cls_tower {
-                c = layer.forward(c);
-            }
-            let mut r = x.clone();
-            for layer in &self.box_tower {
-                r = layer.forward(r);
-            }
+            let c = run_tower(&self.cls_tower, x.clone());
+            let r = run_tower(&self.box_tower, x.clone());
             cls.push(flat(self.cls_logits.forward(c)));
             reg.push(flat(softplus(self.bbox_reg.forward(r.clone()), 1.0) * stride as f32));
             let ct = flat(self.centerness.forward(r)); // [b, hw, 1]

@@ -138,15 +138,13 @@ impl HeadPlan {
     /// When the outputs or targets are another head's (a caller bug).
     pub fn loss(&self, out: &HeadOutputs, targets: &[HeadTargets], device: &Device) -> DetectorLoss {
         let (a, g) = (self.focal_alpha, self.focal_gamma);
+        // Each image's targets as the outputs' head made them (borrowed, not copied per batch).
+        fn all<'a, T>(targets: &'a [HeadTargets], pick: fn(&'a HeadTargets) -> Option<&'a T>) -> Vec<&'a T> {
+            targets.iter().map(|t| pick(t).expect("the outputs' and the targets' heads differ")).collect()
+        }
         let parts = match out {
             HeadOutputs::Dense(o) => {
-                let t: Vec<FcosTargets> = targets
-                    .iter()
-                    .map(|t| match t {
-                        HeadTargets::Dense(t) => t.clone(),
-                        _ => panic!("dense outputs need dense targets"),
-                    })
-                    .collect();
+                let t = all(targets, |t| if let HeadTargets::Dense(t) = t { Some(t) } else { None });
                 // ATSS weighs the GIoU loss by the centerness targets, as MMDetection's ATSSHead.
                 let weighting =
                     if self.head == DetectorHead::Atss { BoxLossWeighting::Centerness } else { self.box_weighting };
@@ -154,24 +152,12 @@ impl HeadPlan {
                 vec![l.cls, l.bbox, l.centerness]
             }
             HeadOutputs::Anchors(o) => {
-                let t: Vec<RetinaTargets> = targets
-                    .iter()
-                    .map(|t| match t {
-                        HeadTargets::Anchors(t) => t.clone(),
-                        _ => panic!("anchor outputs need anchor targets"),
-                    })
-                    .collect();
+                let t = all(targets, |t| if let HeadTargets::Anchors(t) = t { Some(t) } else { None });
                 let (cls, bbox) = retinanet_loss(o, &t, a, g, device);
                 vec![cls, bbox]
             }
             HeadOutputs::Points(o) => {
-                let t: Vec<CenterNetTargets> = targets
-                    .iter()
-                    .map(|t| match t {
-                        HeadTargets::Points(t) => t.clone(),
-                        _ => panic!("point outputs need point targets"),
-                    })
-                    .collect();
+                let t = all(targets, |t| if let HeadTargets::Points(t) = t { Some(t) } else { None });
                 let (heat, size, offset) = centernet_loss(o, &t, device);
                 vec![heat, size, offset]
             }

@@ -75,9 +75,9 @@ pub fn bce_with_logits_sum(logits: Tensor<1>, targets: Tensor<1>) -> Tensor<1> {
 }
 
 /// The FCOS loss of a batch against per-image targets, the box loss weighted by `box_weighting`.
-pub fn fcos_loss(
+pub fn fcos_loss<T: std::borrow::Borrow<FcosTargets>>(
     out: &HeadOutput,
-    targets: &[FcosTargets],
+    targets: &[T],
     alpha: f32,
     gamma: f32,
     box_weighting: BoxLossWeighting,
@@ -87,7 +87,7 @@ pub fn fcos_loss(
     assert_eq!(targets.len(), b, "one target set per image");
     let mut one_hot = vec![0.0f32; b * n * k];
     let (mut pos, mut ltrb, mut ctr) = (Vec::new(), Vec::new(), Vec::new());
-    for (i, t) in targets.iter().enumerate() {
+    for (i, t) in targets.iter().map(std::borrow::Borrow::borrow).enumerate() {
         assert_eq!(t.labels.len(), n, "targets cover every location");
         for (j, label) in t.labels.iter().enumerate() {
             if let Some(c) = *label {

@@ -21,7 +21,7 @@
 
 use super::anchors::{AnchorSpec, Anchors, decode_deltas, encode_deltas, iou};
 use super::decode::{DecodeConfig, clip_corners, sigmoid};
-use super::head::{ConvGnRelu, conv3, with_prior};
+use super::head::{ConvGnRelu, conv3, run_tower, tower, with_prior};
 use super::loss::focal_loss;
 use super::nms::nms_classwise_capped;
 use crate::metrics::Detection;
@@ -66,8 +66,8 @@ impl RetinaHead {
         device: &Device,
     ) -> Self {
         Self {
-            cls_tower: (0..convs).map(|_| ConvGnRelu::new(channels, groups, device)).collect(),
-            box_tower: (0..convs).map(|_| ConvGnRelu::new(channels, groups, device)).collect(),
+            cls_tower: tower(convs, channels, groups, device),
+            box_tower: tower(convs, channels, groups, device),
             cls_logits: with_prior(conv3(channels, anchors * n_classes, device), 0.01),
             bbox_reg: conv3(channels, anchors * 4, device),
         }
@@ -84,14 +84,8 @@ impl RetinaHead {
         };
         let k = self.cls_logits.weight.dims()[0] / (self.bbox_reg.weight.dims()[0] / 4);
         for x in levels {
-            let mut c = x.clone();
-            for layer in &self.cls_tower {
-                c = layer.forward(c);
-            }
-            let mut r = x.clone();
-            for layer in &self.box_tower {
-                r = layer.forward(r);
-            }
+            let c = run_tower(&self.cls_tower, x.clone());
+            let r = run_tower(&self.box_tower, x.clone());
             cls.push(flat(self.cls_logits.forward(c), k));
             reg.push(flat(self.bbox_reg.forward(r), 4));
         }
@@ -178,9 +172,9 @@ pub fn assign_retinanet(anchors: &Anchors, boxes: &[[f32; 4]], classes: &[usize]
 
 /// The RetinaNet losses of a batch: `(cls, bbox)`, each divided by the batch's positives
 /// (at least 1).
-pub fn retinanet_loss(
+pub fn retinanet_loss<T: std::borrow::Borrow<RetinaTargets>>(
     out: &RetinaOutput,
-    targets: &[RetinaTargets],
+    targets: &[T],
     alpha: f32,
     gamma: f32,
     device: &Device,
@@ -190,7 +184,7 @@ pub fn retinanet_loss(
     let mut one_hot = vec![0.0f32; b * n * k];
     let mut weight = vec![1.0f32; b * n];
     let (mut pos, mut deltas) = (Vec::new(), Vec::new());
-    for (i, t) in targets.iter().enumerate() {
+    for (i, t) in targets.iter().map(std::borrow::Borrow::borrow).enumerate() {
         assert_eq!(t.labels.len(), n, "targets cover every anchor");
         for (j, label) in t.labels.iter().enumerate() {
             match *label {

@@ -5,7 +5,7 @@
 //! Small Airport's space is Virtual Park's without brightness levels; its `sa-like` world is
 //! generated and inspected.
 
-use crate::util::{TestDir, json};
+use crate::util::{TestDir, below_smoke_config, json};
 use aod::grid::{Action, CameraState, ViewGrid};
 use aod::planning::StateIndices;
 use serde_json::{Value, json};
@@ -17,24 +17,14 @@ const VP_GRID: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/datasets/grids/virtu
 #[test]
 fn the_virtual_park_space_runs_end_to_end_on_the_vp_like_world() {
     let td = TestDir::new();
-    let mut cfg: Value = serde_json::from_str(&std::fs::read_to_string(SMOKE).unwrap()).unwrap();
+    // Below the smoke budget (CI time): each stage runs, none learns much; no held-out folds.
+    let mut cfg = below_smoke_config();
     cfg["name"] = json!("smoke-vp");
     cfg["dataset"]["dir"] = json!("datasets/smoke-vp");
     cfg["dataset"]["grid"] = serde_json::from_str(&std::fs::read_to_string(VP_GRID).unwrap()).unwrap();
     // One kind of scene: 3 in the split (2 train, 1 test) and 1 val, 1,000 small images.
     cfg["dataset"]["preset"] = json!("vp-like");
     (cfg["dataset"]["scenarios_per_kind"], cfg["dataset"]["val_scenarios_per_kind"]) = (json!(3), json!(1));
-    (cfg["dataset"]["render"]["width"], cfg["dataset"]["render"]["height"]) = (json!(96), json!(64));
-    cfg["dataset"]["render"]["supersample"] = json!(1);
-    // Below the smoke budget (CI time): each stage runs, none learns much; no held-out folds.
-    cfg["heldout"]["folds"] = json!(0);
-    cfg["bc"]["epoch_samples"] = json!(160);
-    (cfg["dqn"]["updates"], cfg["dqn"]["eval_every_steps"], cfg["dqn"]["learning_starts"]) =
-        (json!(100), json!(100), json!(50));
-    for (key, v) in [("steps", 80), ("warmup_steps", 40), ("epsilon_decay_steps", 40), ("eval_every_steps", 80)] {
-        cfg["dccl"][key] = json!(v);
-    }
-    cfg["eval"]["speed_episodes"] = json!(1);
     td.write("vp.json", serde_json::to_string_pretty(&cfg).unwrap());
     let out = td.aod(&["--config", "vp.json", "-q", "run"]).success().to_string();
     assert!(out.contains("run: 10 stages (10 run, 0 up to date)"), "{out}");

@@ -2,27 +2,15 @@
 //! dataset, two seeds each, side by side; the table names every cell with its seeds and the
 //! paper's row, and a second call keeps what is made.
 
-use crate::util::{TestDir, json};
-use serde_json::{Value, json};
-
-const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
+use crate::util::{TestDir, below_smoke_config, json};
+use serde_json::json;
 
 #[test]
 fn table2_runs_each_cell_and_its_seeds_and_keeps_them() {
     let td = TestDir::new();
-    let mut cfg: Value = serde_json::from_str(&std::fs::read_to_string(SMOKE).unwrap()).unwrap();
+    let mut cfg = below_smoke_config();
     cfg["name"] = json!("tiny");
     cfg["dataset"]["dir"] = json!("datasets/tiny");
-    (cfg["dataset"]["render"]["width"], cfg["dataset"]["render"]["height"]) = (json!(96), json!(64));
-    cfg["dataset"]["render"]["supersample"] = json!(1);
-    cfg["heldout"]["folds"] = json!(0);
-    cfg["bc"]["epoch_samples"] = json!(160);
-    (cfg["dqn"]["updates"], cfg["dqn"]["eval_every_steps"], cfg["dqn"]["learning_starts"]) =
-        (json!(100), json!(100), json!(50));
-    for (key, v) in [("steps", 80), ("warmup_steps", 40), ("epsilon_decay_steps", 40), ("eval_every_steps", 80)] {
-        cfg["dccl"][key] = json!(v);
-    }
-    cfg["eval"]["speed_episodes"] = json!(1);
     td.write("tiny.json", serde_json::to_string_pretty(&cfg).unwrap());
 
     let args =

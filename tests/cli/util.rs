@@ -239,3 +239,23 @@ pub fn validate_mcap(path: &Path) -> u64 {
 pub fn squeezed(s: &str) -> String {
     s.split(' ').filter(|w| !w.is_empty()).collect::<Vec<_>>().join(" ")
 }
+
+/// `configs/smoke.json` shrunk below the smoke budget, for tests that run the whole pipeline in
+/// CI time: 96 x 64 images without supersampling, no held-out folds, a few BC samples, DQN
+/// updates and DCCL steps, one timed episode. Each stage runs; none learns much.
+pub fn below_smoke_config() -> serde_json::Value {
+    use serde_json::json;
+    let smoke = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
+    let mut cfg: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(smoke).unwrap()).unwrap();
+    (cfg["dataset"]["render"]["width"], cfg["dataset"]["render"]["height"]) = (json!(96), json!(64));
+    cfg["dataset"]["render"]["supersample"] = json!(1);
+    cfg["heldout"]["folds"] = json!(0);
+    cfg["bc"]["epoch_samples"] = json!(160);
+    (cfg["dqn"]["updates"], cfg["dqn"]["eval_every_steps"], cfg["dqn"]["learning_starts"]) =
+        (json!(100), json!(100), json!(50));
+    for (key, v) in [("steps", 80), ("warmup_steps", 40), ("epsilon_decay_steps", 40), ("eval_every_steps", 80)] {
+        cfg["dccl"][key] = json!(v);
+    }
+    cfg["eval"]["speed_episodes"] = json!(1);
+    cfg
+}
