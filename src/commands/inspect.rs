@@ -28,7 +28,8 @@ pub fn run(global: &GlobalArgs, args: &InspectArgs) -> Result<()> {
     }
     let pb = crate::progress::bar(0, "decoding", global.quiet);
     let ds = Dataset::load_with_progress(&dir, &pb).with_context(|| format!("invalid dataset {}", dir.display()))?;
-    let stats = dataset_stats(&ds);
+    let mut stats = dataset_stats(&ds);
+    stats.measure_luma(&ds)?;
     // Valid, but the stages that need a split will refuse it: say so now.
     for (list, needed_by) in [
         (SplitList::Train, "the detector, the experts and the policies learn"),

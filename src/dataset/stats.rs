@@ -51,6 +51,10 @@ pub struct DatasetStats {
     pub nearest_scale_mean_box_height_px: BTreeMap<String, Option<f64>>,
     /// Box sizes per scale, nearest first.
     pub per_scale: Vec<ScaleStats>,
+    /// Images and boxes per brightness level, darkest first; empty for a space without
+    /// brightness levels. `mean_luma` is filled by [`mean_luma_per_brightness`].
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub per_brightness: Vec<BrightnessStats>,
     /// Per-scenario counts and occlusion, sorted by name.
     pub per_scenario: Vec<ScenarioStats>,
     /// Instances with visibility exactly 0 (fully hidden); `None` when no visibility is known.
@@ -85,6 +89,21 @@ pub struct ScaleStats {
     pub mean_box_width_px: Option<f64>,
     /// Mean box height in pixels (`None` without boxes).
     pub mean_box_height_px: Option<f64>,
+}
+
+/// Images and boxes at one brightness level (Virtual Park's space).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BrightnessStats {
+    /// Index into the grid's brightness levels.
+    pub bright_idx: usize,
+    /// The level's brightness factor.
+    pub factor: f64,
+    /// Number of images.
+    pub n_images: usize,
+    /// Number of boxes.
+    pub n_boxes: usize,
+    /// Mean luma (Rec. 601, 0 to 255) of the level's pixels; `None` until measured.
+    pub mean_luma: Option<f64>,
 }
 
 /// One scenario's counts and occlusion.
@@ -170,6 +189,8 @@ pub fn dataset_stats(ds: &Dataset) -> DatasetStats {
     let mut nearest_height = vec![(0.0f64, 0usize); n_classes];
     // (sum w, sum h, n) per scale.
     let mut per_scale = vec![(0.0f64, 0.0f64, 0usize); n_scale];
+    // (images, boxes) per brightness level.
+    let mut per_bright = vec![(0usize, 0usize); if ds.grid.brightness.is_empty() { 0 } else { ds.grid.n_bright() }];
     let (mut n_visibility, mut n_hidden) = (0usize, 0usize);
     let (mut n_truncation, mut n_truncated) = (0usize, 0usize);
     let mut per_scenario = Vec::with_capacity(ds.scenarios.len());
@@ -184,6 +205,10 @@ pub fn dataset_stats(ds: &Dataset) -> DatasetStats {
         for img in &sc.images {
             max_per_image = max_per_image.max(img.objects.len());
             n_instances += img.objects.len();
+            if let Some((n_img, n_box)) = per_bright.get_mut(img.camera.bright_idx) {
+                *n_img += 1;
+                *n_box += img.objects.len();
+            }
             for o in &img.objects {
                 let [_, _, w, h] = o.bbox.map(f64::from);
                 // Classes come from the loader and index `categories`; the guards keep a
@@ -281,10 +306,63 @@ pub fn dataset_stats(ds: &Dataset) -> DatasetStats {
                 mean_box_height_px: mean(sh, n),
             })
             .collect(),
+        per_brightness: per_bright
+            .iter()
+            .enumerate()
+            .map(|(bright_idx, &(n_images, n_boxes))| BrightnessStats {
+                bright_idx,
+                factor: ds.grid.brightness[bright_idx],
+                n_images,
+                n_boxes,
+                mean_luma: None,
+            })
+            .collect(),
         per_scenario,
         n_hidden: (n_visibility > 0).then_some(n_hidden),
         n_truncated: (n_truncation > 0).then_some(n_truncated),
     }
+}
+
+impl DatasetStats {
+    /// Fills each brightness level's `mean_luma` from `ds`'s pixels (nothing to do without
+    /// brightness levels).
+    pub fn measure_luma(&mut self, ds: &Dataset) -> anyhow::Result<()> {
+        for (level, luma) in self.per_brightness.iter_mut().zip(mean_luma_per_brightness(ds)?) {
+            level.mean_luma = Some(luma);
+        }
+        Ok(())
+    }
+}
+
+/// The mean luma (Rec. 601, 0 to 255) of every image at each brightness level of `ds`'s
+/// space, decoding the images in parallel; empty for a space without brightness levels.
+pub fn mean_luma_per_brightness(ds: &Dataset) -> anyhow::Result<Vec<f64>> {
+    use anyhow::Context;
+    use rayon::prelude::*;
+    if ds.grid.brightness.is_empty() {
+        return Ok(Vec::new());
+    }
+    let images: Vec<&super::ImageEntry> = ds.scenarios.iter().flat_map(|sc| &sc.images).collect();
+    // (sum of luma over the pixels, pixels) per image.
+    let sums = images
+        .par_iter()
+        .map(|img| {
+            let path = ds.root.join(&img.file_name);
+            let rgb = image::open(&path).with_context(|| format!("{}: cannot decode the image", path.display()))?;
+            let rgb = rgb.to_rgb8();
+            let sum: f64 =
+                rgb.pixels().map(|p| 0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2])).sum();
+            Ok((img.camera.bright_idx, sum, rgb.len() / 3))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut per_level = vec![(0.0f64, 0usize); ds.grid.n_bright()];
+    for (b, sum, n) in sums {
+        if let Some((s, count)) = per_level.get_mut(b) {
+            *s += sum;
+            *count += n;
+        }
+    }
+    Ok(per_level.into_iter().map(|(s, n)| mean(s, n).unwrap_or(0.0)).collect())
 }
 
 /// `1 state`, `3 states`.
@@ -379,6 +457,29 @@ impl DatasetStats {
                 .text(),
         );
 
+        if !self.per_brightness.is_empty() {
+            let rows: Vec<Vec<String>> = self
+                .per_brightness
+                .iter()
+                .map(|b| {
+                    vec![
+                        b.bright_idx.to_string(),
+                        format!("{}", b.factor),
+                        b.n_images.to_string(),
+                        b.n_boxes.to_string(),
+                        b.mean_luma.map_or_else(|| "-".into(), |l| format!("{l:.1}")),
+                    ]
+                })
+                .collect();
+            out.push_str("\nimages per brightness level\n");
+            out.push_str(
+                &Table::new(["level", "factor", "images", "boxes", "mean luma (0-255)"])
+                    .align_right(&[true; 5])
+                    .with_rows(&rows)
+                    .text(),
+            );
+        }
+
         let heavy = format!("views >= {HEAVY_VIEW_PERCENT}%");
         let rows: Vec<Vec<String>> = self
             .per_scenario
@@ -404,8 +505,14 @@ impl DatasetStats {
                 row
             })
             .collect();
+        // A view is a state here: with brightness levels, each geometric view counts once per level.
+        let levels = if g.brightness.is_empty() {
+            String::new()
+        } else {
+            format!("; a view at each of its {} brightness levels counts once per level", g.n_bright())
+        };
         out.push_str(&format!(
-            "\nocclusion per scenario (share of instances with visibility < {OCCLUDED_BELOW} in each view)\n"
+            "\nocclusion per scenario (share of instances with visibility < {OCCLUDED_BELOW} in each view{levels})\n"
         ));
         out.push_str(
             &Table::new([
@@ -587,6 +694,49 @@ mod tests {
         assert_eq!((o.n_views, o.n_views_heavily_occluded), (4, 2));
         // One box without an id: targets fall back to the per-image maximum.
         assert_eq!(dataset_stats(&ds).per_scenario[0].n_targets, 10);
+    }
+
+    #[test]
+    fn brightness_levels_count_their_images_and_measure_their_luma() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut ds = dataset();
+        ds.root = dir.path().to_path_buf();
+        ds.grid.brightness = vec![0.5, 1.0];
+        // 2 views x 2 distances x 2 levels: scenario `a`'s 4 images copied at the second level.
+        let grid = ds.grid.clone();
+        for sc in &mut ds.scenarios {
+            let old = std::mem::take(&mut sc.images);
+            sc.images = (0..grid.len())
+                .map(|i| {
+                    let camera = grid.state_at(i).unwrap();
+                    let src = &old[(i / 2) % old.len()];
+                    let file_name = format!("{}/{i}.png", sc.name);
+                    // Luma of a grey pixel is its value: 40 at the first level, 200 at the second.
+                    let v = if camera.bright_idx == 0 { 40 } else { 200 };
+                    let path = dir.path().join(&file_name);
+                    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+                    image::RgbImage::from_pixel(4, 2, image::Rgb([v, v, v])).save(&path).unwrap();
+                    ImageEntry { id: i as u64, file_name, camera, objects: src.objects.clone() }
+                })
+                .collect();
+        }
+        let mut s = dataset_stats(&ds);
+        let counts: Vec<(usize, f64, usize, usize)> =
+            s.per_brightness.iter().map(|b| (b.bright_idx, b.factor, b.n_images, b.n_boxes)).collect();
+        assert_eq!(counts, [(0, 0.5, 8, 11), (1, 1.0, 8, 11)]);
+        assert!(s.per_brightness.iter().all(|b| b.mean_luma.is_none()));
+        s.measure_luma(&ds).unwrap();
+        let luma: Vec<f64> = s.per_brightness.iter().map(|b| b.mean_luma.unwrap()).collect();
+        assert!((luma[0] - 40.0).abs() < 1e-6 && (luma[1] - 200.0).abs() < 1e-6, "{luma:?}");
+        let t = s.tables();
+        assert!(t.contains("images per brightness level") && t.contains("once per level"), "{t}");
+        // A missing image is named.
+        std::fs::remove_file(dir.path().join("a/3.png")).unwrap();
+        let err = format!("{:#}", s.measure_luma(&ds).unwrap_err());
+        assert!(err.contains("a/3.png"), "{err}");
+        // Without brightness levels: no table, nothing to measure.
+        let plain = dataset_stats(&dataset());
+        assert!(plain.per_brightness.is_empty() && !plain.tables().contains("brightness"));
     }
 
     #[test]

@@ -162,4 +162,15 @@ fn the_vp_like_world_generates_and_inspects_in_the_virtual_park_space() {
     assert_eq!(boxes(CameraState::new(2, 2, 4)), boxes(CameraState::new(2, 2, 4).with_brightness(4)));
     let out = td.aod(&["--config", "vp.json", "dataset", "inspect"]).success().to_string();
     assert!(out.contains("x 5 brightness levels = 250 states") && out.contains("valid"), "{out}");
+    assert!(out.contains("images per brightness level"), "{out}");
+    // Per level: 50 images, the same boxes, a luma that rises with the factor.
+    let stats: Value =
+        serde_json::from_str(td.aod(&["--config", "vp.json", "dataset", "inspect", "--json"]).success()).unwrap();
+    let levels = stats["per_brightness"].as_array().unwrap();
+    assert_eq!(levels.len(), 5);
+    let luma: Vec<f64> = levels.iter().map(|l| l["mean_luma"].as_f64().unwrap()).collect();
+    assert!(luma.windows(2).all(|w| w[1] > w[0]), "{luma:?}");
+    for l in levels {
+        assert_eq!((l["n_images"].as_u64(), &l["n_boxes"]), (Some(50), &levels[0]["n_boxes"]), "{l}");
+    }
 }
