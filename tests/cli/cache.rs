@@ -1,5 +1,5 @@
 //! `aod cache`, `aod train --stage folds` and `aod astar-experts` end to end, on the smoke
-//! detector that `train.rs` trains (one training serves both files, to keep CI short).
+//! detector (96 x 64 pixels) that `train.rs` trains (one training serves both files, to keep CI short).
 
 use crate::util::TestDir;
 use aod::cache::FeatureCache;
@@ -11,14 +11,14 @@ use serde_json::Value;
 pub fn cache_and_experts(td: &TestDir, config: &str) {
     // The smoke config keeps all five levels (the DCCL-style baseline reads them); one on request.
     let out = td.aod(&["--config", config, "-q", "cache"]).success().to_string();
-    assert!(out.contains("cache: 720 images of 6 scenarios, 5 level(s) (64x16x20, 64x8x10,"), "{out}");
+    assert!(out.contains("cache: 720 images of 6 scenarios, 5 level(s) (64x8x12, 64x4x6,"), "{out}");
     let dir = td.join("runs/smoke/cache");
     for f in ["cache.json", "features.npy", "detections.json", "map_matrix.json", "stats.json"] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
     let cache = FeatureCache::open(&dir).unwrap();
     assert_eq!(cache.header.n_records(), 720);
-    let per_record = 100 + 64 * (16 * 20 + 8 * 10 + 4 * 5 + 2 * 3 + 2);
+    let per_record = 100 + 64 * (8 * 12 + 4 * 6 + 2 * 3 + 1 * 2 + 1);
     // A NumPy file: its 128-byte header (a multiple of 64), then the records.
     assert_eq!(std::fs::metadata(dir.join("features.npy")).unwrap().len(), 128 + 720 * per_record * 4);
     let npy = std::fs::read(dir.join("features.npy")).unwrap();
@@ -47,9 +47,9 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
         serde_json::from_str(td.aod(&["map", "--gt", gt, "--detections", det, "--json"]).success()).unwrap();
     assert!((0.0..=1.0).contains(&map["map50"].as_f64().unwrap()), "{map}");
 
-    // P3 to P7 of a 160 x 128 image; one level on request, the same P3.
+    // P3 to P7 of a 96 x 64 image; one level on request, the same P3.
     let cells: Vec<(usize, usize)> = cache.header.levels.iter().map(|l| (l.height, l.width)).collect();
-    assert_eq!(cells, [(16, 20), (8, 10), (4, 5), (2, 3), (1, 2)]);
+    assert_eq!(cells, [(8, 12), (4, 6), (2, 3), (1, 2), (1, 1)]);
     td.aod(&["--config", config, "-q", "cache", "--levels", "1", "--out", "runs/smoke/cache1"]).success();
     let c1 = FeatureCache::open(&td.join("runs/smoke/cache1")).unwrap();
     assert_eq!(c1.header.levels.len(), 1);

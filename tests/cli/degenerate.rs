@@ -6,11 +6,10 @@
 use crate::util::{Run, TestDir, json};
 use serde_json::{Value, json};
 
-const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
-
-/// The smoke config on a 4 x 2 x 2 grid (16 views per scenario), with budgets to match.
+/// The smoke config at 96 x 64 pixels on a 4 x 2 x 2 grid (16 views per scenario), with
+/// budgets to match.
 fn small_config() -> Value {
-    let mut cfg: Value = serde_json::from_str(&std::fs::read_to_string(SMOKE).unwrap()).unwrap();
+    let mut cfg = crate::util::small_smoke_config();
     cfg["name"] = json!("deg");
     cfg["dataset"]["dir"] = json!("data");
     cfg["dataset"]["grid"] = json!({

@@ -1,14 +1,16 @@
-//! `aod run` end to end on `configs/smoke.json`: every stage from nothing, the table at the
+//! `aod run` end to end on the smoke config at 96 x 64 pixels (`util::small_smoke_config`, CI
+//! time; every budget as `configs/smoke.json` has it): every stage from nothing, the table at the
 //! end, then a second run that skips everything, DCCL beside bc and dqn against DCCL alone on
 //! one thread, then a run killed during DQN that continues without redoing the earlier stages
 //! and gives the same results as the uninterrupted one.
 
-use crate::util::{TestDir, json};
+use crate::util::{TestDir, json, write_small_smoke};
 use serde_json::{Value, json};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
+/// The config file `write_small_smoke` writes in the test's folder.
+const SMOKE: &str = "smoke.json";
 
 /// Every file under `dir` with its size and modification time: equal trees were not written.
 fn tree(dir: &std::path::Path) -> Vec<(std::path::PathBuf, u64, std::time::SystemTime)> {
@@ -41,6 +43,7 @@ fn figures(td: &TestDir) -> Value {
 #[test]
 fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     let td = TestDir::new();
+    assert_eq!(write_small_smoke(&td), SMOKE);
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
     assert!(out.contains("run: 10 stages (10 run, 0 up to date)"), "{out}");
     for policy in
@@ -319,8 +322,9 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     assert!(out.contains("study seeds: 1 seeds (0 made, 1 kept)"), "{out}");
 
     // A config change reruns what depends on it only.
-    let cfg =
-        std::fs::read_to_string(SMOKE).unwrap().replace("\"stop_mean_rate\": 0.0001", "\"stop_mean_rate\": 0.001");
+    let cfg = std::fs::read_to_string(td.join(SMOKE))
+        .unwrap()
+        .replace("\"stop_mean_rate\": 0.0001", "\"stop_mean_rate\": 0.001");
     td.write("smoke2.json", cfg);
     let out = td.aod(&["--config", "smoke2.json", "-q", "run"]).success().to_string();
     assert!(out.contains("run: 10 stages (3 run, 7 up to date)"), "dqn, eval, report: {out}");

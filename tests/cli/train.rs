@@ -1,12 +1,11 @@
-//! `aod train --stage detector` and `aod detect` end to end on `configs/smoke.json`: a few
+//! `aod train --stage detector` and `aod detect` end to end on the smoke config at 96 x 64
+//! pixels (`util::small_smoke_config`, CI time): a few
 //! steps lower the loss, the run folder holds what it promises, `--resume` continues, and the
 //! trained weights detect on an image; then the cache, the experts, behaviour cloning and the
 //! evaluation run on that detector.
 
-use crate::util::TestDir;
+use crate::util::{TestDir, write_small_smoke};
 use serde_json::Value;
-
-const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
 
 fn losses(td: &TestDir) -> Vec<f64> {
     let csv = std::fs::read_to_string(td.join("runs/smoke/detector/train_log.csv")).unwrap();
@@ -16,8 +15,9 @@ fn losses(td: &TestDir) -> Vec<f64> {
 #[test]
 fn detector_trains_on_smoke_checkpoints_resumes_and_detects() {
     let td = TestDir::new();
-    td.aod(&["--config", SMOKE, "-q", "dataset", "generate"]).success();
-    let out = td.aod(&["--config", SMOKE, "-q", "train", "--stage", "detector"]).success().to_string();
+    let smoke = write_small_smoke(&td);
+    td.aod(&["--config", smoke, "-q", "dataset", "generate"]).success();
+    let out = td.aod(&["--config", smoke, "-q", "train", "--stage", "detector"]).success().to_string();
     assert!(out.contains("test mAP@0.5"), "{out}");
     let dir = td.join("runs/smoke/detector");
     for f in
@@ -43,7 +43,7 @@ fn detector_trains_on_smoke_checkpoints_resumes_and_detects() {
     text.push_str("1,31,9.0,1.0,1.0,1.0,0.1\n1,32,9.0,1.0,1.0,1.0,0.2\n1,33,9.");
     std::fs::write(&log, text).unwrap();
     // Resume with one more epoch: training continues from the checkpoint.
-    let cfg = std::fs::read_to_string(SMOKE).unwrap().replace("\"epochs\": 1", "\"epochs\": 2");
+    let cfg = std::fs::read_to_string(td.join(smoke)).unwrap().replace("\"epochs\": 1", "\"epochs\": 2");
     td.write("smoke2.json", cfg);
     td.aod(&[
         "--config",
@@ -92,14 +92,14 @@ fn detector_trains_on_smoke_checkpoints_resumes_and_detects() {
 
     // Detect on one image of the dataset.
     let img = "datasets/smoke/images/urban-01/0_0_0.png";
-    let run = td.aod(&["--config", SMOKE, "detect", "--image", img, "--out", "boxes.png"]);
+    let run = td.aod(&["--config", smoke, "detect", "--image", img, "--out", "boxes.png"]);
     let boxes: Value = serde_json::from_str(run.success()).unwrap();
     assert!(boxes.as_array().unwrap().len() <= 100);
-    assert_eq!(image::open(td.join("boxes.png")).unwrap().width(), 160);
+    assert_eq!(image::open(td.join("boxes.png")).unwrap().width(), 96);
     // A wrong-size image is refused.
     image::RgbImage::new(64, 64).save(td.join("small.png")).unwrap();
-    td.aod(&["--config", SMOKE, "detect", "--image", "small.png"]).fails_with(&["64x64", "160x128"]);
+    td.aod(&["--config", smoke, "detect", "--image", "small.png"]).fails_with(&["64x64", "96x64"]);
 
-    crate::cache::cache_and_experts(&td, SMOKE);
-    crate::policy::bc_and_eval(&td, SMOKE);
+    crate::cache::cache_and_experts(&td, smoke);
+    crate::policy::bc_and_eval(&td, smoke);
 }

@@ -240,15 +240,31 @@ pub fn squeezed(s: &str) -> String {
     s.split(' ').filter(|w| !w.is_empty()).collect::<Vec<_>>().join(" ")
 }
 
-/// `configs/smoke.json` shrunk below the smoke budget, for tests that run the whole pipeline in
-/// CI time: 96 x 64 images without supersampling, no held-out folds, a few BC samples, DQN
-/// updates and DCCL steps, one timed episode. Each stage runs; none learns much.
-pub fn below_smoke_config() -> serde_json::Value {
+/// `configs/smoke.json` at 96 x 64 pixels without supersampling (CI time), every budget as
+/// smoke has it: the tests that run every stage use it; the images' size is a parameter of the
+/// same code.
+pub fn small_smoke_config() -> serde_json::Value {
     use serde_json::json;
     let smoke = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
     let mut cfg: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(smoke).unwrap()).unwrap();
     (cfg["dataset"]["render"]["width"], cfg["dataset"]["render"]["height"]) = (json!(96), json!(64));
     cfg["dataset"]["render"]["supersample"] = json!(1);
+    cfg
+}
+
+/// Writes [`small_smoke_config`] as `smoke.json` in `td` (run `smoke`, dataset
+/// `datasets/smoke`, as the smoke config's) and returns that name for `--config`.
+pub fn write_small_smoke(td: &TestDir) -> &'static str {
+    td.write("smoke.json", serde_json::to_string_pretty(&small_smoke_config()).unwrap());
+    "smoke.json"
+}
+
+/// [`small_smoke_config`] below the smoke budget, for tests that run the whole pipeline more
+/// than once: no held-out folds, a few BC samples, DQN updates and DCCL steps, one timed
+/// episode. Each stage runs; none learns much.
+pub fn below_smoke_config() -> serde_json::Value {
+    use serde_json::json;
+    let mut cfg = small_smoke_config();
     cfg["heldout"]["folds"] = json!(0);
     cfg["bc"]["epoch_samples"] = json!(160);
     (cfg["dqn"]["updates"], cfg["dqn"]["eval_every_steps"], cfg["dqn"]["learning_starts"]) =
