@@ -18,7 +18,7 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
     }
     let cache = FeatureCache::open(&dir).unwrap();
     assert_eq!(cache.header.n_records(), 720);
-    let per_record = 100 + 64 * (8 * 12 + 4 * 6 + 2 * 3 + 1 * 2 + 1);
+    let per_record = 100 + 64 * (8 * 12 + 4 * 6 + 2 * 3 + 2 + 1);
     // A NumPy file: its 128-byte header (a multiple of 64), then the records.
     assert_eq!(std::fs::metadata(dir.join("features.npy")).unwrap().len(), 128 + 720 * per_record * 4);
     let npy = std::fs::read(dir.join("features.npy")).unwrap();
