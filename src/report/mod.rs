@@ -535,18 +535,17 @@ fn render(
     let images = log.map_or("smaller images".to_string(), |l| {
         format!("{}x{} pixel images where the paper's FCOS resizes to 1333x800", l.image_size[0], l.image_size[1])
     });
+    let _ = writeln!(md, "- {}, and {images}.", paper_dataset.data_difference(n_train, n_test));
     let _ = writeln!(
         md,
-        "- The default benchmark is synthetic: procedural scenes rendered by `aod dataset generate`, not \
-         CARLA; here {n_train} training and {n_test} test scenarios where CARLA-AOD has 18 scenarios split \
-         3:2, and {images}."
-    );
-    let _ = writeln!(
-        md,
-        "- Our detector is a small FCOS-style network trained from scratch on the training scenarios, weaker \
-         than the paper's MMDetection FCOS: it starts at {} where the paper's starts at 0.808, and leaves more \
-         (and other) room to improve. Compare gains and the gap closed, not absolute mAP.",
-        original.map_or("(no `original` row)".to_string(), |o| format!("{o:.3}"))
+        "- Our detector is a small {}-style network trained from scratch on the training scenarios, weaker \
+         than the paper's MMDetection {}: it starts at {} where the paper's starts at {:.3} ({}), and leaves \
+         more (and other) room to improve. Compare gains and the gap closed, not absolute mAP.",
+        extra.head.display_name(),
+        extra.head.display_name(),
+        original.map_or("(no `original` row)".to_string(), |o| format!("{o:.3}")),
+        paper_row.original(),
+        paper_row.describe()
     );
     let _ = writeln!(
         md,

@@ -69,6 +69,28 @@ impl PaperDataset {
     pub fn original(self) -> f64 {
         self.table_ii_fcos()[0]
     }
+
+    /// How a run's data, of `n_train` training and `n_test` test scenarios in this dataset's
+    /// view space, differs from the paper's (a sentence without its final stop).
+    pub fn data_difference(self, n_train: usize, n_test: usize) -> String {
+        let ours = format!("here {n_train} training and {n_test} test scenarios");
+        match self {
+            Self::CarlaAod => format!(
+                "The default benchmark is synthetic: procedural scenes rendered by `aod dataset generate`, not \
+                 CARLA; {ours} where CARLA-AOD has 18 scenarios split 3:2"
+            ),
+            Self::SmallAirport => format!(
+                "In Small Airport's view space; unless imported (`aod dataset import`), the scenes are the \
+                 synthetic `sa-like` airports, not SA's own images; {ours} where SA has 90 scenes \
+                 (4,500 images) in DCCL's original split"
+            ),
+            Self::VirtualPark => format!(
+                "In Virtual Park's view space; unless imported (`aod dataset import`), the scenes are the \
+                 synthetic `vp-like` parks, not VP's own images; {ours} where VP has 20 scenes (5,000 \
+                 images) in DCCL's original split"
+            ),
+        }
+    }
 }
 
 /// The paper's mAP@0.5 for our policy `name` (Table II, CARLA-AOD, FCOS), if it has one.
@@ -239,6 +261,9 @@ mod tests {
         assert_eq!(PaperDataset::of_grid(&ViewGrid::small_airport()), PaperDataset::SmallAirport);
         assert_eq!(PaperDataset::of_grid(&ViewGrid::virtual_park()), PaperDataset::VirtualPark);
         assert_eq!(PaperDataset::of_grid(&ViewGrid::carla_aod()), carla);
+        assert!(carla.data_difference(11, 6).contains("here 11 training and 6 test scenarios where CARLA-AOD"));
+        assert!(PaperDataset::SmallAirport.data_difference(44, 36).contains("SA has 90 scenes"));
+        assert!(PaperDataset::VirtualPark.data_difference(10, 8).contains("VP has 20 scenes"));
     }
 
     #[test]
