@@ -81,6 +81,8 @@ fn the_virtual_park_space_runs_end_to_end_on_the_vp_like_world() {
     // The report compares with the paper's Virtual Park column.
     let report = std::fs::read_to_string(td.join("runs/smoke-vp/report/report.md")).unwrap();
     assert!(report.contains("FCOS detector on VP") && report.contains("x 5 brightness levels = 250 states"));
+    // What differs from the paper: VP's data and VP's original, not CARLA-AOD's.
+    assert!(report.contains("where VP has 20 scenes") && report.contains("starts at 0.669 (VP, FCOS)"), "{report}");
 }
 
 #[test]
