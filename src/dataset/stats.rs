@@ -52,7 +52,7 @@ pub struct DatasetStats {
     /// Box sizes per scale, nearest first.
     pub per_scale: Vec<ScaleStats>,
     /// Images and boxes per brightness level, darkest first; empty for a space without
-    /// brightness levels. `mean_luma` is filled by [`mean_luma_per_brightness`].
+    /// brightness levels. `mean_luma` is filled by [`DatasetStats::measure_luma`].
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub per_brightness: Vec<BrightnessStats>,
     /// Per-scenario counts and occlusion, sorted by name.

@@ -1,9 +1,9 @@
 //! The other detection heads (`detector.head`: RetinaNet, ATSS, CenterNet) end to end on the
-//! smoke world at the below-smoke image size (CI time): each trains a smoke epoch with its own
-//! loss columns and a falling loss, its metrics name it, it detects on an image; the cache runs
+//! smoke config at 96 x 64 pixels (`util::small_smoke_config`, CI time): each trains a smoke
+//! epoch with its own loss columns and a falling loss, its metrics name it, it detects on an image; the cache runs
 //! on one of them with the same P3 to P7 as FCOS's; each head's config file loads with its head.
 
-use crate::util::{TestDir, below_smoke_config};
+use crate::util::{TestDir, small_smoke_config};
 use serde_json::Value;
 
 const CONFIG: &str = "heads.json";
@@ -18,7 +18,7 @@ fn log(td: &TestDir, head: &str) -> (String, Vec<f64>) {
 #[test]
 fn every_head_trains_on_smoke_detects_and_one_feeds_the_cache() {
     let td = TestDir::new();
-    let mut cfg = below_smoke_config();
+    let mut cfg = small_smoke_config();
     cfg["dataset"]["dir"] = "datasets/heads".into();
     td.write(CONFIG, serde_json::to_string_pretty(&cfg).unwrap());
     td.aod(&["--config", CONFIG, "-q", "dataset", "generate"]).success();
