@@ -1,7 +1,8 @@
 //! The other detection heads (`detector.head`: RetinaNet, ATSS, CenterNet) end to end on the
 //! smoke config at 96 x 64 pixels (`util::small_smoke_config`, CI time): each trains a smoke
-//! epoch with its own loss columns and a falling loss, its metrics name it, it detects on an image; the cache runs
-//! on one of them with the same P3 to P7 as FCOS's; each head's config file loads with its head.
+//! epoch with its own loss columns and a falling loss, its metrics name it, it detects on an
+//! image; the cache runs on one of them with the same P3 to P7 as FCOS's; each head's config
+//! file loads with its head.
 
 use crate::util::{TestDir, small_smoke_config};
 use serde_json::Value;
