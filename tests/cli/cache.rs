@@ -1,5 +1,6 @@
 //! `aod cache`, `aod train --stage folds` and `aod astar-experts` end to end, on the smoke
-//! detector (96 x 64 pixels) that `train.rs` trains (one training serves both files, to keep CI short).
+//! detector (96 x 64 pixels) that `train.rs` trains (one training serves both files, to keep
+//! CI short).
 
 use crate::util::TestDir;
 use aod::cache::FeatureCache;
