@@ -371,7 +371,7 @@ fn count(n: usize, noun: &str) -> String {
 }
 
 /// `12.3` or `-` when unknown.
-fn px(v: Option<f64>) -> String {
+fn one_decimal(v: Option<f64>) -> String {
     v.map_or_else(|| "-".into(), |v| format!("{v:.1}"))
 }
 
@@ -429,7 +429,7 @@ impl DatasetStats {
                     Some(c) => format!("{} / {} / {}", c.train, c.val, c.test),
                     None => "-".into(),
                 };
-                vec![name.clone(), n.to_string(), percent(share), px(h), objects]
+                vec![name.clone(), n.to_string(), percent(share), one_decimal(h), objects]
             })
             .collect();
         out.push_str("\ninstances per class\n");
@@ -444,8 +444,8 @@ impl DatasetStats {
                     s.scale_idx.to_string(),
                     format!("{}", s.distance_m),
                     s.n_boxes.to_string(),
-                    px(s.mean_box_width_px),
-                    px(s.mean_box_height_px),
+                    one_decimal(s.mean_box_width_px),
+                    one_decimal(s.mean_box_height_px),
                 ]
             })
             .collect();
@@ -467,7 +467,7 @@ impl DatasetStats {
                         format!("{}", b.factor),
                         b.n_images.to_string(),
                         b.n_boxes.to_string(),
-                        b.mean_luma.map_or_else(|| "-".into(), |l| format!("{l:.1}")),
+                        one_decimal(b.mean_luma),
                     ]
                 })
                 .collect();
