@@ -37,9 +37,22 @@ use std::path::{Path, PathBuf};
 /// loop calls it before it writes its first file: until the caller writes the marker again
 /// after training, the folder reads as unfinished.
 pub fn clear_finished_marker(metrics: &Path) -> Result<()> {
-    match std::fs::remove_file(metrics) {
+    remove_marker(metrics, "the finished marker")
+}
+
+/// Removes the checkpoint marker `state` (`state.json`, which says the epoch checkpoint beside
+/// it is complete) if present. A training loop that starts from the beginning calls it first:
+/// until its own first checkpoint, a kill must leave nothing to resume, or the continued run
+/// would take up an earlier run's checkpoint (one trained on a dataset since changed, say:
+/// the config check cannot see that) as its own.
+pub fn clear_checkpoint_marker(state: &Path) -> Result<()> {
+    remove_marker(state, "the checkpoint marker")
+}
+
+fn remove_marker(path: &Path, what: &str) -> Result<()> {
+    match std::fs::remove_file(path) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-            Err(e).with_context(|| format!("removing the finished marker {}", metrics.display()))
+            Err(e).with_context(|| format!("removing {what} {}", path.display()))
         }
         _ => Ok(()),
     }
@@ -63,8 +76,17 @@ pub fn save_atomic_with<E: Debug>(path: &Path, save: impl FnOnce(&Path) -> Resul
     std::fs::rename(&tmp, path).with_context(|| format!("renaming {} into place", path.display()))
 }
 
-/// Saves `module`'s weights (burnpack) to `path` atomically.
+/// Saves `module`'s weights (burnpack) to `path` atomically, BatchNorm running statistics
+/// included as they are after the last forward pass.
+///
+/// burn keeps a running statistic's latest update aside until the next update or a `valid()`
+/// merges it, and a save reads the merged value only: saved as it is, the file would hold the
+/// statistics of one training step before, so a model loaded back (for the cache, a resumed
+/// run, the evaluation) would differ from the one trained. `valid()` merges it (in the shared
+/// state every clone of `module` sees) without changing the training: the next training step
+/// would have merged it first too.
 pub fn save_module_atomic<M: Module>(module: M, path: &Path) -> Result<()> {
+    let _ = module.valid();
     save_atomic_with(path, |tmp| module.save_file(tmp))
 }
 

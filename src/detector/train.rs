@@ -17,7 +17,7 @@ use crate::grid::CameraState;
 use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, image_map50, voc_map};
 use crate::seeds::{DETECTOR_EPOCH, mix_seed};
 use crate::training::{
-    Cell, MetricsLog, ResumeRules, check_finite, clear_finished_marker, load_module, load_optimizer,
+    Cell, MetricsLog, ResumeRules, check_finite, clear_checkpoint_marker, clear_finished_marker, load_module, load_optimizer,
     save_module_atomic, save_optimizer_atomic,
 };
 use anyhow::{Context, Result, bail};
@@ -246,6 +246,9 @@ pub fn train_detector(
         _ => false,
     };
     clear_finished_marker(&files.metrics())?; // a killed run must not look finished
+    if !resume {
+        clear_checkpoint_marker(&files.state())?; // nor leave an earlier run's checkpoint to resume
+    }
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
     let device = crate::backend::training_device(d.backend, cfg.seed);
     let n_classes = ds.categories.len();

@@ -122,3 +122,40 @@ fn the_tensor_digest_follows_the_weights_not_the_file_bytes() {
     let err = tensor_digest(&path("junk.bpk")).unwrap_err().to_string();
     assert!(err.starts_with(&format!("reading {}: ", path("junk.bpk").display())), "{err}");
 }
+
+#[test]
+fn a_saved_batch_norm_holds_its_last_running_statistics_and_saving_does_not_change_training() {
+    use burn::nn::{BatchNorm, BatchNormConfig};
+    use burn::tensor::{Device, Tensor, TensorData};
+    let dev = Device::flex().autodiff();
+    // Fixed inputs: no draw from the device's random generator other tests seed.
+    let batch = |shift: f32| {
+        let v: Vec<f32> = (0..24).map(|i| (i % 7) as f32 * 0.5 + shift).collect();
+        Tensor::<4>::from_data(TensorData::new(v, [2, 3, 2, 2]), &dev)
+    };
+    let mean = |m: &BatchNorm| m.valid().running_mean.value().into_data().try_to_vec::<f32>().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("norm.bpk");
+
+    // Two training steps; the file written after the second holds the second's statistics.
+    let trained: BatchNorm = BatchNormConfig::new(3).init(&dev);
+    let _ = trained.forward(batch(0.0));
+    let _ = trained.forward(batch(1.0));
+    save_module_atomic(trained.clone(), &path).unwrap();
+    let loaded = load_module(BatchNormConfig::new(3).init(&dev), &path).unwrap();
+    assert_eq!(mean(&loaded), mean(&trained), "the file holds the trained statistics, not one step before");
+    let x = batch(0.25);
+    let (a, b) = (trained.valid().forward(x.clone().inner()), loaded.valid().forward(x.inner()));
+    assert_eq!(a.into_data().try_to_vec::<f32>().unwrap(), b.into_data().try_to_vec::<f32>().unwrap());
+
+    // A save between two steps leaves the trajectory as it was.
+    let (plain, saved): (BatchNorm, BatchNorm) = (BatchNormConfig::new(3).init(&dev), BatchNormConfig::new(3).init(&dev));
+    for (i, shift) in [0.0, 2.0, -1.0].into_iter().enumerate() {
+        let _ = plain.forward(batch(shift));
+        let _ = saved.forward(batch(shift));
+        if i == 1 {
+            save_module_atomic(saved.clone(), &path).unwrap();
+        }
+    }
+    assert_eq!(mean(&plain), mean(&saved));
+}

@@ -66,6 +66,15 @@ pub fn cache_and_experts(td: &TestDir, config: &str) {
         let (held, trained) = (f["heldout"].as_array().unwrap(), f["trained_on"].as_array().unwrap());
         assert!(!held.is_empty() && held.iter().all(|h| !trained.contains(h)), "{f}");
     }
+    // Continued (what `aod run` does after a kill): the finished fold detectors are loaded from
+    // their files and detect again; the environment must be the one made by the detectors in
+    // memory just after training (the files once held BatchNorm statistics a step old).
+    let env_files = ["runs/smoke/heldout/map_matrix.json", "runs/smoke/heldout/detections.json"];
+    let made: Vec<Vec<u8>> = env_files.iter().map(|f| std::fs::read(td.join(f)).unwrap()).collect();
+    td.aod(&["--config", config, "-q", "train", "--stage", "folds", "--resume"]).success();
+    for (f, before) in env_files.iter().zip(&made) {
+        assert!(std::fs::read(td.join(f)).unwrap() == *before, "{f} changed when the finished folds were continued");
+    }
 
     // Experts from every start state; each replays to its endpoint and ends with stop.
     let out = td.aod(&["--config", config, "astar-experts"]).success().to_string();
