@@ -39,6 +39,7 @@ fn snapshot(td: &TestDir) -> BTreeMap<String, Value> {
         "runs/smoke/cache/map_matrix.json",
         "runs/smoke/cache/detections.json",
         "runs/smoke/heldout/map_matrix.json",
+        "runs/smoke/heldout/detections.json",
         "runs/smoke/experts.json",
         "datasets/smoke",
     ] {
