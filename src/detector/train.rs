@@ -17,8 +17,8 @@ use crate::grid::CameraState;
 use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, image_map50, voc_map};
 use crate::seeds::{DETECTOR_EPOCH, mix_seed};
 use crate::training::{
-    Cell, MetricsLog, ResumeRules, check_finite, clear_checkpoint_marker, clear_finished_marker, load_module, load_optimizer,
-    save_module_atomic, save_optimizer_atomic,
+    Cell, MetricsLog, ResumeRules, check_finite, clear_checkpoint_marker, clear_finished_marker, load_module,
+    load_optimizer, save_module_atomic, save_optimizer_atomic,
 };
 use anyhow::{Context, Result, bail};
 use burn::module::Module;

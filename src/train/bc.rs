@@ -18,8 +18,8 @@ use crate::policy::input::{
 use crate::policy::net::{HISTORY, Policy};
 use crate::seeds::{BC, BC_MIRROR, mix_seed};
 use crate::training::{
-    Cell, MetricsLog, ResumeRules, check_finite, clear_checkpoint_marker, clear_finished_marker, load_module, load_optimizer,
-    save_module_atomic, save_optimizer_atomic,
+    Cell, MetricsLog, ResumeRules, check_finite, clear_checkpoint_marker, clear_finished_marker, load_module,
+    load_optimizer, save_module_atomic, save_optimizer_atomic,
 };
 use anyhow::{Context, Result, bail};
 use burn::module::Module;

@@ -149,7 +149,8 @@ fn a_saved_batch_norm_holds_its_last_running_statistics_and_saving_does_not_chan
     assert_eq!(a.into_data().try_to_vec::<f32>().unwrap(), b.into_data().try_to_vec::<f32>().unwrap());
 
     // A save between two steps leaves the trajectory as it was.
-    let (plain, saved): (BatchNorm, BatchNorm) = (BatchNormConfig::new(3).init(&dev), BatchNormConfig::new(3).init(&dev));
+    let (plain, saved): (BatchNorm, BatchNorm) =
+        (BatchNormConfig::new(3).init(&dev), BatchNormConfig::new(3).init(&dev));
     for (i, shift) in [0.0, 2.0, -1.0].into_iter().enumerate() {
         let _ = plain.forward(batch(shift));
         let _ = saved.forward(batch(shift));
