@@ -519,6 +519,7 @@ mod tests {
             "the same seed gives the same losses"
         );
     }
+
     #[test]
     fn a_fresh_start_stopped_before_its_first_checkpoint_leaves_no_earlier_checkpoint_to_resume() {
         let _rng = crate::backend::rng_lock();
