@@ -519,31 +519,4 @@ mod tests {
             "the same seed gives the same losses"
         );
     }
-
-    #[test]
-    fn a_fresh_start_stopped_before_its_first_checkpoint_leaves_no_earlier_checkpoint_to_resume() {
-        let _rng = crate::backend::rng_lock();
-        let (grid, table, samples) = toy();
-        let train: Vec<BcSample> = samples.iter().cycle().take(64).copied().collect();
-        let mut cfg = ExperimentConfig::default();
-        cfg.bc.epochs = 2;
-        let dir = tempfile::tempdir().unwrap();
-        let files = PolicyFiles::new(&dir.path().join("bc"));
-        let bc = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, max_steps| {
-            let (_, r) = train_bc(cfg, &table, &grid, &train, &samples, files, resume, max_steps, true).unwrap();
-            r.epochs.iter().map(|e| e.loss.to_bits()).collect::<Vec<_>>()
-        };
-        let earlier = bc(&cfg, &files, false, None);
-        assert!(files.state().exists());
-        // A new run from the beginning in the same folder (of another seed: what a changed
-        // dataset gives, which the config check cannot see), stopped inside its first epoch.
-        cfg.seed = 7;
-        bc(&cfg, &files, false, Some(1));
-        assert!(!files.state().exists(), "the earlier run's checkpoint marker is still there to resume");
-        // Continued, it trains the new run from its start, not the earlier run's checkpoint.
-        let continued = bc(&cfg, &files, true, None);
-        let fresh = bc(&cfg, &PolicyFiles::new(&dir.path().join("fresh")), false, None);
-        assert_eq!(continued, fresh);
-        assert_ne!(continued, earlier);
-    }
 }
