@@ -78,7 +78,9 @@ pub enum Command {
     )]
     Eval(EvalArgs),
     /// The paper's ablations (Tables IV to VI): train and evaluate one policy per row, resumably.
-    #[command(after_help = "Example:\n  aod ablate --study components")]
+    #[command(
+        after_help = "Examples:\n  aod ablate --study components\n  aod --config configs/sa.json ablate --study layers --jobs 2"
+    )]
     Ablate(AblateArgs),
     /// The report: figures (mAP per step, mAP matrices, trajectories) and the tables beside the paper's.
     #[command(after_help = "Example:\n  aod report --out my-report")]
@@ -186,10 +188,18 @@ pub struct AblateArgs {
     /// The study's folder; defaults to `runs/<experiment>/ablate/<study>`.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
+    /// Rows made at once, each in a process of its own on one thread (a behaviour-cloning
+    /// policy several rows share is made first, on every thread); default: the thread count
+    /// (1: one after another in this process, on every thread).
+    #[arg(long, value_parser = at_least_one)]
+    pub jobs: Option<usize>,
     /// Remake every row, even those already made with the same config; and replace what is at
     /// --out though aod did not make it there (never a run folder, a dataset or a file).
     #[arg(long)]
     pub force: bool,
+    /// Make this one row into the study folder (what the study runs in each child process).
+    #[arg(long, hide = true)]
+    pub one: Option<String>,
 }
 
 /// The split `aod eval` reads.

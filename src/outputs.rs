@@ -307,18 +307,26 @@ pub fn begin_output_dir(dir: &Path, kind: Kind, made_by: &str, run: &RunDir, for
 /// The lock for writing `out`: its run folder's when it lies inside `run` or inside a folder
 /// marked as a run folder, else its own.
 pub fn lock_for(out: &Path, run: &RunDir) -> Result<WriterLock> {
-    if out.starts_with(&run.dir) {
-        return WriterLock::acquire(&run.dir);
-    }
-    lock_enclosing(out)
+    WriterLock::acquire(&lock_target(out, run))
+}
+
+/// What [`lock_for`] locks: `run`'s folder when `out` lies inside it, else what
+/// [`lock_enclosing`] locks.
+pub fn lock_target(out: &Path, run: &RunDir) -> PathBuf {
+    if out.starts_with(&run.dir) { run.dir.clone() } else { enclosing_target(out) }
 }
 
 /// The lock for writing `out`: the run folder's it lies in (by marker), else its own.
 pub fn lock_enclosing(out: &Path) -> Result<WriterLock> {
+    WriterLock::acquire(&enclosing_target(out))
+}
+
+/// What [`lock_enclosing`] locks.
+fn enclosing_target(out: &Path) -> PathBuf {
     let abs = std::path::absolute(out).unwrap_or_else(|_| out.to_path_buf());
     match abs.ancestors().skip(1).find(|d| Marker::read(d).is_some_and(|m| m.kind == Kind::Run)) {
-        Some(r) => WriterLock::acquire(r),
-        None => WriterLock::acquire(out),
+        Some(r) => r.to_path_buf(),
+        None => out.to_path_buf(),
     }
 }
 

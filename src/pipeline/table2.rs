@@ -215,6 +215,7 @@ pub fn run_table2(opts: &Table2Options, quiet: bool) -> Result<Table2Outcome> {
                     opts.seeds.to_string().into(),
                 ],
                 log: dir.join("cells").join(format!("{}.log", c.key)),
+                env: Vec::new(),
             })
             .collect();
         run_children(&jobs, opts.jobs, "cells", quiet)?;

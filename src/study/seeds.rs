@@ -214,7 +214,7 @@ pub(super) fn run_side_by_side(
             if force {
                 args.push("--force".into());
             }
-            ChildJob { label: format!("seed {seed}"), args, log: dir.join(format!("seed-{seed}.log")) }
+            ChildJob { label: format!("seed {seed}"), args, log: dir.join(format!("seed-{seed}.log")), env: Vec::new() }
         })
         .collect();
     run_children(&children, jobs, "seeds", quiet)
@@ -230,6 +230,8 @@ pub struct ChildJob {
     pub args: Vec<std::ffi::OsString>,
     /// Its stdout and stderr.
     pub log: PathBuf,
+    /// Variables set for it besides `RAYON_NUM_THREADS` (a lock handed over, say).
+    pub env: Vec<(&'static str, String)>,
 }
 
 /// Runs `children`, `at_once` at a time, each in a process of its own on one thread
@@ -249,7 +251,11 @@ pub fn run_children(children: &[ChildJob], at_once: usize, what: &str, quiet: bo
             let err = out.try_clone().with_context(|| format!("writing {}", job.log.display()))?;
             let mut cmd = std::process::Command::new(&exe);
             cmd.arg("--quiet").args(&job.args);
-            cmd.env("RAYON_NUM_THREADS", "1").stdin(std::process::Stdio::null()).stdout(out).stderr(err);
+            cmd.env("RAYON_NUM_THREADS", "1")
+                .envs(job.env.iter().map(|(k, v)| (k, v)))
+                .stdin(std::process::Stdio::null())
+                .stdout(out)
+                .stderr(err);
             let child = cmd.spawn().with_context(|| format!("starting {}", job.label))?;
             let line = format!("{}: in a process of its own on 1 thread (pid {})", job.label, child.id());
             crate::progress::say(&pb, quiet, format!("{line}, log {}", job.log.display()));

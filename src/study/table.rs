@@ -33,6 +33,18 @@ pub struct StudyRow {
     pub values: BTreeMap<String, Value>,
 }
 
+impl StudyRow {
+    /// Its values on one line, in the order of their names: `gap closed 0.2480, mAP 0.2310`.
+    pub fn summary(&self) -> String {
+        let value = |v: &Value| match v {
+            Value::Number(n) if n.is_f64() => format!("{:.4}", n.as_f64().unwrap_or(f64::NAN)),
+            Value::Null => "-".into(),
+            other => other.to_string(),
+        };
+        self.values.iter().map(|(k, v)| format!("{k} {}", value(v))).collect::<Vec<_>>().join(", ")
+    }
+}
+
 impl StudyTable {
     /// Loads `path`, the table of `study`; `Ok(None)` when the file does not exist.
     pub fn load(path: &Path, study: &str) -> Result<Option<Self>> {

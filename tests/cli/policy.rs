@@ -160,8 +160,9 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
         assert!(img.width() > 200 && img.height() > 100);
     }
 
-    // The components ablation at the smoke budget, then again: every row is kept.
-    let out = td.aod(&["--config", config, "-q", "ablate", "--study", "components"]).success().to_string();
+    // The components ablation at the smoke budget in this process, then again: every row is kept.
+    let out =
+        td.aod(&["--config", config, "-q", "ablate", "--study", "components", "--jobs", "1"]).success().to_string();
     let out = crate::util::squeezed(&out);
     assert!(out.contains("ablate components: 5 rows (5 made, 0 kept)"), "{out}");
     for row in ["original", "+ shallow features (RL only)", "+ action prediction", "+ behaviour cloning"] {
@@ -173,6 +174,13 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     let out = td.aod(&["--config", config, "-q", "ablate", "--study", "components"]).success().to_string();
     assert!(out.contains("5 rows (0 made, 5 kept)"), "{out}");
     assert_eq!(results(td, "runs/smoke/ablate/components/table.json"), t);
+    // Side by side, each row in a process of its own on one thread (the two BC rows' shared
+    // policy made first): the same table.
+    let side = "runs/smoke/ablate/components-jobs";
+    let out = td.aod(&["--config", config, "-q", "ablate", "--study", "components", "--jobs", "2", "--out", side]);
+    assert!(out.success().to_string().contains("5 rows (5 made, 0 kept)"));
+    assert_eq!(results(td, &format!("{side}/table.json")), t);
+    assert!(td.join(side).join("rows/bc-finetune.log").exists());
     for name in order {
         let p = &r["policies"][name];
         assert_eq!(p["map_per_step"].as_array().unwrap().len(), 11, "{name}");
