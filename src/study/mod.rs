@@ -143,7 +143,7 @@ pub fn run_study(cfg: &ExperimentConfig, opts: &StudyOptions, quiet: bool) -> Re
         // Loaded here even when the rows are made in child processes: what they all need is
         // checked once, before any of them starts.
         let levels = todo.iter().map(|&i| plans[i].cfg.policy.feature_levels).max().unwrap_or(1);
-        let maker = RowMaker::new(cfg, levels, quiet)?;
+        let maker = RowMaker::new(cfg, levels, inputs, quiet)?;
         if opts.jobs > 1 && todo.len() > 1 {
             let todo: Vec<&Plan> = todo.iter().map(|&i| &plans[i]).collect();
             make_rows_side_by_side(cfg, &maker, &files, &todo, opts, quiet)?;
@@ -185,7 +185,7 @@ pub fn make_one_row(cfg: &ExperimentConfig, opts: &StudyOptions, key: &str, quie
         let keys: Vec<&str> = plans.iter().map(|p| p.key.as_str()).collect();
         bail!("--one {key}: the {} study has no such row (its rows: {})", opts.study.name(), keys.join(", "));
     };
-    let maker = RowMaker::new(cfg, plan.cfg.policy.feature_levels, quiet)?;
+    let maker = RowMaker::new(cfg, plan.cfg.policy.feature_levels, row_inputs(cfg)?, quiet)?;
     let row = maker.make(plan, &files, opts.max_steps, quiet)?;
     println!("{}: {}", plan.name, row.summary());
     Ok(row)
@@ -245,8 +245,9 @@ struct RowMaker {
 }
 
 impl RowMaker {
-    /// Loads the run of `cfg` with `levels` feature levels; refused when it has no test scenario.
-    fn new(cfg: &ExperimentConfig, levels: usize, quiet: bool) -> Result<Self> {
+    /// Loads the run of `cfg` (whose [`RowInputs`] are `inputs`) with `levels` feature levels;
+    /// refused when it has no test scenario.
+    fn new(cfg: &ExperimentConfig, levels: usize, inputs: RowInputs, quiet: bool) -> Result<Self> {
         let run = cfg.run();
         let rl = RlData::load(cfg, levels, quiet)?;
         crate::dataset::split::require_scenarios(
@@ -256,7 +257,7 @@ impl RowMaker {
             "`aod ablate` evaluates every row",
         )?;
         let det = TrainedDetector::load(&run.detector().dir)?;
-        Ok(Self { rl, det, experts: run.experts(), inputs: row_inputs(cfg)? })
+        Ok(Self { rl, det, experts: run.experts(), inputs })
     }
 
     /// Trains and evaluates `plan`'s row and writes its `row.json` last.

@@ -34,14 +34,23 @@ pub struct StudyRow {
 }
 
 impl StudyRow {
-    /// Its values on one line, in the order of their names: `gap closed 0.2480, mAP 0.2310`.
+    /// Its values on one line, in the order of their names, as `table.md` writes them:
+    /// `gap closed 0.2480, mAP 0.2310`.
     pub fn summary(&self) -> String {
-        let value = |v: &Value| match v {
-            Value::Number(n) if n.is_f64() => format!("{:.4}", n.as_f64().unwrap_or(f64::NAN)),
-            Value::Null => "-".into(),
-            other => other.to_string(),
-        };
-        self.values.iter().map(|(k, v)| format!("{k} {}", value(v))).collect::<Vec<_>>().join(", ")
+        self.values.iter().map(|(k, v)| format!("{k} {}", cell(k, Some(v)))).collect::<Vec<_>>().join(", ")
+    }
+}
+
+/// Column `column`'s value as `table.md` writes it: 4 decimals (but the learning rate and
+/// gamma as given), strings as they are, `-` for no value.
+fn cell(column: &str, value: Option<&Value>) -> String {
+    match value {
+        Some(Value::Number(n)) => {
+            let x = n.as_f64().unwrap_or(f64::NAN);
+            if n.is_f64() && column != "learning rate" && column != "gamma" { format!("{x:.4}") } else { n.to_string() }
+        }
+        Some(Value::String(v)) => v.clone(),
+        _ => "-".into(),
     }
 }
 
@@ -61,14 +70,7 @@ impl StudyTable {
         let t = self;
         let mut table = Table::new(std::iter::once("row").chain(t.columns.iter().map(String::as_str)));
         for r in &t.rows {
-            let cells = t.columns.iter().map(|c| match r.values.get(c) {
-                Some(Value::Number(n)) => {
-                    let x = n.as_f64().unwrap_or(f64::NAN);
-                    if n.is_f64() && c != "learning rate" && c != "gamma" { format!("{x:.4}") } else { n.to_string() }
-                }
-                Some(Value::String(v)) => v.clone(),
-                _ => "-".into(),
-            });
+            let cells = t.columns.iter().map(|c| cell(c, r.values.get(c)));
             table.push(std::iter::once(r.name.clone()).chain(cells));
         }
         let mut s = table.markdown();
