@@ -1,11 +1,13 @@
 //! Policy speed (the paper's Tables III and V) and the policy's training steps, each through the
 //! library function the training loops call, on a synthetic feature table of the default shape
 //! (64 x 16 x 20 per record, two scenarios of the CARLA-AOD grid):
-//! - `policy/decide_batch1_levels{1,5}`, `policy/decide_batch16`, `policy/decide_batch256`: one
-//!   decision (eval mode), at batch 1 for 1 and 5 FPN levels (a branch of the encoder per level);
+//! - `policy/decide_batch1_levels{1,5,5_resized}`, `policy/decide_batch16`,
+//!   `policy/decide_batch256`: one decision (eval mode), at batch 1 for 1 and 5 FPN levels (a
+//!   branch of the encoder per level; P4 to P7 at their own sizes, or resized to P3's);
 //! - `policy/encode_batch128`: the encoder alone on 128 records (embedding a table);
 //! - `policy/bc_step_batch16`: one behaviour-cloning step (`train::bc::bc_step`: F_t and
-//!   F_{t+1} encoded in one pass, L_BC + L_P, Adam with weight decay 0.01);
+//!   F_{t+1} encoded in one pass, L_BC + L_P, Adam with weight decay 0.01); `..._levels5` and
+//!   `..._levels5_resized` the same with five levels (the layers ablation's last row);
 //! - `policy/dqn_update_finetune_batch16`: one fine-tuned Double DQN update as `run_dqn` makes
 //!   it: the epsilon-greedy forward of 16 environments, then `train::dqn::learn` (the online
 //!   argmax on s', the target's values from its embeddings computed at the sync, the loss on
@@ -44,9 +46,27 @@ const HEIGHT: usize = 16;
 const WIDTH: usize = 20;
 const SCENARIOS: usize = 2;
 
-fn input(b: usize, channels: usize, dev: &Device) -> PolicyInput {
+/// P3 to P7 of a 128 x 160 image: height and width.
+const LEVEL_SIZES: [(usize, usize); 5] = [(16, 20), (8, 10), (4, 5), (2, 3), (1, 2)];
+
+/// The shapes of `levels` levels, at their own sizes or (`resized`) all at P3's.
+fn shapes(levels: usize, resized: bool) -> Vec<LevelShape> {
+    LEVEL_SIZES[..levels]
+        .iter()
+        .enumerate()
+        .map(|(l, &(h, w))| {
+            let (height, width) = if resized { (HEIGHT, WIDTH) } else { (h, w) };
+            LevelShape { stride: 8 << l, channels: CHANNELS, height, width }
+        })
+        .collect()
+}
+
+fn input(b: usize, shapes: &[LevelShape], dev: &Device) -> PolicyInput {
     PolicyInput {
-        features: Tensor::random([b, channels, HEIGHT, WIDTH], Distribution::Normal(0.0, 1.0), dev),
+        features: shapes
+            .iter()
+            .map(|s| Tensor::random([b, s.channels, s.height, s.width], Distribution::Normal(0.0, 1.0), dev))
+            .collect(),
         boxes: Tensor::zeros([b, 100], dev),
         camera: Tensor::zeros([b, 29], dev),
         history: Tensor::zeros([b, HISTORY * 7], dev),
@@ -55,14 +75,21 @@ fn input(b: usize, channels: usize, dev: &Device) -> PolicyInput {
 
 /// Two scenarios' records of standard-normal F_t (burn's generator) and zero D_t.
 fn table(grid: &ViewGrid) -> FeatureTable {
+    table_of(grid, shapes(1, false))
+}
+
+/// [`table`] with levels of `shapes`.
+fn table_of(grid: &ViewGrid, shapes: Vec<LevelShape>) -> FeatureTable {
     let records = SCENARIOS * grid.len();
-    let features = Tensor::<4>::random(
-        [records, CHANNELS, HEIGHT, WIDTH],
-        Distribution::Normal(0.0, 1.0),
-        &device(BackendKind::Flex, 3),
-    );
-    let features: Vec<f32> = features.into_data().try_to_vec().expect("f32 features");
-    FeatureTable::from_parts((CHANNELS, HEIGHT, WIDTH), 100, features, vec![0.0; records * 100])
+    let dev = device(BackendKind::Flex, 3);
+    let features: Vec<Vec<f32>> = shapes
+        .iter()
+        .map(|s| {
+            let t = Tensor::<4>::random([records, s.channels, s.height, s.width], Distribution::Normal(0.0, 1.0), &dev);
+            t.into_data().try_to_vec().expect("f32 features")
+        })
+        .collect();
+    FeatureTable::from_levels(shapes, 100, features, vec![0.0; records * 100])
 }
 
 /// A random observation: a record, its state and a history of three random actions.
@@ -96,24 +123,23 @@ fn transition(grid: &ViewGrid, obs: Observation, rng: &mut StdRng) -> (Action, O
 
 fn bench_inference(c: &mut Criterion) {
     let dev = device(BackendKind::Flex, 0);
-    for levels in [1, 5] {
+    for (name, levels, resized) in [("levels1", 1, false), ("levels5", 5, false), ("levels5_resized", 5, true)] {
         let p = Policy::new(&vec![CHANNELS; levels], 100, 29, aod::grid::Action::COUNT, &dev);
-        let one = input(1, CHANNELS * levels, &dev);
-        c.bench_function(&format!("policy/decide_batch1_levels{levels}"), |b| b.iter(|| p.forward(&one).into_data()));
+        let one = input(1, &shapes(levels, resized), &dev);
+        c.bench_function(&format!("policy/decide_batch1_{name}"), |b| b.iter(|| p.forward(&one).into_data()));
     }
     let p = Policy::new(&[CHANNELS], 100, 29, aod::grid::Action::COUNT, &dev);
     for batch in [16, 256] {
-        let many = input(batch, CHANNELS, &dev);
+        let many = input(batch, &shapes(1, false), &dev);
         c.bench_function(&format!("policy/decide_batch{batch}"), |b| b.iter(|| p.forward(&many).into_data()));
     }
-    let x = input(128, CHANNELS, &dev).features;
+    let x = input(128, &shapes(1, false), &dev).features;
     c.bench_function("policy/encode_batch128", |b| b.iter(|| p.encode(x.clone()).into_data()));
 }
 
 fn bench_bc(c: &mut Criterion) {
     let grid = ViewGrid::carla_aod();
     let mut rng = StdRng::seed_from_u64(1);
-    let table = table(&grid);
     let samples: Vec<BcSample> = (0..16)
         .map(|_| {
             let obs = observation(&grid, &mut rng);
@@ -124,15 +150,26 @@ fn bench_bc(c: &mut Criterion) {
     let refs: Vec<&BcSample> = samples.iter().collect();
     let ad = training_device(BackendKind::Flex, 0);
     let cfg = BcConfig::default();
-    let mut optim = bc_optimizer(&cfg);
-    let mut model = Some(Policy::new(&[CHANNELS], 100, 29, aod::grid::Action::COUNT, &ad));
-    c.bench_function("policy/bc_step_batch16", |b| {
-        b.iter(|| {
-            let (next, _) =
-                bc_step(model.take().expect("a policy"), &mut optim, cfg.learning_rate, &table, &grid, &refs, &[], &ad);
-            model = Some(next);
-        })
-    });
+    for (name, levels, resized) in [("", 1, false), ("_levels5", 5, false), ("_levels5_resized", 5, true)] {
+        let table = table_of(&grid, shapes(levels, resized));
+        let mut optim = bc_optimizer(&cfg);
+        let mut model = Some(Policy::new(&vec![CHANNELS; levels], 100, 29, aod::grid::Action::COUNT, &ad));
+        c.bench_function(&format!("policy/bc_step_batch16{name}"), |b| {
+            b.iter(|| {
+                let (next, _) = bc_step(
+                    model.take().expect("a policy"),
+                    &mut optim,
+                    cfg.learning_rate,
+                    &table,
+                    &grid,
+                    &refs,
+                    &[],
+                    &ad,
+                );
+                model = Some(next);
+            })
+        });
+    }
 }
 
 fn bench_dqn(c: &mut Criterion) {

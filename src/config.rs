@@ -308,9 +308,12 @@ impl Default for DqnConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PolicyConfig {
-    /// FPN levels the encoder reads, shallowest first: 1 = P3 (the paper's choice), up to 5;
-    /// deeper levels are resized to P3's size and concatenated. The cache must hold at least as many.
+    /// FPN levels the encoder reads, shallowest first: 1 = P3 (the paper's choice), up to 5,
+    /// each through an encoder branch of its own. The cache must hold at least as many.
     pub feature_levels: usize,
+    /// How a level deeper than P3 enters its branch ([`DeeperLevels`]): at its own size (the
+    /// default) or resized to P3's.
+    pub deeper_levels: DeeperLevels,
     /// Feed D_t (the detector's boxes) to the policy; off, the input is zeros.
     pub boxes_input: bool,
     /// Feed C_t (the camera state one-hot) to the policy; off, the input is zeros.
@@ -325,8 +328,28 @@ pub struct PolicyConfig {
 
 impl Default for PolicyConfig {
     fn default() -> Self {
-        Self { feature_levels: 1, boxes_input: true, camera_input: true, camera_longitude: true }
+        Self {
+            feature_levels: 1,
+            deeper_levels: DeeperLevels::OwnSize,
+            boxes_input: true,
+            camera_input: true,
+            camera_longitude: true,
+        }
     }
+}
+
+/// How the policy's encoder reads an FPN level deeper than P3 (`policy.deeper_levels`; one
+/// level reads P3 alone either way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DeeperLevels {
+    /// At its own size: its branch skips the max-pools that would take it below the size P3's
+    /// branch ends at (P4 pools once, P5 and deeper never), so a deeper level costs less than
+    /// P3's branch, not as much.
+    OwnSize,
+    /// Resized to P3's size by nearest neighbour, every branch pooling twice: each level costs a
+    /// whole P3 branch (the layout of the first layers ablations).
+    Resized,
 }
 
 /// DCCL, the paper's baseline (`aod train --stage dccl`), as its authors' code builds it

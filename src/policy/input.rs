@@ -1,6 +1,6 @@
 //! The policy's inputs in plain Rust (Section III-C): F_t from the cache (the N shallowest
-//! levels, each resized to the shallowest level's size by nearest neighbour and concatenated
-//! along channels), D_t, C_t as one-hot view, scale and (on a space with brightness levels)
+//! levels, one map each, at its own size or resized to the shallowest level's by nearest
+//! neighbour: `policy.deeper_levels`), D_t, C_t as one-hot view, scale and (on a space with brightness levels)
 //! brightness, HA_t as the last three actions one-hot, and the mask of moves that stay on the
 //! grid. Every action vector follows the space's actions ([`ViewGrid::actions`]: 7, or 9 with
 //! darker and brighter).
@@ -8,6 +8,7 @@
 use super::net::{HISTORY, PolicyInput};
 use crate::cache::FeatureCache;
 use crate::cache::LevelShape;
+use crate::config::DeeperLevels;
 use crate::grid::{Action, CameraState, ViewGrid};
 use anyhow::{Result, ensure};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -76,27 +77,43 @@ pub fn masked_argmax(values: &[f32], valid: &[bool]) -> Action {
     best
 }
 
-/// F_t from several FPN levels: each `[channels, h_l, w_l]` map resized by nearest neighbour
-/// to the first level's size and concatenated along channels into `out`.
-///
-/// # Panics
-/// If `out` does not hold exactly the concatenated size.
-pub fn concat_levels(maps: &[&[f32]], shapes: &[LevelShape], out: &mut [f32]) {
-    let (height, width) = (shapes[0].height, shapes[0].width);
-    assert_eq!(out.len(), shapes.iter().map(|s| s.channels).sum::<usize>() * height * width, "F_t size");
-    let mut c0 = 0;
-    for (map, shape) in maps.iter().zip(shapes) {
-        for c in 0..shape.channels {
-            for y in 0..height {
-                let sy = y * shape.height / height;
-                for x in 0..width {
-                    let sx = x * shape.width / width;
-                    out[((c0 + c) * height + y) * width + x] = map[(c * shape.height + sy) * shape.width + sx];
-                }
-            }
+/// A level's `[channels, h, w]` map `map` of shape `from`, resized by nearest neighbour to
+/// `to`'s height and width, appended to `out`.
+pub fn resize_level(map: &[f32], from: &LevelShape, to: &LevelShape, out: &mut Vec<f32>) {
+    assert_eq!(map.len(), from.channels * from.height * from.width, "a whole map");
+    for c in 0..from.channels {
+        for y in 0..to.height {
+            let sy = y * from.height / to.height;
+            let row = &map[(c * from.height + sy) * from.width..][..from.width];
+            out.extend((0..to.width).map(|x| row[x * from.width / to.width]));
         }
-        c0 += shape.channels;
     }
+}
+
+/// The shapes the policy reads the cache's levels `levels` at: each its own, or every deeper
+/// level at the first's height and width.
+pub fn read_shapes(levels: &[LevelShape], deeper: DeeperLevels) -> Vec<LevelShape> {
+    let first = levels[0];
+    levels
+        .iter()
+        .map(|l| match deeper {
+            DeeperLevels::OwnSize => *l,
+            DeeperLevels::Resized => LevelShape { height: first.height, width: first.width, ..*l },
+        })
+        .collect()
+}
+
+/// F_t of one observation as the policy reads it, from the maps of the cache's `levels`: one
+/// `[1, c, h, w]` tensor per level at its shape of `shapes` ([`read_shapes`]).
+pub fn live_features(maps: &[Vec<f32>], levels: &[LevelShape], shapes: &[LevelShape], device: &Device) -> Vec<Tensor<4>> {
+    maps.iter()
+        .zip(levels.iter().zip(shapes))
+        .map(|(map, (from, to))| {
+            let mut v = Vec::with_capacity(to.channels * to.height * to.width);
+            resize_level(map, from, to, &mut v);
+            Tensor::from_data(TensorData::new(v, [1, to.channels, to.height, to.width]), device)
+        })
+        .collect()
 }
 
 /// `left` and `right` swapped: the move of the world mirrored left to right; every other
@@ -117,25 +134,26 @@ pub fn mirror_observation(o: &Observation) -> Observation {
 
 /// Every record's F_t and D_t, in memory, ready to batch.
 pub struct FeatureTable {
-    /// Channels of each level, in the order they are concatenated.
+    /// Channels of each level, shallowest first.
     pub level_channels: Vec<usize>,
-    /// Height of F_t (the shallowest level's).
-    pub height: usize,
-    /// Width of F_t (the shallowest level's).
-    pub width: usize,
+    /// The shape each level is read at (its own, or P3's height and width).
+    pub shapes: Vec<LevelShape>,
     /// Values of D_t.
     pub box_values: usize,
     /// Whether C_t reaches the policy (zeros otherwise).
     pub camera_input: bool,
     /// Whether C_t says the longitude (`policy.camera_longitude`; otherwise the first one's).
     pub camera_longitude: bool,
-    features: Vec<f32>,
+    /// Per level, every record's map, record after record.
+    features: Vec<Vec<f32>>,
     boxes: Vec<f32>,
+    records: usize,
 }
 
 impl FeatureTable {
-    /// Reads the first `levels` levels of every record of `cache`.
-    pub fn load(cache: &FeatureCache, levels: usize) -> Result<Self> {
+    /// Reads the first `levels` levels of every record of `cache`, the deeper ones as `deeper`
+    /// says.
+    pub fn load(cache: &FeatureCache, levels: usize, deeper: DeeperLevels) -> Result<Self> {
         let h = &cache.header;
         ensure!(
             levels >= 1 && levels <= h.levels.len(),
@@ -144,35 +162,35 @@ impl FeatureTable {
             h.levels.len(),
             crate::artifacts::MAKE_CACHE
         );
-        let (height, width) = (h.levels[0].height, h.levels[0].width);
-        let level_channels: Vec<usize> = h.levels[..levels].iter().map(|l| l.channels).collect();
-        let channels: usize = level_channels.iter().sum();
-        let per = channels * height * width;
+        let stored = &h.levels[..levels];
+        let shapes = read_shapes(stored, deeper);
         let n = h.n_records();
-        let mut features = vec![0.0f32; n * per];
+        let mut features: Vec<Vec<f32>> =
+            shapes.iter().map(|s| Vec::with_capacity(n * s.channels * s.height * s.width)).collect();
         let mut boxes = Vec::with_capacity(n * h.box_values);
         for r in 0..n {
             let rec = cache.read_record(r)?;
             boxes.extend_from_slice(&rec.boxes);
-            let maps: Vec<&[f32]> = rec.levels[..levels].iter().map(Vec::as_slice).collect();
-            concat_levels(&maps, &h.levels[..levels], &mut features[r * per..(r + 1) * per]);
+            for (l, out) in features.iter_mut().enumerate() {
+                resize_level(&rec.levels[l], &stored[l], &shapes[l], out);
+            }
         }
         Ok(Self {
-            level_channels,
-            height,
-            width,
+            level_channels: shapes.iter().map(|s| s.channels).collect(),
+            shapes,
             box_values: h.box_values,
             camera_input: true,
             camera_longitude: true,
             features,
             boxes,
+            records: n,
         })
     }
 
     /// The inputs a policy trained with `policy` reads from `cache`: its levels, and D_t and
     /// C_t zeroed where the config switches them off.
     pub fn for_policy(cache: &FeatureCache, policy: &crate::config::PolicyConfig) -> Result<Self> {
-        let mut t = Self::load(cache, policy.feature_levels)?;
+        let mut t = Self::load(cache, policy.feature_levels, policy.deeper_levels)?;
         if !policy.boxes_input {
             t.boxes.fill(0.0);
         }
@@ -201,24 +219,31 @@ impl FeatureTable {
         features: Vec<f32>,
         boxes: Vec<f32>,
     ) -> Self {
-        let per = channels * height * width;
-        assert!(per > 0 && features.len().is_multiple_of(per), "features of whole records");
-        assert_eq!(features.len() / per * box_values, boxes.len(), "one D_t per record");
+        Self::from_levels(vec![LevelShape { stride: 8, channels, height, width }], box_values, vec![features], boxes)
+    }
+
+    /// A table from its parts: per level of `shapes` (as the policy reads them), its map of
+    /// every record, record after record; `boxes` holds `box_values` per record.
+    ///
+    /// # Panics
+    /// If the lengths do not agree.
+    pub fn from_levels(shapes: Vec<LevelShape>, box_values: usize, features: Vec<Vec<f32>>, boxes: Vec<f32>) -> Self {
+        assert!(!shapes.is_empty() && shapes.len() == features.len(), "one map per level");
+        let per = |s: &LevelShape| s.channels * s.height * s.width;
+        assert!(per(&shapes[0]) > 0 && features[0].len().is_multiple_of(per(&shapes[0])), "features of whole records");
+        let records = features[0].len() / per(&shapes[0]);
+        assert!(shapes.iter().zip(&features).all(|(s, f)| f.len() == records * per(s)), "every level of every record");
+        assert_eq!(records * box_values, boxes.len(), "one D_t per record");
         Self {
-            level_channels: vec![channels],
-            height,
-            width,
+            level_channels: shapes.iter().map(|s| s.channels).collect(),
+            shapes,
             box_values,
             camera_input: true,
             camera_longitude: true,
             features,
             boxes,
+            records,
         }
-    }
-
-    /// Channels of F_t after concatenating the levels.
-    pub fn channels(&self) -> usize {
-        self.level_channels.iter().sum()
     }
 
     /// Width of encoder(F_t) for this table's levels: 256 per level.
@@ -228,7 +253,7 @@ impl FeatureTable {
 
     /// Number of records.
     pub fn len(&self) -> usize {
-        self.features.len() / (self.channels() * self.height * self.width)
+        self.records
     }
 
     /// Whether the table has no record.
@@ -236,10 +261,11 @@ impl FeatureTable {
         self.len() == 0
     }
 
-    /// F_t of record `r`, `[channels, height, width]`.
-    pub fn features(&self, r: usize) -> &[f32] {
-        let per = self.channels() * self.height * self.width;
-        &self.features[r * per..(r + 1) * per]
+    /// Level `l`'s map of record `r`, `[channels, height, width]` at the level's shape.
+    pub fn level_map(&self, l: usize, r: usize) -> &[f32] {
+        let s = &self.shapes[l];
+        let per = s.channels * s.height * s.width;
+        &self.features[l][r * per..(r + 1) * per]
     }
 
     /// D_t of record `r`.
@@ -247,22 +273,25 @@ impl FeatureTable {
         &self.boxes[r * self.box_values..(r + 1) * self.box_values]
     }
 
-    /// A `[b, channels, height, width]` tensor of the records `rs`.
-    /// F_t of records `rs` as `[len, channels, height, width]`, those rows where `mirror` is
-    /// true (an empty `mirror`: none) flipped along their width.
-    pub fn features_tensor_mirrored(&self, rs: &[usize], mirror: &[bool], device: &Device) -> Tensor<4> {
-        let channels = self.channels();
-        let mut data = Vec::with_capacity(rs.len() * channels * self.height * self.width);
-        for (i, &r) in rs.iter().enumerate() {
-            if mirror.get(i).copied().unwrap_or(false) {
-                for row in self.features(r).chunks(self.width) {
-                    data.extend(row.iter().rev());
+    /// F_t of records `rs`, one `[len, c_l, h_l, w_l]` tensor per level, those rows where
+    /// `mirror` is true (an empty `mirror`: none) flipped along their width.
+    pub fn features_tensor_mirrored(&self, rs: &[usize], mirror: &[bool], device: &Device) -> Vec<Tensor<4>> {
+        (0..self.shapes.len())
+            .map(|l| {
+                let s = &self.shapes[l];
+                let mut data = Vec::with_capacity(rs.len() * s.channels * s.height * s.width);
+                for (i, &r) in rs.iter().enumerate() {
+                    if mirror.get(i).copied().unwrap_or(false) {
+                        for row in self.level_map(l, r).chunks(s.width) {
+                            data.extend(row.iter().rev());
+                        }
+                    } else {
+                        data.extend_from_slice(self.level_map(l, r));
+                    }
                 }
-            } else {
-                data.extend_from_slice(self.features(r));
-            }
-        }
-        Tensor::from_data(TensorData::new(data, [rs.len(), channels, self.height, self.width]), device)
+                Tensor::from_data(TensorData::new(data, [rs.len(), s.channels, s.height, s.width]), device)
+            })
+            .collect()
     }
 
     /// D_t of record `r`, mirrored left to right when `mirror`: each detected box's centre x
@@ -279,7 +308,8 @@ impl FeatureTable {
         v
     }
 
-    pub fn features_tensor(&self, rs: &[usize], device: &Device) -> Tensor<4> {
+    /// F_t of records `rs`, one `[len, c_l, h_l, w_l]` tensor per level.
+    pub fn features_tensor(&self, rs: &[usize], device: &Device) -> Vec<Tensor<4>> {
         self.features_tensor_mirrored(rs, &[], device)
     }
 }
@@ -306,8 +336,6 @@ pub fn batch_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], d
     batch_input_mirrored(table, grid, obs, &[], device)
 }
 
-/// The policy input of a batch without F_t (a `[b, 1, 1, 1]` placeholder): for
-/// [`Policy::head`](super::Policy::head) on precomputed embeddings.
 /// [`batch_input`] with the rows where `mirror` is true mirrored left to right (the input of
 /// the mirrored world, for `bc.hflip_probability`): F_t flipped along its width, D_t by
 /// [`FeatureTable::boxes_mirrored`], HA_t by [`mirror_observation`]; C_t as it is.
@@ -335,12 +363,14 @@ pub fn batch_input_mirrored(
     }
 }
 
+/// The policy input of a batch without F_t (a `[b, 1, 1, 1]` placeholder): for
+/// [`Policy::head`](super::Policy::head) on precomputed embeddings.
 pub fn side_input(table: &FeatureTable, grid: &ViewGrid, obs: &[Observation], device: &Device) -> PolicyInput {
     let boxes: Vec<Vec<f32>> = obs.iter().map(|o| table.boxes(o.record).to_vec()).collect();
     let camera: Vec<Vec<f32>> = obs.iter().map(|o| table.camera(grid, o.state)).collect();
     let history: Vec<Vec<f32>> = obs.iter().map(|o| history_one_hot(&o.history, grid.n_actions())).collect();
     PolicyInput {
-        features: Tensor::zeros([obs.len(), 1, 1, 1], device),
+        features: vec![Tensor::zeros([obs.len(), 1, 1, 1], device)],
         boxes: rows_tensor(&boxes, table.box_values, device),
         camera: rows_tensor(&camera, grid.camera_values(), device),
         history: rows_tensor(&history, HISTORY * grid.n_actions(), device),
@@ -415,7 +445,7 @@ mod tests {
         boxes[..5].copy_from_slice(&[0.25, 0.5, 0.1, 0.2, 0.9]);
         let table = FeatureTable::from_parts((c, h, w), crate::cache::BOX_VALUES, features, boxes.clone());
         let f = table.features_tensor_mirrored(&[0, 0], &[true, false], &device);
-        let v: Vec<f32> = f.into_data().try_to_vec().unwrap();
+        let v: Vec<f32> = f[0].clone().into_data().try_to_vec().unwrap();
         assert_eq!(&v[..6], &[2.0, 1.0, 0.0, 5.0, 4.0, 3.0], "each row reversed");
         assert_eq!(&v[6..], &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0], "the unmirrored row as it is");
         let m = table.boxes_mirrored(0, true);
@@ -459,18 +489,30 @@ mod tests {
     }
 
     #[test]
-    fn levels_are_resized_to_the_first_and_concatenated() {
+    fn deeper_levels_are_read_at_their_own_size_or_resized_to_the_first() {
         let shapes = [
             LevelShape { stride: 8, channels: 1, height: 2, width: 4 },
             LevelShape { stride: 16, channels: 2, height: 1, width: 2 },
         ];
         let p3: Vec<f32> = (0..8).map(|i| i as f32).collect();
-        let p4 = [10.0, 11.0, 20.0, 21.0];
-        let mut out = vec![0.0; 3 * 8];
-        concat_levels(&[&p3, &p4], &shapes, &mut out);
-        assert_eq!(&out[..8], &p3[..]);
-        assert_eq!(&out[8..16], &[10.0, 10.0, 11.0, 11.0, 10.0, 10.0, 11.0, 11.0]);
-        assert_eq!(&out[16..], &[20.0, 20.0, 21.0, 21.0, 20.0, 20.0, 21.0, 21.0]);
+        let p4 = vec![10.0, 11.0, 20.0, 21.0];
+        assert_eq!(read_shapes(&shapes, DeeperLevels::OwnSize), shapes);
+        let resized = read_shapes(&shapes, DeeperLevels::Resized);
+        assert_eq!(resized[1], LevelShape { stride: 16, channels: 2, height: 2, width: 4 });
+        let dev = crate::backend::device(crate::backend::BackendKind::Flex, 0);
+        let maps = [p3.clone(), p4.clone()];
+        let levels = shapes;
+        let values = |shapes: &[LevelShape]| -> Vec<Vec<f32>> {
+            live_features(&maps, &levels, shapes, &dev)
+                .into_iter()
+                .map(|t| t.into_data().try_to_vec().unwrap())
+                .collect()
+        };
+        let own = values(&read_shapes(&shapes, DeeperLevels::OwnSize));
+        assert_eq!(own, vec![p3.clone(), p4]);
+        let up = values(&resized);
+        assert_eq!(up[0], p3);
+        assert_eq!(up[1], [10.0, 10.0, 11.0, 11.0, 10.0, 10.0, 11.0, 11.0, 20.0, 20.0, 21.0, 21.0, 20.0, 20.0, 21.0, 21.0]);
     }
 
     #[test]

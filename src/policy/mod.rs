@@ -14,7 +14,7 @@ use crate::cache::LevelShape;
 use crate::config::{ExperimentConfig, PolicyConfig};
 use crate::grid::{Action, CameraState, ViewGrid};
 use anyhow::Result;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 use input::{FeatureTable, Observation};
 use net::HISTORY;
 
@@ -91,17 +91,12 @@ impl Agent for AodAgent<'_> {
         history: &[Option<Action>; HISTORY],
         device: &Device,
     ) -> Vec<f32> {
-        let (h, w) = (self.shapes[0].height, self.shapes[0].width);
-        let channels: usize = self.shapes.iter().map(|s| s.channels).sum();
-        let mut f = vec![0.0f32; channels * h * w];
-        let refs: Vec<&[f32]> = maps.iter().map(Vec::as_slice).collect();
-        input::concat_levels(&refs, &self.shapes, &mut f);
         let mut boxes = boxes.to_vec();
         if !self.inputs.boxes_input {
             boxes.fill(0.0);
         }
         let input = PolicyInput {
-            features: Tensor::from_data(TensorData::new(f, [1, channels, h, w]), device),
+            features: input::live_features(maps, &self.shapes, &self.table.shapes, device),
             boxes: input::rows_tensor(&[boxes], self.table.box_values, device),
             camera: input::rows_tensor(&[self.table.camera(grid, state)], grid.camera_values(), device),
             history: input::rows_tensor(

@@ -23,8 +23,8 @@ pub const HISTORY: usize = 3;
 /// The inputs of a batch, as tensors on one device.
 #[derive(Debug, Clone)]
 pub struct PolicyInput {
-    /// F_t, `[b, channels, h, w]`.
-    pub features: Tensor<4>,
+    /// F_t, one `[b, c_l, h_l, w_l]` map per level, shallowest (P3) first.
+    pub features: Vec<Tensor<4>>,
     /// D_t, `[b, 100]`.
     pub boxes: Tensor<2>,
     /// C_t, one-hot view, scale (and brightness), `[b, ViewGrid::camera_values]`.
@@ -125,8 +125,8 @@ impl Policy {
     }
 
     /// # Shapes
-    /// `[b, c, h, w]` -> `[b, 256 L]`
-    pub fn encode(&self, features: Tensor<4>) -> Tensor<2> {
+    /// `[b, c_l, h_l, w_l]` per level -> `[b, 256 L]`
+    pub fn encode(&self, features: Vec<Tensor<4>>) -> Tensor<2> {
         self.encoder.forward(features)
     }
 
@@ -167,7 +167,7 @@ mod tests {
         let p = Policy::new(&[64], 100, 29, Action::COUNT, &dev);
         let b = 3;
         let input = PolicyInput {
-            features: Tensor::random([b, 64, 16, 20], Distribution::Normal(0.0, 1.0), &dev),
+            features: vec![Tensor::random([b, 64, 16, 20], Distribution::Normal(0.0, 1.0), &dev)],
             boxes: Tensor::zeros([b, 100], &dev),
             camera: Tensor::zeros([b, 29], &dev),
             history: Tensor::zeros([b, HISTORY * Action::COUNT], &dev),
@@ -180,19 +180,25 @@ mod tests {
         assert_eq!(p.heads.fc_hidden.weight.val().dims(), [352, HIDDEN]);
         assert_eq!(p.heads.fc_out.weight.val().dims(), [HIDDEN, 7]);
         assert_eq!(p.heads.pred_hidden.weight.val().dims(), [512, HIDDEN]);
-        // Five concatenated levels (320 channels) and the quarter-hemisphere camera (10 + 5):
-        // a branch per level, 5 x 256 values, a head of 1280 + 96.
+        // Five levels and the quarter-hemisphere camera (10 + 5): a branch per level, 5 x 256
+        // values, a head of 1280 + 96; the levels at their own sizes (P3 to P7 of a 128 x 160
+        // image, down to 1 x 2) or all at P3's.
         let p5 = Policy::new(&[64; 5], 100, 15, Action::COUNT, &dev);
-        let f = Tensor::random([2, 320, 16, 20], Distribution::Normal(0.0, 1.0), &dev);
         assert_eq!(p5.embedding_width(), 1280);
-        assert_eq!(p5.encode(f).dims(), [2, 1280]);
+        let own: Vec<Tensor<4>> = [(16, 20), (8, 10), (4, 5), (2, 3), (1, 2)]
+            .map(|(h, w)| Tensor::random([2, 64, h, w], Distribution::Normal(0.0, 1.0), &dev))
+            .into();
+        assert_eq!(p5.encode(own).dims(), [2, 1280]);
+        let resized: Vec<Tensor<4>> =
+            (0..5).map(|_| Tensor::random([2, 64, 16, 20], Distribution::Normal(0.0, 1.0), &dev)).collect();
+        assert_eq!(p5.encode(resized).dims(), [2, 1280]);
         assert_eq!(p5.heads.fc_hidden.weight.val().dims(), [1280 + 96, HIDDEN]);
         assert_eq!(p5.heads.pred_hidden.weight.val().dims(), [2560, HIDDEN]);
         // Virtual Park's space: C_t 10 + 5 + 5, HA_t 3 x 9, nine outputs from both heads.
         let vp = ViewGrid::virtual_park();
         let p9 = Policy::for_grid(&[64], 100, &vp, &dev);
         let input = PolicyInput {
-            features: Tensor::random([b, 64, 16, 20], Distribution::Normal(0.0, 1.0), &dev),
+            features: vec![Tensor::random([b, 64, 16, 20], Distribution::Normal(0.0, 1.0), &dev)],
             boxes: Tensor::zeros([b, 100], &dev),
             camera: Tensor::zeros([b, 20], &dev),
             history: Tensor::zeros([b, HISTORY * 9], &dev),
@@ -211,11 +217,27 @@ mod tests {
         let a = Tensor::<4>::random([1, 8, 16, 16], Distribution::Normal(0.0, 1.0), &dev);
         let b = Tensor::<4>::random([1, 4, 16, 16], Distribution::Normal(0.0, 1.0), &dev);
         let b2 = Tensor::<4>::random([1, 4, 16, 16], Distribution::Normal(0.0, 1.0), &dev);
-        let e1: Vec<f32> = p.encode(Tensor::cat(vec![a.clone(), b], 1)).into_data().try_to_vec::<f32>().unwrap();
-        let e2: Vec<f32> = p.encode(Tensor::cat(vec![a, b2], 1)).into_data().try_to_vec::<f32>().unwrap();
+        let e1: Vec<f32> = p.encode(vec![a.clone(), b]).into_data().try_to_vec::<f32>().unwrap();
+        let e2: Vec<f32> = p.encode(vec![a, b2]).into_data().try_to_vec::<f32>().unwrap();
         // Changing the second level's map leaves the first branch's 256 values as they were
         // and changes the second's.
         assert_eq!(e1[..256], e2[..256]);
         assert!(e1[256..].iter().zip(&e2[256..]).any(|(x, y)| (x - y).abs() > 1e-6));
+    }
+
+    #[test]
+    fn the_first_branch_is_the_same_whatever_the_deeper_levels_size() {
+        let _rng = crate::backend::rng_lock();
+        let dev = device(BackendKind::Flex, 1);
+        let p = Policy::new(&[4, 4], 100, 29, Action::COUNT, &dev).valid();
+        let p3 = Tensor::<4>::random([1, 4, 16, 20], Distribution::Normal(0.0, 1.0), &dev);
+        let p4 = Tensor::<4>::random([1, 4, 8, 10], Distribution::Normal(0.0, 1.0), &dev);
+        let p7 = Tensor::<4>::random([1, 4, 1, 2], Distribution::Normal(0.0, 1.0), &dev);
+        let e4: Vec<f32> = p.encode(vec![p3.clone(), p4]).into_data().try_to_vec::<f32>().unwrap();
+        let e7: Vec<f32> = p.encode(vec![p3, p7]).into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(e4.len(), 512);
+        assert!(e4.iter().chain(&e7).all(|v| v.is_finite()));
+        assert_eq!(e4[..256], e7[..256]);
+        assert!(e4[256..].iter().zip(&e7[256..]).any(|(x, y)| (x - y).abs() > 1e-6));
     }
 }

@@ -78,7 +78,7 @@ pub struct StudyOptions {
 
 /// A row's `what` (its recipe, the encoder's layout, the environment): part of its fingerprint.
 fn row_what(plan: &Plan) -> String {
-    let mut what = match crate::policy::encoder::layout_tag(plan.cfg.policy.feature_levels) {
+    let mut what = match crate::policy::encoder::layout_tag(plan.cfg.policy.feature_levels, plan.cfg.policy.deeper_levels) {
         Some(tag) => format!("{:?}, {tag}", plan.recipe),
         None => format!("{:?}", plan.recipe),
     };
@@ -332,7 +332,7 @@ fn make_row(
 /// The shared behaviour-cloning policy's fingerprint: BC's settings, the policy's inputs, the
 /// seed, the experts (`experts_sum`) and a multi-level policy's encoder layout.
 fn bc_fingerprint(cfg: &ExperimentConfig, experts_sum: &str) -> String {
-    let layout = crate::policy::encoder::layout_tag(cfg.policy.feature_levels);
+    let layout = crate::policy::encoder::layout_tag(cfg.policy.feature_levels, cfg.policy.deeper_levels);
     crate::fsutil::fingerprint(&(&cfg.bc, &cfg.policy, cfg.seed, experts_sum, layout))
 }
 

@@ -15,6 +15,7 @@ use crate::planning::ExpertPath;
 use crate::policy::input::{
     FeatureTable, Observation, batch_input, batch_input_mirrored, mask_tensor, mask_tensor_mirrored, mirror_action,
 };
+use crate::policy::encoder::cat_batches;
 use crate::policy::net::{HISTORY, Policy};
 use crate::seeds::{BC, BC_MIRROR, mix_seed};
 use crate::training::{
@@ -199,7 +200,7 @@ pub fn bc_step(
     let nb = samples.len();
     let input = batch_input_mirrored(table, grid, &obs, mirror, device);
     let next: Vec<usize> = samples.iter().map(|s| s.next_record).collect();
-    let both = Tensor::cat(vec![input.features.clone(), table.features_tensor_mirrored(&next, mirror, device)], 0);
+    let both = cat_batches(input.features.clone(), table.features_tensor_mirrored(&next, mirror, device));
     let enc = policy.encode(both); // [2b, 256 L]
     let enc_now = enc.clone().narrow(0, 0, nb);
     let enc_next = enc.narrow(0, nb, nb);

@@ -30,6 +30,7 @@ use crate::metrics::ImageMetric;
 use crate::policy::input::{
     FeatureTable, Observation, batch_input, embedding_tensor, mask_tensor, masked_argmax, rows_tensor, side_input,
 };
+use crate::policy::encoder::cat_batches;
 use crate::policy::{AodAgent, Policy, PolicyHeads};
 use crate::seeds::{DQN_DEVICE, DQN_DRAWS, mix_seed};
 use crate::training::{BestCheckpoint, Cell, MetricsLog, check_finite, clear_finished_marker, load_module};
@@ -183,7 +184,7 @@ impl QModel for Policy {
         let b = now.len();
         let input = batch_input(view.table, view.grid, now, device);
         let next_records: Vec<usize> = next.iter().map(|o| o.record).collect();
-        let both = Tensor::cat(vec![input.features.clone(), view.table.features_tensor(&next_records, device)], 0);
+        let both = cat_batches(input.features.clone(), view.table.features_tensor(&next_records, device));
         let enc = self.encode(both); // [2b, 256 L]
         let (en, ex) = (enc.clone().narrow(0, 0, b), enc.narrow(0, b, b));
         (self.head(en.clone(), &input), self.predict_action(en, ex))
