@@ -72,7 +72,9 @@ fn bench_cache(c: &mut Criterion) {
     });
     g.bench_function("open", |b| b.iter(|| FeatureCache::open(&dir).unwrap()));
     let cache = FeatureCache::open(&dir).unwrap();
-    g.bench_function("load_p3", |b| b.iter(|| FeatureTable::load(&cache, 1).unwrap()));
+    g.bench_function("load_p3", |b| {
+        b.iter(|| FeatureTable::load(&cache, 1, aod::config::DeeperLevels::OwnSize).unwrap())
+    });
     g.bench_function("load_p3_to_p7", |b| b.iter(|| DcclTable::load(&cache, 5).unwrap()));
     g.finish();
 }

@@ -197,6 +197,11 @@ pub struct AblateArgs {
     /// --out though aod did not make it there (never a run folder, a dataset or a file).
     #[arg(long)]
     pub force: bool,
+    /// Make only these rows, by key (`levels-1` to `levels-5`; `original`, `shallow`,
+    /// `prediction`, `bc`, `bc-finetune`; `gamma-<G>-lr-<LR>`), comma-separated; the table then
+    /// holds them and the rows made before, and names the others as not made yet.
+    #[arg(long, value_delimiter = ',', conflicts_with = "one")]
+    pub rows: Vec<String>,
     /// Make this one row into the study folder (what the study runs in each child process).
     #[arg(long, hide = true)]
     pub one: Option<String>,

@@ -97,7 +97,9 @@ fn fingerprint_of(
         "inputs": inputs,
         "reads": (def.reads)(cfg, run)?,
     });
-    if let Some(tag) = (def.encoder_levels)(cfg).and_then(|l| crate::policy::encoder::layout_tag(l, cfg.policy.deeper_levels)) {
+    if let Some(tag) =
+        (def.encoder_levels)(cfg).and_then(|l| crate::policy::encoder::layout_tag(l, cfg.policy.deeper_levels))
+    {
         key["encoder"] = json!(tag);
     }
     Ok(crate::fsutil::fingerprint(&key))

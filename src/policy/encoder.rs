@@ -217,7 +217,14 @@ mod tests {
         assert_eq!(last(deeper, 1, 2), [1, 256, 1, 2]);
         assert_eq!(last(deeper, 16, 20), [1, 256, 4, 5]);
         // An odd P3 (15 x 17) still pools twice, to 3 x 4; its P4 (8 x 9) then once.
-        assert_eq!(e.branch_map(&e.blocks, Tensor::random([1, 4, 15, 17], Distribution::Normal(0.0, 1.0), &dev), [3, 4]).dims(), [1, 256, 3, 4]);
-        assert_eq!(e.branch_map(deeper, Tensor::random([1, 4, 8, 9], Distribution::Normal(0.0, 1.0), &dev), [3, 4]).dims(), [1, 256, 4, 4]);
+        assert_eq!(
+            e.branch_map(&e.blocks, Tensor::random([1, 4, 15, 17], Distribution::Normal(0.0, 1.0), &dev), [3, 4])
+                .dims(),
+            [1, 256, 3, 4]
+        );
+        assert_eq!(
+            e.branch_map(deeper, Tensor::random([1, 4, 8, 9], Distribution::Normal(0.0, 1.0), &dev), [3, 4]).dims(),
+            [1, 256, 4, 4]
+        );
     }
 }

@@ -1,7 +1,7 @@
 //! The policy's inputs in plain Rust (Section III-C): F_t from the cache (the N shallowest
 //! levels, one map each, at its own size or resized to the shallowest level's by nearest
-//! neighbour: `policy.deeper_levels`), D_t, C_t as one-hot view, scale and (on a space with brightness levels)
-//! brightness, HA_t as the last three actions one-hot, and the mask of moves that stay on the
+//! neighbour: `policy.deeper_levels`), D_t, C_t as one-hot view, scale and (on a space with
+//! brightness levels) brightness, HA_t as the last three actions one-hot, and the mask of moves that stay on the
 //! grid. Every action vector follows the space's actions ([`ViewGrid::actions`]: 7, or 9 with
 //! darker and brighter).
 
@@ -105,7 +105,12 @@ pub fn read_shapes(levels: &[LevelShape], deeper: DeeperLevels) -> Vec<LevelShap
 
 /// F_t of one observation as the policy reads it, from the maps of the cache's `levels`: one
 /// `[1, c, h, w]` tensor per level at its shape of `shapes` ([`read_shapes`]).
-pub fn live_features(maps: &[Vec<f32>], levels: &[LevelShape], shapes: &[LevelShape], device: &Device) -> Vec<Tensor<4>> {
+pub fn live_features(
+    maps: &[Vec<f32>],
+    levels: &[LevelShape],
+    shapes: &[LevelShape],
+    device: &Device,
+) -> Vec<Tensor<4>> {
     maps.iter()
         .zip(levels.iter().zip(shapes))
         .map(|(map, (from, to))| {
@@ -512,7 +517,10 @@ mod tests {
         assert_eq!(own, vec![p3.clone(), p4]);
         let up = values(&resized);
         assert_eq!(up[0], p3);
-        assert_eq!(up[1], [10.0, 10.0, 11.0, 11.0, 10.0, 10.0, 11.0, 11.0, 20.0, 20.0, 21.0, 21.0, 20.0, 20.0, 21.0, 21.0]);
+        assert_eq!(
+            up[1],
+            [10.0, 10.0, 11.0, 11.0, 10.0, 10.0, 11.0, 11.0, 20.0, 20.0, 21.0, 21.0, 20.0, 20.0, 21.0, 21.0]
+        );
     }
 
     #[test]

@@ -162,7 +162,8 @@ fn make_run(root: &Path) -> PathBuf {
             { "name": "1 level", "values": { "levels": 1, "mAP": 0.63, "steps/s": 48.1 } },
             { "name": "2 levels", "values": { "levels": 2, "mAP": 0.641, "steps/s": "n/a" } }
         ],
-        "note": "tiny budgets"
+        "note": "tiny budgets",
+        "missing": ["3 levels (P3-P5)"]
     });
     write_json_atomic(&run.join("ablate/layers/table.json"), &layers).unwrap();
     let components = json!({
@@ -221,6 +222,7 @@ fn report_shows_every_policy_figure_and_table() {
     assert!(md.contains("| 1 level | 1 | 0.63 | 48.1 | 0.830 | 19.8 |"), "{md}");
     assert!(md.contains("| 2 levels | 2 | 0.641 | n/a | 0.851 | 17.5 |"));
     assert!(md.contains("_tiny budgets_"));
+    assert!(md.contains("_Not made yet: 3 levels (P3-P5) (`aod ablate --rows` left them out)._"));
     assert!(md.contains("`ablate/hparams/table.json` is missing; `aod ablate --study hparams` makes it"));
     assert!(md.contains("| original | 0.5 | 0 | 0.808 |"), "{md}");
     assert!(md.contains("| + shallow features (RL only) | 0.52 | – | 0.828 |"), "{md}");

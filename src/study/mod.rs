@@ -72,16 +72,20 @@ pub struct StudyOptions {
     /// Rows made at once, each in a process of its own on one thread (1: one after another in
     /// this process, on every thread).
     pub jobs: usize,
-    /// Remake every row.
+    /// Remake every row (of `rows`).
     pub force: bool,
+    /// The keys of the rows to make (empty: all); the others are kept when made already and
+    /// left out of the table when not.
+    pub rows: Vec<String>,
 }
 
 /// A row's `what` (its recipe, the encoder's layout, the environment): part of its fingerprint.
 fn row_what(plan: &Plan) -> String {
-    let mut what = match crate::policy::encoder::layout_tag(plan.cfg.policy.feature_levels, plan.cfg.policy.deeper_levels) {
-        Some(tag) => format!("{:?}, {tag}", plan.recipe),
-        None => format!("{:?}", plan.recipe),
-    };
+    let mut what =
+        match crate::policy::encoder::layout_tag(plan.cfg.policy.feature_levels, plan.cfg.policy.deeper_levels) {
+            Some(tag) => format!("{:?}, {tag}", plan.recipe),
+            None => format!("{:?}", plan.recipe),
+        };
     // NOTE: rows made before `environment.metric` existed read back with its default; the
     // tag keeps them from passing for rows of this environment.
     what.push_str(&format!(", environment {}", plan.cfg.environment.metric.label()));
@@ -129,16 +133,21 @@ pub fn run_study(cfg: &ExperimentConfig, opts: &StudyOptions, quiet: bool) -> Re
     let _lock = crate::outputs::begin_output_dir(&files.dir, crate::outputs::Kind::Study, &made_by, &run, opts.force)?;
     let base = row_base(cfg);
     let (plans, columns, note) = plans(cfg, &base, study);
+    let selected = selection(&plans, &opts.rows, study)?;
     let started = std::time::Instant::now();
     let inputs = row_inputs(cfg)?;
     let mut rows: Vec<Option<StudyRow>> = Vec::new();
-    for plan in &plans {
-        let kept =
-            if opts.force { None } else { kept_row(&files.row_file(&plan.key), &row_fingerprint(plan, &inputs))? };
+    for (plan, &chosen) in plans.iter().zip(&selected) {
+        let kept = if opts.force && chosen {
+            None
+        } else {
+            kept_row(&files.row_file(&plan.key), &row_fingerprint(plan, &inputs))?
+        };
         rows.push(kept);
     }
-    let todo: Vec<usize> = (0..plans.len()).filter(|&i| rows[i].is_none()).collect();
-    let (made, kept) = (todo.len(), plans.len() - todo.len());
+    let todo: Vec<usize> = (0..plans.len()).filter(|&i| rows[i].is_none() && selected[i]).collect();
+    let kept = rows.iter().filter(|r| r.is_some()).count();
+    let made = todo.len();
     if !todo.is_empty() {
         // Loaded here even when the rows are made in child processes: what they all need is
         // checked once, before any of them starts.
@@ -162,11 +171,23 @@ pub fn run_study(cfg: &ExperimentConfig, opts: &StudyOptions, quiet: bool) -> Re
             }
         }
     }
-    let rows: Vec<StudyRow> = rows.into_iter().map(|r| r.expect("every row is kept or made")).collect();
-    let table = StudyTable { study: study.name().into(), columns, rows, note };
+    let missing: Vec<String> =
+        plans.iter().zip(&rows).filter(|(_, r)| r.is_none()).map(|(p, _)| p.name.clone()).collect();
+    let rows: Vec<StudyRow> = rows.into_iter().flatten().collect();
+    let table = StudyTable { study: study.name().into(), columns, rows, note, missing };
     crate::fsutil::write_json_atomic(&files.table(), &table)?;
     crate::fsutil::write_atomic(&files.markdown(), table.markdown().as_bytes())?;
     Ok(StudyOutcome { table, made, kept, seconds: started.elapsed().as_secs_f64(), markdown: files.markdown() })
+}
+
+/// Per row of `plans`, whether `keys` (empty: every row) selects it; an unknown key is an
+/// error naming the study's rows.
+fn selection(plans: &[Plan], keys: &[String], study: Study) -> Result<Vec<bool>> {
+    if let Some(bad) = keys.iter().find(|k| !plans.iter().any(|p| &p.key == *k)) {
+        let all: Vec<&str> = plans.iter().map(|p| p.key.as_str()).collect();
+        bail!("--rows {bad}: the {} study has no such row (its rows: {})", study.name(), all.join(", "));
+    }
+    Ok(plans.iter().map(|p| keys.is_empty() || keys.contains(&p.key)).collect())
 }
 
 /// Makes row `key` of `study` into the study folder `out` (default `runs/<exp>/ablate/<study>`),

@@ -65,8 +65,9 @@ pub fn row_base(cfg: &ExperimentConfig) -> ExperimentConfig {
 /// The rows of `study`, its columns and its note.
 pub fn plans(cfg: &ExperimentConfig, base: &ExperimentConfig, study: Study) -> (Vec<Plan>, Vec<String>, String) {
     let cols = |c: &[&str]| c.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let epoch = cfg.bc.epoch_samples.map_or_else(String::new, |n| format!(" of {n} samples"));
     let budget = format!(
-        "each row: {} BC epoch(s) where it clones, {} DQN updates (encoder frozen unless the row says fine-tuned: {} updates), evaluated on the test scenarios, max {} steps",
+        "each row: {} BC epoch(s){epoch} where it clones, {} DQN updates (encoder frozen unless the row says fine-tuned: {} updates), evaluated on the test scenarios, max {} steps",
         cfg.ablate.bc_epochs, cfg.ablate.dqn_updates, cfg.ablate.finetune_updates, base.dqn.max_steps
     );
     let plan = |key: String, name: String, cfg: ExperimentConfig, recipe: Recipe, fixed: &[(&str, Value)]| Plan {

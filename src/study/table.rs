@@ -22,6 +22,9 @@ pub struct StudyTable {
     /// What the rows were trained with (absent in older files).
     #[serde(default)]
     pub note: String,
+    /// The study's rows not made yet (`aod ablate --rows` left them out), by name.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub missing: Vec<String>,
 }
 
 /// One row: its name and a value per column (numbers, strings, or `null` for no value).
@@ -75,6 +78,9 @@ impl StudyTable {
         }
         let mut s = table.markdown();
         s.push_str(&format!("\n{}\n", t.note));
+        if !t.missing.is_empty() {
+            s.push_str(&format!("\nNot made yet: {} (`aod ablate --rows` left them out).\n", t.missing.join(", ")));
+        }
         s
     }
 }
@@ -94,11 +100,14 @@ mod tests {
             columns: vec!["levels".into(), "mAP".into()],
             rows: vec![row("a", Value::from(0.65432)), row("b", Value::Null)],
             note: "budget".into(),
+            missing: Vec::new(),
         };
         let md = crate::table::squeezed(&t.markdown());
         assert!(md.contains("| row | levels | mAP |"), "{md}");
         assert!(md.contains("| a | 2 | 0.6543 |"), "{md}");
         assert!(md.contains("| b | 2 | - |"), "{md}");
         assert!(md.trim_end().ends_with("budget"));
+        let partial = StudyTable { missing: vec!["c".into()], ..t };
+        assert!(partial.markdown().trim_end().ends_with("Not made yet: c (`aod ablate --rows` left them out)."));
     }
 }

@@ -12,10 +12,10 @@ use super::{actions_one_hot, cross_entropy};
 use crate::config::{BcConfig, ExperimentConfig};
 use crate::grid::{Action, ViewGrid};
 use crate::planning::ExpertPath;
+use crate::policy::encoder::cat_batches;
 use crate::policy::input::{
     FeatureTable, Observation, batch_input, batch_input_mirrored, mask_tensor, mask_tensor_mirrored, mirror_action,
 };
-use crate::policy::encoder::cat_batches;
 use crate::policy::net::{HISTORY, Policy};
 use crate::seeds::{BC, BC_MIRROR, mix_seed};
 use crate::training::{

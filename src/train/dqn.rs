@@ -27,10 +27,10 @@ use crate::config::ExperimentConfig;
 use crate::eval::{EvalWorld, agent_metric};
 use crate::grid::{Action, ViewGrid};
 use crate::metrics::ImageMetric;
+use crate::policy::encoder::cat_batches;
 use crate::policy::input::{
     FeatureTable, Observation, batch_input, embedding_tensor, mask_tensor, masked_argmax, rows_tensor, side_input,
 };
-use crate::policy::encoder::cat_batches;
 use crate::policy::{AodAgent, Policy, PolicyHeads};
 use crate::seeds::{DQN_DEVICE, DQN_DRAWS, mix_seed};
 use crate::training::{BestCheckpoint, Cell, MetricsLog, check_finite, clear_finished_marker, load_module};

@@ -181,6 +181,27 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     assert!(out.success().to_string().contains("5 rows (5 made, 0 kept)"));
     assert_eq!(results(td, &format!("{side}/table.json")), t);
     assert!(td.join(side).join("rows/bc-finetune.log").exists());
+    // Some rows only: they are made (the same figures), the others named as not made yet.
+    let some = "runs/smoke/ablate/components-some";
+    let out = td.aod(&[
+        "--config",
+        config,
+        "-q",
+        "ablate",
+        "--study",
+        "components",
+        "--rows",
+        "original,prediction",
+        "--out",
+        some,
+    ]);
+    let out = crate::util::squeezed(out.success());
+    assert!(out.contains("2 rows (2 made, 0 kept, 3 not made yet)"), "{out}");
+    assert!(out.contains("Not made yet: + shallow features (RL only), + behaviour cloning"), "{out}");
+    let partial = results(td, &format!("{some}/table.json"));
+    assert_eq!(partial["rows"], serde_json::json!([t["rows"][0], t["rows"][2]]));
+    td.aod(&["--config", config, "-q", "ablate", "--study", "components", "--rows", "bc,nope", "--out", some])
+        .fails_with(&["--rows nope: the components study has no such row (its rows: original, shallow"]);
     for name in order {
         let p = &r["policies"][name];
         assert_eq!(p["map_per_step"].as_array().unwrap().len(), 11, "{name}");
