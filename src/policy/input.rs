@@ -139,8 +139,6 @@ pub fn mirror_observation(o: &Observation) -> Observation {
 
 /// Every record's F_t and D_t, in memory, ready to batch.
 pub struct FeatureTable {
-    /// Channels of each level, shallowest first.
-    pub level_channels: Vec<usize>,
     /// The shape each level is read at (its own, or P3's height and width).
     pub shapes: Vec<LevelShape>,
     /// Values of D_t.
@@ -181,7 +179,6 @@ impl FeatureTable {
             }
         }
         Ok(Self {
-            level_channels: shapes.iter().map(|s| s.channels).collect(),
             shapes,
             box_values: h.box_values,
             camera_input: true,
@@ -239,21 +236,17 @@ impl FeatureTable {
         let records = features[0].len() / per(&shapes[0]);
         assert!(shapes.iter().zip(&features).all(|(s, f)| f.len() == records * per(s)), "every level of every record");
         assert_eq!(records * box_values, boxes.len(), "one D_t per record");
-        Self {
-            level_channels: shapes.iter().map(|s| s.channels).collect(),
-            shapes,
-            box_values,
-            camera_input: true,
-            camera_longitude: true,
-            features,
-            boxes,
-            records,
-        }
+        Self { shapes, box_values, camera_input: true, camera_longitude: true, features, boxes, records }
     }
 
     /// Width of encoder(F_t) for this table's levels: 256 per level.
     pub fn embedding_width(&self) -> usize {
-        super::encoder::BRANCH_WIDTH * self.level_channels.len()
+        super::encoder::BRANCH_WIDTH * self.shapes.len()
+    }
+
+    /// Channels of each level, shallowest first.
+    pub fn level_channels(&self) -> Vec<usize> {
+        self.shapes.iter().map(|s| s.channels).collect()
     }
 
     /// Number of records.

@@ -125,7 +125,7 @@ pub fn load_policy(
     // The weights as training finished them, trained on the inputs in use now.
     crate::provenance::check(dir, made_from, make_with)?;
     let cfg = ExperimentConfig::load(&files.config())?;
-    let levels = table.level_channels.len();
+    let levels = table.shapes.len();
     let hint = if levels > 1 {
         format!(
             " (a {levels}-level policy has an encoder branch per level; one trained before that layout must be retrained)"
@@ -133,7 +133,7 @@ pub fn load_policy(
     } else {
         String::new()
     };
-    let policy = Policy::for_grid(&table.level_channels, table.box_values, grid, device);
+    let policy = Policy::for_grid(&table.level_channels(), table.box_values, grid, device);
     let policy = crate::training::load_module_hinted(policy, &files.weights(), &hint)?;
     Ok((policy, cfg))
 }

@@ -312,7 +312,7 @@ fn make_row(
         Recipe::Original => None,
         Recipe::RlOnly { prediction_loss } => {
             let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, RL_ONLY_DEVICE]));
-            let start = Policy::for_grid(&table.level_channels, table.box_values, grid, &device);
+            let start = Policy::for_grid(&table.level_channels(), table.box_values, grid, &device);
             let inputs = rl.inputs(&table, &cfg.policy);
             let spec = RlSpec { prediction_loss, ..RlSpec::paper(cfg, &inputs.world) };
             Some(train_dqn(cfg, start, &spec, &inputs, &files.row_policy(&plan.key), None, quiet)?.0)

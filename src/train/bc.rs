@@ -275,7 +275,7 @@ pub fn train_bc(
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, BC]));
     let plain = crate::backend::device(cfg.detector.backend, cfg.seed);
-    let mut policy = Policy::for_grid(&table.level_channels, table.box_values, grid, &device);
+    let mut policy = Policy::for_grid(&table.level_channels(), table.box_values, grid, &device);
     let mut optim = bc_optimizer(b);
     let mut state = BcState { epochs_done: 0, steps: 0, epochs: Vec::new() };
     let log_header = ["epoch", "step", "loss", "bc_loss", "prediction_loss", "accuracy", "seconds"];

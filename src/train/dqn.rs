@@ -571,7 +571,7 @@ fn run_dqn<M: QModel>(
     }
     pb.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
-    let fresh = Policy::for_grid(&inputs.table.level_channels, inputs.table.box_values, grid, plain);
+    let fresh = Policy::for_grid(&inputs.table.level_channels(), inputs.table.box_values, grid, plain);
     let best_policy = load_module(fresh, &files.weights())?;
     let report = DqnReport {
         updates: total,
