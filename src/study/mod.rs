@@ -154,13 +154,12 @@ pub fn run_study(cfg: &ExperimentConfig, opts: &StudyOptions, quiet: bool) -> Re
         let levels = todo.iter().map(|&i| plans[i].cfg.policy.feature_levels).max().unwrap_or(1);
         let maker = RowMaker::new(cfg, levels, inputs, quiet)?;
         if opts.jobs > 1 && todo.len() > 1 {
-            let todo: Vec<&Plan> = todo.iter().map(|&i| &plans[i]).collect();
-            make_rows_side_by_side(cfg, &maker, &files, &todo, opts, quiet)?;
-            for (row, plan) in rows.iter_mut().zip(&plans) {
-                if row.is_none() {
-                    let f: RowFile = crate::fsutil::read_json_file(&files.row_file(&plan.key))?;
-                    *row = Some(f.row);
-                }
+            let plans_todo: Vec<&Plan> = todo.iter().map(|&i| &plans[i]).collect();
+            make_rows_side_by_side(cfg, &maker, &files, &plans_todo, opts, quiet)?;
+            // Only the rows the children made: a row left out by `--rows` stays missing.
+            for &i in &todo {
+                let f: RowFile = crate::fsutil::read_json_file(&files.row_file(&plans[i].key))?;
+                rows[i] = Some(f.row);
             }
         } else {
             for (n, &i) in todo.iter().enumerate() {

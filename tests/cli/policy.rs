@@ -181,7 +181,8 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
     assert!(out.success().to_string().contains("5 rows (5 made, 0 kept)"));
     assert_eq!(results(td, &format!("{side}/table.json")), t);
     assert!(td.join(side).join("rows/bc-finetune.log").exists());
-    // Some rows only: they are made (the same figures), the others named as not made yet.
+    // Some rows only, side by side: they are made (the same figures), the others named as not
+    // made yet (and never read).
     let some = "runs/smoke/ablate/components-some";
     let out = td.aod(&[
         "--config",
@@ -192,6 +193,8 @@ pub fn bc_and_eval(td: &TestDir, config: &str) {
         "components",
         "--rows",
         "original,prediction",
+        "--jobs",
+        "2",
         "--out",
         some,
     ]);
