@@ -220,7 +220,7 @@ pub fn run_all(
         crate::fsutil::write_json_atomic(&started_path, &stamp)?;
         if let Some(args) = def.detached.filter(|_| child_threads >= 1) {
             let log = run.stages().join(format!("{name}.log"));
-            let child = spawn_stage(args, &run, force, child_threads, &log)?;
+            let child = spawn_stage(args, &run, force, child_threads, &log, quiet)?;
             if !quiet {
                 eprintln!(
                     "{label}: in a process of its own on {child_threads} thread(s) beside the next stages (pid {}, log {})",
@@ -290,19 +290,24 @@ fn finish_stage(
 }
 
 /// Starts `aod <args>` on the run's effective config as a child process on `threads` threads,
-/// its output into `log`, holding this process's lock of the run folder.
+/// its output into `log` (its progress too, unless `quiet`: a line per epoch or evaluation),
+/// holding this process's lock of the run folder.
 fn spawn_stage(
     args: &[&str],
     run: &RunDir,
     force: bool,
     threads: usize,
     log: &std::path::Path,
+    quiet: bool,
 ) -> Result<std::process::Child> {
     let exe = std::env::current_exe().context("finding the aod binary to run a stage")?;
     let out = std::fs::File::create(log).with_context(|| format!("writing {}", log.display()))?;
     let err = out.try_clone().with_context(|| format!("writing {}", log.display()))?;
     let mut cmd = std::process::Command::new(exe);
-    cmd.arg("--quiet").arg("--config").arg(run.config()).args(args);
+    if quiet {
+        cmd.arg("--quiet");
+    }
+    cmd.arg("--config").arg(run.config()).args(args);
     if force {
         cmd.arg("--force");
     }

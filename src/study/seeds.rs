@@ -220,13 +220,13 @@ pub(super) fn run_side_by_side(
     run_children(&children, jobs, "seeds", quiet)
 }
 
-/// A command of this binary to run as a child process: what it is, its arguments (after
-/// `--quiet`) and its log file.
+/// A command of this binary to run as a child process: what it is, its arguments and its log
+/// file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChildJob {
     /// `seed 3`, `cell default-atss`.
     pub label: String,
-    /// The arguments after `aod --quiet`.
+    /// The arguments after `aod` (and `--quiet` when the parent is quiet).
     pub args: Vec<std::ffi::OsString>,
     /// Its stdout and stderr.
     pub log: PathBuf,
@@ -236,7 +236,10 @@ pub struct ChildJob {
 
 /// Runs `children`, `at_once` at a time, each in a process of its own on one thread
 /// (`RAYON_NUM_THREADS=1`), a progress bar named `what` over them; each one's last log line is
-/// printed as it ends, and the first failure is reported once all have ended.
+/// printed as it ends, and the first failure is reported once all have ended. A child is as
+/// quiet as this process: unless `quiet`, its log gets its progress as it goes (a line per epoch
+/// or evaluation, its stderr not being a terminal), so that `tail -f` on it shows where it is;
+/// its last line is its one-line summary (or its error) either way.
 pub fn run_children(children: &[ChildJob], at_once: usize, what: &str, quiet: bool) -> Result<()> {
     let exe = std::env::current_exe().context("finding the aod binary to run a child process")?;
     let mut queue: std::collections::VecDeque<&ChildJob> = children.iter().collect();
@@ -250,7 +253,10 @@ pub fn run_children(children: &[ChildJob], at_once: usize, what: &str, quiet: bo
             let out = std::fs::File::create(&job.log).with_context(|| format!("writing {}", job.log.display()))?;
             let err = out.try_clone().with_context(|| format!("writing {}", job.log.display()))?;
             let mut cmd = std::process::Command::new(&exe);
-            cmd.arg("--quiet").args(&job.args);
+            if quiet {
+                cmd.arg("--quiet");
+            }
+            cmd.args(&job.args);
             cmd.env("RAYON_NUM_THREADS", "1")
                 .envs(job.env.iter().map(|(k, v)| (k, v)))
                 .stdin(std::process::Stdio::null())
@@ -305,7 +311,7 @@ pub fn make_seed(
     let _ = std::fs::remove_file(seed_file(dir, seed)); // a killed seed must not look finished
     let results = if reseed {
         // Every stage anew in the seed's folder, by `aod run` (the dataset is used as found).
-        reseeded_run(dir, seed, &run.dir, force)?;
+        reseeded_run(dir, seed, &run.dir, force, quiet)?;
         crate::eval::results::EvalResults::load(&run.eval().results())?
     } else {
         let _lock = WriterLock::acquire(&run.dir)?;
@@ -364,11 +370,14 @@ pub fn make_seed(
 }
 
 /// `aod --seed <seed> run --out <run_dir>` on the study's config (`dir/config.json`), in a
-/// child process with this one's threads and output: every stage anew for the seed.
-fn reseeded_run(dir: &Path, seed: u64, run_dir: &Path, force: bool) -> Result<()> {
+/// child process with this one's threads, output and verbosity: every stage anew for the seed.
+fn reseeded_run(dir: &Path, seed: u64, run_dir: &Path, force: bool, quiet: bool) -> Result<()> {
     let exe = std::env::current_exe().context("finding the aod binary to run a seed")?;
     let mut cmd = std::process::Command::new(exe);
-    cmd.arg("--quiet").arg("--config").arg(dir.join("config.json")).args(["--seed", &seed.to_string(), "run"]);
+    if quiet {
+        cmd.arg("--quiet");
+    }
+    cmd.arg("--config").arg(dir.join("config.json")).args(["--seed", &seed.to_string(), "run"]);
     cmd.arg("--out").arg(run_dir);
     if force {
         cmd.arg("--force");

@@ -44,7 +44,7 @@ fn figures(td: &TestDir) -> Value {
 fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     let td = TestDir::new();
     assert_eq!(write_small_smoke(&td), SMOKE);
-    let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();
+    let out = td.aod(&["--config", SMOKE, "run"]).success().to_string();
     assert!(out.contains("run: 10 stages (10 run, 0 up to date)"), "{out}");
     for policy in
         ["original", "random", "best-fixed-view", "best-fixed-sequence", "greedy", "oracle", "dccl", "bc", "dqn"]
@@ -131,7 +131,11 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
 
     // DCCL ran in a process of its own beside bc and dqn (2 threads: one each); on one thread
     // `aod run` runs it in its own process, after the others. Same weights, same figures.
-    assert!(std::fs::read_to_string(td.join("runs/smoke/stages/dccl.log")).unwrap().contains("dccl: 160 steps"));
+    // `aod run` was not quiet, so neither was the child: its log shows its evaluations as they
+    // came (under `-q`, only its summary) and ends with its summary.
+    let log = std::fs::read_to_string(td.join("runs/smoke/stages/dccl.log")).unwrap();
+    assert!(log.lines().any(|l| l.starts_with("step ") && l.contains("validation mAP")), "{log}");
+    assert!(log.lines().last().is_some_and(|l| l.contains("dccl: 160 steps")), "{log}");
     let dccl = td.join("runs/smoke/policy-dccl/policy.bpk");
     let beside = aod::training::tensor_digest(&dccl).unwrap();
     let out = td.aod_env(&[("RAYON_NUM_THREADS", "1")], &["--config", SMOKE, "-q", "run", "--from", "dccl"]);
