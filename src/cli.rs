@@ -425,14 +425,16 @@ pub struct Table2Args {
     /// Seeds per cell: each config's `seed` and the next ones.
     #[arg(long, default_value_t = 5)]
     pub seeds: usize,
-    /// Cells made at once, each in a process of its own on one thread; default: the thread
-    /// count (1: one after another in this process, on every thread).
+    /// Processes at once, each on one thread: a cell's run, then each of its seeds, a process of
+    /// its own (one cell: its run on every thread, then its seeds side by side); default: the
+    /// thread count (1: every cell one after another in this process, on every thread)
     #[arg(long)]
     pub jobs: Option<usize>,
     /// The study's folder; defaults to `<runs_dir>/table2` of the first config.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
-    /// Make the one cell whose config `--config` is (what the study runs in each child process).
+    /// Make the one cell whose config `--config` is, in this process: its run, then its seeds
+    /// (`--jobs` at a time).
     #[arg(long, hide = true)]
     pub cell: bool,
 }

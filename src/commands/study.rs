@@ -68,7 +68,7 @@ pub fn table2(global: &GlobalArgs, args: &Table2Args) -> Result<()> {
     if args.cell {
         // One cell, as the study's child process makes it: its config file is the cell's.
         let cfg = super::load_file(global)?;
-        make_cell(&cfg, args.seeds, global.quiet)?;
+        make_cell(&cfg, args.seeds, args.jobs.unwrap_or_else(rayon::current_num_threads).max(1), global.quiet)?;
         println!("cell {}: done", cfg.name);
         return Ok(());
     }

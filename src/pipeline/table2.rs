@@ -7,9 +7,12 @@
 //!
 //! Resumable cell by cell and seed by seed: a cell whose stages are current and whose seeds are
 //! made costs the content checks only; a killed cell continues where its run or its seed study
-//! stopped. With `--jobs` above 1, cells run side by side, each in a process of its own on one
-//! thread (`<out>/cells/<cell>.log`); every dataset is first made (or found current) once, in
-//! this process, so that no two cells write one dataset. Then `<out>/table2.json` and
+//! stopped. With `--jobs` above 1 and several cells, the work runs side by side in processes of
+//! their own on one thread each: every cell's run (`<out>/cells/<cell>.log`), and once a run is
+//! made each of its seeds (`runs/<cell>/seeds/seed-<S>.log`), so a core a short cell leaves is
+//! taken by another cell's run or seeds; every dataset is first made (or found current) once, in
+//! this process, so that no two cells write one dataset. A single cell runs here, on every
+//! thread, its seeds `--jobs` at a time. Then `<out>/table2.json` and
 //! `table2.md`: per cell, the test mAP@0.5 of original, DCCL, BC and ours (DQN) over its seeds
 //! with 95% bootstrap intervals, whether the seeds resolve ours against DCCL and BC, the
 //! detector's own test mAP@0.5 and the paper's row of that head on that dataset; and Table
@@ -22,7 +25,7 @@ use crate::eval::EvalResults;
 use crate::outputs::Kind;
 use crate::report::paper::{PaperDataset, PaperRow, TABLE_II_COLUMNS, table_iii};
 use crate::stats::Summary;
-use crate::study::seeds::{ChildJob, SeedOptions, run_children, run_seed_study};
+use crate::study::seeds::{ChildJob, SeedOptions, begin_seed_study, run_children_then, run_seed_study, seed_job};
 use crate::study::summary::SeedSummary;
 use crate::table::Table;
 use anyhow::{Context, Result, bail};
@@ -140,8 +143,11 @@ pub struct CellFigures {
 pub struct Table2 {
     /// Seeds per cell.
     pub seeds: usize,
-    /// The cells, dataset by dataset.
+    /// The cells made, dataset by dataset.
     pub cells: Vec<CellFigures>,
+    /// The cells not made (their run or a seed failed: see its log), by key.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub missing: Vec<String>,
 }
 
 /// What [`run_table2`] made.
@@ -165,18 +171,23 @@ fn cell_file(dir: &Path, key: &str) -> PathBuf {
     dir.join("cells").join(format!("{key}.json"))
 }
 
-/// Makes one cell in this process: its whole run, then its seed study (one seed after
-/// another, on every thread).
-pub fn make_cell(cfg: &ExperimentConfig, seeds: usize, quiet: bool) -> Result<()> {
-    run_all(cfg, None, None, false, quiet).with_context(|| format!("cell {}: its run", cfg.name))?;
-    let opts = SeedOptions {
+/// The seed study of a cell of `cfg`: `seeds` seeds from its own, `jobs` at a time.
+fn cell_seeds(cfg: &ExperimentConfig, seeds: usize, jobs: usize) -> SeedOptions {
+    SeedOptions {
         seeds: (0..seeds as u64).map(|i| cfg.seed + i).collect(),
-        jobs: 1,
+        jobs,
         reseed_detector: false,
         out: None,
         force: false,
-    };
-    run_seed_study(cfg, &opts, quiet).with_context(|| format!("cell {}: its seed study", cfg.name))?;
+    }
+}
+
+/// Makes one cell in this process: its whole run, then its seed study (`jobs` seeds side by
+/// side, each in a process of its own on one thread; 1: one after another, on every thread).
+pub fn make_cell(cfg: &ExperimentConfig, seeds: usize, jobs: usize, quiet: bool) -> Result<()> {
+    run_all(cfg, None, None, false, quiet).with_context(|| format!("cell {}: its run", cfg.name))?;
+    run_seed_study(cfg, &cell_seeds(cfg, seeds, jobs), quiet)
+        .with_context(|| format!("cell {}: its seed study", cfg.name))?;
     Ok(())
 }
 
@@ -191,47 +202,125 @@ pub fn run_table2(opts: &Table2Options, quiet: bool) -> Result<Table2Outcome> {
     for c in &cells {
         crate::fsutil::write_json_atomic(&cell_file(&dir, &c.key), &c.config)?;
     }
-    if opts.jobs > 1 && cells.len() > 1 {
-        // Each dataset once, here: no two cells side by side write one dataset folder.
-        let mut made: Vec<&Path> = Vec::new();
-        for c in &cells {
-            if !made.contains(&c.config.dataset.dir.as_path()) {
-                run_all(&c.config, None, Some(RunStage::Dataset), false, quiet)
-                    .with_context(|| format!("cell {}: its dataset", c.key))?;
-                made.push(&c.config.dataset.dir);
-            }
-        }
-        let jobs: Vec<ChildJob> = cells
-            .iter()
-            .map(|c| ChildJob {
-                label: format!("cell {}", c.key),
-                args: vec![
-                    "--config".into(),
-                    cell_file(&dir, &c.key).into_os_string(),
-                    "study".into(),
-                    "table2".into(),
-                    "--cell".into(),
-                    "--seeds".into(),
-                    opts.seeds.to_string().into(),
-                ],
-                log: dir.join("cells").join(format!("{}.log", c.key)),
-                env: Vec::new(),
-            })
-            .collect();
-        run_children(&jobs, opts.jobs, "cells", quiet)?;
+    let made = if opts.jobs > 1 && cells.len() > 1 {
+        cells_side_by_side(&cells, &dir, opts, quiet)
     } else {
+        // One cell (its run on every thread, then its seeds `--jobs` at a time), or every cell
+        // one after another in this process.
+        let mut done = Vec::new();
+        let mut first_error = None;
         for (i, c) in cells.iter().enumerate() {
             if !quiet {
                 eprintln!("[{}/{}] cell {}", i + 1, cells.len(), c.key);
             }
-            make_cell(&c.config, opts.seeds, quiet)?;
+            match make_cell(&c.config, opts.seeds, opts.jobs, quiet) {
+                Ok(()) => done.push(true),
+                Err(e) => {
+                    first_error = Some(e);
+                    break;
+                }
+            }
         }
+        done.resize(cells.len(), false);
+        (done, first_error)
+    };
+    let (done, error) = made;
+    let mut figures = Vec::new();
+    for (c, _) in cells.iter().zip(&done).filter(|(_, d)| **d) {
+        figures.push(cell_figures(c, opts.seeds)?);
     }
-    let figures: Vec<CellFigures> = cells.iter().map(|c| cell_figures(c, opts.seeds)).collect::<Result<_>>()?;
-    let table = Table2 { seeds: opts.seeds, cells: figures };
+    let missing = cells.iter().zip(&done).filter(|(_, d)| !**d).map(|(c, _)| c.key.clone()).collect();
+    let table = Table2 { seeds: opts.seeds, cells: figures, missing };
     crate::fsutil::write_json_atomic(&dir.join("table2.json"), &table)?;
     crate::fsutil::write_atomic(&dir.join("table2.md"), table.markdown().as_bytes())?;
+    if let Some(e) = error {
+        return Err(e.context(format!(
+            "the table in {} holds the cells made; the others are named there as not made",
+            dir.join("table2.md").display()
+        )));
+    }
     Ok(Table2Outcome { table, dir, seconds: started.elapsed().as_secs_f64() })
+}
+
+/// Makes `cells` in child processes on one thread each, `opts.jobs` at a time, every dataset
+/// made (or found current) first, here, so that no two of them write one dataset folder. A
+/// cell's run (`aod --config <dir>/cells/<cell>.json run`, log `cells/<cell>.log`) comes first;
+/// once it is made its seeds are queued, each a process of its own (`aod study seeds --one`,
+/// log `runs/<cell>/seeds/seed-<S>.log`), so a core a short cell leaves is taken by another's
+/// seeds. Per cell whether it was made; the first failure, once every child has ended.
+fn cells_side_by_side(
+    cells: &[Cell],
+    dir: &Path,
+    opts: &Table2Options,
+    quiet: bool,
+) -> (Vec<bool>, Option<anyhow::Error>) {
+    let mut done = vec![false; cells.len()];
+    let mut made: Vec<&Path> = Vec::new();
+    for c in cells {
+        if !made.contains(&c.config.dataset.dir.as_path()) {
+            if let Err(e) = run_all(&c.config, None, Some(RunStage::Dataset), false, quiet) {
+                return (done, Some(e.context(format!("cell {}: its dataset", c.key))));
+            }
+            made.push(&c.config.dataset.dir);
+        }
+    }
+    let runs: Vec<ChildJob> = cells
+        .iter()
+        .map(|c| ChildJob {
+            label: format!("cell {}", c.key),
+            args: vec!["--config".into(), cell_file(dir, &c.key).into_os_string(), "run".into()],
+            log: dir.join("cells").join(format!("{}.log", c.key)),
+            env: Vec::new(),
+        })
+        .collect();
+    let run_logs: BTreeMap<PathBuf, usize> = runs.iter().enumerate().map(|(i, j)| (j.log.clone(), i)).collect();
+    // Per cell its seed study, begun (its folder held) when its run is made, and the seeds of it
+    // still running.
+    let mut studies: BTreeMap<usize, (crate::study::seeds::BegunSeedStudy, usize)> = BTreeMap::new();
+    let mut seed_logs: BTreeMap<PathBuf, usize> = BTreeMap::new();
+    let mut end = |i: usize, study| -> Result<()> {
+        crate::study::seeds::end_seed_study(&cells[i].config, study)
+            .with_context(|| format!("cell {}: its seed study", cells[i].key))?;
+        done[i] = true;
+        Ok(())
+    };
+    let outcome = run_children_then(runs, opts.jobs, "cells", quiet, |job| {
+        if let Some(&i) = run_logs.get(&job.log) {
+            let c = &cells[i];
+            let study = begin_seed_study(&c.config, &cell_seeds(&c.config, opts.seeds, opts.jobs))
+                .with_context(|| format!("cell {}: its seed study", c.key))?;
+            let jobs: Vec<ChildJob> = study
+                .todo
+                .iter()
+                .map(|&s| ChildJob {
+                    label: format!("cell {} seed {s}", c.key),
+                    ..seed_job(&study.dir, s, false, false)
+                })
+                .collect();
+            if jobs.is_empty() {
+                end(i, study)?;
+            } else {
+                seed_logs.extend(jobs.iter().map(|j| (j.log.clone(), i)));
+                studies.insert(i, (study, jobs.len()));
+            }
+            Ok(jobs)
+        } else if let Some(&i) = seed_logs.get(&job.log) {
+            let left = studies.get_mut(&i).map(|(_, n)| {
+                *n -= 1;
+                *n
+            });
+            if left == Some(0)
+                && let Some((study, _)) = studies.remove(&i)
+            {
+                end(i, study)?;
+            }
+            Ok(Vec::new())
+        } else {
+            Ok(Vec::new())
+        }
+    });
+    drop(studies); // a cell whose seed failed: its folder let go, its summary not written
+    (done, outcome.err())
 }
 
 /// Reads a finished cell's figures from its run folder.
@@ -356,6 +445,12 @@ impl Table2 {
              policy) on one thread, from each cell's own run (`eval/results.json`), beside the paper's.\n\n",
         );
         out.push_str(&Table::new(&header).with_rows(&rows).markdown());
+        if !self.missing.is_empty() {
+            out.push_str(&format!(
+                "\nNot made: {} (its run or a seed failed: see its log; `aod study table2` again continues it).\n",
+                self.missing.join(", ")
+            ));
+        }
         out
     }
 }

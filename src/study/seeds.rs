@@ -137,6 +137,40 @@ pub(super) fn seed_fingerprint(cfg: &ExperimentConfig, seed: u64, reseed: bool) 
 
 /// Runs the seed study of `opts` for the run of `cfg`.
 pub fn run_seed_study(cfg: &ExperimentConfig, opts: &SeedOptions, quiet: bool) -> Result<SeedStudyOutcome> {
+    let study = begin_seed_study(cfg, opts)?;
+    if opts.jobs > 1 && study.todo.len() > 1 {
+        let jobs: Vec<(PathBuf, u64)> = study.todo.iter().map(|&s| (study.dir.clone(), s)).collect();
+        run_side_by_side(&jobs, opts.jobs, opts.reseed_detector, opts.force, quiet)?;
+    } else {
+        for (i, &seed) in study.todo.iter().enumerate() {
+            if !quiet {
+                eprintln!("[{}/{}] seed {seed}", i + 1, study.todo.len());
+            }
+            make_seed(cfg, &study.dir, seed, opts.reseed_detector, opts.force, quiet)?;
+        }
+    }
+    end_seed_study(cfg, study)
+}
+
+/// A seed study begun ([`begin_seed_study`]): its folder, held under its lock until
+/// [`end_seed_study`], and the seeds still to make.
+#[derive(Debug)]
+pub struct BegunSeedStudy {
+    /// The study's folder.
+    pub dir: PathBuf,
+    /// The seeds not kept from an earlier call: to make, by [`make_seed`] or by [`seed_job`]'s
+    /// child process, before [`end_seed_study`].
+    pub todo: Vec<u64>,
+    seeds: Vec<u64>,
+    kept: usize,
+    started: std::time::Instant,
+    _lock: WriterLock,
+}
+
+/// Checks what the seed study of `opts` for the run of `cfg` needs, takes its folder's lock,
+/// writes its `config.json` and finds the seeds to make (those without a `seed.json` of the
+/// same fingerprint).
+pub fn begin_seed_study(cfg: &ExperimentConfig, opts: &SeedOptions) -> Result<BegunSeedStudy> {
     if opts.seeds.is_empty() {
         bail!("--seeds 0: the study needs at least one seed");
     }
@@ -154,7 +188,7 @@ pub fn run_seed_study(cfg: &ExperimentConfig, opts: &SeedOptions, quiet: bool) -
         }
     }
     // Only now, the checks passed, is anything written.
-    let _lock = crate::outputs::begin_output_dir(&dir, Kind::Study, MAKE_SEEDS, &run, opts.force)?;
+    let lock = crate::outputs::begin_output_dir(&dir, Kind::Study, MAKE_SEEDS, &run, opts.force)?;
     let started = std::time::Instant::now();
     crate::fsutil::write_json_atomic(&dir.join("config.json"), cfg)?;
     let mut todo = Vec::new();
@@ -167,23 +201,24 @@ pub fn run_seed_study(cfg: &ExperimentConfig, opts: &SeedOptions, quiet: bool) -
         }
     }
     let kept = opts.seeds.len() - todo.len();
-    if opts.jobs > 1 && todo.len() > 1 {
-        let jobs: Vec<(PathBuf, u64)> = todo.iter().map(|&s| (dir.clone(), s)).collect();
-        run_side_by_side(&jobs, opts.jobs, opts.reseed_detector, opts.force, quiet)?;
-    } else {
-        for (i, &seed) in todo.iter().enumerate() {
-            if !quiet {
-                eprintln!("[{}/{}] seed {seed}", i + 1, todo.len());
-            }
-            make_seed(cfg, &dir, seed, opts.reseed_detector, opts.force, quiet)?;
-        }
-    }
+    Ok(BegunSeedStudy { dir, todo, seeds: opts.seeds.clone(), kept, started, _lock: lock })
+}
+
+/// Ends `study` once its seeds are made: reads every seed's `seed.json`, writes the summary
+/// (`summary.json`, `table.md`) and lets go of the folder.
+pub fn end_seed_study(cfg: &ExperimentConfig, study: BegunSeedStudy) -> Result<SeedStudyOutcome> {
     let seeds: Vec<SeedFile> =
-        opts.seeds.iter().map(|&s| crate::fsutil::read_json_file(&seed_file(&dir, s))).collect::<Result<_>>()?;
+        study.seeds.iter().map(|&s| crate::fsutil::read_json_file(&seed_file(&study.dir, s))).collect::<Result<_>>()?;
     let summary = summarise(&seeds, cfg.seed);
-    crate::fsutil::write_json_atomic(&dir.join("summary.json"), &summary)?;
-    crate::fsutil::write_atomic(&dir.join("table.md"), summary.markdown().as_bytes())?;
-    Ok(SeedStudyOutcome { summary, made: todo.len(), kept, seconds: started.elapsed().as_secs_f64(), dir })
+    crate::fsutil::write_json_atomic(&study.dir.join("summary.json"), &summary)?;
+    crate::fsutil::write_atomic(&study.dir.join("table.md"), summary.markdown().as_bytes())?;
+    Ok(SeedStudyOutcome {
+        summary,
+        made: study.todo.len(),
+        kept: study.kept,
+        seconds: study.started.elapsed().as_secs_f64(),
+        dir: study.dir,
+    })
 }
 
 /// `seed-<seed>/seed.json` under `dir`.
@@ -202,22 +237,25 @@ pub(super) fn run_side_by_side(
     force: bool,
     quiet: bool,
 ) -> Result<()> {
-    let children: Vec<ChildJob> = seeds
-        .iter()
-        .map(|(dir, seed)| {
-            let mut args: Vec<std::ffi::OsString> = vec!["--config".into(), dir.join("config.json").into()];
-            args.extend(["study", "seeds", "--one"].map(Into::into));
-            args.extend([seed.to_string().into(), "--out".into(), dir.clone().into_os_string()]);
-            if reseed_detector {
-                args.push("--reseed-detector".into());
-            }
-            if force {
-                args.push("--force".into());
-            }
-            ChildJob { label: format!("seed {seed}"), args, log: dir.join(format!("seed-{seed}.log")), env: Vec::new() }
-        })
-        .collect();
+    let children: Vec<ChildJob> =
+        seeds.iter().map(|(dir, seed)| seed_job(dir, *seed, reseed_detector, force)).collect();
     run_children(&children, jobs, "seeds", quiet)
+}
+
+/// The child process that makes seed `seed` of the study in `dir` (`aod --config
+/// <dir>/config.json study seeds --one <seed> --out <dir>`, log `<dir>/seed-<seed>.log`): the
+/// study's `config.json` must be written first ([`begin_seed_study`]).
+pub fn seed_job(dir: &Path, seed: u64, reseed_detector: bool, force: bool) -> ChildJob {
+    let mut args: Vec<std::ffi::OsString> = vec!["--config".into(), dir.join("config.json").into()];
+    args.extend(["study", "seeds", "--one"].map(Into::into));
+    args.extend([seed.to_string().into(), "--out".into(), dir.as_os_str().to_owned()]);
+    if reseed_detector {
+        args.push("--reseed-detector".into());
+    }
+    if force {
+        args.push("--force".into());
+    }
+    ChildJob { label: format!("seed {seed}"), args, log: dir.join(format!("seed-{seed}.log")), env: Vec::new() }
 }
 
 /// A command of this binary to run as a child process: what it is, its arguments and its log
@@ -241,11 +279,24 @@ pub struct ChildJob {
 /// or evaluation, its stderr not being a terminal), so that `tail -f` on it shows where it is;
 /// its last line is its one-line summary (or its error) either way.
 pub fn run_children(children: &[ChildJob], at_once: usize, what: &str, quiet: bool) -> Result<()> {
+    run_children_then(children.to_vec(), at_once, what, quiet, |_| Ok(Vec::new()))
+}
+
+/// [`run_children`] where the end of a child can start more: when a child succeeds, `then(child)`
+/// gives the jobs it makes possible (a cell's seeds once its run is made, say), queued after
+/// those waiting. An error of `then` counts as that child's failure.
+pub fn run_children_then(
+    children: Vec<ChildJob>,
+    at_once: usize,
+    what: &str,
+    quiet: bool,
+    mut then: impl FnMut(&ChildJob) -> Result<Vec<ChildJob>>,
+) -> Result<()> {
     let exe = std::env::current_exe().context("finding the aod binary to run a child process")?;
-    let mut queue: std::collections::VecDeque<&ChildJob> = children.iter().collect();
-    let mut running: Vec<(&ChildJob, std::process::Child)> = Vec::new();
-    let mut failed: Vec<String> = Vec::new();
     let pb = crate::progress::bar(children.len() as u64, what, quiet);
+    let mut queue: std::collections::VecDeque<ChildJob> = children.into();
+    let mut running: Vec<(ChildJob, std::process::Child)> = Vec::new();
+    let mut failed: Vec<String> = Vec::new();
     while !queue.is_empty() || !running.is_empty() {
         while running.len() < at_once.max(1)
             && let Some(job) = queue.pop_front()
@@ -278,6 +329,13 @@ pub fn run_children(children: &[ChildJob], at_once: usize, what: &str, quiet: bo
                     pb.inc(1);
                     if status.success() {
                         crate::progress::say(&pb, quiet, last);
+                        match then(&job) {
+                            Ok(more) => {
+                                pb.inc_length(more.len() as u64);
+                                queue.extend(more);
+                            }
+                            Err(e) => failed.push(format!("after {}: {e:#}", job.label)),
+                        }
                     } else {
                         failed.push(format!("{} failed ({status}; log {}): {last}", job.label, job.log.display()));
                     }

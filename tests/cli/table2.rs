@@ -1,6 +1,7 @@
 //! `aod study table2` on a below-smoke benchmark (small images, tiny budgets): two heads of one
 //! dataset, two seeds each, side by side; the table names every cell with its seeds and the
-//! paper's row, and a second call keeps what is made.
+//! paper's row, a second call keeps what is made, and a failed seed leaves a table of the cells
+//! made that names the other.
 
 use crate::util::{TestDir, below_smoke_config, json};
 use serde_json::json;
@@ -44,6 +45,30 @@ fn table2_runs_each_cell_and_its_seeds_and_keeps_them() {
     let before = std::fs::read(td.join("runs/table2/table2.json")).unwrap();
     let again =
         ["--config", "tiny.json", "-q", "study", "table2", "--heads", "fcos,centernet", "--seeds", "2", "--jobs", "2"];
+    td.aod(&again).success();
+    assert_eq!(std::fs::read(td.join("runs/table2/table2.json")).unwrap(), before);
+    // Side by side, a cell's seeds were processes of their own once its run was made.
+    for cell in ["tiny", "tiny-centernet"] {
+        let log = std::fs::read_to_string(td.join(format!("runs/{cell}/seeds/seed-1.log"))).unwrap();
+        assert!(log.lines().last().is_some_and(|l| l.starts_with("seed 1:")), "{cell}: {log}");
+    }
+    // One cell alone is made in this process (here: found made): the same figures.
+    let one = ["--config", "tiny.json", "-q", "study", "table2", "--heads", "fcos", "--seeds", "2", "--out", "t-one"];
+    td.aod(&one).success();
+    assert_eq!(json(&td, "t-one/table2.json")["cells"], json!([cells[0]]));
+
+    // A seed that cannot be made (a file where its folder goes): the command fails once every
+    // process has ended, and the table holds the cells made and names the other.
+    let seed_dir = td.join("runs/tiny-centernet/seeds/seed-1");
+    std::fs::remove_dir_all(&seed_dir).unwrap();
+    std::fs::write(&seed_dir, "in the way").unwrap();
+    td.aod(&again).fails_with(&["cell tiny-centernet seed 1 failed", "holds the cells made"]);
+    let partial = json(&td, "runs/table2/table2.json");
+    assert_eq!((&partial["cells"], &partial["missing"]), (&json!([cells[0]]), &json!(["tiny-centernet"])));
+    let md = std::fs::read_to_string(td.join("runs/table2/table2.md")).unwrap();
+    assert!(md.contains("Not made: tiny-centernet"), "{md}");
+    // Out of the way, the seed is made again, as it was.
+    std::fs::remove_file(&seed_dir).unwrap();
     td.aod(&again).success();
     assert_eq!(std::fs::read(td.join("runs/table2/table2.json")).unwrap(), before);
     // `aod run --until` stops after a stage: here every stage up to the cache is current.
