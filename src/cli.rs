@@ -433,6 +433,11 @@ pub struct Table2Args {
     /// The study's folder; defaults to `<runs_dir>/table2` of the first config.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
+    /// Make nothing: write the table of the cells already made (their seed study done with the
+    /// cell's config and `--seeds` seeds, by whichever build), naming the others as not made.
+    /// To look at a grid while another `aod study table2` makes it: give it another `--out`.
+    #[arg(long, conflicts_with = "cell")]
+    pub table_only: bool,
     /// Make the one cell whose config `--config` is, in this process: its run, then its seeds
     /// (`--jobs` at a time).
     #[arg(long, hide = true)]

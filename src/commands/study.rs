@@ -80,11 +80,14 @@ pub fn table2(global: &GlobalArgs, args: &Table2Args) -> Result<()> {
         out: args.out.clone(),
         overrides: global.set.clone(),
         seed: global.seed,
+        table_only: args.table_only,
     };
     let o = run_table2(&opts, global.quiet)?;
     print!("{}", o.table.markdown());
+    let missing =
+        if o.table.missing.is_empty() { String::new() } else { format!(" ({} not made)", o.table.missing.len()) };
     println!(
-        "study table2: {} cells x {} seeds in {:.1} s; {}",
+        "study table2: {} cells{missing} x {} seeds in {:.1} s; {}",
         o.table.cells.len(),
         o.table.seeds,
         o.seconds,

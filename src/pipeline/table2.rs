@@ -54,6 +54,8 @@ pub struct Table2Options {
     pub overrides: Vec<String>,
     /// `--seed`: every cell's master seed (as `--seed` sets it for a run).
     pub seed: Option<u64>,
+    /// `--table-only`: make nothing, tabulate the cells made.
+    pub table_only: bool,
 }
 
 /// One cell: a dataset's config with a head.
@@ -145,7 +147,8 @@ pub struct Table2 {
     pub seeds: usize,
     /// The cells made, dataset by dataset.
     pub cells: Vec<CellFigures>,
-    /// The cells not made (their run or a seed failed: see its log), by key.
+    /// The cells not made (their run or a seed failed, or `--table-only` found them not made),
+    /// by key.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub missing: Vec<String>,
 }
@@ -198,11 +201,16 @@ pub fn run_table2(opts: &Table2Options, quiet: bool) -> Result<Table2Outcome> {
     let started = std::time::Instant::now();
     let _lock =
         crate::outputs::begin_output_dir(&dir, Kind::Study, MAKE_TABLE2, &crate::artifacts::RunDir::new(&dir), false)?;
-    std::fs::create_dir_all(dir.join("cells")).with_context(|| format!("creating {}", dir.join("cells").display()))?;
-    for c in &cells {
-        crate::fsutil::write_json_atomic(&cell_file(&dir, &c.key), &c.config)?;
+    if !opts.table_only {
+        std::fs::create_dir_all(dir.join("cells"))
+            .with_context(|| format!("creating {}", dir.join("cells").display()))?;
+        for c in &cells {
+            crate::fsutil::write_json_atomic(&cell_file(&dir, &c.key), &c.config)?;
+        }
     }
-    let made = if opts.jobs > 1 && cells.len() > 1 {
+    let made = if opts.table_only {
+        (cells.iter().map(|c| cell_is_made(c, opts.seeds)).collect(), None)
+    } else if opts.jobs > 1 && cells.len() > 1 {
         cells_side_by_side(&cells, &dir, opts, quiet)
     } else {
         // One cell (its run on every thread, then its seeds `--jobs` at a time), or every cell
@@ -240,6 +248,17 @@ pub fn run_table2(opts: &Table2Options, quiet: bool) -> Result<Table2Outcome> {
         )));
     }
     Ok(Table2Outcome { table, dir, seconds: started.elapsed().as_secs_f64() })
+}
+
+/// Whether `cell`'s seed study is done with its config and `seeds` seeds (what
+/// `--table-only` tabulates; the build that made it is not checked).
+fn cell_is_made(cell: &Cell, seeds: usize) -> bool {
+    let dir = crate::study::seeds::study_dir(&cell.config, None);
+    let same_config = crate::fsutil::read_json_file::<serde_json::Value>(&dir.join("config.json"))
+        .is_ok_and(|v| serde_json::to_value(&cell.config).is_ok_and(|c| c == v));
+    let summary = crate::fsutil::read_json_file::<SeedSummary>(&dir.join("summary.json"));
+    let first = cell.config.seed;
+    same_config && summary.is_ok_and(|s| s.seeds == (first..first + seeds as u64).collect::<Vec<_>>())
 }
 
 /// Makes `cells` in child processes on one thread each, `opts.jobs` at a time, every dataset
@@ -447,7 +466,8 @@ impl Table2 {
         out.push_str(&Table::new(&header).with_rows(&rows).markdown());
         if !self.missing.is_empty() {
             out.push_str(&format!(
-                "\nNot made: {} (its run or a seed failed: see its log; `aod study table2` again continues it).\n",
+                "\nNot made yet: {} (`aod study table2` makes them, continuing where they stopped; one that \
+                 failed: see its log).\n",
                 self.missing.join(", ")
             ));
         }

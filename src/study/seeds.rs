@@ -168,7 +168,8 @@ pub struct BegunSeedStudy {
 }
 
 /// Checks what the seed study of `opts` for the run of `cfg` needs, takes its folder's lock,
-/// writes its `config.json` and finds the seeds to make (those without a `seed.json` of the
+/// removes its summary (written again by [`end_seed_study`]), writes its `config.json` and finds
+/// the seeds to make (those without a `seed.json` of the
 /// same fingerprint).
 pub fn begin_seed_study(cfg: &ExperimentConfig, opts: &SeedOptions) -> Result<BegunSeedStudy> {
     if opts.seeds.is_empty() {
@@ -190,6 +191,8 @@ pub fn begin_seed_study(cfg: &ExperimentConfig, opts: &SeedOptions) -> Result<Be
     // Only now, the checks passed, is anything written.
     let lock = crate::outputs::begin_output_dir(&dir, Kind::Study, MAKE_SEEDS, &run, opts.force)?;
     let started = std::time::Instant::now();
+    // Until it ends, the study must not look done (a seed of it may fail).
+    crate::training::clear_finished_marker(&dir.join("summary.json"))?;
     crate::fsutil::write_json_atomic(&dir.join("config.json"), cfg)?;
     let mut todo = Vec::new();
     for &seed in &opts.seeds {

@@ -66,7 +66,13 @@ fn table2_runs_each_cell_and_its_seeds_and_keeps_them() {
     let partial = json(&td, "runs/table2/table2.json");
     assert_eq!((&partial["cells"], &partial["missing"]), (&json!([cells[0]]), &json!(["tiny-centernet"])));
     let md = std::fs::read_to_string(td.join("runs/table2/table2.md")).unwrap();
-    assert!(md.contains("Not made: tiny-centernet"), "{md}");
+    assert!(md.contains("Not made yet: tiny-centernet"), "{md}");
+    // The table of what is made, making nothing (into another folder, as beside a running study).
+    let only = ["--config", "tiny.json", "-q", "study", "table2", "--heads", "fcos,centernet", "--seeds", "2"];
+    let out = td.aod(&[&only[..], &["--table-only", "--out", "t-only"]].concat()).success().to_string();
+    assert!(out.contains("study table2: 1 cells (1 not made) x 2 seeds"), "{out}");
+    assert_eq!(json(&td, "t-only/table2.json"), partial);
+    assert!(!td.join("runs/tiny-centernet/seeds/seed-1/seed.json").exists());
     // Out of the way, the seed is made again, as it was.
     std::fs::remove_file(&seed_dir).unwrap();
     td.aod(&again).success();
