@@ -169,8 +169,7 @@ pub struct BegunSeedStudy {
 
 /// Checks what the seed study of `opts` for the run of `cfg` needs, takes its folder's lock,
 /// removes its summary (written again by [`end_seed_study`]), writes its `config.json` and finds
-/// the seeds to make (those without a `seed.json` of the
-/// same fingerprint).
+/// the seeds to make (those without a `seed.json` of the same fingerprint).
 pub fn begin_seed_study(cfg: &ExperimentConfig, opts: &SeedOptions) -> Result<BegunSeedStudy> {
     if opts.seeds.is_empty() {
         bail!("--seeds 0: the study needs at least one seed");
