@@ -257,8 +257,7 @@ fn cell_is_made(cell: &Cell, seeds: usize) -> bool {
     let same_config = crate::fsutil::read_json_file::<serde_json::Value>(&dir.join("config.json"))
         .is_ok_and(|v| serde_json::to_value(&cell.config).is_ok_and(|c| c == v));
     let summary = crate::fsutil::read_json_file::<SeedSummary>(&dir.join("summary.json"));
-    let first = cell.config.seed;
-    same_config && summary.is_ok_and(|s| s.seeds == (first..first + seeds as u64).collect::<Vec<_>>())
+    same_config && summary.is_ok_and(|s| s.seeds == cell_seeds(&cell.config, seeds, 1).seeds)
 }
 
 /// Makes `cells` in child processes on one thread each, `opts.jobs` at a time, every dataset

@@ -313,9 +313,8 @@ pub fn ablation_section(study: &str, ours: Option<&StudyTable>, file: &str, data
             if let Some(note) = Some(t.note.as_str()).filter(|n| !n.trim().is_empty()) {
                 let _ = writeln!(out, "\n_{}_", note.trim());
             }
-            if !t.missing.is_empty() {
-                let _ =
-                    writeln!(out, "\n_Not made yet: {} (`aod ablate --rows` left them out)._", t.missing.join(", "));
+            if let Some(line) = t.missing_note() {
+                let _ = writeln!(out, "\n_{line}_");
             }
         }
         None => {

@@ -78,10 +78,16 @@ impl StudyTable {
         }
         let mut s = table.markdown();
         s.push_str(&format!("\n{}\n", t.note));
-        if !t.missing.is_empty() {
-            s.push_str(&format!("\nNot made yet: {} (`aod ablate --rows` left them out).\n", t.missing.join(", ")));
+        if let Some(line) = t.missing_note() {
+            s.push_str(&format!("\n{line}\n"));
         }
         s
+    }
+
+    /// The sentence that names the rows not made yet, if any.
+    pub fn missing_note(&self) -> Option<String> {
+        (!self.missing.is_empty())
+            .then(|| format!("Not made yet: {} (`aod ablate --rows` left them out).", self.missing.join(", ")))
     }
 }
 
