@@ -423,7 +423,8 @@ mod tests {
         matrix.split = Some(crate::dataset::coco::SplitFile { train: vec!["s".into()], val: vec![], test: vec![] });
         let paths: Vec<ExpertPath> = crate::planning::plan_all(&matrix).unwrap();
         let samples = expert_samples(&paths, "train", &grid, &|n| (n == "s").then_some(0)).unwrap();
-        let (c, h, w) = (2, 8, 8);
+        // 4 x 4 maps: the encoder's cost grows with the map, and what these tests check does not need more.
+        let (c, h, w) = (2, 4, 4);
         let mut features = Vec::new();
         for s in grid.states() {
             let code = grid.index_of(s).unwrap() as f32;
