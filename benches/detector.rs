@@ -39,7 +39,7 @@ fn bench_detector(c: &mut Criterion) {
             b.iter(|| {
                 let targets: Vec<_> = (0..8).map(|_| plan.targets(&boxes, &[0, 1])).collect();
                 let m = train_model.take().expect("model");
-                let out = m.forward(images_to_tensor(&batch, &ad));
+                let out = m.forward_train(images_to_tensor(&batch, &ad), &plan, &targets, 0);
                 let loss = plan.loss(&out.head, &targets, &ad);
                 let grads = GradientsParams::from_grads(loss.total.backward(), &m);
                 train_model = Some(optim.step(1e-3, m, grads));

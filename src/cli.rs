@@ -419,7 +419,7 @@ pub struct Table2Args {
     /// `--config`'s.
     #[arg(long, value_delimiter = ',')]
     pub configs: Vec<PathBuf>,
-    /// The heads, comma-separated: `fcos`, `retinanet`, `atss`, `centernet`.
+    /// The heads, comma-separated: `fcos`, `retinanet`, `atss`, `centernet`, `faster-rcnn`.
     #[arg(long, value_delimiter = ',', value_enum, default_values_t = crate::config::DetectorHead::ALL)]
     pub heads: Vec<crate::config::DetectorHead>,
     /// Seeds per cell: each config's `seed` and the next ones.

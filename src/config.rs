@@ -133,19 +133,24 @@ pub enum DetectorHead {
     Atss,
     /// CenterNet (Zhou et al. 2019): a class heatmap of box centres at stride 4, with sizes and offsets.
     Centernet,
+    /// Faster R-CNN (Ren et al. 2015) with FPN: an RPN's proposals, RoIAlign and a box head.
+    #[serde(rename = "faster-rcnn")]
+    #[value(name = "faster-rcnn")]
+    FasterRcnn,
 }
 
 impl DetectorHead {
     /// Every head, in Table II's order of ours.
-    pub const ALL: [DetectorHead; 4] = [Self::Fcos, Self::Retinanet, Self::Atss, Self::Centernet];
+    pub const ALL: [DetectorHead; 5] = [Self::Fcos, Self::Retinanet, Self::Atss, Self::Centernet, Self::FasterRcnn];
 
-    /// The config spelling (`fcos`, `retinanet`, `atss`, `centernet`).
+    /// The config spelling (`fcos`, `retinanet`, `atss`, `centernet`, `faster-rcnn`).
     pub fn name(self) -> &'static str {
         match self {
             Self::Fcos => "fcos",
             Self::Retinanet => "retinanet",
             Self::Atss => "atss",
             Self::Centernet => "centernet",
+            Self::FasterRcnn => "faster-rcnn",
         }
     }
 
@@ -156,6 +161,7 @@ impl DetectorHead {
             Self::Retinanet => "RetinaNet",
             Self::Atss => "ATSS",
             Self::Centernet => "CenterNet",
+            Self::FasterRcnn => "Faster R-CNN",
         }
     }
 }
@@ -636,7 +642,7 @@ impl Default for RenderConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DetectorConfig {
-    /// The detection head: `fcos` (the default), `retinanet`, `atss` or `centernet`. The
+    /// The detection head: `fcos` (the default), `retinanet`, `atss`, `centernet` or `faster-rcnn`. The
     /// backbone and FPN are the same for all, so P3 (what the policy reads) and P3 to P7
     /// (what DCCL reads) mean the same whatever the head.
     pub head: DetectorHead,

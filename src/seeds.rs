@@ -4,6 +4,8 @@
 
 /// The detector's per-epoch shuffles and augmentations.
 pub const DETECTOR_EPOCH: u64 = 0xDE7;
+/// Faster R-CNN's anchor and RoI sampling, per training step.
+pub const DETECTOR_SAMPLING: u64 = 0xDE75;
 /// A held-out fold detector's seed.
 pub const HELDOUT_FOLD: u64 = 0xF01D;
 /// Behaviour cloning: its training device (initialisation) and, with the epoch, its shuffles.
@@ -56,7 +58,16 @@ mod tests {
         assert_ne!(mix_seed(&[0]), mix_seed(&[0, 0]));
         assert_eq!(mix_seed(&[5, 6, 7]), mix_seed(&[5, 6, 7]));
         // The salts are distinct: no two stages draw the same stream by accident.
-        let mut salts = vec![DETECTOR_EPOCH, HELDOUT_FOLD, BC, DQN_DEVICE, DCCL_DEVICE, RL_ONLY_DEVICE, RANDOM_POLICY];
+        let mut salts = vec![
+            DETECTOR_EPOCH,
+            DETECTOR_SAMPLING,
+            HELDOUT_FOLD,
+            BC,
+            DQN_DEVICE,
+            DCCL_DEVICE,
+            RL_ONLY_DEVICE,
+            RANDOM_POLICY,
+        ];
         salts.extend([RENDER_VIEW, SPLIT]);
         let n = salts.len();
         salts.sort();

@@ -42,6 +42,14 @@ impl AnchorSpec {
         Self { octave_base_scale: 4.0, scales_per_octave: 3, ratios: vec![0.5, 1.0, 2.0] }
     }
 
+    /// Faster R-CNN's RPN (MMDetection's `faster-rcnn_r50_fpn`: scale 8 on P2 to P6, strides 4
+    /// to 64, ratios 0.5, 1, 2): 3 anchors per location. Our FPN starts at P3 (stride 8), so the
+    /// same sizes (32 to 512 pixels on an 800-pixel image, before [`size_scale`]) are 4 of our
+    /// strides: each of our levels holds the anchors MMDetection puts one level finer.
+    pub fn rpn() -> Self {
+        Self { octave_base_scale: 4.0, scales_per_octave: 1, ratios: vec![0.5, 1.0, 2.0] }
+    }
+
     /// ATSS's (Zhang et al. 2020; MMDetection's `atss_r50_fpn`): one square anchor of 8 strides.
     pub fn atss() -> Self {
         Self { octave_base_scale: 8.0, scales_per_octave: 1, ratios: vec![1.0] }
@@ -87,6 +95,87 @@ pub fn size_scale(width: usize, height: usize, range_scale: f32) -> f32 {
 /// IoU of two `[x, y, w, h]` boxes (0 when either is empty).
 pub fn iou(a: [f32; 4], b: [f32; 4]) -> f32 {
     crate::metrics::iou::iou(a.map(f64::from), b.map(f64::from)) as f32
+}
+
+/// The thresholds of MMDetection's `MaxIoUAssigner`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IouThresholds {
+    /// A candidate whose best IoU is at least this is positive for that box (`pos_iou_thr`).
+    pub positive: f32,
+    /// Below this it is background; in between, ignored (`neg_iou_thr`).
+    pub negative: f32,
+    /// Low-quality matches (`match_low_quality`): each box also takes the candidates of its
+    /// highest IoU, when that IoU is above 0 and at least this (`min_pos_iou`). `None`: off.
+    pub low_quality: Option<f32>,
+}
+
+/// What [`max_iou_assign`] makes of a candidate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Assigned {
+    /// Below the negative threshold for every box (or no box).
+    Background,
+    /// Between the thresholds: no loss.
+    Ignored,
+    /// Positive for this box (an index into the boxes).
+    Box(usize),
+}
+
+/// MMDetection's `MaxIoUAssigner` with `gt_max_assign_all`: each candidate (`[x, y, w, h]`)
+/// goes to the box it overlaps most (ties to the first box), positive at or above
+/// `t.positive`, ignored from `t.negative`, background below; then, with low-quality matches
+/// on, each box takes every candidate of its highest IoU (later boxes override). Boxes with
+/// w or h <= 0 or a NaN coordinate are skipped.
+pub fn max_iou_assign(candidates: &[[f32; 4]], boxes: &[[f32; 4]], t: IouThresholds) -> Vec<Assigned> {
+    let n = candidates.len();
+    let valid: Vec<usize> = (0..boxes.len())
+        .filter(|&k| boxes[k][2] > 0.0 && boxes[k][3] > 0.0 && boxes[k].iter().all(|v| !v.is_nan()))
+        .collect();
+    // Per candidate its best box and IoU (ties to the first box); per box its best IoU.
+    let mut best: Vec<Option<(usize, f32)>> = vec![None; n];
+    let mut box_best = vec![0.0f32; boxes.len()];
+    let overlaps: Vec<Vec<f32>> =
+        valid.iter().map(|&k| candidates.iter().map(|&a| iou(a, boxes[k])).collect()).collect();
+    for (v, &k) in valid.iter().enumerate() {
+        for (i, &o) in overlaps[v].iter().enumerate() {
+            if best[i].is_none_or(|(_, held)| o > held) {
+                best[i] = Some((k, o));
+            }
+            box_best[k] = box_best[k].max(o);
+        }
+    }
+    let mut out: Vec<Assigned> = best
+        .iter()
+        .map(|b| match *b {
+            Some((k, o)) if o >= t.positive => Assigned::Box(k),
+            Some((_, o)) if o >= t.negative => Assigned::Ignored,
+            _ => Assigned::Background,
+        })
+        .collect();
+    if let Some(min) = t.low_quality {
+        for (v, &k) in valid.iter().enumerate() {
+            if box_best[k] > 0.0 && box_best[k] >= min {
+                for (i, &o) in overlaps[v].iter().enumerate() {
+                    if o == box_best[k] {
+                        out[i] = Assigned::Box(k);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// What one candidate of IoU `o` with box `k` (the only box) is by the thresholds alone, before
+/// low-quality matches: the statement tests check [`max_iou_assign`] against.
+#[cfg(test)]
+pub(crate) fn iou_band(o: f32, t: IouThresholds, k: usize) -> Assigned {
+    if o >= t.positive {
+        Assigned::Box(k)
+    } else if o >= t.negative {
+        Assigned::Ignored
+    } else {
+        Assigned::Background
+    }
 }
 
 /// MMDetection's `DeltaXYWHBBoxCoder.encode` with means 0 and standard deviations `stds`: the
@@ -184,6 +273,22 @@ mod tests {
         assert!(b.iter().all(|v| v.is_finite()));
         assert!((b[2] - 10.0 * MAX_LOG_RATIO.exp()).abs() < 1e-2);
         assert!((b[3] - 10.0 * (-MAX_LOG_RATIO).exp()).abs() < 1e-4);
+    }
+
+    #[test]
+    fn low_quality_matches_give_a_box_its_best_candidate_only_above_their_floor() {
+        let candidates = [[4.0, 0.0, 10.0, 10.0], [50.0, 50.0, 5.0, 5.0]];
+        let boxes = [[0.0, 0.0, 10.0, 10.0]];
+        assert!((iou(candidates[0], boxes[0]) - 6.0 / 14.0).abs() < 1e-6);
+        let with = |low_quality| {
+            max_iou_assign(&candidates, &boxes, IouThresholds { positive: 0.5, negative: 0.5, low_quality })
+        };
+        assert_eq!(with(None), [Assigned::Background; 2]);
+        assert_eq!(with(Some(0.3)), [Assigned::Box(0), Assigned::Background]);
+        assert_eq!(with(Some(0.5)), [Assigned::Background; 2]);
+        // Between the thresholds: ignored.
+        let t = IouThresholds { positive: 0.7, negative: 0.3, low_quality: None };
+        assert_eq!(max_iou_assign(&candidates, &boxes, t), [Assigned::Ignored, Assigned::Background]);
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! One interface over the four heads (`detector.head`): what the model's forward pass gives for
+//! One interface over the five heads (`detector.head`): what the model's forward pass gives for
 //! each, their training targets, their losses and their decoding, for an image size and a
 //! class count fixed by the dataset ([`HeadPlan`]).
 //!
@@ -8,11 +8,16 @@
 //! | `atss` | P3-P7 | the same | [`assign_atss`] | focal, GIoU weighted by centerness targets, centerness BCE |
 //! | `retinanet` | P3-P7 | 9 anchors x (classes, offsets) | [`assign_retinanet`] | focal, L1 (`cls`, `bbox`) |
 //! | `centernet` | P3 at stride 4 | heatmap, size, offset | [`centernet_targets`] | penalty-reduced focal, L1, L1 (`heatmap`, `size`, `offset`) |
+//! | `faster-rcnn` | P3-P7 (RPN), P3-P6 (RoIs) | 3 anchors x (objectness, offsets); per RoI classes + background, offsets per class | [`faster_rcnn_targets`], then RoIs sampled in the forward pass | BCE, L1, cross-entropy, L1 (`rpn_cls`, `rpn_bbox`, `cls`, `bbox`) |
 
 use super::anchors::{Anchors, size_scale};
 use super::atss::{ATSS_TOP_K, assign_atss};
 use super::centernet::{CenterNetOutput, CenterNetTargets, centernet_loss, centernet_targets, decode_centernet};
 use super::decode::{DecodeConfig, decode};
+use super::faster_rcnn::{
+    FasterRcnnOutput, FasterRcnnPlan, FasterRcnnTargets, decode_faster_rcnn, faster_rcnn_loss, faster_rcnn_targets,
+    rpn_anchors,
+};
 use super::head::HeadOutput;
 use super::levels::{LevelSpec, level_specs, n_locations, with_range_scale};
 use super::loss::{BoxLossWeighting, fcos_loss};
@@ -33,6 +38,8 @@ pub enum HeadOutputs {
     Anchors(RetinaOutput),
     /// CenterNet: the stride-4 maps.
     Points(CenterNetOutput),
+    /// Faster R-CNN: the RPN's outputs and the box head's on the RoIs (boxed: the largest).
+    TwoStage(Box<FasterRcnnOutput>),
 }
 
 /// One image's training targets.
@@ -44,6 +51,8 @@ pub enum HeadTargets {
     Anchors(RetinaTargets),
     /// CenterNet.
     Points(CenterNetTargets),
+    /// Faster R-CNN: the RPN's targets and the boxes the RoIs are assigned to.
+    TwoStage(FasterRcnnTargets),
 }
 
 /// A batch's losses: the sum to back-propagate and the parts [`HeadPlan::loss_names`] names.
@@ -62,7 +71,7 @@ pub struct HeadPlan {
     pub head: DetectorHead,
     /// P3 to P7 for the image, with the regression ranges FCOS assigns by.
     pub levels: Vec<LevelSpec>,
-    /// RetinaNet's anchors (empty for the other heads).
+    /// RetinaNet's anchors, or Faster R-CNN's RPN anchors (empty for the other heads).
     pub anchors: Anchors,
     /// Classes.
     pub n_classes: usize,
@@ -86,6 +95,7 @@ impl HeadPlan {
         let size_scale = size_scale(width, height, range);
         let anchors = match d.head {
             DetectorHead::Retinanet => retinanet_anchors(&levels, size_scale),
+            DetectorHead::FasterRcnn => rpn_anchors(&levels, size_scale),
             _ => Anchors { per_location: 0, boxes: Vec::new(), level: Vec::new() },
         };
         Self {
@@ -109,6 +119,7 @@ impl HeadPlan {
             DetectorHead::Fcos | DetectorHead::Atss => &["cls", "bbox", "centerness"],
             DetectorHead::Retinanet => &["cls", "bbox"],
             DetectorHead::Centernet => &["heatmap", "size", "offset"],
+            DetectorHead::FasterRcnn => &["rpn_cls", "rpn_bbox", "cls", "bbox"],
         }
     }
 
@@ -129,6 +140,18 @@ impl HeadPlan {
                 let (w, h) = self.point_map();
                 HeadTargets::Points(centernet_targets(w, h, self.n_classes, boxes, classes))
             }
+            DetectorHead::FasterRcnn => HeadTargets::TwoStage(faster_rcnn_targets(&self.anchors, boxes, classes)),
+        }
+    }
+
+    /// What Faster R-CNN's forward pass needs of the plan.
+    pub fn two_stage(&self) -> FasterRcnnPlan<'_> {
+        FasterRcnnPlan {
+            anchors: &self.anchors,
+            levels: &self.levels,
+            size_scale: self.size_scale,
+            width: self.width as f32,
+            height: self.height as f32,
         }
     }
 
@@ -160,6 +183,10 @@ impl HeadPlan {
                 let t = all(targets, |t| if let HeadTargets::Points(t) = t { Some(t) } else { None });
                 let (heat, size, offset) = centernet_loss(o, &t, device);
                 vec![heat, size, offset]
+            }
+            HeadOutputs::TwoStage(o) => {
+                let t = all(targets, |t| if let HeadTargets::TwoStage(t) = t { Some(t) } else { None });
+                faster_rcnn_loss(o, &t, device).into()
             }
         };
         let total = parts.iter().skip(1).fold(parts[0].clone(), |acc, p| acc + p.clone());
@@ -225,6 +252,27 @@ impl HeadPlan {
                             k,
                             mw,
                             mh,
+                            w,
+                            h,
+                            cfg,
+                        )
+                    })
+                    .collect()
+            }
+            HeadOutputs::TwoStage(o) => {
+                let o = *o;
+                let (logits, deltas) = (read(o.roi_logits.into_data()), read(o.roi_deltas.into_data()));
+                let mut start = 0;
+                o.rois
+                    .iter()
+                    .map(|rois| {
+                        let (a, z) = (start, start + rois.len());
+                        start = z;
+                        decode_faster_rcnn(
+                            rois,
+                            &logits[a * (k + 1)..z * (k + 1)],
+                            &deltas[a * 4 * k..z * 4 * k],
+                            k,
                             w,
                             h,
                             cfg,

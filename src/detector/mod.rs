@@ -1,7 +1,7 @@
 //! The detector (Section III-A: the frozen base model whose shallowest FPN features and boxes
-//! the policy sees), in burn: backbone, FPN P3 to P7, and one of four heads (`detector.head`:
-//! FCOS, ATSS, RetinaNet, CenterNet; [`heads`]) with their targets, losses and decoding;
-//! training.
+//! the policy sees), in burn: backbone, FPN P3 to P7, and one of five heads (`detector.head`:
+//! FCOS, ATSS, RetinaNet, CenterNet, Faster R-CNN; [`heads`]) with their targets, losses and
+//! decoding; training.
 
 pub mod anchors;
 pub mod atss;
@@ -9,6 +9,7 @@ pub mod backbone;
 pub mod centernet;
 pub mod decode;
 pub mod ema;
+pub mod faster_rcnn;
 pub mod fpn;
 pub mod head;
 pub mod heads;
@@ -61,6 +62,6 @@ pub fn detect(
     if images.is_empty() {
         return Detections { boxes: Vec::new(), features: Vec::new() };
     }
-    let out = model.forward(images_to_tensor(images, device));
+    let out = model.forward(images_to_tensor(images, device), plan);
     Detections { boxes: plan.decode(out.head, cfg), features: out.features }
 }

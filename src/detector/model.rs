@@ -1,17 +1,20 @@
 //! The whole detector: backbone, FPN (P3 to P7) and the head `detector.head` names (FCOS,
-//! ATSS, RetinaNet or CenterNet; [`super::heads`]). `forward` returns the head's outputs and
-//! the FPN feature maps (all levels, so the cache can keep the shallowest or several), which
-//! are the same whatever the head.
+//! ATSS, RetinaNet, CenterNet or Faster R-CNN; [`super::heads`]). `forward` returns the head's
+//! outputs and the FPN feature maps (all levels, so the cache can keep the shallowest or
+//! several), which are the same whatever the head. Faster R-CNN's second stage depends on the
+//! training targets (its RoIs are sampled against them), so training calls
+//! [`Detector::forward_train`].
 //!
 //! FCOS and ATSS share the field `head` (the FCOS head's layout, so the weights of a detector
-//! trained before the other heads existed load unchanged); RetinaNet and CenterNet have a
-//! field each. The fields of the other heads are `None` and hold no weights.
+//! trained before the other heads existed load unchanged); RetinaNet, CenterNet and Faster
+//! R-CNN have a field each. The fields of the other heads are `None` and hold no weights.
 
 use super::backbone::Backbone;
 use super::centernet::CenterNetHead;
+use super::faster_rcnn::FasterRcnnHead;
 use super::fpn::Fpn;
 use super::head::FcosHead;
-use super::heads::HeadOutputs;
+use super::heads::{HeadOutputs, HeadPlan, HeadTargets};
 use super::levels::{N_LEVELS, P3_STRIDE};
 use super::retinanet::RetinaHead;
 use crate::config::{DetectorConfig, DetectorHead};
@@ -34,6 +37,8 @@ pub struct Detector {
     retina: Option<RetinaHead>,
     /// CenterNet's head.
     centernet: Option<CenterNetHead>,
+    /// Faster R-CNN's RPN and box head.
+    faster_rcnn: Option<FasterRcnnHead>,
 }
 
 /// What one forward pass gives.
@@ -59,7 +64,7 @@ impl Detector {
         // detector's are those of the builds before the other heads, seed for seed.
         let backbone = Backbone::new(c, device);
         let fpn = Fpn::new([c[2], c[3], c[4]], ch, device);
-        let (mut head, mut retina, mut centernet) = (None, None, None);
+        let (mut head, mut retina, mut centernet, mut faster_rcnn) = (None, None, None, None);
         match cfg.head {
             DetectorHead::Fcos | DetectorHead::Atss => head = Some(FcosHead::new(ch, convs, groups, n_classes, device)),
             DetectorHead::Retinanet => {
@@ -67,13 +72,39 @@ impl Detector {
                 retina = Some(RetinaHead::new(ch, convs, groups, n_classes, anchors, device));
             }
             DetectorHead::Centernet => centernet = Some(CenterNetHead::new(ch, groups, n_classes, device)),
+            DetectorHead::FasterRcnn => {
+                let anchors = super::anchors::AnchorSpec::rpn().per_location();
+                faster_rcnn = Some(FasterRcnnHead::new(ch, anchors, n_classes, device));
+            }
         }
-        Self { backbone, fpn, head, retina, centernet }
+        Self { backbone, fpn, head, retina, centernet, faster_rcnn }
     }
 
+    /// The forward pass of inference, `plan` the head's for the images' size.
+    ///
     /// # Shapes
     /// images `[b, 3, h, w]` (normalised) -> the head's outputs, and P3..P7.
-    pub fn forward(&self, images: Tensor<4>) -> DetectorOutput {
+    pub fn forward(&self, images: Tensor<4>, plan: &HeadPlan) -> DetectorOutput {
+        self.run(images, plan, None)
+    }
+
+    /// The forward pass of training: the same as [`Detector::forward`] for the one-stage heads;
+    /// Faster R-CNN samples its anchors and RoIs against `targets` (one per image), drawing by
+    /// `seed`.
+    ///
+    /// # Panics
+    /// When a Faster R-CNN's `targets` are another head's (a caller bug).
+    pub fn forward_train(
+        &self,
+        images: Tensor<4>,
+        plan: &HeadPlan,
+        targets: &[HeadTargets],
+        seed: u64,
+    ) -> DetectorOutput {
+        self.run(images, plan, Some((targets, seed)))
+    }
+
+    fn run(&self, images: Tensor<4>, plan: &HeadPlan, train: Option<(&[HeadTargets], u64)>) -> DetectorOutput {
         let features = self.fpn.forward(self.backbone.forward(images));
         let head = if let Some(h) = &self.head {
             HeadOutputs::Dense(h.forward(&features, &strides()))
@@ -81,6 +112,17 @@ impl Detector {
             HeadOutputs::Anchors(h.forward(&features))
         } else if let Some(h) = &self.centernet {
             HeadOutputs::Points(h.forward(features[0].clone()))
+        } else if let Some(h) = &self.faster_rcnn {
+            let targets: Option<Vec<_>> = train.map(|(t, _)| {
+                t.iter()
+                    .map(|t| match t {
+                        HeadTargets::TwoStage(t) => t,
+                        _ => panic!("Faster R-CNN trained on another head's targets"),
+                    })
+                    .collect()
+            });
+            let train = targets.as_deref().zip(train.map(|(_, seed)| seed));
+            HeadOutputs::TwoStage(Box::new(h.forward(&features, plan.two_stage(), train)))
         } else {
             unreachable!("Detector::new always sets one head")
         };

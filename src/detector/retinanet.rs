@@ -19,7 +19,7 @@
 //! from scratch at batch 8), and the NMS IoU is `detector.nms_iou` for every head (MMDetection's
 //! RetinaNet uses 0.5, FCOS 0.6).
 
-use super::anchors::{AnchorSpec, Anchors, decode_deltas, encode_deltas, iou};
+use super::anchors::{AnchorSpec, Anchors, Assigned, IouThresholds, decode_deltas, encode_deltas, max_iou_assign};
 use super::decode::{DecodeConfig, clip_corners, sigmoid};
 use super::head::{ConvGnRelu, conv3, run_tower, tower, with_prior};
 use super::loss::focal_loss;
@@ -122,49 +122,19 @@ pub struct RetinaTargets {
 /// When `boxes` and `classes` differ in length (a caller bug).
 pub fn assign_retinanet(anchors: &Anchors, boxes: &[[f32; 4]], classes: &[usize]) -> RetinaTargets {
     assert_eq!(boxes.len(), classes.len(), "assign_retinanet: {} boxes but {} classes", boxes.len(), classes.len());
+    let thresholds = IouThresholds { positive: POSITIVE_IOU, negative: NEGATIVE_IOU, low_quality: Some(0.0) };
+    let assigned = max_iou_assign(&anchors.boxes, boxes, thresholds);
     let n = anchors.boxes.len();
-    let valid: Vec<usize> = (0..boxes.len())
-        .filter(|&k| boxes[k][2] > 0.0 && boxes[k][3] > 0.0 && boxes[k].iter().all(|v| !v.is_nan()))
-        .collect();
-    // Per anchor its best box and IoU (ties to the first box); per box its best IoU.
-    let mut best: Vec<Option<(usize, f32)>> = vec![None; n];
-    let mut box_best = vec![0.0f32; boxes.len()];
-    let overlaps: Vec<Vec<f32>> =
-        valid.iter().map(|&k| anchors.boxes.iter().map(|&a| iou(a, boxes[k])).collect()).collect();
-    for (v, &k) in valid.iter().enumerate() {
-        for (i, &o) in overlaps[v].iter().enumerate() {
-            if best[i].is_none_or(|(_, held)| o > held) {
-                best[i] = Some((k, o));
+    let (mut labels, mut deltas, mut n_positive) = (vec![AnchorLabel::Background; n], vec![[0.0; 4]; n], 0);
+    for (i, a) in assigned.into_iter().enumerate() {
+        match a {
+            Assigned::Box(k) => {
+                labels[i] = AnchorLabel::Object(classes[k]);
+                deltas[i] = encode_deltas(anchors.boxes[i], boxes[k], DELTA_STDS);
+                n_positive += 1;
             }
-            box_best[k] = box_best[k].max(o);
-        }
-    }
-    let mut assigned: Vec<Option<usize>> = vec![None; n];
-    let mut labels = vec![AnchorLabel::Background; n];
-    for i in 0..n {
-        match best[i] {
-            Some((k, o)) if o >= POSITIVE_IOU => assigned[i] = Some(k),
-            Some((_, o)) if o >= NEGATIVE_IOU => labels[i] = AnchorLabel::Ignored,
-            _ => {}
-        }
-    }
-    // Low-quality matches: each box keeps the anchors of its best IoU; later boxes override.
-    for (v, &k) in valid.iter().enumerate() {
-        if box_best[k] > 0.0 {
-            for (i, &o) in overlaps[v].iter().enumerate() {
-                if o == box_best[k] {
-                    assigned[i] = Some(k);
-                }
-            }
-        }
-    }
-    let mut deltas = vec![[0.0; 4]; n];
-    let mut n_positive = 0;
-    for i in 0..n {
-        if let Some(k) = assigned[i] {
-            labels[i] = AnchorLabel::Object(classes[k]);
-            deltas[i] = encode_deltas(anchors.boxes[i], boxes[k], DELTA_STDS);
-            n_positive += 1;
+            Assigned::Ignored => labels[i] = AnchorLabel::Ignored,
+            Assigned::Background => {}
         }
     }
     RetinaTargets { labels, deltas, n_positive }
@@ -268,7 +238,7 @@ pub fn retinanet_anchors(levels: &[super::levels::LevelSpec], size_scale: f32) -
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::detector::anchors::size_scale;
+    use crate::detector::anchors::{iou, size_scale};
     use crate::detector::levels::level_specs;
 
     fn anchors() -> Anchors {

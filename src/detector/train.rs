@@ -15,7 +15,7 @@ use crate::config::ExperimentConfig;
 use crate::dataset::{Dataset, ImageEntry};
 use crate::grid::CameraState;
 use crate::metrics::{Detection, GtBox, IOU_50, ImageBoxes, image_map50, voc_map};
-use crate::seeds::{DETECTOR_EPOCH, mix_seed};
+use crate::seeds::{DETECTOR_EPOCH, DETECTOR_SAMPLING, mix_seed};
 use crate::training::{
     Cell, MetricsLog, ResumeRules, check_finite, clear_checkpoint_marker, clear_finished_marker, load_module,
     load_optimizer, save_module_atomic, save_optimizer_atomic,
@@ -327,7 +327,9 @@ pub fn train_detector(
                 .collect();
             let targets: Vec<_> = augmented.iter().map(|a| plan.targets(&a.boxes, &a.classes)).collect();
             let images: Vec<&image::RgbImage> = augmented.iter().map(|a| &a.image).collect();
-            let out = model.forward(images_to_tensor(&images, &device));
+            // Faster R-CNN's sampling: drawn per step, so a resumed run draws the same.
+            let sampling = mix_seed(&[cfg.seed, DETECTOR_SAMPLING, (state.steps + count) as u64]);
+            let out = model.forward_train(images_to_tensor(&images, &device), &plan, &targets, sampling);
             let loss = plan.loss(&out.head, &targets, &device);
             // The total first, then the head's parts.
             let parts: Vec<f32> =
@@ -544,7 +546,7 @@ mod tests {
             let targets = vec![plan.targets(&s.boxes, &s.classes)];
             let mut losses = Vec::new();
             for _ in 0..12 {
-                let out = model.forward(images_to_tensor(&[&s.image], &dev));
+                let out = model.forward_train(images_to_tensor(&[&s.image], &dev), &plan, &targets, 7);
                 let loss = plan.loss(&out.head, &targets, &dev);
                 assert_eq!(loss.parts.len(), plan.loss_names().len());
                 losses.push(loss.total.clone().into_scalar::<f32>());
@@ -566,6 +568,7 @@ mod tests {
                 HeadTargets::Dense(t) => t.n_positive,
                 HeadTargets::Anchors(t) => t.n_positive,
                 HeadTargets::Points(t) => t.objects.len(),
+                HeadTargets::TwoStage(t) => t.n_positive,
             };
             assert!(n > 0, "{head:?}");
         }
@@ -603,8 +606,10 @@ mod tests {
         let dev = device(BackendKind::Flex, 0);
         let s = sample();
         for head in DetectorHead::ALL {
-            let model = Detector::new(&DetectorConfig { head, ..tiny() }, 4, &dev);
-            let out = model.forward(images_to_tensor(&[&s.image, &s.image], &dev));
+            let cfg = DetectorConfig { head, ..tiny() };
+            let model = Detector::new(&cfg, 4, &dev);
+            let plan = HeadPlan::new(&cfg, 64, 64, 4);
+            let out = model.forward(images_to_tensor(&[&s.image, &s.image], &dev), &plan);
             let n = crate::detector::levels::n_locations(&crate::detector::levels::level_specs(64, 64));
             match out.head {
                 HeadOutputs::Dense(h) => {
@@ -622,6 +627,14 @@ mod tests {
                     assert_eq!(h.heatmap.dims(), [2, 4, 16, 16]);
                     assert_eq!(h.size.dims(), [2, 2, 16, 16]);
                     assert_eq!(h.offset.dims(), [2, 2, 16, 16]);
+                }
+                HeadOutputs::TwoStage(h) => {
+                    assert_eq!((h.rpn_logits.dims(), h.rpn_deltas.dims()), ([2, 3 * n], [2, 3 * n, 4]));
+                    // At test the RoIs are the proposals, at most 300 an image; no sampling.
+                    let r: usize = h.rois.iter().map(Vec::len).sum();
+                    assert!(h.rois.iter().all(|p| !p.is_empty() && p.len() <= 300), "{:?}", h.rois.len());
+                    assert_eq!((h.roi_logits.dims(), h.roi_deltas.dims()), ([r, 5], [r, 16]));
+                    assert!(h.sampled.is_none());
                 }
             }
             let sizes: Vec<[usize; 4]> = out.features.iter().map(|f| f.dims()).collect();

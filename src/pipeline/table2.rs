@@ -495,7 +495,7 @@ mod tests {
     fn the_head_configs_are_the_cells_of_the_default_benchmark() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR"));
         let base = ExperimentConfig::load(&root.join("configs/default.json")).unwrap();
-        for head in [DetectorHead::Retinanet, DetectorHead::Atss, DetectorHead::Centernet] {
+        for head in DetectorHead::ALL.into_iter().filter(|&h| h != DetectorHead::Fcos) {
             let file = ExperimentConfig::load(&root.join(format!("configs/{}.json", head.name()))).unwrap();
             assert_eq!(file, cell_config(&base, head), "configs/{}.json", head.name());
         }

@@ -112,6 +112,9 @@ pub fn table_ii_row(dataset: PaperDataset, head: DetectorHead) -> [f64; 4] {
         (DetectorHead::Retinanet, SmallAirport) => [0.681, 0.833, 0.829, 0.841],
         (DetectorHead::Retinanet, VirtualPark) => [0.622, 0.771, 0.770, 0.791],
         (DetectorHead::Retinanet, CarlaAod) => [0.765, 0.795, 0.771, 0.844],
+        (DetectorHead::FasterRcnn, SmallAirport) => [0.716, 0.756, 0.834, 0.836],
+        (DetectorHead::FasterRcnn, VirtualPark) => [0.687, 0.811, 0.777, 0.796],
+        (DetectorHead::FasterRcnn, CarlaAod) => [0.806, 0.835, 0.821, 0.828],
     }
 }
 
@@ -153,6 +156,7 @@ pub fn table_iii(head: DetectorHead) -> [(&'static str, f64); 2] {
         DetectorHead::Atss => (13.2, 18.3),
         DetectorHead::Centernet => (12.7, 20.4),
         DetectorHead::Retinanet => (10.8, 20.4),
+        DetectorHead::FasterRcnn => (13.1, 22.6),
     };
     [("DCCL", dccl), ("Ours", ours)]
 }
@@ -281,5 +285,7 @@ mod tests {
         }
         assert_eq!(table_iii(DetectorHead::Retinanet), [("DCCL", 10.8), ("Ours", 20.4)]);
         assert_eq!(table_iii(DetectorHead::Fcos), [("DCCL", 12.7), ("Ours", 19.8)]);
+        assert_eq!(table_iii(DetectorHead::FasterRcnn), [("DCCL", 13.1), ("Ours", 22.6)]);
+        assert_eq!(row(PaperDataset::CarlaAod, DetectorHead::FasterRcnn).table_ii("dccl"), Some(0.835));
     }
 }

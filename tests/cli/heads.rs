@@ -1,4 +1,4 @@
-//! The other detection heads (`detector.head`: RetinaNet, ATSS, CenterNet) end to end on the
+//! The other detection heads (`detector.head`: RetinaNet, ATSS, CenterNet, Faster R-CNN) end to end on the
 //! smoke config at 96 x 64 pixels (`util::small_smoke_config`, CI time): each trains a smoke
 //! epoch with its own loss columns and a falling loss, its metrics name it, it detects on an
 //! image; the cache runs on one of them with the same P3 to P7 as FCOS's; each head's config
@@ -27,6 +27,7 @@ fn every_head_trains_on_smoke_detects_and_one_feeds_the_cache() {
         ("retinanet", "epoch,step,loss,cls,bbox,seconds"),
         ("atss", "epoch,step,loss,cls,bbox,centerness,seconds"),
         ("centernet", "epoch,step,loss,heatmap,size,offset,seconds"),
+        ("faster-rcnn", "epoch,step,loss,rpn_cls,rpn_bbox,cls,bbox,seconds"),
     ] {
         let set_head = format!("detector.head={head}");
         let set_name = format!("name={head}");
@@ -65,7 +66,7 @@ fn every_head_trains_on_smoke_detects_and_one_feeds_the_cache() {
 
     // Each head's config is the default benchmark with that head, in a run folder of its own
     // (`runs/default-<head>`, the name `aod study table2` gives its cell).
-    for head in ["retinanet", "atss", "centernet"] {
+    for head in ["retinanet", "atss", "centernet", "faster-rcnn"] {
         let cfg = format!("{}/configs/{head}.json", env!("CARGO_MANIFEST_DIR"));
         let shown: Value = serde_json::from_str(td.aod(&["--config", &cfg, "config", "show"]).success()).unwrap();
         assert_eq!(shown["detector"]["head"], head);
@@ -77,5 +78,6 @@ fn every_head_trains_on_smoke_detects_and_one_feeds_the_cache() {
         "retinanet",
         "atss",
         "centernet",
+        "faster-rcnn",
     ]);
 }
