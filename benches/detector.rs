@@ -1,6 +1,7 @@
 //! Detector speed on the default 160 x 128 images, per head (`detector.head`): inference at
 //! batch 1 and batch 8 (forward + decode), one training step at batch 8 (targets, forward,
-//! loss, backward, Adam), and the target assignment of one image. Threads: set
+//! loss, backward, Adam), and the target assignment of one image; for Faster R-CNN also its
+//! RoIAlign of 300 RoIs (the test proposals of one image) on P3 to P6. Threads: set
 //! `RAYON_NUM_THREADS` (1 or 2) to compare. `cargo bench --bench detector`; one head:
 //! `cargo bench --bench detector -- retinanet`.
 
@@ -8,6 +9,7 @@ use aod::backend::{BackendKind, device, training_device};
 use aod::config::{DetectorConfig, DetectorHead};
 use aod::detector::decode::DecodeConfig;
 use aod::detector::detect;
+use aod::detector::faster_rcnn::{ROI_LEVELS, roi_align};
 use aod::detector::heads::HeadPlan;
 use aod::detector::model::{Detector, images_to_tensor};
 use burn::optim::{AdamConfig, GradientsParams};
@@ -31,6 +33,20 @@ fn bench_detector(c: &mut Criterion) {
             b.iter(|| detect(&model, &batch, &plan, &dc, &dev))
         });
         c.bench_function(&format!("detector/{name}/assign"), |b| b.iter(|| plan.targets(&boxes, &[0, 1])));
+        if head == DetectorHead::FasterRcnn {
+            // 300 RoIs of 8 to 80 px spread over the image, as many on each level as sizes give.
+            let rois: Vec<[f32; 4]> = (0..300)
+                .map(|i| {
+                    let side = 8.0 + (i % 10) as f32 * 8.0;
+                    [(i * 37 % 120) as f32, (i * 53 % 90) as f32, side, side * 0.75]
+                })
+                .collect();
+            let features = model.forward(images_to_tensor(&[&image], &dev), &plan).features;
+            let rois = vec![rois];
+            c.bench_function(&format!("detector/{name}/roi_align_300"), |b| {
+                b.iter(|| roi_align(&features[..ROI_LEVELS], plan.two_stage(), &rois, &dev).into_data())
+            });
+        }
 
         let ad = training_device(BackendKind::Flex, 0);
         let mut train_model = Some(Detector::new(&cfg, 4, &ad));

@@ -416,101 +416,88 @@ pub fn roi_level(roi: [f32; 4], size_scale: f32) -> usize {
     l.clamp(0.0, (ROI_LEVELS - 1) as f32) as usize
 }
 
-/// The bilinear taps of one RoIAlign bin: (row of the flattened level, weight), merged where
-/// samples share a pixel. `(x0, y0)` is the bin's corner in the level's cells (pixel centres at
-/// integers, as mmcv's `aligned` RoIAlign), `(bw, bh)` its size; `(h, w)` the level's size.
-fn bin_taps(x0: f32, y0: f32, bw: f32, bh: f32, h: usize, w: usize, taps: &mut Vec<(usize, f32)>) {
-    taps.clear();
+/// RoIAlign's weights along one axis of a RoI: `[size x ROI_SIZE]` row-major, entry `(i, p)`
+/// the weight of cell `i` in bin `p`: the mean over the bin's [`SAMPLING_RATIO`] samples of
+/// their linear-interpolation weights (mmcv's `bilinear_interpolate`: a sample more than one
+/// cell outside the map counts 0, one within a cell of the border reads the border).
+/// `start` is the RoI's edge in the level's cells (pixel centres at integers, mmcv's `aligned`
+/// RoIAlign), `bin` a bin's length. Bilinear weights and the 2-D sample grid factorise, so a
+/// bin's value is `sum_y sum_x wy(y) wx(x) F(y, x)`: two matrix products.
+fn axis_weights(start: f32, bin: f32, size: usize) -> Vec<f32> {
     let s = SAMPLING_RATIO as f32;
-    let per = 1.0 / (s * s);
-    // One axis: the two neighbouring cells and their weights (mmcv's `bilinear_interpolate`).
-    let axis = |v: f32, size: usize| -> Option<[(usize, f32); 2]> {
-        if v < -1.0 || v > size as f32 {
-            return None;
-        }
-        let v = v.max(0.0);
-        let low = v.floor() as usize;
-        if low >= size - 1 {
-            return Some([(size - 1, 1.0), (size - 1, 0.0)]);
-        }
-        let l = v - low as f32;
-        Some([(low, 1.0 - l), (low + 1, l)])
-    };
-    for iy in 0..SAMPLING_RATIO {
-        let y = y0 + (iy as f32 + 0.5) * bh / s;
-        for ix in 0..SAMPLING_RATIO {
-            let x = x0 + (ix as f32 + 0.5) * bw / s;
-            let (Some(ys), Some(xs)) = (axis(y, h), axis(x, w)) else { continue };
-            for (row, wy) in ys {
-                for (col, wx) in xs {
-                    let (idx, weight) = (row * w + col, wy * wx * per);
-                    if weight == 0.0 {
-                        continue;
-                    }
-                    match taps.iter_mut().find(|t| t.0 == idx) {
-                        Some(t) => t.1 += weight,
-                        None => taps.push((idx, weight)),
-                    }
-                }
+    let mut m = vec![0.0f32; size * ROI_SIZE];
+    for p in 0..ROI_SIZE {
+        for i in 0..SAMPLING_RATIO {
+            let v = start + p as f32 * bin + (i as f32 + 0.5) * bin / s;
+            if v < -1.0 || v > size as f32 {
+                continue;
+            }
+            let v = v.max(0.0);
+            let low = v.floor() as usize;
+            if low >= size - 1 {
+                m[(size - 1) * ROI_SIZE + p] += 1.0 / s;
+            } else {
+                let frac = v - low as f32;
+                m[low * ROI_SIZE + p] += (1.0 - frac) / s;
+                m[(low + 1) * ROI_SIZE + p] += frac / s;
             }
         }
     }
+    m
 }
 
-/// RoIAlign of every image's RoIs on `levels` (P3 onwards), each RoI on its [`roi_level`].
+/// RoIAlign of every image's RoIs on `levels` (P3 onwards), each RoI on its [`roi_level`]. Per
+/// image and level, one product of the map `[c h, w]` with the RoIs' x weights
+/// `[w, 7 r]`, then one batched product with their y weights `[r, h, 7]`
+/// ([`axis_weights`]).
 ///
 /// # Shapes
 /// levels `[b, c, h_l, w_l]` -> `[r, c * 7 * 7]` (the RoIs image after image; channel-major)
 pub fn roi_align(levels: &[Tensor<4>], plan: FasterRcnnPlan<'_>, rois: &[Vec<[f32; 4]>], device: &Device) -> Tensor<2> {
-    let [b, c, _, _] = levels[0].dims();
-    // Every level's pixels as rows of one [pixels, c] matrix: level, image, row, column.
-    let mut offsets = Vec::with_capacity(levels.len());
-    let mut rows = 0;
-    let flat: Vec<Tensor<2>> = levels
-        .iter()
-        .map(|x| {
-            let [_, _, h, w] = x.dims();
-            offsets.push(rows);
-            rows += b * h * w;
-            x.clone().swap_dims(1, 2).swap_dims(2, 3).reshape([b * h * w, c])
-        })
-        .collect();
-    let pixels = Tensor::cat(flat, 0);
-    let bins = ROI_SIZE * ROI_SIZE;
-    let r: usize = rois.iter().map(Vec::len).sum();
-    let mut all: Vec<Vec<(usize, f32)>> = Vec::with_capacity(r * bins);
-    let mut taps = Vec::new();
+    let [_, c, _, _] = levels[0].dims();
+    let (bins, n) = (ROI_SIZE * ROI_SIZE, ROI_SIZE);
+    let mut pooled = Vec::new();
+    // The position of each pooled RoI in the output order (image after image).
+    let mut order: Vec<i64> = Vec::new();
+    let mut first = 0;
     for (i, image_rois) in rois.iter().enumerate() {
-        for roi in image_rois {
-            let l = roi_level(*roi, plan.size_scale).min(levels.len() - 1);
-            let [_, _, h, w] = levels[l].dims();
-            let scale = 1.0 / plan.levels[l].stride as f32;
-            let (x0, y0) = (roi[0] * scale - 0.5, roi[1] * scale - 0.5);
-            let (bw, bh) = (roi[2] * scale / ROI_SIZE as f32, roi[3] * scale / ROI_SIZE as f32);
-            let base = offsets[l] + i * h * w;
-            for py in 0..ROI_SIZE {
-                for px in 0..ROI_SIZE {
-                    bin_taps(x0 + px as f32 * bw, y0 + py as f32 * bh, bw, bh, h, w, &mut taps);
-                    all.push(taps.iter().map(|&(idx, wt)| (base + idx, wt)).collect());
-                }
+        for (l, level) in levels.iter().enumerate() {
+            let members: Vec<usize> = (0..image_rois.len())
+                .filter(|&j| roi_level(image_rois[j], plan.size_scale).min(levels.len() - 1) == l)
+                .collect();
+            if members.is_empty() {
+                continue;
             }
+            let [_, _, h, w] = level.dims();
+            let scale = 1.0 / plan.levels[l].stride as f32;
+            let r = members.len();
+            let (mut ax, mut ay) = (vec![0.0f32; w * n * r], Vec::with_capacity(r * h * n));
+            for (m, &j) in members.iter().enumerate() {
+                let roi = image_rois[j];
+                let x = axis_weights(roi[0] * scale - 0.5, roi[2] * scale / n as f32, w);
+                for col in 0..w {
+                    ax[col * n * r + m * n..col * n * r + (m + 1) * n].copy_from_slice(&x[col * n..(col + 1) * n]);
+                }
+                ay.extend(axis_weights(roi[1] * scale - 0.5, roi[3] * scale / n as f32, h));
+                order.push((first + j) as i64);
+            }
+            let map = level.clone().narrow(0, i, 1).reshape([c * h, w]);
+            let ax = Tensor::<2>::from_data(TensorData::new(ax, [w, n * r]), device);
+            let ay = Tensor::<3>::from_data(TensorData::new(ay, [r, h, n]), device);
+            // [c h, 7 r] -> [r, c 7 (x bins), h] -> [r, c 7 (x), 7 (y)] -> [r, c, 7 (y), 7 (x)].
+            let by_x = map.matmul(ax).reshape([c, h, r, n]).permute([2, 0, 3, 1]).reshape([r, c * n, h]);
+            let both = by_x.matmul(ay).reshape([r, c, n, n]).swap_dims(2, 3);
+            pooled.push(both.reshape([r, c * bins]));
         }
+        first += image_rois.len();
     }
-    // Padded to the most taps of any bin (weight 0 on row 0).
-    let k = all.iter().map(Vec::len).max().unwrap_or(0).max(1);
-    let (mut idx, mut weights) = (Vec::with_capacity(r * bins * k), Vec::with_capacity(r * bins * k));
-    for bin in &all {
-        for j in 0..k {
-            let (row, wt) = bin.get(j).copied().unwrap_or((0, 0.0));
-            idx.push(row as i64);
-            weights.push(wt);
-        }
+    // Back to the RoIs' order: `order[k]` is where pooled row k belongs.
+    let mut inverse = vec![0i64; order.len()];
+    for (k, &o) in order.iter().enumerate() {
+        inverse[o as usize] = k as i64;
     }
-    let n = idx.len();
-    let idx = Tensor::<1, Int>::from_data(TensorData::new(idx, [n]), device);
-    let weights = Tensor::<2>::from_data(TensorData::new(weights, [n, 1]), device);
-    let gathered = pixels.select(0, idx) * weights; // [r * bins * k, c]
-    gathered.reshape([r, bins, k, c]).sum_dim(2).reshape([r, bins, c]).swap_dims(1, 2).reshape([r, c * bins])
+    let total = inverse.len();
+    Tensor::cat(pooled, 0).select(0, Tensor::<1, Int>::from_data(TensorData::new(inverse, [total]), device))
 }
 
 /// The four Faster R-CNN losses of a batch: RPN objectness and offsets (divided by the anchors
@@ -782,6 +769,86 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// mmcv's RoIAlign (`aligned`, 2 x 2 samples a bin) one sample at a time: the reference.
+    fn roi_align_reference(map: &[f32], h: usize, w: usize, roi: [f32; 4], stride: f32) -> Vec<f32> {
+        let at = |y: f32, x: f32| -> f32 {
+            if y < -1.0 || y > h as f32 || x < -1.0 || x > w as f32 {
+                return 0.0;
+            }
+            let (y, x) = (y.max(0.0), x.max(0.0));
+            let (mut y0, mut x0) = (y.floor() as usize, x.floor() as usize);
+            let (y1, x1, ly, lx);
+            if y0 >= h - 1 {
+                (y0, y1, ly) = (h - 1, h - 1, 0.0);
+            } else {
+                (y1, ly) = (y0 + 1, y - y0 as f32);
+            }
+            if x0 >= w - 1 {
+                (x0, x1, lx) = (w - 1, w - 1, 0.0);
+            } else {
+                (x1, lx) = (x0 + 1, x - x0 as f32);
+            }
+            let f = |r: usize, c: usize| map[r * w + c];
+            (1.0 - ly) * (1.0 - lx) * f(y0, x0)
+                + (1.0 - ly) * lx * f(y0, x1)
+                + ly * (1.0 - lx) * f(y1, x0)
+                + ly * lx * f(y1, x1)
+        };
+        let (x0, y0) = (roi[0] / stride - 0.5, roi[1] / stride - 0.5);
+        let (bw, bh) = (roi[2] / stride / 7.0, roi[3] / stride / 7.0);
+        let mut out = Vec::new();
+        for py in 0..7 {
+            for px in 0..7 {
+                let mut v = 0.0;
+                for iy in 0..2 {
+                    for ix in 0..2 {
+                        let y = y0 + py as f32 * bh + (iy as f32 + 0.5) * bh / 2.0;
+                        let x = x0 + px as f32 * bw + (ix as f32 + 0.5) * bw / 2.0;
+                        v += at(y, x) / 4.0;
+                    }
+                }
+                out.push(v);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn roi_align_matches_mmcvs_sample_by_sample_rule_at_the_borders_too() {
+        let dev = Device::flex();
+        let (a, levels, s) = plan_parts();
+        let mut seed = 12345u64;
+        let mut next = move || {
+            seed = crate::seeds::splitmix(seed);
+            (seed >> 40) as f32 / (1u64 << 24) as f32 - 0.5
+        };
+        let maps: Vec<Vec<f32>> = levels.iter().map(|l| (0..l.height * l.width).map(|_| next()).collect()).collect();
+        let tensors: Vec<Tensor<4>> = levels
+            .iter()
+            .zip(&maps)
+            .map(|(l, m)| Tensor::from_data(TensorData::new(m.clone(), [1, 1, l.height, l.width]), &dev))
+            .collect();
+        // Inside, over the edges, a tiny one, a long thin one, and one on P6 (past every edge).
+        let rois = vec![vec![
+            [20.0, 24.0, 28.0, 21.0],
+            [-6.0, -4.0, 20.0, 30.0],
+            [150.0, 100.0, 25.0, 40.0],
+            [70.0, 60.0, 2.0, 3.0],
+            [10.0, 50.0, 60.0, 6.0],
+            [-10.0, -10.0, 180.0, 150.0],
+        ]];
+        let pooled =
+            roi_align(&tensors[..4], plan(&a, &levels, s), &rois, &dev).into_data().try_to_vec::<f32>().unwrap();
+        for (r, &roi) in rois[0].iter().enumerate() {
+            let l = roi_level(roi, s);
+            let want = roi_align_reference(&maps[l], levels[l].height, levels[l].width, roi, levels[l].stride as f32);
+            for (b, (x, y)) in pooled[r * 49..(r + 1) * 49].iter().zip(&want).enumerate() {
+                assert!((x - y).abs() < 1e-5, "roi {r} (level {l}) bin {b}: {x} vs {y}");
+            }
+        }
+        assert_eq!(roi_level(rois[0][5], s), 3);
     }
 
     /// A one-image training output whose RPN and box head give logits of `+-logit` for the
