@@ -1,6 +1,6 @@
 //! The paper's own numbers that the report sets ours beside, copied from its tables (Table II
-//! and III for the four heads we have, FCOS, ATSS, CenterNet and RetinaNet; the others FCOS;
-//! CARLA-AOD unless said otherwise). Table V's one-layer CARLA-AOD entry (0.830)
+//! and III for the five heads we have, FCOS, ATSS, CenterNet, RetinaNet and Faster R-CNN; the
+//! others FCOS; CARLA-AOD unless said otherwise). Table V's one-layer CARLA-AOD entry (0.830)
 //! disagrees with Tables II and VI (0.873 for the same final model); both are quoted as printed.
 
 use crate::config::DetectorHead;
