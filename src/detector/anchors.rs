@@ -11,7 +11,9 @@
 //! (the shorter image side over 800, times `detector.regression_range_scale`), so that every
 //! head sends a box of a given size to the same level.
 
+use super::decode::clip_corners;
 use super::levels::LevelSpec;
+use super::targets::trainable_box;
 
 /// The anchors of one head: their size rule and the boxes over all levels.
 #[derive(Debug, Clone, PartialEq)]
@@ -127,9 +129,7 @@ pub enum Assigned {
 /// w or h <= 0 or a NaN coordinate are skipped.
 pub fn max_iou_assign(candidates: &[[f32; 4]], boxes: &[[f32; 4]], t: IouThresholds) -> Vec<Assigned> {
     let n = candidates.len();
-    let valid: Vec<usize> = (0..boxes.len())
-        .filter(|&k| boxes[k][2] > 0.0 && boxes[k][3] > 0.0 && boxes[k].iter().all(|v| !v.is_nan()))
-        .collect();
+    let valid: Vec<usize> = (0..boxes.len()).filter(|&k| trainable_box(boxes[k])).collect();
     // Per candidate its best box and IoU (ties to the first box); per box its best IoU.
     let mut best: Vec<Option<(usize, f32)>> = vec![None; n];
     let mut box_best = vec![0.0f32; boxes.len()];
@@ -195,6 +195,19 @@ pub fn encode_deltas(anchor: [f32; 4], target: [f32; 4], stds: [f32; 4]) -> [f32
 /// The largest |dw| and |dh| decoding accepts (MMDetection's `wh_ratio_clip` of 16 / 1000:
 /// a box at most about 83 times its anchor).
 pub const MAX_LOG_RATIO: f32 = 4.135_166_6;
+
+/// [`decode_deltas`] clipped to a `image_w x image_h` image (`[x, y, w, h]`); `None` when
+/// nothing is left or a coordinate is NaN.
+pub(super) fn decode_clipped(
+    anchor: [f32; 4],
+    deltas: [f32; 4],
+    stds: [f32; 4],
+    image_w: f32,
+    image_h: f32,
+) -> Option<[f32; 4]> {
+    let b = decode_deltas(anchor, deltas, stds);
+    clip_corners([b[0], b[1], b[0] + b[2], b[1] + b[3]], image_w, image_h)
+}
 
 /// Inverse of [`encode_deltas`]: the `[x, y, w, h]` box the deltas make of `anchor`, with
 /// `dw` and `dh` clamped to [`MAX_LOG_RATIO`] as MMDetection clamps them.

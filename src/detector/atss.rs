@@ -21,7 +21,7 @@
 use super::anchors::{AnchorSpec, iou};
 use super::decode::encode_box;
 use super::levels::{LevelSpec, n_locations};
-use super::targets::{FcosTargets, centerness};
+use super::targets::{FcosTargets, centerness, trainable_box};
 
 /// Candidates per level and box: ATSS's `k` (MMDetection's `topk`).
 pub const ATSS_TOP_K: usize = 9;
@@ -51,7 +51,7 @@ pub fn assign_atss(
     // Per location, the box it is positive for and the IoU it has with it.
     let mut best: Vec<Option<(usize, f32)>> = vec![None; n];
     for (k, &b) in boxes.iter().enumerate() {
-        if !(b[2] > 0.0 && b[3] > 0.0 && b.iter().all(|v| !v.is_nan())) {
+        if !trainable_box(b) {
             continue;
         }
         let (gx, gy) = centre(b);

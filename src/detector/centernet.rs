@@ -27,6 +27,7 @@
 
 use super::decode::{DecodeConfig, clip_corners, sigmoid};
 use super::head::{ConvGnRelu, conv3};
+use super::targets::trainable_box;
 use crate::metrics::Detection;
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
@@ -163,7 +164,7 @@ pub fn centernet_targets(
     let s = OUTPUT_STRIDE as f32;
     for (&b, &class) in boxes.iter().zip(classes) {
         assert!(class < n_classes, "centernet_targets: class {class} of {n_classes}");
-        if !(b[2] > 0.0 && b[3] > 0.0 && b.iter().all(|v| !v.is_nan())) {
+        if !trainable_box(b) {
             continue;
         }
         let (cx, cy) = ((b[0] + b[2] / 2.0) / s, (b[1] + b[3] / 2.0) / s);

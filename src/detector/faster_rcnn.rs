@@ -31,11 +31,12 @@
 //! `sampling_ratio=0` adapts it to the RoI's size), and the NMS IoU `detector.nms_iou` as for
 //! every head (MMDetection's R-CNN uses 0.5).
 
-use super::anchors::{AnchorSpec, Anchors, Assigned, IouThresholds, decode_deltas, encode_deltas, max_iou_assign};
-use super::decode::{DecodeConfig, clip_corners};
+use super::anchors::{AnchorSpec, Anchors, Assigned, IouThresholds, decode_clipped, encode_deltas, max_iou_assign};
+use super::decode::DecodeConfig;
 use super::levels::LevelSpec;
 use super::loss::bce_with_logits_sum;
 use super::nms::nms_classwise_capped;
+use super::targets::trainable_box;
 use crate::metrics::Detection;
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
@@ -254,8 +255,8 @@ impl FasterRcnnHead {
             None => (proposals, None),
             Some((targets, seed)) => {
                 assert_eq!(targets.len(), b, "one target set per image");
-                let s = sample_batch(targets, proposals, seed);
-                (s.0, Some(s.1))
+                let (rois, sampled) = sample_batch(targets, proposals, seed);
+                (rois, Some(sampled))
             }
         };
         let device = rpn_logits.device();
@@ -279,9 +280,7 @@ impl FasterRcnnHead {
 /// When `boxes` and `classes` differ in length (a caller bug).
 pub fn faster_rcnn_targets(anchors: &Anchors, boxes: &[[f32; 4]], classes: &[usize]) -> FasterRcnnTargets {
     assert_eq!(boxes.len(), classes.len(), "faster_rcnn_targets: {} boxes but {} classes", boxes.len(), classes.len());
-    let keep: Vec<usize> = (0..boxes.len())
-        .filter(|&k| boxes[k][2] > 0.0 && boxes[k][3] > 0.0 && boxes[k].iter().all(|v| !v.is_nan()))
-        .collect();
+    let keep: Vec<usize> = (0..boxes.len()).filter(|&k| trainable_box(boxes[k])).collect();
     let boxes: Vec<[f32; 4]> = keep.iter().map(|&k| boxes[k]).collect();
     let classes: Vec<usize> = keep.iter().map(|&k| classes[k]).collect();
     let assigned = max_iou_assign(&anchors.boxes, &boxes, RPN_IOU);
@@ -394,8 +393,7 @@ pub fn propose(
         order.truncate(pre_nms);
         for i in order {
             let d = [deltas[4 * i], deltas[4 * i + 1], deltas[4 * i + 2], deltas[4 * i + 3]];
-            let b = decode_deltas(anchors.boxes[i], d, RPN_DELTA_STDS);
-            if let Some(bbox) = clip_corners([b[0], b[1], b[0] + b[2], b[1] + b[3]], image_w, image_h) {
+            if let Some(bbox) = decode_clipped(anchors.boxes[i], d, RPN_DELTA_STDS, image_w, image_h) {
                 // The level as the class: NMS within a level only (MMDetection's `batched_nms` by level).
                 dets.push(Detection { class: level, bbox: bbox.map(f64::from), score: f64::from(logits[i]) });
             }
@@ -461,10 +459,10 @@ pub fn roi_align(levels: &[Tensor<4>], plan: FasterRcnnPlan<'_>, rois: &[Vec<[f3
     let mut order: Vec<i64> = Vec::new();
     let mut first = 0;
     for (i, image_rois) in rois.iter().enumerate() {
+        let level_of: Vec<usize> =
+            image_rois.iter().map(|&roi| roi_level(roi, plan.size_scale).min(levels.len() - 1)).collect();
         for (l, level) in levels.iter().enumerate() {
-            let members: Vec<usize> = (0..image_rois.len())
-                .filter(|&j| roi_level(image_rois[j], plan.size_scale).min(levels.len() - 1) == l)
-                .collect();
+            let members: Vec<usize> = (0..image_rois.len()).filter(|&j| level_of[j] == l).collect();
             if members.is_empty() {
                 continue;
             }
@@ -594,8 +592,8 @@ pub fn decode_faster_rcnn(
             let score = (logit - max).exp() / sum;
             if score > cfg.score_threshold {
                 let o = (j * n_classes + class) * 4;
-                let b = decode_deltas(roi, [deltas[o], deltas[o + 1], deltas[o + 2], deltas[o + 3]], RCNN_DELTA_STDS);
-                if let Some(bbox) = clip_corners([b[0], b[1], b[0] + b[2], b[1] + b[3]], image_w, image_h) {
+                let d = [deltas[o], deltas[o + 1], deltas[o + 2], deltas[o + 3]];
+                if let Some(bbox) = decode_clipped(roi, d, RCNN_DELTA_STDS, image_w, image_h) {
                     dets.push(Detection { class, bbox: bbox.map(f64::from), score: f64::from(score) });
                 }
             }

@@ -113,15 +113,14 @@ impl Detector {
         } else if let Some(h) = &self.centernet {
             HeadOutputs::Points(h.forward(features[0].clone()))
         } else if let Some(h) = &self.faster_rcnn {
-            let targets: Option<Vec<_>> = train.map(|(t, _)| {
-                t.iter()
-                    .map(|t| match t {
-                        HeadTargets::TwoStage(t) => t,
-                        _ => panic!("Faster R-CNN trained on another head's targets"),
-                    })
-                    .collect()
+            let train: Option<(Vec<_>, u64)> = train.map(|(t, seed)| {
+                let own = t.iter().map(|t| match t {
+                    HeadTargets::TwoStage(t) => t,
+                    _ => panic!("Faster R-CNN trained on another head's targets"),
+                });
+                (own.collect(), seed)
             });
-            let train = targets.as_deref().zip(train.map(|(_, seed)| seed));
+            let train = train.as_ref().map(|(t, seed)| (t.as_slice(), *seed));
             HeadOutputs::TwoStage(Box::new(h.forward(&features, plan.two_stage(), train)))
         } else {
             unreachable!("Detector::new always sets one head")

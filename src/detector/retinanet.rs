@@ -19,8 +19,8 @@
 //! from scratch at batch 8), and the NMS IoU is `detector.nms_iou` for every head (MMDetection's
 //! RetinaNet uses 0.5, FCOS 0.6).
 
-use super::anchors::{AnchorSpec, Anchors, Assigned, IouThresholds, decode_deltas, encode_deltas, max_iou_assign};
-use super::decode::{DecodeConfig, clip_corners, sigmoid};
+use super::anchors::{AnchorSpec, Anchors, Assigned, IouThresholds, decode_clipped, encode_deltas, max_iou_assign};
+use super::decode::{DecodeConfig, sigmoid};
 use super::head::{ConvGnRelu, conv3, run_tower, tower, with_prior};
 use super::loss::focal_loss;
 use super::nms::nms_classwise_capped;
@@ -220,8 +220,7 @@ pub fn decode_retinanet(
         candidates.truncate(cfg.top_k_per_level);
         for (i, class, score) in candidates {
             let d = [deltas[4 * i], deltas[4 * i + 1], deltas[4 * i + 2], deltas[4 * i + 3]];
-            let b = decode_deltas(anchors.boxes[i], d, DELTA_STDS);
-            if let Some(bbox) = clip_corners([b[0], b[1], b[0] + b[2], b[1] + b[3]], image_w, image_h) {
+            if let Some(bbox) = decode_clipped(anchors.boxes[i], d, DELTA_STDS, image_w, image_h) {
                 dets.push(Detection { class, bbox: bbox.map(f64::from), score: f64::from(score) });
             }
         }
@@ -238,7 +237,7 @@ pub fn retinanet_anchors(levels: &[super::levels::LevelSpec], size_scale: f32) -
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::detector::anchors::{iou, size_scale};
+    use crate::detector::anchors::{decode_deltas, iou, size_scale};
     use crate::detector::levels::level_specs;
 
     fn anchors() -> Anchors {

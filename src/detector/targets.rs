@@ -30,6 +30,11 @@ pub struct FcosTargets {
     pub n_positive: usize,
 }
 
+/// Whether every head trains on box `b` (`[x, y, w, h]`): w and h above 0, no NaN coordinate.
+pub(super) fn trainable_box(b: [f32; 4]) -> bool {
+    b[2] > 0.0 && b[3] > 0.0 && b.iter().all(|v| !v.is_nan())
+}
+
 /// Assigns each location of `levels` (locations ordered as in [`FcosTargets`]) to at most one
 /// of `boxes` (`[x, y, w, h]` in pixels, class `classes[k]`), with a centre region of
 /// `center_radius` strides ([`CENTER_SAMPLING_RADIUS`] as FCOS; `f32::INFINITY` turns centre
@@ -45,12 +50,7 @@ pub fn assign_targets(levels: &[LevelSpec], boxes: &[[f32; 4]], classes: &[usize
     let n = n_locations(levels);
     let mut targets =
         FcosTargets { labels: vec![None; n], ltrb: vec![[0.0; 4]; n], centerness: vec![0.0; n], n_positive: 0 };
-    let valid: Vec<usize> = (0..boxes.len())
-        .filter(|&k| {
-            let b = boxes[k];
-            b[2] > 0.0 && b[3] > 0.0 && b.iter().all(|v| !v.is_nan())
-        })
-        .collect();
+    let valid: Vec<usize> = (0..boxes.len()).filter(|&k| trainable_box(boxes[k])).collect();
 
     let mut i = 0; // index of the current location over all levels
     for level in levels {
