@@ -1,7 +1,8 @@
 //! Detector speed on the default 160 x 128 images, per head (`detector.head`): inference at
 //! batch 1 and batch 8 (forward + decode), one training step at batch 8 (targets, forward,
 //! loss, backward, Adam), and the target assignment of one image; for Faster R-CNN also its
-//! RoIAlign of 300 RoIs (the test proposals of one image) on P3 to P6. Threads: set
+//! RoIAlign of 300 RoIs (the test proposals of one image) on P3 to P6, and inference at batch
+//! 8 with 100 and 1000 test proposals (`detector.test_proposals`, 300 above). Threads: set
 //! `RAYON_NUM_THREADS` (1 or 2) to compare. `cargo bench --bench detector`; one head:
 //! `cargo bench --bench detector -- retinanet`.
 
@@ -46,6 +47,12 @@ fn bench_detector(c: &mut Criterion) {
             c.bench_function(&format!("detector/{name}/roi_align_300"), |b| {
                 b.iter(|| roi_align(&features[..ROI_LEVELS], plan.two_stage(), &rois, &dev).into_data())
             });
+            for n in [100, 1000] {
+                let plan = HeadPlan::new(&DetectorConfig { test_proposals: n, ..cfg.clone() }, 160, 128, 4);
+                c.bench_function(&format!("detector/{name}/infer_batch8_proposals_{n}"), |b| {
+                    b.iter(|| detect(&model, &batch, &plan, &dc, &dev))
+                });
+            }
         }
 
         let ad = training_device(BackendKind::Flex, 0);

@@ -304,7 +304,7 @@ pub struct AstarArgs {
 /// The trainable stages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Stage {
-    /// The FCOS-style detector, on the training scenarios.
+    /// The detector (`detector.head`: FCOS by default), on the training scenarios.
     Detector,
     /// The `heldout.folds` detectors, each without one fold of the training scenarios, and the
     /// held-out environment they give the policies (needs `aod cache`)

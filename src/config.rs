@@ -40,7 +40,7 @@ pub struct ExperimentConfig {
     pub runs_dir: PathBuf,
     /// The dataset: where it lives and, for the built-in benchmark, how it is made.
     pub dataset: DatasetConfig,
-    /// The FCOS-style detector and its training.
+    /// The detector (its head, `detector.head`) and its training.
     pub detector: DetectorConfig,
     /// The feature cache and mAP matrix (`aod cache`).
     pub cache: CacheConfig,
@@ -707,6 +707,11 @@ pub struct DetectorConfig {
     pub nms_iou: f64,
     /// Detections kept per image.
     pub max_detections: usize,
+    /// Faster R-CNN only: the RPN's proposals kept per image at test, after their NMS
+    /// (MMDetection's `test_cfg.rpn.max_per_img` 1000; the default 300 is the original
+    /// paper's). Fewer proposals make the box head cheaper and can lose recall. An inference
+    /// setting, as the four above: changing it re-evaluates the trained detector, no retraining.
+    pub test_proposals: usize,
     /// burn backend.
     pub backend: crate::backend::BackendKind,
 }
@@ -741,6 +746,7 @@ impl Default for DetectorConfig {
             top_k_per_level: 1000,
             nms_iou: 0.6,
             max_detections: 100,
+            test_proposals: crate::detector::faster_rcnn::TEST_PROPOSALS,
             backend: crate::backend::BackendKind::Flex,
         }
     }
@@ -1147,6 +1153,7 @@ impl DetectorConfig {
         at_least_one("detector.batch_size", self.batch_size)?;
         at_least_one("detector.top_k_per_level", self.top_k_per_level)?;
         at_least_one("detector.max_detections", self.max_detections)?;
+        at_least_one("detector.test_proposals", self.test_proposals)?;
         for (field, v) in [
             ("detector.focal_gamma", self.focal_gamma),
             ("detector.weight_decay", self.weight_decay),
@@ -1374,6 +1381,7 @@ mod tests {
             (|c| c.detector.focal_gamma = f64::INFINITY, "detector.focal_gamma"),
             (|c| c.detector.top_k_per_level = 0, "detector.top_k_per_level"),
             (|c| c.detector.max_detections = 0, "detector.max_detections"),
+            (|c| c.detector.test_proposals = 0, "detector.test_proposals"),
             (|c| c.detector.score_threshold = 1.5, "detector.score_threshold"),
             (|c| c.detector.nms_iou = 2.0, "detector.nms_iou"),
             (|c| c.detector.weight_decay = -1.0, "detector.weight_decay"),

@@ -133,7 +133,7 @@ pub fn train_folds(
             );
         }
         let (model, report) = train_detector(&fold_cfg, &fold_ds, &files, resume.then_some(&FOLD_RESUME), None, quiet)?;
-        let metrics = evaluate_detector(&fold_cfg, ds, &model, quiet)?;
+        let metrics = evaluate_detector(&fold_cfg, ds, &model, &ds.split.test, quiet)?;
         crate::provenance::record(&files.dir, &files.weights(), &[("dataset", cache.header.dataset_checksum.clone())])?;
         crate::fsutil::write_json_atomic(&files.metrics(), &serde_json::json!({ "train": report, "test": metrics }))?;
 

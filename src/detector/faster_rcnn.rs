@@ -9,7 +9,7 @@
 //!   divided by the anchors sampled.
 //! - **Proposals**: per level the best 2000 (training) or 1000 (test) anchors by objectness,
 //!   decoded and clipped, NMS at IoU 0.7 within each level, then the best
-//!   [`TRAIN_PROPOSALS`] or [`TEST_PROPOSALS`] of the image. They carry no gradient.
+//!   [`TRAIN_PROPOSALS`] or `detector.test_proposals` of the image. They carry no gradient.
 //! - **RoI head**: in training the ground-truth boxes join the proposals, each is assigned by
 //!   IoU (positive >= 0.5, else background, no low-quality matches) and [`ROI_SAMPLES`] are
 //!   sampled, at most a quarter positive. RoIAlign (`aligned`: pixel centres at +0.5; 2 x 2
@@ -25,7 +25,8 @@
 //! handful of vehicles each: the anchors sit on P3-P7 (our FPN has no P2; the sizes are
 //! MMDetection's), RoIs are pooled from P3-P6 instead of P2-P5 (the same sizes go to the
 //! same level, [`FINEST_SCALE_800`] scaled), [`ROI_SAMPLES`] 128 RoIs per image instead of 512,
-//! [`TEST_PROPOSALS`] 300 proposals at test instead of 1000 (the original paper's 300), the
+//! `detector.test_proposals` 300 ([`TEST_PROPOSALS`]) at test instead of 1000 (the original
+//! paper's 300), the
 //! two fully connected layers [`ROI_HIDDEN_PER_CHANNEL`] times `fpn_channels` wide (1024 for
 //! MMDetection's 256 channels), a fixed 2 x 2 samples per RoIAlign bin (MMDetection's
 //! `sampling_ratio=0` adapts it to the RoI's size), and the NMS IoU `detector.nms_iou` as for
@@ -63,7 +64,8 @@ pub const TEST_PRE_NMS: usize = 1000;
 pub const PROPOSAL_NMS_IOU: f64 = 0.7;
 /// Proposals kept per image in training (MMDetection's 1000).
 pub const TRAIN_PROPOSALS: usize = 1000;
-/// At test (MMDetection's 1000; the original paper's 300).
+/// At test: the default of `detector.test_proposals` (MMDetection's 1000; the original
+/// paper's 300).
 pub const TEST_PROPOSALS: usize = 300;
 /// The RoIs' IoU assignment (`rcnn.assigner`: no low-quality matches).
 pub const ROI_IOU: IouThresholds = IouThresholds { positive: 0.5, negative: 0.5, low_quality: None };
@@ -167,6 +169,8 @@ pub struct FasterRcnnPlan<'a> {
     pub width: f32,
     /// Image height in pixels.
     pub height: f32,
+    /// Proposals kept per image at test (`detector.test_proposals`).
+    pub test_proposals: usize,
 }
 
 fn normal(std: f64) -> Initializer {
@@ -237,7 +241,7 @@ impl FasterRcnnHead {
         let logits = rpn_logits.clone().into_data().try_to_vec::<f32>().expect("float logits");
         let deltas = rpn_deltas.clone().into_data().try_to_vec::<f32>().expect("float offsets");
         let (pre_nms, keep) =
-            if train.is_some() { (TRAIN_PRE_NMS, TRAIN_PROPOSALS) } else { (TEST_PRE_NMS, TEST_PROPOSALS) };
+            if train.is_some() { (TRAIN_PRE_NMS, TRAIN_PROPOSALS) } else { (TEST_PRE_NMS, plan.test_proposals) };
         let proposals: Vec<Vec<[f32; 4]>> = (0..b)
             .map(|i| {
                 propose(
@@ -620,7 +624,7 @@ mod tests {
     }
 
     fn plan<'a>(anchors: &'a Anchors, levels: &'a [LevelSpec], s: f32) -> FasterRcnnPlan<'a> {
-        FasterRcnnPlan { anchors, levels, size_scale: s, width: 160.0, height: 128.0 }
+        FasterRcnnPlan { anchors, levels, size_scale: s, width: 160.0, height: 128.0, test_proposals: TEST_PROPOSALS }
     }
 
     #[test]
@@ -930,6 +934,23 @@ mod tests {
         // The RPN's anchors: 256, positives first.
         assert_eq!(s.anchors[0].len(), RPN_SAMPLES);
         assert!(matches!(t.anchors[s.anchors[0][0]], Assigned::Box(_)));
+    }
+
+    #[test]
+    fn inference_keeps_test_proposals_rois_per_image() {
+        let dev = Device::flex();
+        let (a, levels, s) = plan_parts();
+        let head = FasterRcnnHead::new(8, a.per_location, 3, &dev);
+        let maps: Vec<Tensor<4>> = levels
+            .iter()
+            .map(|l| Tensor::random([2, 8, l.height, l.width], burn::tensor::Distribution::Normal(0.0, 1.0), &dev))
+            .collect();
+        for n in [5, 40] {
+            let out = head.forward(&maps, FasterRcnnPlan { test_proposals: n, ..plan(&a, &levels, s) }, None);
+            // Thousands of anchors on random maps: NMS leaves more than n, the cap keeps n.
+            assert_eq!(out.rois.iter().map(Vec::len).collect::<Vec<_>>(), [n, n]);
+            assert_eq!(out.roi_logits.dims(), [2 * n, 4]);
+        }
     }
 
     #[test]

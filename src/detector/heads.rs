@@ -81,6 +81,8 @@ pub struct HeadPlan {
     pub height: usize,
     /// Anchor sizes against MMDetection's 800-pixel setting.
     pub size_scale: f32,
+    /// Faster R-CNN's proposals per image at test.
+    pub test_proposals: usize,
     focal_alpha: f32,
     focal_gamma: f32,
     center_radius: f32,
@@ -106,6 +108,7 @@ impl HeadPlan {
             width,
             height,
             size_scale,
+            test_proposals: d.test_proposals,
             focal_alpha: d.focal_alpha as f32,
             focal_gamma: d.focal_gamma as f32,
             center_radius: d.center_sampling_radius as f32,
@@ -152,6 +155,7 @@ impl HeadPlan {
             size_scale: self.size_scale,
             width: self.width as f32,
             height: self.height as f32,
+            test_proposals: self.test_proposals,
         }
     }
 

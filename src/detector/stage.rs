@@ -1,6 +1,6 @@
 //! The detector stage as `aod train --stage detector` and `aod run` call it: train on the
-//! training scenarios (resumably), evaluate on the test scenarios, and write `metrics.json`
-//! last (the finished marker).
+//! training scenarios (resumably), evaluate on the val scenarios (what its inference settings
+//! are chosen on) and the test scenarios, and write `metrics.json` last (the finished marker).
 
 use super::train::{DetectorMetrics, TrainReport, evaluate_detector, train_detector};
 use crate::artifacts::{DetectorFiles, MAKE_DATASET, MAKE_DETECTOR};
@@ -16,6 +16,8 @@ use std::path::PathBuf;
 pub struct DetectorOutcome {
     /// The training report.
     pub train: TrainReport,
+    /// The val figures (none when the dataset has no val scenarios).
+    pub val: Option<DetectorMetrics>,
     /// The test figures.
     pub test: DetectorMetrics,
     /// The metrics file.
@@ -26,11 +28,16 @@ impl DetectorOutcome {
     /// The one-line summary `aod train --stage detector` prints.
     pub fn summary(&self) -> String {
         let (r, m) = (&self.train, &self.test);
+        let val = self.val.as_ref().map_or_else(String::new, |v| format!("val mAP@0.5 {:.4}, ", v.map50));
+        let speed = if r.images_per_s > 0.0 {
+            format!("{:.1} images/s training", r.images_per_s)
+        } else {
+            "trained before (resumed with no epoch left)".to_string()
+        };
         format!(
-            "detector: {} epochs, final loss {:.4}, {:.1} images/s training; test mAP@0.5 {:.4} ({} images, {:.1} images/s); {}",
+            "detector: {} epochs, final loss {:.4}, {speed}; {val}test mAP@0.5 {:.4} ({} images, {:.1} images/s); {}",
             r.epochs_trained,
             r.final_loss,
-            r.images_per_s,
             m.map50,
             m.n_images,
             m.images_per_s,
@@ -80,12 +87,14 @@ pub fn detector_stage(
     crate::fsutil::write_json_atomic(&files.classes(), &classes)?;
     let (model, train) =
         train_detector(cfg, &ds, &files, resume.then_some(&super::train::DETECTOR_RESUME), max_steps, quiet)?;
-    let test = evaluate_detector(cfg, &ds, &model, quiet)?;
+    let val =
+        if ds.split.val.is_empty() { None } else { Some(evaluate_detector(cfg, &ds, &model, &ds.split.val, quiet)?) };
+    let test = evaluate_detector(cfg, &ds, &model, &ds.split.test, quiet)?;
     let dataset = crate::provenance::dataset_digest(&cfg.dataset.dir)?;
     crate::provenance::record(&files.dir, &files.weights(), &[("dataset", dataset)])?;
     // What it learned on, for a reader's (and a test's) check; it keeps its last epoch.
     let scenarios = serde_json::json!({ "learned_on": ds.split.train, "chose_on": [] });
-    let metrics = serde_json::json!({ "train": train, "test": test, "scenarios": scenarios });
+    let metrics = serde_json::json!({ "train": train, "val": val, "test": test, "scenarios": scenarios });
     crate::fsutil::write_json_atomic(&files.metrics(), &metrics)?;
-    Ok(DetectorOutcome { train, test, metrics: files.metrics() })
+    Ok(DetectorOutcome { train, val, test, metrics: files.metrics() })
 }

@@ -168,13 +168,13 @@ fn load_samples(ds: &Dataset, split: &[String]) -> Result<Vec<(CameraState, Stri
 /// What training reports at the end.
 #[derive(Debug, Clone, Serialize)]
 pub struct TrainReport {
-    /// Epochs trained in this call.
+    /// Epochs done, by this call and those it resumed.
     pub epochs_trained: usize,
     /// Mean loss of the last epoch.
     pub final_loss: f64,
     /// Seconds spent training in this call.
     pub seconds: f64,
-    /// Training images per second.
+    /// Training images per second in this call (0 when it had no epoch left to train).
     pub images_per_s: f64,
 }
 
@@ -200,6 +200,7 @@ pub const DETECTOR_RESUME: ResumeRules = ResumeRules {
         "detector.top_k_per_level",
         "detector.nms_iou",
         "detector.max_detections",
+        "detector.test_proposals",
     ],
     may_grow: &["detector.epochs"],
 };
@@ -221,6 +222,7 @@ pub const FOLD_RESUME: ResumeRules = ResumeRules {
         "detector.top_k_per_level",
         "detector.nms_iou",
         "detector.max_detections",
+        "detector.test_proposals",
     ],
     may_grow: &["detector.epochs"],
 };
@@ -405,12 +407,12 @@ pub fn train_detector(
     Ok((model, report))
 }
 
-/// Test-split figures of a trained detector (`metrics.json`).
+/// A trained detector's figures on one split's scenarios (`metrics.json`'s `test` and `val`).
 #[derive(Debug, Clone, Serialize)]
 pub struct DetectorMetrics {
     /// The head (`fcos`, `retinanet`, `atss`, `centernet`).
     pub head: crate::config::DetectorHead,
-    /// mAP@0.5 of the test split's images.
+    /// mAP@0.5 of the split's images.
     pub map50: f64,
     /// AP@0.5 per class name (`null` without ground truth).
     pub ap50_per_class: std::collections::BTreeMap<String, Option<f64>>,
@@ -422,9 +424,10 @@ pub struct DetectorMetrics {
     pub map50_per_distance: Vec<(f64, f64)>,
     /// mAP@0.5 per latitude (degrees), lowest first.
     pub map50_per_latitude: Vec<(f64, f64)>,
-    /// Over test scenarios, the mean of (best view's mAP - mean view's mAP): how much moving can gain.
+    /// Over the split's scenarios, the mean of (best view's mAP - mean view's mAP): how much
+    /// moving can gain.
     pub mean_best_minus_mean_view_map: f64,
-    /// Test images.
+    /// The split's images.
     pub n_images: usize,
     /// Inference images per second during the evaluation (batch 8, all threads).
     pub images_per_s: f64,
@@ -433,11 +436,12 @@ pub struct DetectorMetrics {
 /// Points kept of each class's precision-recall curve in `metrics.json`.
 pub const PR_POINTS: usize = 200;
 
-/// Evaluates `model` on the test scenarios of `ds`.
+/// Evaluates `model` on the scenarios `split` of `ds` (its test or val list).
 pub fn evaluate_detector(
     cfg: &ExperimentConfig,
     ds: &Dataset,
     model: &Detector,
+    split: &[String],
     quiet: bool,
 ) -> Result<DetectorMetrics> {
     let d = &cfg.detector;
@@ -446,13 +450,9 @@ pub fn evaluate_detector(
     let n_classes = ds.categories.len();
     let plan = HeadPlan::new(d, ds.width as usize, ds.height as usize, n_classes);
     let dc = decode_config(d);
-    let samples = load_samples(ds, &ds.split.test)?;
-    let gts: Vec<Vec<GtBox>> = ds
-        .scenarios
-        .iter()
-        .filter(|s| ds.split.test.contains(&s.name))
-        .flat_map(|s| s.images.iter().map(gt_boxes))
-        .collect();
+    let samples = load_samples(ds, split)?;
+    let gts: Vec<Vec<GtBox>> =
+        ds.scenarios.iter().filter(|s| split.contains(&s.name)).flat_map(|s| s.images.iter().map(gt_boxes)).collect();
     let pb = crate::progress::bar(samples.len() as u64, "evaluate", quiet);
     let start = std::time::Instant::now();
     let mut dets: Vec<Vec<Detection>> = Vec::with_capacity(samples.len());
@@ -476,7 +476,7 @@ pub fn evaluate_detector(
         (0..g.n_lat()).map(|k| (g.latitudes_deg[k], subset(&|s: CameraState| s.lat_idx == k))).collect();
     // Per scenario: best single view minus the mean single view.
     let mut gains = Vec::new();
-    for name in &ds.split.test {
+    for name in split {
         let m: Vec<f64> =
             views.iter().zip(&samples).filter(|(_, s)| &s.1 == name).map(|(v, _)| image_map50(*v, n_classes)).collect();
         if !m.is_empty() {

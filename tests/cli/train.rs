@@ -18,7 +18,7 @@ fn detector_trains_on_smoke_checkpoints_resumes_and_detects() {
     let smoke = write_small_smoke(&td);
     td.aod(&["--config", smoke, "-q", "dataset", "generate"]).success();
     let out = td.aod(&["--config", smoke, "-q", "train", "--stage", "detector"]).success().to_string();
-    assert!(out.contains("test mAP@0.5"), "{out}");
+    assert!(out.contains("val mAP@0.5") && out.contains("test mAP@0.5"), "{out}");
     let dir = td.join("runs/smoke/detector");
     for f in
         ["model.bpk", "optimizer.bpk", "state.json", "train_log.csv", "config.json", "classes.json", "metrics.json"]
@@ -35,6 +35,13 @@ fn detector_trains_on_smoke_checkpoints_resumes_and_detects() {
     let map = metrics["test"]["map50"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&map));
     assert_eq!(metrics["test"]["map50_per_distance"].as_array().unwrap().len(), 5);
+    // The val scenarios are scored too (what inference settings are chosen on), every view of each.
+    let split: Value = serde_json::from_slice(&std::fs::read(td.join("datasets/smoke/split.json")).unwrap()).unwrap();
+    let per_scenario = metrics["test"]["n_images"].as_u64().unwrap() / split["test"].as_array().unwrap().len() as u64;
+    let n_val = split["val"].as_array().unwrap().len() as u64;
+    assert!(n_val > 0);
+    assert_eq!(metrics["val"]["n_images"].as_u64(), Some(n_val * per_scenario), "{}", metrics["val"]);
+    assert!((0.0..=1.0).contains(&metrics["val"]["map50"].as_f64().unwrap()));
 
     // A kill after the checkpoint leaves rows of steps it does not cover, the last cut short:
     // the resumed run drops them.
