@@ -251,11 +251,13 @@ pub fn run_table2(opts: &Table2Options, quiet: bool) -> Result<Table2Outcome> {
 }
 
 /// Whether `cell`'s seed study is done with its config and `seeds` seeds (what
-/// `--table-only` tabulates; the build that made it is not checked).
+/// `--table-only` tabulates; the build that made it is not checked). The configs are compared
+/// as settings, so a study an older build made, whose file lacks a setting added since with
+/// its default, still counts.
 fn cell_is_made(cell: &Cell, seeds: usize) -> bool {
     let dir = crate::study::seeds::study_dir(&cell.config, None);
-    let same_config = crate::fsutil::read_json_file::<serde_json::Value>(&dir.join("config.json"))
-        .is_ok_and(|v| serde_json::to_value(&cell.config).is_ok_and(|c| c == v));
+    let same_config =
+        crate::fsutil::read_json_file::<ExperimentConfig>(&dir.join("config.json")).is_ok_and(|c| c == cell.config);
     let summary = crate::fsutil::read_json_file::<SeedSummary>(&dir.join("summary.json"));
     same_config && summary.is_ok_and(|s| s.seeds == cell_seeds(&cell.config, seeds, 1).seeds)
 }

@@ -72,6 +72,16 @@ fn table2_runs_each_cell_and_its_seeds_and_keeps_them() {
     let out = td.aod(&[&only[..], &["--table-only", "--out", "t-only"]].concat()).success().to_string();
     assert!(out.contains("study table2: 1 cells (1 not made) x 2 seeds"), "{out}");
     assert_eq!(json(&td, "t-only/table2.json"), partial);
+    // A study an older build made, its config file without a setting added since (with its
+    // default), still counts as made.
+    let study_cfg = td.join("runs/tiny/seeds/config.json");
+    let kept = std::fs::read(&study_cfg).unwrap();
+    let mut older = json(&td, "runs/tiny/seeds/config.json");
+    older["detector"].as_object_mut().unwrap().remove("test_proposals").expect("the setting is written");
+    std::fs::write(&study_cfg, serde_json::to_vec_pretty(&older).unwrap()).unwrap();
+    td.aod(&[&only[..], &["--table-only", "--out", "t-older"]].concat()).success();
+    assert_eq!(json(&td, "t-older/table2.json"), partial);
+    std::fs::write(&study_cfg, kept).unwrap();
     assert!(!td.join("runs/tiny-centernet/seeds/seed-1/seed.json").exists());
     // Out of the way, the seed is made again, as it was.
     std::fs::remove_file(&seed_dir).unwrap();
