@@ -151,6 +151,18 @@ pub struct Table2 {
     /// by key.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub missing: Vec<String>,
+    /// Of the cells not made, those whose seed study has seeds made: their figures so far.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub in_progress: Vec<CellProgress>,
+}
+
+/// A cell not made yet, its seeds made so far (no interval until its study ends).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellProgress {
+    /// The cell's key.
+    pub key: String,
+    /// Per seed made, the test mAP@0.5 of each of Table II's policies it has, by policy name.
+    pub seeds: BTreeMap<u64, BTreeMap<String, f64>>,
 }
 
 /// What [`run_table2`] made.
@@ -237,8 +249,10 @@ pub fn run_table2(opts: &Table2Options, quiet: bool) -> Result<Table2Outcome> {
     for (c, _) in cells.iter().zip(&done).filter(|(_, d)| **d) {
         figures.push(cell_figures(c, opts.seeds)?);
     }
-    let missing = cells.iter().zip(&done).filter(|(_, d)| !**d).map(|(c, _)| c.key.clone()).collect();
-    let table = Table2 { seeds: opts.seeds, cells: figures, missing };
+    let not_made: Vec<&Cell> = cells.iter().zip(&done).filter(|(_, d)| !**d).map(|(c, _)| c).collect();
+    let missing = not_made.iter().map(|c| c.key.clone()).collect();
+    let in_progress = not_made.iter().filter_map(|c| cell_progress(c, opts.seeds)).collect();
+    let table = Table2 { seeds: opts.seeds, cells: figures, missing, in_progress };
     crate::fsutil::write_json_atomic(&dir.join("table2.json"), &table)?;
     crate::fsutil::write_atomic(&dir.join("table2.md"), table.markdown().as_bytes())?;
     if let Some(e) = error {
@@ -256,10 +270,37 @@ pub fn run_table2(opts: &Table2Options, quiet: bool) -> Result<Table2Outcome> {
 /// its default, still counts.
 fn cell_is_made(cell: &Cell, seeds: usize) -> bool {
     let dir = crate::study::seeds::study_dir(&cell.config, None);
-    let same_config =
-        crate::fsutil::read_json_file::<ExperimentConfig>(&dir.join("config.json")).is_ok_and(|c| c == cell.config);
     let summary = crate::fsutil::read_json_file::<SeedSummary>(&dir.join("summary.json"));
-    same_config && summary.is_ok_and(|s| s.seeds == cell_seeds(&cell.config, seeds, 1).seeds)
+    study_has_cell_config(cell) && summary.is_ok_and(|s| s.seeds == cell_seeds(&cell.config, seeds, 1).seeds)
+}
+
+/// Whether `cell`'s seed-study folder was begun with the cell's config.
+fn study_has_cell_config(cell: &Cell) -> bool {
+    let dir = crate::study::seeds::study_dir(&cell.config, None);
+    crate::fsutil::read_json_file::<ExperimentConfig>(&dir.join("config.json")).is_ok_and(|c| c == cell.config)
+}
+
+/// The seeds of a cell not made whose `seed.json` is written (by whichever build), with their
+/// Table II figures; none when its study was not begun with the cell's config or has no seed.
+fn cell_progress(cell: &Cell, seeds: usize) -> Option<CellProgress> {
+    if !study_has_cell_config(cell) {
+        return None;
+    }
+    let dir = crate::study::seeds::study_dir(&cell.config, None);
+    let seeds: BTreeMap<u64, BTreeMap<String, f64>> = cell_seeds(&cell.config, seeds, 1)
+        .seeds
+        .into_iter()
+        .filter_map(|s| {
+            let file: crate::study::seeds::SeedFile =
+                crate::fsutil::read_json_file(&crate::study::seeds::seed_file(&dir, s)).ok()?;
+            let figures = TABLE_II_COLUMNS
+                .iter()
+                .filter_map(|&(_, name)| file.policies.get(name).map(|p| (name.to_string(), p.map)))
+                .collect();
+            Some((s, figures))
+        })
+        .collect();
+    (!seeds.is_empty()).then(|| CellProgress { key: cell.key.clone(), seeds })
 }
 
 /// Makes `cells` in child processes on one thread each, `opts.jobs` at a time, every dataset
@@ -471,6 +512,30 @@ impl Table2 {
                  failed: see its log).\n",
                 self.missing.join(", ")
             ));
+        }
+        if !self.in_progress.is_empty() {
+            let mut header = vec!["cell".to_string(), "seed".to_string()];
+            header.extend(TABLE_II_COLUMNS.iter().map(|&(column, _)| column.to_string()));
+            let rows: Vec<Vec<String>> = self
+                .in_progress
+                .iter()
+                .flat_map(|c| {
+                    c.seeds.iter().map(|(seed, figures)| {
+                        let mut row = vec![c.key.clone(), seed.to_string()];
+                        row.extend(
+                            TABLE_II_COLUMNS
+                                .iter()
+                                .map(|&(_, name)| figures.get(name).map_or("–".into(), |m| format!("{m:.3}"))),
+                        );
+                        row
+                    })
+                })
+                .collect();
+            out.push_str(
+                "\nSeeds made so far of the cells not made (test mAP@0.5 of each seed; no interval and no order \
+                 until a cell's study ends):\n\n",
+            );
+            out.push_str(&Table::new(&header).with_rows(&rows).markdown());
         }
         out
     }

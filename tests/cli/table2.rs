@@ -67,6 +67,17 @@ fn table2_runs_each_cell_and_its_seeds_and_keeps_them() {
     assert_eq!((&partial["cells"], &partial["missing"]), (&json!([cells[0]]), &json!(["tiny-centernet"])));
     let md = std::fs::read_to_string(td.join("runs/table2/table2.md")).unwrap();
     assert!(md.contains("Not made yet: tiny-centernet"), "{md}");
+    // Its seed 0 is made: its figures so far, seed 1 not among them.
+    let seed0 = json(&td, "runs/tiny-centernet/seeds/seed-0/seed.json");
+    let progress = &partial["in_progress"];
+    assert_eq!(progress.as_array().map(Vec::len), Some(1), "{partial}");
+    assert_eq!(progress[0]["key"], "tiny-centernet");
+    assert_eq!(progress[0]["seeds"].as_object().unwrap().keys().collect::<Vec<_>>(), ["0"]);
+    for policy in ["original", "dccl", "bc", "dqn"] {
+        assert_eq!(progress[0]["seeds"]["0"][policy], seed0["policies"][policy]["map"], "{policy}");
+    }
+    let seed_row = |l: &str| l.split('|').map(str::trim).take(3).eq(["", "tiny-centernet", "0"]);
+    assert!(md.contains("Seeds made so far") && md.lines().any(seed_row), "{md}");
     // The table of what is made, making nothing (into another folder, as beside a running study).
     let only = ["--config", "tiny.json", "-q", "study", "table2", "--heads", "fcos,centernet", "--seeds", "2"];
     let out = td.aod(&[&only[..], &["--table-only", "--out", "t-only"]].concat()).success().to_string();
