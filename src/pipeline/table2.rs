@@ -156,13 +156,20 @@ pub struct Table2 {
     pub in_progress: Vec<CellProgress>,
 }
 
-/// A cell not made yet, its seeds made so far (no interval until its study ends).
+/// A cell not made yet: its seeds made so far (no interval until its study ends) and, once its
+/// run is evaluated, its Table III figures (which need no seeds).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CellProgress {
     /// The cell's key.
     pub key: String,
+    /// The head.
+    pub head: DetectorHead,
     /// Per seed made, the test mAP@0.5 of each of Table II's policies it has, by policy name.
     pub seeds: BTreeMap<u64, BTreeMap<String, f64>>,
+    /// Once its run is evaluated: the paper's name of its dataset and the steps per second as
+    /// [`CellFigures::steps_per_s`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed: Option<(String, BTreeMap<String, f64>)>,
 }
 
 /// What [`run_table2`] made.
@@ -280,16 +287,21 @@ fn study_has_cell_config(cell: &Cell) -> bool {
     crate::fsutil::read_json_file::<ExperimentConfig>(&dir.join("config.json")).is_ok_and(|c| c == cell.config)
 }
 
-/// The seeds of a cell not made whose `seed.json` is written (by whichever build), with their
-/// Table II figures; none when its study was not begun with the cell's config or has no seed.
+/// Of a cell not made, the seeds whose `seed.json` is written (by whichever build, in a study
+/// begun with the cell's config) with their Table II figures, and its run's speed once it is
+/// evaluated; none when it has neither.
 fn cell_progress(cell: &Cell, seeds: usize) -> Option<CellProgress> {
-    if !study_has_cell_config(cell) {
-        return None;
-    }
+    let run = cell.config.run();
+    let speed = EvalResults::load(&run.eval().results()).ok().and_then(|results| {
+        let grid = crate::cache::CacheHeader::read(&run.cache().dir).ok()?.grid;
+        Some((PaperDataset::of_grid(&grid).name().to_string(), one_thread_speed(&results)))
+    });
     let dir = crate::study::seeds::study_dir(&cell.config, None);
+    let begun = study_has_cell_config(cell);
     let seeds: BTreeMap<u64, BTreeMap<String, f64>> = cell_seeds(&cell.config, seeds, 1)
         .seeds
         .into_iter()
+        .filter(|_| begun)
         .filter_map(|s| {
             let file: crate::study::seeds::SeedFile =
                 crate::fsutil::read_json_file(&crate::study::seeds::seed_file(&dir, s)).ok()?;
@@ -300,7 +312,27 @@ fn cell_progress(cell: &Cell, seeds: usize) -> Option<CellProgress> {
             Some((s, figures))
         })
         .collect();
-    (!seeds.is_empty()).then(|| CellProgress { key: cell.key.clone(), seeds })
+    (!seeds.is_empty() || speed.is_some()).then(|| CellProgress {
+        key: cell.key.clone(),
+        head: cell.config.detector.head,
+        seeds,
+        speed,
+    })
+}
+
+/// The paper's Table III for `head`: DCCL and Ours.
+fn paper_steps_per_s(head: DetectorHead) -> BTreeMap<String, f64> {
+    table_iii(head).iter().map(|&(n, v)| (n.to_string(), v)).collect()
+}
+
+/// Steps per second of the deployed loop on one thread in `results`: ours (dqn) and DCCL.
+fn one_thread_speed(results: &EvalResults) -> BTreeMap<String, f64> {
+    results
+        .speed
+        .iter()
+        .filter(|s| s.policy == "dqn" || s.policy == "dccl")
+        .filter_map(|s| s.runs.iter().find(|r| r.threads == 1).map(|r| (s.policy.clone(), r.steps_per_s)))
+        .collect()
 }
 
 /// Makes `cells` in child processes on one thread each, `opts.jobs` at a time, every dataset
@@ -410,14 +442,8 @@ fn cell_figures(cell: &Cell, seeds: usize) -> Result<CellFigures> {
         .filter(|c| matches!((c.x.as_str(), c.y.as_str()), ("dqn", "dccl") | ("dqn", "bc") | ("bc", "dccl")))
         .map(|c| (format!("{} vs {}", c.x, c.y), c.verdict.clone()))
         .collect();
-    let results = EvalResults::load(&run.eval().results())?;
-    let steps_per_s = results
-        .speed
-        .iter()
-        .filter(|s| s.policy == "dqn" || s.policy == "dccl")
-        .filter_map(|s| s.runs.iter().find(|r| r.threads == 1).map(|r| (s.policy.clone(), r.steps_per_s)))
-        .collect();
-    let paper_steps_per_s = table_iii(cfg.detector.head).iter().map(|&(n, v)| (n.to_string(), v)).collect();
+    let steps_per_s = one_thread_speed(&EvalResults::load(&run.eval().results())?);
+    let paper_steps_per_s = paper_steps_per_s(cfg.detector.head);
     Ok(CellFigures {
         key: cell.key.clone(),
         source: cell.source.clone(),
@@ -479,31 +505,34 @@ impl Table2 {
         .map(String::from)
         .to_vec();
         let fmt = |v: Option<&f64>| v.map_or("–".into(), |v| format!("{v:.1}"));
-        let rows: Vec<Vec<String>> = self
+        let ratio = |a: Option<&f64>, b: Option<&f64>| match (a, b) {
+            (Some(a), Some(b)) if *b > 0.0 => format!("{:.2}x", a / b),
+            _ => "–".into(),
+        };
+        let row = |dataset: &str, head: String, ours: &BTreeMap<String, f64>, paper: &BTreeMap<String, f64>| {
+            let (o, d) = (ours.get("dqn"), ours.get("dccl"));
+            let (po, pd) = (paper.get("Ours"), paper.get("DCCL"));
+            vec![dataset.to_string(), head, fmt(o), fmt(d), ratio(o, d), fmt(po), fmt(pd), ratio(po, pd)]
+        };
+        let mut rows: Vec<Vec<String>> = self
             .cells
             .iter()
-            .map(|c| {
-                let (ours, dccl) = (c.steps_per_s.get("dqn"), c.steps_per_s.get("dccl"));
-                let (p_ours, p_dccl) = (c.paper_steps_per_s.get("Ours"), c.paper_steps_per_s.get("DCCL"));
-                let ratio = |a: Option<&f64>, b: Option<&f64>| match (a, b) {
-                    (Some(a), Some(b)) if *b > 0.0 => format!("{:.2}x", a / b),
-                    _ => "–".into(),
-                };
-                vec![
-                    c.dataset.clone(),
-                    c.head.display_name().to_string(),
-                    fmt(ours),
-                    fmt(dccl),
-                    ratio(ours, dccl),
-                    fmt(p_ours),
-                    fmt(p_dccl),
-                    ratio(p_ours, p_dccl),
-                ]
-            })
+            .map(|c| row(&c.dataset, c.head.display_name().to_string(), &c.steps_per_s, &c.paper_steps_per_s))
             .collect();
+        let runs_only: Vec<&CellProgress> = self.in_progress.iter().filter(|c| c.speed.is_some()).collect();
+        rows.extend(runs_only.iter().filter_map(|c| {
+            let (dataset, speed) = c.speed.as_ref()?;
+            Some(row(
+                dataset,
+                format!("{} (seeds under way)", c.head.display_name()),
+                speed,
+                &paper_steps_per_s(c.head),
+            ))
+        }));
         out.push_str(
             "\nTable III: decisions per second of the deployed loop (the detector on the live image and the \
-             policy) on one thread, from each cell's own run (`eval/results.json`), beside the paper's.\n\n",
+             policy) on one thread, from each cell's own run (`eval/results.json`; a cell whose seeds are under \
+             way has its run's), beside the paper's.\n\n",
         );
         out.push_str(&Table::new(&header).with_rows(&rows).markdown());
         if !self.missing.is_empty() {
@@ -513,7 +542,7 @@ impl Table2 {
                 self.missing.join(", ")
             ));
         }
-        if !self.in_progress.is_empty() {
+        if self.in_progress.iter().any(|c| !c.seeds.is_empty()) {
             let mut header = vec!["cell".to_string(), "seed".to_string()];
             header.extend(TABLE_II_COLUMNS.iter().map(|&(column, _)| column.to_string()));
             let rows: Vec<Vec<String>> = self

@@ -78,6 +78,9 @@ fn table2_runs_each_cell_and_its_seeds_and_keeps_them() {
     }
     let seed_row = |l: &str| l.split('|').map(str::trim).take(3).eq(["", "tiny-centernet", "0"]);
     assert!(md.contains("Seeds made so far") && md.lines().any(seed_row), "{md}");
+    // Its run is evaluated: its Table III row, which needs no seeds, is there.
+    assert!(progress[0]["speed"][1]["dqn"].as_f64().is_some_and(|s| s > 0.0), "{progress}");
+    assert!(md.contains("| CenterNet (seeds under way) |"), "{md}");
     // The table of what is made, making nothing (into another folder, as beside a running study).
     let only = ["--config", "tiny.json", "-q", "study", "table2", "--heads", "fcos,centernet", "--seeds", "2"];
     let out = td.aod(&[&only[..], &["--table-only", "--out", "t-only"]].concat()).success().to_string();
