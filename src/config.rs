@@ -746,7 +746,7 @@ impl Default for DetectorConfig {
             top_k_per_level: 1000,
             nms_iou: 0.6,
             max_detections: 100,
-            test_proposals: crate::detector::faster_rcnn::TEST_PROPOSALS,
+            test_proposals: 300,
             backend: crate::backend::BackendKind::Flex,
         }
     }

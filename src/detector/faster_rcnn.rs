@@ -25,7 +25,7 @@
 //! handful of vehicles each: the anchors sit on P3-P7 (our FPN has no P2; the sizes are
 //! MMDetection's), RoIs are pooled from P3-P6 instead of P2-P5 (the same sizes go to the
 //! same level, [`FINEST_SCALE_800`] scaled), [`ROI_SAMPLES`] 128 RoIs per image instead of 512,
-//! `detector.test_proposals` 300 ([`TEST_PROPOSALS`]) at test instead of 1000 (the original
+//! `detector.test_proposals` 300 at test instead of 1000 (the original
 //! paper's 300), the
 //! two fully connected layers [`ROI_HIDDEN_PER_CHANNEL`] times `fpn_channels` wide (1024 for
 //! MMDetection's 256 channels), a fixed 2 x 2 samples per RoIAlign bin (MMDetection's
@@ -64,9 +64,6 @@ pub const TEST_PRE_NMS: usize = 1000;
 pub const PROPOSAL_NMS_IOU: f64 = 0.7;
 /// Proposals kept per image in training (MMDetection's 1000).
 pub const TRAIN_PROPOSALS: usize = 1000;
-/// At test: the default of `detector.test_proposals` (MMDetection's 1000; the original
-/// paper's 300).
-pub const TEST_PROPOSALS: usize = 300;
 /// The RoIs' IoU assignment (`rcnn.assigner`: no low-quality matches).
 pub const ROI_IOU: IouThresholds = IouThresholds { positive: 0.5, negative: 0.5, low_quality: None };
 /// RoIs sampled per image for the box head's losses (MMDetection's 512).
@@ -624,7 +621,7 @@ mod tests {
     }
 
     fn plan<'a>(anchors: &'a Anchors, levels: &'a [LevelSpec], s: f32) -> FasterRcnnPlan<'a> {
-        FasterRcnnPlan { anchors, levels, size_scale: s, width: 160.0, height: 128.0, test_proposals: TEST_PROPOSALS }
+        FasterRcnnPlan { anchors, levels, size_scale: s, width: 160.0, height: 128.0, test_proposals: 300 }
     }
 
     #[test]
