@@ -25,9 +25,8 @@
 //! handful of vehicles each: the anchors sit on P3-P7 (our FPN has no P2; the sizes are
 //! MMDetection's), RoIs are pooled from P3-P6 instead of P2-P5 (the same sizes go to the
 //! same level, [`FINEST_SCALE_800`] scaled), [`ROI_SAMPLES`] 128 RoIs per image instead of 512,
-//! `detector.test_proposals` 300 at test instead of 1000 (the original
-//! paper's 300), the
-//! two fully connected layers [`ROI_HIDDEN_PER_CHANNEL`] times `fpn_channels` wide (1024 for
+//! `detector.test_proposals` 300 at test instead of 1000 (the original paper's 300), the two
+//! fully connected layers [`ROI_HIDDEN_PER_CHANNEL`] times `fpn_channels` wide (1024 for
 //! MMDetection's 256 channels), a fixed 2 x 2 samples per RoIAlign bin (MMDetection's
 //! `sampling_ratio=0` adapts it to the RoI's size), and the NMS IoU `detector.nms_iou` as for
 //! every head (MMDetection's R-CNN uses 0.5).

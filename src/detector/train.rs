@@ -410,7 +410,7 @@ pub fn train_detector(
 /// A trained detector's figures on one split's scenarios (`metrics.json`'s `test` and `val`).
 #[derive(Debug, Clone, Serialize)]
 pub struct DetectorMetrics {
-    /// The head (`fcos`, `retinanet`, `atss`, `centernet`).
+    /// The head (`fcos`, `retinanet`, `atss`, `centernet`, `faster-rcnn`).
     pub head: crate::config::DetectorHead,
     /// mAP@0.5 of the split's images.
     pub map50: f64,

@@ -151,7 +151,7 @@ pub struct Table2 {
     /// by key.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub missing: Vec<String>,
-    /// Of the cells not made, those whose seed study has seeds made: their figures so far.
+    /// Of the cells not made, those with seeds made or an evaluated run: their figures so far.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub in_progress: Vec<CellProgress>,
 }
@@ -519,8 +519,7 @@ impl Table2 {
             .iter()
             .map(|c| row(&c.dataset, c.head.display_name().to_string(), &c.steps_per_s, &c.paper_steps_per_s))
             .collect();
-        let runs_only: Vec<&CellProgress> = self.in_progress.iter().filter(|c| c.speed.is_some()).collect();
-        rows.extend(runs_only.iter().filter_map(|c| {
+        rows.extend(self.in_progress.iter().filter_map(|c| {
             let (dataset, speed) = c.speed.as_ref()?;
             Some(row(
                 dataset,
@@ -573,6 +572,37 @@ impl Table2 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_cell_under_way_shows_its_runs_speed_and_its_seeds_only_when_it_has_some() {
+        let speed = BTreeMap::from([("dqn".to_string(), 10.0), ("dccl".to_string(), 20.0)]);
+        let progress = CellProgress {
+            key: "default-retinanet".into(),
+            head: DetectorHead::Retinanet,
+            seeds: BTreeMap::new(),
+            speed: Some(("CARLA-AOD".into(), speed)),
+        };
+        let mut table =
+            Table2 { seeds: 3, cells: Vec::new(), missing: vec![progress.key.clone()], in_progress: vec![progress] };
+        let cells = |md: &str, first: &str| -> Vec<Vec<String>> {
+            md.lines()
+                .map(|l| l.split('|').map(|c| c.trim().to_string()).collect::<Vec<_>>())
+                .filter(|c| c.get(1).is_some_and(|c| c == first))
+                .collect()
+        };
+        let md = table.markdown();
+        // Table III: ours 10, DCCL 20, 0.50x; the paper's RetinaNet row beside it.
+        let row = &cells(&md, "CARLA-AOD")[0];
+        assert_eq!(row[2..6], ["RetinaNet (seeds under way)", "10.0", "20.0", "0.50x"]);
+        assert_eq!(row[6..9], ["20.4", "10.8", "1.89x"]);
+        assert!(!md.contains("Seeds made so far"), "{md}");
+        // A seed made: its figures, a policy it lacks as a dash.
+        let figures = BTreeMap::from([("original".to_string(), 0.5), ("dqn".to_string(), 0.6)]);
+        table.in_progress[0].seeds.insert(1, figures);
+        let md = table.markdown();
+        assert!(md.contains("Seeds made so far"), "{md}");
+        assert_eq!(cells(&md, "default-retinanet")[0][2..7], ["1", "0.500", "–", "–", "0.600"]);
+    }
 
     #[test]
     fn a_cell_is_the_config_with_its_head_in_a_run_folder_of_its_own() {
