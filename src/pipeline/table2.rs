@@ -292,16 +292,14 @@ fn study_has_cell_config(cell: &Cell) -> bool {
 /// evaluated; none when it has neither.
 fn cell_progress(cell: &Cell, seeds: usize) -> Option<CellProgress> {
     let run = cell.config.run();
-    let speed = EvalResults::load(&run.eval().results()).ok().and_then(|results| {
-        let grid = crate::cache::CacheHeader::read(&run.cache().dir).ok()?.grid;
-        Some((PaperDataset::of_grid(&grid).name().to_string(), one_thread_speed(&results)))
-    });
+    let speed = EvalResults::load(&run.eval().results())
+        .ok()
+        .and_then(|results| Some((paper_dataset(&run).ok()?.name().to_string(), one_thread_speed(&results))));
     let dir = crate::study::seeds::study_dir(&cell.config, None);
-    let begun = study_has_cell_config(cell);
-    let seeds: BTreeMap<u64, BTreeMap<String, f64>> = cell_seeds(&cell.config, seeds, 1)
-        .seeds
+    let seeds: Vec<u64> =
+        if study_has_cell_config(cell) { cell_seeds(&cell.config, seeds, 1).seeds } else { Vec::new() };
+    let seeds: BTreeMap<u64, BTreeMap<String, f64>> = seeds
         .into_iter()
-        .filter(|_| begun)
         .filter_map(|s| {
             let file: crate::study::seeds::SeedFile =
                 crate::fsutil::read_json_file(&crate::study::seeds::seed_file(&dir, s)).ok()?;
@@ -318,6 +316,11 @@ fn cell_progress(cell: &Cell, seeds: usize) -> Option<CellProgress> {
         seeds,
         speed,
     })
+}
+
+/// The paper's dataset `run`'s cache is of (by its view space).
+fn paper_dataset(run: &crate::artifacts::RunDir) -> Result<PaperDataset> {
+    Ok(PaperDataset::of_grid(&crate::cache::CacheHeader::read(&run.cache().dir)?.grid))
 }
 
 /// The paper's Table III for `head`: DCCL and Ours.
@@ -430,8 +433,7 @@ fn cell_figures(cell: &Cell, seeds: usize) -> Result<CellFigures> {
     let detector_map50 = metrics["test"]["map50"]
         .as_f64()
         .with_context(|| format!("{}: no `test.map50`", run.detector().metrics().display()))?;
-    let grid = crate::cache::CacheHeader::read(&run.cache().dir)?.grid;
-    let row = PaperRow { dataset: PaperDataset::of_grid(&grid), head: cfg.detector.head };
+    let row = PaperRow { dataset: paper_dataset(&run)?, head: cfg.detector.head };
     let policies = TABLE_II_COLUMNS
         .iter()
         .filter_map(|&(_, name)| summary.policies.get(name).map(|s| (name.to_string(), s.clone())))
