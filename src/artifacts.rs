@@ -187,8 +187,14 @@ folder! {
         weights => "policy.bpk",
         /// Adam's state, for `--resume`.
         optimizer => "optimizer.bpk",
-        /// Progress, for `--resume`.
+        /// Progress, for `--resume`: written last, the checkpoint's marker.
         state => "state.json",
+        /// DCCL only: the network being trained at the last checkpoint (`policy.bpk` is the best one).
+        online => "online.bpk",
+        /// DCCL only: the target network at the last checkpoint.
+        target => "target.bpk",
+        /// DCCL only: the replay buffer at the last checkpoint.
+        replay => "replay.json",
         /// The per-step log.
         log => "train_log.csv",
         /// The resolved config.

@@ -14,9 +14,9 @@
 //!
 //! Before a stage starts, `stages/<stage>.started.json` records the fingerprint too: after a
 //! kill, the detector and behaviour cloning resume from their last epoch checkpoint when it
-//! matches; the other stages start over (every stage writes its outputs under temporary names
-//! and renames them, and its finished marker last, so no later stage reads a half-written
-//! artifact, and the same seed gives the same numbers). `--from STAGE` reruns that stage and
+//! matches, DCCL from its last evaluation's; the other stages start over (every stage writes
+//! its outputs under temporary names and renames them, and its finished marker last, so no
+//! later stage reads a half-written artifact, and the same seed gives the same numbers). `--from STAGE` reruns that stage and
 //! those that read it, directly or not.
 //!
 //! A stage with a command of its own ([`StageDef::detached`]: DCCL) runs as a child process of
@@ -220,10 +220,11 @@ pub fn run_all(
         crate::fsutil::write_json_atomic(&started_path, &stamp)?;
         if let Some(args) = def.detached.filter(|_| child_threads >= 1) {
             let log = run.stages().join(format!("{name}.log"));
-            let child = spawn_stage(args, &run, force, child_threads, &log, quiet)?;
+            let child = spawn_stage(args, &run, force, resume, child_threads, &log, quiet)?;
             if !quiet {
                 eprintln!(
-                    "{label}: in a process of its own on {child_threads} thread(s) beside the next stages (pid {}, log {})",
+                    "{label}{}: in a process of its own on {child_threads} thread(s) beside the next stages (pid {}, log {})",
+                    resume_note(def.stage, resume),
                     child.id(),
                     log.display()
                 );
@@ -235,7 +236,7 @@ pub fn run_all(
             continue;
         }
         if !quiet {
-            eprintln!("{label}{}", if resume { ": resuming" } else { "" });
+            eprintln!("{label}{}", resume_note(def.stage, resume));
         }
         let ctx = stages::StageContext { cfg, run: &run, resume, fingerprint: fp, forced, force, quiet };
         let go = || (def.run)(&ctx);
@@ -289,13 +290,24 @@ fn finish_stage(
     Ok(())
 }
 
-/// Starts `aod <args>` on the run's effective config as a child process on `threads` threads,
-/// its output into `log` (its progress too, unless `quiet`: a line per epoch or evaluation),
-/// holding this process's lock of the run folder.
+/// What the line that starts a stage adds after a kill (`resume`: its started stamp matches):
+/// whether it continues its checkpoint or starts over.
+fn resume_note(stage: RunStage, resume: bool) -> &'static str {
+    match (resume, stages::resumes(stage)) {
+        (false, _) => "",
+        (true, true) => ": resuming",
+        (true, false) => ": killed before, starting over",
+    }
+}
+
+/// Starts `aod <args>` on the run's effective config as a child process on `threads` threads
+/// (with `--resume` when `resume`), its output into `log` (its progress too, unless `quiet`: a
+/// line per epoch or evaluation), holding this process's lock of the run folder.
 fn spawn_stage(
     args: &[&str],
     run: &RunDir,
     force: bool,
+    resume: bool,
     threads: usize,
     log: &std::path::Path,
     quiet: bool,
@@ -310,6 +322,9 @@ fn spawn_stage(
     cmd.arg("--config").arg(run.config()).args(args);
     if force {
         cmd.arg("--force");
+    }
+    if resume {
+        cmd.arg("--resume");
     }
     cmd.envs(crate::outputs::handoff_env(&run.dir)?)
         .env("RAYON_NUM_THREADS", threads.to_string())

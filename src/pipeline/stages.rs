@@ -289,7 +289,12 @@ fn policy_outputs(run: &RunDir, p: TrainedPolicy) -> Vec<PathBuf> {
     vec![files.weights(), files.config(), files.made_from()]
 }
 
-/// A policy stage: behaviour cloning resumes after a kill; the RL stages start over.
+/// Whether `stage` continues from its checkpoint after a kill (the others start over).
+pub fn resumes(stage: RunStage) -> bool {
+    matches!(stage, RunStage::Detector | RunStage::Folds | RunStage::Bc | RunStage::Dccl)
+}
+
+/// A policy stage: behaviour cloning and DCCL resume after a kill; DQN starts over.
 fn run_policy(ctx: &StageContext, p: TrainedPolicy) -> Result<bool> {
     let line = match p {
         TrainedPolicy::Bc => {
@@ -303,7 +308,7 @@ fn run_policy(ctx: &StageContext, p: TrainedPolicy) -> Result<bool> {
             report.summary(p.name(), &metrics)
         }
         TrainedPolicy::Dccl => {
-            let opts = TrainOptions { force: ctx.force, ..TrainOptions::default() };
+            let opts = TrainOptions { resume: ctx.resume, force: ctx.force, ..TrainOptions::default() };
             let (report, metrics) = crate::train::dccl_stage(ctx.cfg, &opts, ctx.quiet)?;
             report.summary(&metrics)
         }

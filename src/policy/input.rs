@@ -313,7 +313,8 @@ impl FeatureTable {
 }
 
 /// One observation, by reference into a [`FeatureTable`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Observation {
     /// The cache record of the current image.
     pub record: usize,

@@ -26,6 +26,7 @@
 //! the exploration are configurable (`dccl` section); and the checkpoint is chosen on the
 //! val scenarios by the protocol's mAP@0.5, exactly as for our DQN (DCCL keeps its last).
 
+use super::checkpoint::{LoopRng, f64_bits, load_replay, rng_from_state, rng_state, save_replay};
 pub use super::env::RunningMean;
 use super::env::paper_sign;
 use super::replay::{ReplayBuffer, Transition};
@@ -38,14 +39,16 @@ use crate::policy::dccl::{DcclAgent, DcclNet, DcclTable};
 use crate::policy::input::{Observation, masked_argmax, push_history, rows_tensor};
 use crate::policy::net::HISTORY;
 use crate::seeds::{DCCL_DEVICE, DCCL_DRAWS, mix_seed};
-use crate::training::{BestCheckpoint, Cell, MetricsLog, check_finite, clear_finished_marker, load_module};
+use crate::training::{
+    BestCheckpoint, Cell, MetricsLog, ResumeRules, check_finite, clear_checkpoint_marker, clear_finished_marker,
+    load_module, load_optimizer, save_module_atomic, save_optimizer_atomic,
+};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
-use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// `stop` at a view at least as good as the running mean.
 pub const STOP_BONUS: f64 = 2.0;
@@ -53,7 +56,8 @@ pub const STOP_BONUS: f64 = 2.0;
 pub const STOP_PENALTY: f64 = -3.0;
 
 /// One DCCL training episode in progress.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DcclEpisode {
     /// The scenario's position in the cache.
     pub scenario: usize,
@@ -63,7 +67,8 @@ pub struct DcclEpisode {
     pub history: [Option<Action>; HISTORY],
     /// Actions taken so far (`stop` included).
     pub actions: usize,
-    /// The benefit of the current view.
+    /// The benefit of the current view (its bits in a checkpoint).
+    #[serde(with = "super::checkpoint::f64_bits")]
     pub benefit: f64,
 }
 
@@ -291,13 +296,63 @@ pub fn dccl_update(
     (optim.step(c.learning_rate, online, grads), value, max_q)
 }
 
+/// What a resumed DCCL run's config may change ([`ExperimentConfig::check_resume`]): the other
+/// policies' sections but `dqn` (whose `max_steps` caps the protocol that chooses DCCL's
+/// checkpoint), where the run folder is, and what applies after training. `dccl.steps` may
+/// grow to train longer: no draw or update depends on the step count, so the resumed run
+/// learns as an uninterrupted longer one; the one difference is an evaluation at the old last
+/// step (a run always evaluates its last), which is one more checkpoint candidate.
+pub const DCCL_RESUME: ResumeRules =
+    ResumeRules { free: &["name", "runs_dir", "bc", "ablate", "record", "eval"], may_grow: &["dccl.steps"] };
+
+/// A DCCL checkpoint's progress (`state.json`, written after the online and target networks,
+/// Adam's state and the replay buffer it completes): everything else of the loop, floats as
+/// their bits. The per-row sums are not in it: a checkpoint follows a log row, which empties them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DcclState {
+    /// Steps done.
+    step: usize,
+    /// The generator's state ([`rng_state`]).
+    rng: Vec<u8>,
+    /// The running mean mu.
+    #[serde(with = "f64_bits")]
+    mu: f64,
+    /// The episode under way and its return so far.
+    episode: DcclEpisode,
+    #[serde(with = "f64_bits")]
+    episode_return: f64,
+    /// Starts taken (the next start is `starts[next_start % starts.len()]`).
+    next_start: usize,
+    /// Episodes finished.
+    episodes: usize,
+    /// Actions taken, per action, in the warm-up and after it.
+    warmup_counts: Vec<usize>,
+    counts: Vec<usize>,
+    /// The best validation figure so far and its step (its network is `policy.bpk`).
+    #[serde(with = "f64_bits")]
+    best_value: f64,
+    best_at: usize,
+    /// The fresh network's validation figure.
+    #[serde(with = "f64_bits")]
+    start_validation_map: f64,
+    /// Wall time so far, and of it in the update steps.
+    seconds: f64,
+    update_seconds: f64,
+}
+
 /// Trains `net` (fresh, on the training device) as DCCL's code does over `inputs`; returns the
-/// best checkpoint's network (plain device) and the report. `max_steps` stops it early.
+/// best checkpoint's network (plain device) and the report. `max_steps` stops it early. Every
+/// evaluation (each `dccl.eval_every_steps` and the last step) is also a checkpoint: with
+/// `resume` and a checkpoint in `files`, training continues from it (the config checked
+/// against [`DCCL_RESUME`]) and ends where an uninterrupted run would, to the bit.
+#[allow(clippy::too_many_lines)]
 pub fn train_dccl(
     cfg: &ExperimentConfig,
     net: DcclNet,
     inputs: &DcclInputs,
     files: &PolicyFiles,
+    resume: bool,
     max_steps: Option<usize>,
     quiet: bool,
 ) -> Result<(DcclNet, DcclReport)> {
@@ -308,12 +363,18 @@ pub fn train_dccl(
     if inputs.train.is_empty() || inputs.validation.is_empty() {
         bail!("DCCL needs training and validation scenarios (the split's `train` and `val`)");
     }
+    let resume = resume && files.state().exists();
+    if resume {
+        // Checked before anything is written: a refused resume leaves the folder as it was.
+        cfg.check_resume(&files.dir, &DCCL_RESUME)?;
+    }
     clear_finished_marker(&files.metrics())?; // a killed run must not look finished
+    if !resume {
+        clear_checkpoint_marker(&files.state())?; // nor leave an earlier run's checkpoint to resume
+    }
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
-    crate::fsutil::write_json_atomic(&files.config(), cfg)?;
     let plain = crate::backend::device(cfg.detector.backend, cfg.seed);
     let device = net.devices().into_iter().next().context("the network has parameters")?;
-    let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, DCCL_DEVICE, DCCL_DRAWS]));
     let mut env = DcclEnv {
         grid,
         benefit: inputs.benefit,
@@ -329,30 +390,62 @@ pub fn train_dccl(
     let max_t = cfg.dqn.max_steps;
 
     let mut online = net;
-    let mut target = DcclTarget::sync(&online, inputs.table, &train_records, &plain);
     let mut optim = dccl_optimizer();
-    let mut replay = ReplayBuffer::new(c.replay_capacity);
-    let start_validation_map = protocol_map(online.valid(), inputs, &inputs.validation, max_t, val_metric, &plain);
     let mut best = BestCheckpoint::default();
-    best.offer(start_validation_map, 0, online.valid(), &files.weights())?;
-    let mut log = MetricsLog::create(&files.log(), &LOG_COLUMNS, "step")?;
+    let (mut rng, mut replay, mut target, mut log, st) = if resume {
+        let st: DcclState = crate::fsutil::read_json_file(&files.state())?;
+        online = load_module(online, &files.online())?;
+        let fresh = DcclNet::new(&inputs.table.shapes, grid.camera_values(), grid.n_actions(), &device);
+        let target = DcclTarget::sync(&load_module(fresh, &files.target())?, inputs.table, &train_records, &plain);
+        optim = load_optimizer(optim, &files.optimizer())?;
+        let replay = load_replay(&files.replay(), c.replay_capacity)?;
+        let rng = rng_from_state(&st.rng, &files.state())?;
+        best = BestCheckpoint { value: st.best_value, at: st.best_at };
+        env.mean.mu = st.mu;
+        // Rows a killed run logged after this checkpoint are dropped.
+        let log = MetricsLog::resume(&files.log(), &LOG_COLUMNS, "step", st.step)?;
+        (rng, replay, target, log, st)
+    } else {
+        let rng = LoopRng::seed_from_u64(mix_seed(&[cfg.seed, DCCL_DEVICE, DCCL_DRAWS]));
+        let target = DcclTarget::sync(&online, inputs.table, &train_records, &plain);
+        let start_validation_map = protocol_map(online.valid(), inputs, &inputs.validation, max_t, val_metric, &plain);
+        best.offer(start_validation_map, 0, online.valid(), &files.weights())?;
+        let log = MetricsLog::create(&files.log(), &LOG_COLUMNS, "step")?;
+        let (k, s) = starts[0];
+        let st = DcclState {
+            step: 0,
+            rng: Vec::new(),
+            mu: env.mean.mu,
+            episode: env.reset(k, s),
+            episode_return: 0.0,
+            next_start: 1,
+            episodes: 0,
+            warmup_counts: vec![0; grid.n_actions()],
+            counts: vec![0; grid.n_actions()],
+            best_value: best.value,
+            best_at: best.at,
+            start_validation_map,
+            seconds: 0.0,
+            update_seconds: 0.0,
+        };
+        (rng, ReplayBuffer::new(c.replay_capacity), target, log, st)
+    };
+    crate::fsutil::write_json_atomic(&files.config(), cfg)?;
+    let DcclState { mut episode, episode_return: mut ret, mut next_start, mut episodes, .. } = st;
+    let (mut warmup_counts, mut counts) = (st.warmup_counts, st.counts);
+    if warmup_counts.len() != grid.n_actions() || counts.len() != grid.n_actions() {
+        bail!("{}: the action counts are not of this grid's {} actions", files.state().display(), grid.n_actions());
+    }
 
     let total = c.steps.min(max_steps.unwrap_or(usize::MAX));
     let first_update = c.warmup_steps.max(c.batch_size) + 1;
-    let pb = crate::progress::bar(total as u64, "dccl", quiet);
+    let pb = crate::progress::bar(total.saturating_sub(st.step) as u64, "dccl", quiet);
     let started = std::time::Instant::now();
-    let mut next_start = 0usize;
-    let mut new_episode = |env: &mut DcclEnv| {
-        let (k, s) = starts[next_start % starts.len()];
-        next_start += 1;
-        env.reset(k, s)
-    };
-    let mut episode = new_episode(&mut env);
-    let (mut ret, mut returns, mut episodes) = (0.0f64, Vec::<f64>::new(), 0usize);
-    let (mut warmup_counts, mut counts) = (vec![0usize; grid.n_actions()], vec![0usize; grid.n_actions()]);
+    let mut returns = Vec::<f64>::new();
     let (mut sums, mut counted, mut stops, mut acted) = ([0.0f64; 2], 0usize, 0usize, 0usize);
-    let mut update_time = std::time::Duration::ZERO;
-    for step in 1..=total {
+    let mut update_time = std::time::Duration::from_secs_f64(st.update_seconds);
+    let elapsed = |started: &std::time::Instant| st.seconds + started.elapsed().as_secs_f64();
+    for step in st.step + 1..=total {
         let t0 = std::time::Instant::now();
         // Act: epsilon-greedy over the valid actions.
         let epsilon = epsilon_at(c, step);
@@ -378,7 +471,9 @@ pub fn train_dccl(
             returns.push(ret);
             ret = 0.0;
             episodes += 1;
-            episode = new_episode(&mut env);
+            let (k, s) = starts[next_start % starts.len()];
+            next_start += 1;
+            episode = env.reset(k, s);
         } else {
             episode = next;
         }
@@ -432,16 +527,41 @@ pub fn train_dccl(
                 Cell::fixed(stops as f64 / acted.max(1) as f64, 3),
                 val.into(),
                 test.into(),
-                Cell::fixed(started.elapsed().as_secs_f64(), 1),
+                Cell::fixed(elapsed(&started), 1),
             ])?;
             pb.set_message(format!("loss {:.3} Q {:.2} mu {:.3}", sums[0] / k, sums[1] / k, env.mean.mu));
             (sums, counted, stops, acted) = ([0.0; 2], 0, 0, 0);
             returns.clear();
+            if evaluate {
+                // Checkpoint: the networks, Adam and the replay, then the state that says they
+                // are complete.
+                save_module_atomic(online.clone(), &files.online())?;
+                save_module_atomic(target.net.clone(), &files.target())?;
+                save_optimizer_atomic(&optim, &files.optimizer())?;
+                save_replay(&replay, &files.replay())?;
+                let state = DcclState {
+                    step,
+                    rng: rng_state(&rng),
+                    mu: env.mean.mu,
+                    episode,
+                    episode_return: ret,
+                    next_start,
+                    episodes,
+                    warmup_counts: warmup_counts.clone(),
+                    counts: counts.clone(),
+                    best_value: best.value,
+                    best_at: best.at,
+                    start_validation_map: st.start_validation_map,
+                    seconds: elapsed(&started),
+                    update_seconds: update_time.as_secs_f64(),
+                };
+                crate::fsutil::write_json_atomic(&files.state(), &state)?;
+            }
         }
         pb.inc(1);
     }
     pb.finish_and_clear();
-    let seconds = started.elapsed().as_secs_f64();
+    let seconds = elapsed(&started);
     let updates = total.saturating_sub(first_update - 1);
     let shares = |counts: &[usize]| {
         let all = counts.iter().sum::<usize>().max(1) as f64;
@@ -459,7 +579,7 @@ pub fn train_dccl(
         validation_metric: val_metric.label().into(),
         best_step: best.at,
         best_validation_map: best.value,
-        start_validation_map,
+        start_validation_map: st.start_validation_map,
         seconds,
         ms_per_update: update_time.as_secs_f64() * 1e3 / updates.max(1) as f64,
     };
@@ -546,55 +666,83 @@ mod tests {
         assert!(epsilon_at(&d, 1) > 0.99 && epsilon_at(&d, d.warmup_steps) == 0.1);
     }
 
+    /// Four longitudes in a row, F rising to the right; each record's map carries its index.
+    pub(super) struct Toy {
+        grid: ViewGrid,
+        f: Vec<f64>,
+        shapes: Vec<LevelShape>,
+        table: DcclTable,
+        gts: Vec<Vec<GtBox>>,
+        dets: Vec<Vec<crate::metrics::Detection>>,
+    }
+
+    impl Toy {
+        pub(super) fn new() -> Self {
+            let grid = ViewGrid {
+                longitudes_deg: vec![0.0, 30.0, 60.0, 90.0],
+                wrap_longitude: false,
+                latitudes_deg: vec![45.0],
+                distances_m: vec![60.0],
+                nadir: false,
+                brightness: Vec::new(),
+            };
+            let f = vec![0.1, 0.4, 0.7, 0.95];
+            let shapes = vec![LevelShape { stride: 64, channels: 2, height: 2, width: 2 }];
+            let maps: Vec<f32> =
+                (0..4).flat_map(|r| (0..8).map(move |i| (r as f32 - 1.5) * ((i % 3) as f32 + 0.5))).collect();
+            let table = DcclTable::from_parts(shapes.clone(), vec![maps], 4);
+            let gt = GtBox { class: 0, bbox: [0.0, 0.0, 10.0, 10.0], crowd: false };
+            let dets = crate::train::dqn::tests::one_hit_at_the_end(&f);
+            Self { grid, f, shapes, table, gts: vec![vec![gt]; 4], dets }
+        }
+
+        pub(super) fn inputs(&self) -> DcclInputs<'_> {
+            DcclInputs {
+                table: &self.table,
+                grid: &self.grid,
+                world: EvalWorld { grid: &self.grid, gts: &self.gts, dets: &self.dets, matrix: &self.f, n_classes: 1 },
+                benefit: &self.f,
+                train: vec![0],
+                validation: vec![0],
+                test: vec![],
+            }
+        }
+
+        pub(super) fn config(steps: usize, target_every_steps: usize, eval_every_steps: usize) -> ExperimentConfig {
+            let mut cfg = ExperimentConfig::default();
+            cfg.environment.metric = ImageMetric::Map50;
+            cfg.dqn.max_steps = 5;
+            cfg.dccl = DcclConfig {
+                feature_levels: 1,
+                steps,
+                warmup_steps: 200,
+                target_every_steps,
+                eval_every_steps,
+                epsilon_start: 1.0,
+                epsilon_end: 0.1,
+                epsilon_decay_steps: 500,
+                mu_rate: 0.01,
+                ..DcclConfig::default()
+            };
+            cfg
+        }
+
+        pub(super) fn net(&self, cfg: &ExperimentConfig) -> DcclNet {
+            let dev = crate::backend::training_device(cfg.detector.backend, 4);
+            DcclNet::new(&self.shapes, self.grid.camera_values(), self.grid.n_actions(), &dev)
+        }
+    }
+
     #[test]
     fn dccl_learns_to_move_toward_the_better_views_and_never_picks_an_invalid_move() {
         let _rng = crate::backend::rng_lock();
-        // Four longitudes in a row, F rising to the right; each record's map carries its index.
-        let grid = ViewGrid {
-            longitudes_deg: vec![0.0, 30.0, 60.0, 90.0],
-            wrap_longitude: false,
-            latitudes_deg: vec![45.0],
-            distances_m: vec![60.0],
-            nadir: false,
-            brightness: Vec::new(),
-        };
-        let f = vec![0.1, 0.4, 0.7, 0.95];
-        let shapes = vec![LevelShape { stride: 64, channels: 2, height: 2, width: 2 }];
-        let maps: Vec<f32> =
-            (0..4).flat_map(|r| (0..8).map(move |i| (r as f32 - 1.5) * ((i % 3) as f32 + 0.5))).collect();
-        let table = DcclTable::from_parts(shapes.clone(), vec![maps], 4);
-        let gt = GtBox { class: 0, bbox: [0.0, 0.0, 10.0, 10.0], crowd: false };
-        let gts = vec![vec![gt]; 4];
-        let dets = crate::train::dqn::tests::one_hit_at_the_end(&f);
-        let inputs = DcclInputs {
-            table: &table,
-            grid: &grid,
-            world: EvalWorld { grid: &grid, gts: &gts, dets: &dets, matrix: &f, n_classes: 1 },
-            benefit: &f,
-            train: vec![0],
-            validation: vec![0],
-            test: vec![],
-        };
-        let mut cfg = ExperimentConfig::default();
-        cfg.environment.metric = ImageMetric::Map50;
-        cfg.dqn.max_steps = 5;
-        cfg.dccl = DcclConfig {
-            feature_levels: 1,
-            steps: 1500,
-            warmup_steps: 200,
-            target_every_steps: 100,
-            eval_every_steps: 500,
-            epsilon_start: 1.0,
-            epsilon_end: 0.1,
-            epsilon_decay_steps: 500,
-            mu_rate: 0.01,
-            ..DcclConfig::default()
-        };
-        let dev = crate::backend::training_device(cfg.detector.backend, 4);
-        let net = DcclNet::new(&shapes, grid.camera_values(), grid.n_actions(), &dev);
+        let toy = Toy::new();
+        let (grid, table) = (&toy.grid, &toy.table);
+        let inputs = toy.inputs();
+        let cfg = Toy::config(1500, 100, 500);
         let dir = tempfile::tempdir().unwrap();
         let files = PolicyFiles::new(dir.path());
-        let (net, report) = train_dccl(&cfg, net, &inputs, &files, None, true).unwrap();
+        let (net, report) = train_dccl(&cfg, toy.net(&cfg), &inputs, &files, false, None, true).unwrap();
         assert!(files.weights().exists() && files.log().exists());
         assert_eq!((report.steps, report.updates), (1500, 1300));
         // The running mean moved toward the benefits it saw.
@@ -603,7 +751,7 @@ mod tests {
         let plain = crate::backend::device(cfg.detector.backend, 0);
         let q = |s: CameraState| -> Vec<f32> {
             let obs = [Observation { record: grid.index_of(s).unwrap(), state: s, history: [None; 3] }];
-            net.q_values(&table, &grid, &obs, &plain).into_data().try_to_vec().unwrap()
+            net.q_values(table, grid, &obs, &plain).into_data().try_to_vec().unwrap()
         };
         let start = CameraState::new(0, 0, 0);
         assert_eq!(masked_argmax(&q(start), &grid.valid_actions(start)), Action::Right, "Q = {:?}", q(start));
@@ -611,5 +759,121 @@ mod tests {
             let a = masked_argmax(&q(s), &grid.valid_actions(s));
             assert!(grid.step(s, a).is_some(), "{s}: {a:?}");
         }
+    }
+}
+
+#[cfg(test)]
+mod resume_tests {
+    //! `--resume` of DCCL: a run stopped at a checkpoint and resumed ends as an uninterrupted
+    //! one (weights, best checkpoint, log and report), a changed setting that matters is
+    //! refused, and a fresh start leaves no earlier checkpoint to resume.
+
+    use super::tests::Toy;
+    use super::*;
+    use crate::training::tensor_digest;
+
+    /// The log without its timing column (the last one).
+    fn log_without_seconds(files: &PolicyFiles) -> Vec<String> {
+        let text = std::fs::read_to_string(files.log()).unwrap();
+        text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
+    }
+
+    /// What a report says, without its timing.
+    fn figures(r: &DcclReport) -> String {
+        let r = DcclReport { seconds: 0.0, ms_per_update: 0.0, ..r.clone() };
+        serde_json::to_string(&r).unwrap()
+    }
+
+    #[test]
+    fn a_stopped_run_resumed_matches_an_uninterrupted_one_and_a_changed_setting_is_refused() {
+        let _rng = crate::backend::rng_lock();
+        let toy = Toy::new();
+        let inputs = toy.inputs();
+        // The target syncs every 250 steps, the checkpoints every 300: at the checkpoint of step
+        // 300 the target is 50 steps old, so it must come from its own file.
+        let cfg = Toy::config(600, 250, 300);
+        let dir = tempfile::tempdir().unwrap();
+        let files = |name: &str| PolicyFiles::new(&dir.path().join(name));
+        let dccl = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, max_steps| {
+            train_dccl(cfg, toy.net(cfg), &inputs, files, resume, max_steps, true).map(|(_, r)| r)
+        };
+        let whole = files("whole");
+        let uninterrupted = dccl(&cfg, &whole, false, None).unwrap();
+
+        // Stopped at the checkpoint of step 300, then killed after it had logged two more rows
+        // and half a third.
+        let killed = files("killed");
+        dccl(&cfg, &killed, false, Some(300)).unwrap();
+        let mut log = std::fs::OpenOptions::new().append(true).open(killed.log()).unwrap();
+        std::io::Write::write_all(&mut log, b"400,0.1,1,1,1,0.5,0.1,,,1.0\n500,0.1,1,1,1,0.5,0.1,,,2.0\n600,0.1")
+            .unwrap();
+        drop(log);
+        std::fs::write(killed.metrics(), "{}").unwrap(); // stands for a finished marker
+
+        // A setting that changes the result: refused, naming it, and nothing in the folder moves.
+        let names = ["config.json", "state.json", "train_log.csv", "metrics.json", "replay.json", "online.bpk"];
+        let before: Vec<Vec<u8>> = names.iter().map(|f| std::fs::read(killed.dir.join(f)).unwrap()).collect();
+        let mut changed = cfg.clone();
+        changed.dccl.learning_rate = 2.0 * cfg.dccl.learning_rate;
+        changed.dqn.max_steps = 4;
+        let err = dccl(&changed, &killed, true, None).unwrap_err().to_string();
+        assert!(err.starts_with(&format!("cannot resume {}: ", killed.dir.display())), "{err}");
+        assert!(err.contains("dccl.learning_rate was") && err.contains("dqn.max_steps was 5"), "{err}");
+        let mut shorter = cfg.clone();
+        shorter.dccl.steps = 500;
+        let err = dccl(&shorter, &killed, true, None).unwrap_err().to_string();
+        assert!(err.contains("dccl.steps was 600 when the checkpoint was made and is 500 now"), "{err}");
+        for (f, bytes) in names.iter().zip(&before) {
+            assert_eq!(&std::fs::read(killed.dir.join(f)).unwrap(), bytes, "{f} changed by a refused resume");
+        }
+
+        // Another policy's setting does not matter: resumed, the run ends as the uninterrupted one.
+        let mut later = cfg.clone();
+        later.bc.learning_rate = 0.5;
+        let resumed = dccl(&later, &killed, true, None).unwrap();
+        assert_eq!(figures(&resumed), figures(&uninterrupted));
+        assert_eq!(log_without_seconds(&killed), log_without_seconds(&whole), "the log holds one run's rows");
+        for (f, w) in [(killed.weights(), whole.weights()), (killed.online(), whole.online())] {
+            assert_eq!(tensor_digest(&f).unwrap(), tensor_digest(&w).unwrap(), "{}", f.display());
+        }
+        let state = |files: &PolicyFiles| {
+            let s: DcclState = crate::fsutil::read_json_file(&files.state()).unwrap();
+            DcclState { seconds: 0.0, update_seconds: 0.0, ..s }
+        };
+        assert_eq!(state(&killed), state(&whole));
+        assert_eq!(std::fs::read(killed.replay()).unwrap(), std::fs::read(whole.replay()).unwrap());
+
+        // Training longer: a grown step count resumes from the finished run.
+        let mut longer = cfg.clone();
+        longer.dccl.steps = 900;
+        let report = dccl(&longer, &killed, true, None).unwrap();
+        assert_eq!((report.steps, report.updates), (900, 700));
+        assert_eq!(log_without_seconds(&killed).len(), 1 + 9);
+    }
+
+    #[test]
+    fn a_fresh_start_stopped_before_its_first_checkpoint_leaves_no_earlier_checkpoint_to_resume() {
+        let _rng = crate::backend::rng_lock();
+        let toy = Toy::new();
+        let inputs = toy.inputs();
+        let mut cfg = Toy::config(300, 100, 300);
+        let dir = tempfile::tempdir().unwrap();
+        let files = PolicyFiles::new(&dir.path().join("dccl"));
+        let dccl = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, max_steps| {
+            train_dccl(cfg, toy.net(cfg), &inputs, files, resume, max_steps, true).map(|(_, r)| figures(&r)).unwrap()
+        };
+        let earlier = dccl(&cfg, &files, false, None);
+        assert!(files.state().exists());
+        // A new run from the beginning in the same folder (of another seed: what a changed
+        // cache gives, which the config check cannot see), stopped before its first checkpoint
+        // as a kill would stop it: the earlier run's marker must be gone.
+        cfg.seed = 7;
+        train_dccl(&cfg, toy.net(&cfg), &inputs, &files, false, Some(0), true).unwrap();
+        assert!(!files.state().exists(), "the earlier run's checkpoint marker is still there to resume");
+        // Continued, it trains the new run from its start, not the earlier run's checkpoint.
+        let continued = dccl(&cfg, &files, true, None);
+        let fresh = dccl(&cfg, &PolicyFiles::new(&dir.path().join("fresh")), false, None);
+        assert_eq!(continued, fresh);
+        assert_ne!(continued, earlier);
     }
 }

@@ -3,6 +3,7 @@
 //! stages themselves as `aod train` and `aod run` call them.
 
 pub mod bc;
+pub mod checkpoint;
 pub mod data;
 pub mod dccl;
 pub mod dqn;

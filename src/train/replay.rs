@@ -2,17 +2,20 @@
 
 use crate::grid::Action;
 use crate::policy::input::Observation;
-use rand::RngExt;
-use rand::rngs::StdRng;
+use anyhow::{Result, bail};
+use rand::{Rng, RngExt};
+use serde::{Deserialize, Serialize};
 
 /// One transition.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Transition {
     /// The observation before the action.
     pub obs: Observation,
     /// The action taken.
     pub action: Action,
-    /// Eq. 5's reward.
+    /// Eq. 5's reward (kept as its bits in a saved buffer).
+    #[serde(with = "super::checkpoint::f32_bits")]
     pub reward: f32,
     /// The observation after it (the same image after `stop`).
     pub next: Observation,
@@ -20,7 +23,9 @@ pub struct Transition {
     pub done: bool,
 }
 
-/// A fixed-capacity ring of transitions.
+/// A fixed-capacity ring of transitions (saved and read back by [`super::checkpoint`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ReplayBuffer {
     items: Vec<Transition>,
     capacity: usize,
@@ -57,11 +62,29 @@ impl ReplayBuffer {
         self.items.is_empty()
     }
 
+    /// Whether a buffer read from a file is one of `capacity` transitions, consistent with itself.
+    pub fn check(&self, capacity: usize) -> Result<()> {
+        if self.capacity != capacity {
+            bail!("it holds a capacity of {} transitions, the config's replay_capacity is {capacity}", self.capacity);
+        }
+        if self.items.len() > capacity
+            || self.next >= capacity
+            || (self.items.len() < capacity && self.next != self.items.len())
+        {
+            bail!(
+                "its ring is inconsistent: {} transitions, next slot {}, capacity {capacity}",
+                self.items.len(),
+                self.next
+            );
+        }
+        Ok(())
+    }
+
     /// `n` transitions drawn uniformly with replacement.
     ///
     /// # Panics
     /// If the buffer is empty.
-    pub fn sample(&self, n: usize, rng: &mut StdRng) -> Vec<Transition> {
+    pub fn sample<R: Rng + ?Sized>(&self, n: usize, rng: &mut R) -> Vec<Transition> {
         assert!(!self.items.is_empty(), "sampling from an empty replay buffer");
         (0..n).map(|_| self.items[rng.random_range(0..self.items.len())]).collect()
     }
@@ -72,6 +95,7 @@ mod tests {
     use super::*;
     use crate::grid::CameraState;
     use rand::SeedableRng;
+    use rand::rngs::StdRng;
 
     fn t(record: usize) -> Transition {
         let obs = Observation { record, state: CameraState::new(0, 0, 0), history: [None; 3] };

@@ -31,8 +31,8 @@ use std::path::{Path, PathBuf};
 pub struct TrainOptions {
     /// The stage's folder; `None`: the run folder's.
     pub out: Option<PathBuf>,
-    /// Continue from the last checkpoint (detector and behaviour cloning; an error for the RL
-    /// stages, which start over).
+    /// Continue from the last checkpoint (the detector, behaviour cloning and DCCL; an error for
+    /// DQN, which starts over).
     pub resume: bool,
     /// Stop after this many optimizer steps.
     pub max_steps: Option<usize>,
@@ -162,12 +162,12 @@ pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Re
     rl_stage(&cfg, &rl, &table, start, RlSpec::paper, &files, opts, Some(start_digest), quiet)
 }
 
-/// The RL stages keep no optimizer or replay checkpoint: `--resume` would silently start over.
+/// DQN keeps no optimizer or replay checkpoint: `--resume` would silently start over.
 fn refuse_resume(opts: &TrainOptions, stage: &str) -> Result<()> {
     if opts.resume {
         anyhow::bail!(
-            "--resume applies to the detector, folds and bc stages: {stage} starts over each time (it keeps no \
-             optimizer or replay checkpoint); leave out --resume"
+            "--resume applies to the detector, folds, bc and dccl stages: {stage} starts over each time (it keeps \
+             no optimizer or replay checkpoint); leave out --resume"
         );
     }
     Ok(())
@@ -217,10 +217,10 @@ fn rl_stage(
 }
 
 /// `aod train --stage dccl`: DCCL as its authors' code builds it ([`super::dccl`]), from a
-/// fresh network over the run's environment; writes the benefit matrix it learns from beside
-/// the weights; returns the report and the metrics file.
+/// fresh network over the run's environment (or, with `--resume`, from its last checkpoint);
+/// writes the benefit matrix it learns from beside the weights; returns the report and the
+/// metrics file.
 pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(DcclReport, PathBuf)> {
-    refuse_resume(opts, "dccl")?;
     let c = &cfg.dccl;
     if let Some(max) = opts.max_steps.filter(|&m| m <= c.warmup_steps.max(c.batch_size)) {
         bail!(
@@ -254,7 +254,7 @@ pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> R
     };
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DCCL_DEVICE]));
     let net = DcclNet::new(&table.shapes, grid.camera_values(), grid.n_actions(), &device);
-    let (_, report) = train_dccl(cfg, net, &inputs, &files, opts.max_steps, quiet)?;
+    let (_, report) = train_dccl(cfg, net, &inputs, &files, opts.resume, opts.max_steps, quiet)?;
     let heldout = if cfg.heldout.folds > 0 { heldout_id(&cfg.run()) } else { "none".to_string() };
     crate::provenance::record(&files.dir, &files.weights(), &[("cache", rl.cache.header.id()), ("heldout", heldout)])?;
     let metrics = with_scenarios(&report, &rl.names(&rl.train), &rl.names(&rl.validation))?;

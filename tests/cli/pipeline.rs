@@ -144,6 +144,20 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     assert_eq!(aod::training::tensor_digest(&dccl).unwrap(), beside, "DCCL alone on one thread");
     assert_eq!(figures(&td), first, "the same results one stage after another");
 
+    // DCCL stopped at a checkpoint (`--max-steps` ends at one) and resumed: its network ends as
+    // the run's did (`online.bpk`; its best may differ, the stop adding a candidate at step 100).
+    let stopped = ["--config", SMOKE, "-q", "train", "--stage", "dccl", "--out", "dccl-x"];
+    td.aod(&[&stopped[..], &["--max-steps", "100"]].concat()).success();
+    let state = json(&td, "dccl-x/state.json");
+    assert_eq!(state["step"].as_u64(), Some(100));
+    let out = td.aod(&[&stopped[..], &["--resume"]].concat()).success().to_string();
+    assert!(out.contains("dccl: 160 steps"), "{out}");
+    assert_eq!(
+        aod::training::tensor_digest(&td.join("dccl-x/online.bpk")).unwrap(),
+        aod::training::tensor_digest(&td.join("runs/smoke/policy-dccl/online.bpk")).unwrap(),
+        "DCCL resumed at step 100"
+    );
+
     // An output deleted by hand is not current: its stage runs again, and what reads it.
     std::fs::remove_file(td.join("runs/smoke/report/report.md")).unwrap();
     let out = td.aod(&["--config", SMOKE, "-q", "run"]).success().to_string();

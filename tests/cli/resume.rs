@@ -1,16 +1,14 @@
-//! `--resume` on the stages that keep no checkpoint to resume from is refused, not ignored.
+//! `--resume` on a stage that keeps no checkpoint to resume from (DQN) is refused, not ignored.
 
 use crate::util::TestDir;
 
 const SMOKE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/smoke.json");
 
 #[test]
-fn resume_is_refused_for_the_rl_stages() {
+fn resume_is_refused_for_dqn() {
     let td = TestDir::new();
-    for stage in ["dqn", "dccl"] {
-        td.aod(&["--config", SMOKE, "-q", "train", "--stage", stage, "--resume"]).fails_with(&[
-            &format!("--resume applies to the detector, folds and bc stages: {stage} starts over each time"),
-            "leave out --resume",
-        ]);
-    }
+    td.aod(&["--config", SMOKE, "-q", "train", "--stage", "dqn", "--resume"]).fails_with(&[
+        "--resume applies to the detector, folds, bc and dccl stages: dqn starts over each time",
+        "leave out --resume",
+    ]);
 }

@@ -1,0 +1,147 @@
+//! What an RL loop saves beside its weights so that a killed run continues exactly as an
+//! uninterrupted one would: the generator of its random draws, its replay buffer, and numbers
+//! kept bit for bit.
+//!
+//! - The loops draw from [`LoopRng`], ChaCha12: the algorithm behind `rand`'s `StdRng`, seeded
+//!   the same way, so it gives the same draws (a unit test holds it to that), and unlike
+//!   `StdRng` its state (seed, stream, word position) can be read and set.
+//! - The replay buffer is written as compact JSON, rewards as their bits.
+//! - Floats in a state file go through [`f64_bits`] / [`f32_bits`]: JSON's decimal text reads
+//!   back to the nearest float only on a best-effort parser, and a resumed run must see the
+//!   very bits it saved.
+
+use super::replay::ReplayBuffer;
+use anyhow::{Context, Result, bail};
+use std::path::Path;
+
+/// The random generator of the RL loops.
+pub type LoopRng = rand::rngs::ChaCha12Rng;
+
+/// `rng`'s whole state as bytes (its seed, stream and position in the stream).
+pub fn rng_state(rng: &LoopRng) -> Vec<u8> {
+    rng.serialize_state().to_vec()
+}
+
+/// The generator `bytes` ([`rng_state`]) describe; the error names `file`.
+pub fn rng_from_state(bytes: &[u8], file: &Path) -> Result<LoopRng> {
+    let Ok(state) = <[u8; 49]>::try_from(bytes) else {
+        bail!("{}: `rng` holds {} bytes, expected the 49 of a ChaCha12 state", file.display(), bytes.len());
+    };
+    Ok(LoopRng::deserialize_state(&state))
+}
+
+/// Writes `replay` to `path` (compact JSON, under a temporary name then renamed).
+pub fn save_replay(replay: &ReplayBuffer, path: &Path) -> Result<()> {
+    let bytes = serde_json::to_vec(replay).context("serialising the replay buffer")?;
+    crate::fsutil::write_atomic(path, &bytes)
+}
+
+/// The replay buffer saved at `path`, which must hold `capacity` transitions at most (the
+/// config's), or the error says which.
+pub fn load_replay(path: &Path, capacity: usize) -> Result<ReplayBuffer> {
+    let replay: ReplayBuffer = crate::fsutil::read_json_file(path)?;
+    replay.check(capacity).with_context(|| format!("{} is not this run's replay buffer", path.display()))?;
+    Ok(replay)
+}
+
+/// Serde for an `f64` kept as its bits (a JSON integer), exact through any parser.
+pub mod f64_bits {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// Writes `v`'s bits.
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_u64(v.to_bits())
+    }
+
+    /// Reads the bits back.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        u64::deserialize(d).map(f64::from_bits)
+    }
+}
+
+/// Serde for an `f32` kept as its bits (a JSON integer), exact through any parser.
+pub mod f32_bits {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// Writes `v`'s bits.
+    pub fn serialize<S: Serializer>(v: &f32, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_u32(v.to_bits())
+    }
+
+    /// Reads the bits back.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+        u32::deserialize(d).map(f32::from_bits)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::{Action, CameraState};
+    use crate::policy::input::Observation;
+    use crate::train::replay::Transition;
+    use rand::rngs::StdRng;
+    use rand::{Rng, RngExt, SeedableRng};
+
+    #[test]
+    fn the_loop_rng_draws_what_std_rng_draws_and_continues_from_its_saved_state() {
+        // The loops drew from StdRng before they could be resumed: the same seed must give the
+        // same draws, or every DCCL and DQN figure would move.
+        let (mut std, mut ours) = (StdRng::seed_from_u64(77), LoopRng::seed_from_u64(77));
+        for i in 0..2000u64 {
+            match i % 3 {
+                0 => assert_eq!(std.next_u64(), ours.next_u64()),
+                1 => {
+                    assert_eq!(std.random_range(0..(i as usize % 13 + 1)), ours.random_range(0..(i as usize % 13 + 1)))
+                }
+                _ => assert_eq!(std.random_bool(0.3), ours.random_bool(0.3)),
+            }
+        }
+        // Saved mid-block (an odd number of 32-bit words drawn) and restored: the same stream.
+        ours.next_u32();
+        let saved = rng_state(&ours);
+        let ahead: Vec<u64> = (0..50).map(|_| ours.next_u64()).collect();
+        let mut back = rng_from_state(&saved, Path::new("state.json")).unwrap();
+        assert_eq!((0..50).map(|_| back.next_u64()).collect::<Vec<_>>(), ahead);
+        let err = rng_from_state(&saved[..10], Path::new("state.json")).unwrap_err().to_string();
+        assert!(err.contains("state.json") && err.contains("10 bytes"), "{err}");
+    }
+
+    #[test]
+    fn a_saved_replay_buffer_reads_back_bit_for_bit_and_refuses_another_capacity() {
+        let mut replay = ReplayBuffer::new(3);
+        for r in 0..5 {
+            let obs = Observation {
+                record: r,
+                state: CameraState::new(r, 1, 2),
+                history: [None, Some(Action::Left), Some(Action::Stop)],
+            };
+            let reward = 0.1f32 + r as f32 / 3.0;
+            replay.push(Transition { obs, action: Action::Up, reward, next: obs, done: r % 2 == 0 });
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("replay.json");
+        save_replay(&replay, &path).unwrap();
+        let back = load_replay(&path, 3).unwrap();
+        assert_eq!(back, replay);
+        let mut rng = LoopRng::seed_from_u64(1);
+        let mut rng2 = LoopRng::seed_from_u64(1);
+        assert_eq!(back.sample(10, &mut rng), replay.sample(10, &mut rng2));
+        let err = format!("{:#}", load_replay(&path, 4).unwrap_err());
+        assert!(err.contains("replay.json") && err.contains("capacity"), "{err}");
+    }
+
+    #[test]
+    fn floats_kept_as_bits_survive_json_exactly() {
+        #[derive(serde::Serialize, serde::Deserialize)]
+        struct S {
+            #[serde(with = "f64_bits")]
+            a: f64,
+            #[serde(with = "f32_bits")]
+            b: f32,
+        }
+        let s = S { a: 0.1 + 0.2 + 1e-17, b: 1.0 / 3.0 };
+        let back: S = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
+        assert_eq!((back.a.to_bits(), back.b.to_bits()), (s.a.to_bits(), s.b.to_bits()));
+    }
+}
