@@ -346,7 +346,6 @@ struct DcclState {
 /// evaluation (each `dccl.eval_every_steps` and the last step) is also a checkpoint: with
 /// `resume` and a checkpoint in `files`, training continues from it (the config checked
 /// against [`DCCL_RESUME`]) and ends where an uninterrupted run would, to the bit.
-#[allow(clippy::too_many_lines)]
 pub fn train_dccl(
     cfg: &ExperimentConfig,
     net: DcclNet,
@@ -411,12 +410,14 @@ pub fn train_dccl(
         let start_validation_map = protocol_map(online.valid(), inputs, &inputs.validation, max_t, val_metric, &plain);
         best.offer(start_validation_map, 0, online.valid(), &files.weights())?;
         let log = MetricsLog::create(&files.log(), &LOG_COLUMNS, "step")?;
+        // The state at step 0: the first start's episode begun.
         let (k, s) = starts[0];
+        let episode = env.reset(k, s);
         let st = DcclState {
             step: 0,
-            rng: Vec::new(),
+            rng: rng_state(&rng),
             mu: env.mean.mu,
-            episode: env.reset(k, s),
+            episode,
             episode_return: 0.0,
             next_start: 1,
             episodes: 0,
