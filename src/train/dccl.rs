@@ -709,14 +709,19 @@ mod tests {
             }
         }
 
-        pub(super) fn config(steps: usize, target_every_steps: usize, eval_every_steps: usize) -> ExperimentConfig {
+        pub(super) fn config(
+            steps: usize,
+            warmup_steps: usize,
+            target_every_steps: usize,
+            eval_every_steps: usize,
+        ) -> ExperimentConfig {
             let mut cfg = ExperimentConfig::default();
             cfg.environment.metric = ImageMetric::Map50;
             cfg.dqn.max_steps = 5;
             cfg.dccl = DcclConfig {
                 feature_levels: 1,
                 steps,
-                warmup_steps: 200,
+                warmup_steps,
                 target_every_steps,
                 eval_every_steps,
                 epsilon_start: 1.0,
@@ -740,7 +745,7 @@ mod tests {
         let toy = Toy::new();
         let (grid, table) = (&toy.grid, &toy.table);
         let inputs = toy.inputs();
-        let cfg = Toy::config(1500, 100, 500);
+        let cfg = Toy::config(1500, 200, 100, 500);
         let dir = tempfile::tempdir().unwrap();
         let files = PolicyFiles::new(dir.path());
         let (net, report) = train_dccl(&cfg, toy.net(&cfg), &inputs, &files, false, None, true).unwrap();
@@ -790,9 +795,9 @@ mod resume_tests {
         let _rng = crate::backend::rng_lock();
         let toy = Toy::new();
         let inputs = toy.inputs();
-        // The target syncs every 250 steps, the checkpoints every 300: at the checkpoint of step
-        // 300 the target is 50 steps old, so it must come from its own file.
-        let cfg = Toy::config(600, 250, 300);
+        // Updates from step 51; the target syncs every 80 steps, the checkpoints every 150: at
+        // the checkpoint of step 150 the target is 70 steps old, so it must come from its own file.
+        let cfg = Toy::config(300, 50, 80, 150);
         let dir = tempfile::tempdir().unwrap();
         let files = |name: &str| PolicyFiles::new(&dir.path().join(name));
         let dccl = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, max_steps| {
@@ -801,13 +806,12 @@ mod resume_tests {
         let whole = files("whole");
         let uninterrupted = dccl(&cfg, &whole, false, None).unwrap();
 
-        // Stopped at the checkpoint of step 300, then killed after it had logged two more rows
-        // and half a third.
+        // Stopped at the checkpoint of step 150, then killed after it had logged a row more and
+        // half another.
         let killed = files("killed");
-        dccl(&cfg, &killed, false, Some(300)).unwrap();
+        dccl(&cfg, &killed, false, Some(150)).unwrap();
         let mut log = std::fs::OpenOptions::new().append(true).open(killed.log()).unwrap();
-        std::io::Write::write_all(&mut log, b"400,0.1,1,1,1,0.5,0.1,,,1.0\n500,0.1,1,1,1,0.5,0.1,,,2.0\n600,0.1")
-            .unwrap();
+        std::io::Write::write_all(&mut log, b"200,0.1,1,1,1,0.5,0.1,,,1.0\n300,0.1").unwrap();
         drop(log);
         std::fs::write(killed.metrics(), "{}").unwrap(); // stands for a finished marker
 
@@ -821,9 +825,9 @@ mod resume_tests {
         assert!(err.starts_with(&format!("cannot resume {}: ", killed.dir.display())), "{err}");
         assert!(err.contains("dccl.learning_rate was") && err.contains("dqn.max_steps was 5"), "{err}");
         let mut shorter = cfg.clone();
-        shorter.dccl.steps = 500;
+        shorter.dccl.steps = 200;
         let err = dccl(&shorter, &killed, true, None).unwrap_err().to_string();
-        assert!(err.contains("dccl.steps was 600 when the checkpoint was made and is 500 now"), "{err}");
+        assert!(err.contains("dccl.steps was 300 when the checkpoint was made and is 200 now"), "{err}");
         for (f, bytes) in names.iter().zip(&before) {
             assert_eq!(&std::fs::read(killed.dir.join(f)).unwrap(), bytes, "{f} changed by a refused resume");
         }
@@ -846,10 +850,11 @@ mod resume_tests {
 
         // Training longer: a grown step count resumes from the finished run.
         let mut longer = cfg.clone();
-        longer.dccl.steps = 900;
+        longer.dccl.steps = 450;
         let report = dccl(&longer, &killed, true, None).unwrap();
-        assert_eq!((report.steps, report.updates), (900, 700));
-        assert_eq!(log_without_seconds(&killed).len(), 1 + 9);
+        assert_eq!((report.steps, report.updates), (450, 400));
+        // Rows every 100 steps and at each evaluation: 100, 150, 200, 300, 400 and 450.
+        assert_eq!(log_without_seconds(&killed).len(), 1 + 6);
     }
 
     #[test]
@@ -857,7 +862,7 @@ mod resume_tests {
         let _rng = crate::backend::rng_lock();
         let toy = Toy::new();
         let inputs = toy.inputs();
-        let mut cfg = Toy::config(300, 100, 300);
+        let mut cfg = Toy::config(150, 50, 80, 150);
         let dir = tempfile::tempdir().unwrap();
         let files = PolicyFiles::new(&dir.path().join("dccl"));
         let dccl = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, max_steps| {
