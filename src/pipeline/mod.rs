@@ -16,8 +16,8 @@
 //! kill, the detector and behaviour cloning resume from their last epoch checkpoint when it
 //! matches, DCCL from its last evaluation's; the other stages start over (every stage writes
 //! its outputs under temporary names and renames them, and its finished marker last, so no
-//! later stage reads a half-written artifact, and the same seed gives the same numbers). `--from STAGE` reruns that stage and
-//! those that read it, directly or not.
+//! later stage reads a half-written artifact, and the same seed gives the same numbers).
+//! `--from STAGE` reruns that stage and those that read it, directly or not.
 //!
 //! A stage with a command of its own ([`StageDef::detached`]: DCCL) runs as a child process of
 //! `aod run` beside the stages after it that do not read it (behaviour cloning and DQN), each
