@@ -362,11 +362,25 @@ pub fn train_dccl(
     if inputs.train.is_empty() || inputs.validation.is_empty() {
         bail!("DCCL needs training and validation scenarios (the split's `train` and `val`)");
     }
+    let total = c.steps.min(max_steps.unwrap_or(usize::MAX));
     let resume = resume && files.state().exists();
-    if resume {
+    let saved: Option<DcclState> = if resume {
         // Checked before anything is written: a refused resume leaves the folder as it was.
         cfg.check_resume(&files.dir, &DCCL_RESUME)?;
-    }
+        let st: DcclState = crate::fsutil::read_json_file(&files.state())?;
+        if st.step > total {
+            bail!(
+                "{}: the checkpoint is at step {}, past the {total} steps asked for (--max-steps): pass --max-steps \
+                 {} or more, or leave it out",
+                files.state().display(),
+                st.step,
+                st.step
+            );
+        }
+        Some(st)
+    } else {
+        None
+    };
     clear_finished_marker(&files.metrics())?; // a killed run must not look finished
     if !resume {
         clear_checkpoint_marker(&files.state())?; // nor leave an earlier run's checkpoint to resume
@@ -391,8 +405,7 @@ pub fn train_dccl(
     let mut online = net;
     let mut optim = dccl_optimizer();
     let mut best = BestCheckpoint::default();
-    let (mut rng, mut replay, mut target, mut log, st) = if resume {
-        let st: DcclState = crate::fsutil::read_json_file(&files.state())?;
+    let (mut rng, mut replay, mut target, mut log, st) = if let Some(st) = saved {
         online = load_module(online, &files.online())?;
         let fresh = DcclNet::new(&inputs.table.shapes, grid.camera_values(), grid.n_actions(), &device);
         let target = DcclTarget::sync(&load_module(fresh, &files.target())?, inputs.table, &train_records, &plain);
@@ -438,9 +451,8 @@ pub fn train_dccl(
         bail!("{}: the action counts are not of this grid's {} actions", files.state().display(), grid.n_actions());
     }
 
-    let total = c.steps.min(max_steps.unwrap_or(usize::MAX));
     let first_update = c.warmup_steps.max(c.batch_size) + 1;
-    let pb = crate::progress::bar(total.saturating_sub(st.step) as u64, "dccl", quiet);
+    let pb = crate::progress::bar((total - st.step) as u64, "dccl", quiet);
     let started = std::time::Instant::now();
     let mut returns = Vec::<f64>::new();
     let (mut sums, mut counted, mut stops, mut acted) = ([0.0f64; 2], 0usize, 0usize, 0usize);
@@ -828,6 +840,9 @@ mod resume_tests {
         shorter.dccl.steps = 200;
         let err = dccl(&shorter, &killed, true, None).unwrap_err().to_string();
         assert!(err.contains("dccl.steps was 300 when the checkpoint was made and is 200 now"), "{err}");
+        // A budget short of the checkpoint too.
+        let err = dccl(&cfg, &killed, true, Some(100)).unwrap_err().to_string();
+        assert!(err.contains("the checkpoint is at step 150, past the 100 steps asked for"), "{err}");
         for (f, bytes) in names.iter().zip(&before) {
             assert_eq!(&std::fs::read(killed.dir.join(f)).unwrap(), bytes, "{f} changed by a refused resume");
         }
