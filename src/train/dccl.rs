@@ -691,14 +691,7 @@ mod tests {
 
     impl Toy {
         pub(super) fn new() -> Self {
-            let grid = ViewGrid {
-                longitudes_deg: vec![0.0, 30.0, 60.0, 90.0],
-                wrap_longitude: false,
-                latitudes_deg: vec![45.0],
-                distances_m: vec![60.0],
-                nadir: false,
-                brightness: Vec::new(),
-            };
+            let grid = crate::train::dqn::tests::row_of_four();
             let f = vec![0.1, 0.4, 0.7, 0.95];
             let shapes = vec![LevelShape { stride: 64, channels: 2, height: 2, width: 2 }];
             let maps: Vec<f32> =

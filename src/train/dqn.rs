@@ -772,18 +772,22 @@ pub(crate) mod tests {
         (masked_argmax(&q, &grid.valid_actions(start)), report)
     }
 
-    #[test]
-    fn double_dqn_learns_to_move_toward_the_better_views() {
-        // Four longitudes in a row; greedy from the worst view: move right, toward the better ones.
-        let grid = ViewGrid {
+    /// Four longitudes in a row, at one latitude and distance.
+    pub(crate) fn row_of_four() -> ViewGrid {
+        ViewGrid {
             longitudes_deg: vec![0.0, 30.0, 60.0, 90.0],
             wrap_longitude: false,
             latitudes_deg: vec![45.0],
             distances_m: vec![60.0],
             nadir: false,
             brightness: Vec::new(),
-        };
-        assert_eq!(greedy_after_training_on_a_row(&grid, 1500).0, Action::Right);
+        }
+    }
+
+    #[test]
+    fn double_dqn_learns_to_move_toward_the_better_views() {
+        // Greedy from the worst view: move right, toward the better ones.
+        assert_eq!(greedy_after_training_on_a_row(&row_of_four(), 1500).0, Action::Right);
     }
 
     #[test]
