@@ -189,11 +189,11 @@ folder! {
         optimizer => "optimizer.bpk",
         /// Progress, for `--resume`: written last, the checkpoint's marker.
         state => "state.json",
-        /// DCCL only: the network being trained at the last checkpoint (`policy.bpk` is the best one).
+        /// DQN and DCCL: the network being trained at the last checkpoint (`policy.bpk` is the best one).
         online => "online.bpk",
-        /// DCCL only: the target network at the last checkpoint.
+        /// DQN and DCCL: the target network at the last checkpoint.
         target => "target.bpk",
-        /// DCCL only: the replay buffer at the last checkpoint.
+        /// DQN and DCCL: the replay buffer at the last checkpoint.
         replay => "replay.json",
         /// The per-step log.
         log => "train_log.csv",

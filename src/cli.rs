@@ -336,7 +336,8 @@ pub struct TrainArgs {
     pub backend: Option<crate::backend::BackendKind>,
     /// Stop after this many optimizer steps, at least 1 (for quick checks; the detector's and bc's
     /// epoch in progress is not saved, so they refuse a budget shorter than one epoch; DQN's
-    /// must reach its first learning update; DCCL's counts environment steps and must pass its
+    /// must reach its first learning update, and epsilon still decays over `dqn.updates`, so
+    /// `--resume` continues the stopped run; DCCL's counts environment steps and must pass its
     /// warm-up).
     #[arg(long, value_parser = at_least_one)]
     pub max_steps: Option<usize>,

@@ -14,7 +14,7 @@
 //!
 //! Before a stage starts, `stages/<stage>.started.json` records the fingerprint too: after a
 //! kill, the detector and behaviour cloning resume from their last epoch checkpoint when it
-//! matches, DCCL from its last evaluation's; the other stages start over (every stage writes
+//! matches, DQN and DCCL from their last evaluation's; the other stages start over (every stage writes
 //! its outputs under temporary names and renames them, and its finished marker last, so no
 //! later stage reads a half-written artifact, and the same seed gives the same numbers).
 //! `--from STAGE` reruns that stage and those that read it, directly or not.

@@ -291,10 +291,10 @@ fn policy_outputs(run: &RunDir, p: TrainedPolicy) -> Vec<PathBuf> {
 
 /// Whether `stage` continues from its checkpoint after a kill (the others start over).
 pub fn resumes(stage: RunStage) -> bool {
-    matches!(stage, RunStage::Detector | RunStage::Folds | RunStage::Bc | RunStage::Dccl)
+    matches!(stage, RunStage::Detector | RunStage::Folds | RunStage::Bc | RunStage::Dqn | RunStage::Dccl)
 }
 
-/// A policy stage: behaviour cloning and DCCL resume after a kill; DQN starts over.
+/// A policy stage, resumed from its last checkpoint after a kill.
 fn run_policy(ctx: &StageContext, p: TrainedPolicy) -> Result<bool> {
     let line = match p {
         TrainedPolicy::Bc => {
@@ -303,7 +303,7 @@ fn run_policy(ctx: &StageContext, p: TrainedPolicy) -> Result<bool> {
             report.summary(&metrics)
         }
         TrainedPolicy::Dqn => {
-            let opts = TrainOptions { force: ctx.force, ..TrainOptions::default() };
+            let opts = TrainOptions { resume: ctx.resume, force: ctx.force, ..TrainOptions::default() };
             let (report, metrics) = crate::train::dqn_stage(ctx.cfg, &opts, ctx.quiet)?;
             report.summary(p.name(), &metrics)
         }

@@ -12,6 +12,7 @@
 
 use super::replay::ReplayBuffer;
 use anyhow::{Context, Result, bail};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The random generator of the RL loops.
@@ -42,6 +43,39 @@ pub fn load_replay(path: &Path, capacity: usize) -> Result<ReplayBuffer> {
     let replay: ReplayBuffer = crate::fsutil::read_json_file(path)?;
     replay.check(capacity).with_context(|| format!("{} is not this run's replay buffer", path.display()))?;
     Ok(replay)
+}
+
+/// Refuses to resume from the checkpoint `state` when what it was trained from (`saved`: each
+/// input's identity, as [`crate::provenance`] records them) is not what the run reads now
+/// (`now`): the config can be unchanged while the cache or the starting policy was made again.
+pub fn check_made_from(state: &Path, saved: &BTreeMap<String, String>, now: &BTreeMap<String, String>) -> Result<()> {
+    let keys: std::collections::BTreeSet<&String> = saved.keys().chain(now.keys()).collect();
+    let show = |v: Option<&String>| v.map_or_else(|| "none".to_string(), |v| v.clone());
+    if let Some(k) = keys.into_iter().find(|k| saved.get(*k) != now.get(*k)) {
+        bail!(
+            "cannot resume {}: its checkpoint was trained from {k} {} and the run reads {k} {} now; start over \
+             without --resume",
+            state.parent().unwrap_or(state).display(),
+            show(saved.get(k)),
+            show(now.get(k))
+        );
+    }
+    Ok(())
+}
+
+/// Serde for a list of `f64` kept as their bits (JSON integers), exact through any parser.
+pub mod f64_vec_bits {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// Writes the bits of every value.
+    pub fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(v.iter().map(|x| x.to_bits()))
+    }
+
+    /// Reads the bits back.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+        Vec::<u64>::deserialize(d).map(|v| v.into_iter().map(f64::from_bits).collect())
+    }
 }
 
 /// Serde for an `f64` kept as its bits (a JSON integer), exact through any parser.
@@ -139,9 +173,29 @@ mod tests {
             a: f64,
             #[serde(with = "f32_bits")]
             b: f32,
+            #[serde(with = "f64_vec_bits")]
+            c: Vec<f64>,
         }
-        let s = S { a: 0.1 + 0.2 + 1e-17, b: 1.0 / 3.0 };
+        let s = S { a: 0.1 + 0.2 + 1e-17, b: 1.0 / 3.0, c: vec![1.0 / 7.0, f64::MIN_POSITIVE / 3.0, -0.0] };
         let back: S = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
         assert_eq!((back.a.to_bits(), back.b.to_bits()), (s.a.to_bits(), s.b.to_bits()));
+        assert_eq!(
+            back.c.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            s.c.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn a_checkpoint_made_from_other_inputs_is_refused_naming_the_input() {
+        let map = |pairs: &[(&str, &str)]| -> BTreeMap<String, String> {
+            pairs.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect()
+        };
+        let state = Path::new("runs/x/policy-dqn/state.json");
+        let saved = map(&[("cache", "c1"), ("start", "s1")]);
+        check_made_from(state, &saved, &saved.clone()).unwrap();
+        let err = check_made_from(state, &saved, &map(&[("cache", "c1"), ("start", "s2")])).unwrap_err().to_string();
+        assert!(err.contains("runs/x/policy-dqn") && err.contains("start s1") && err.contains("start s2"), "{err}");
+        let err = check_made_from(state, &saved, &map(&[("cache", "c1")])).unwrap_err().to_string();
+        assert!(err.contains("start s1") && err.contains("start none"), "{err}");
     }
 }

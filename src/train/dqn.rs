@@ -20,7 +20,8 @@
 //! curve, never used to choose.
 
 use super::bc::PolicyFiles;
-use super::env::{EnvState, Reward, ViewEnv};
+use super::checkpoint::{LoopRng, check_made_from, f64_bits, load_replay, rng_from_state, rng_state, save_replay};
+use super::env::{EnvState, Reward, RunningMean, ViewEnv};
 use super::replay::{ReplayBuffer, Transition};
 use super::{actions_one_hot, cross_entropy};
 use crate::config::ExperimentConfig;
@@ -33,15 +34,18 @@ use crate::policy::input::{
 };
 use crate::policy::{AodAgent, Policy, PolicyHeads};
 use crate::seeds::{DQN_DEVICE, DQN_DRAWS, mix_seed};
-use crate::training::{BestCheckpoint, Cell, MetricsLog, check_finite, clear_finished_marker, load_module};
+use crate::training::{
+    BestCheckpoint, Cell, MetricsLog, ResumeRules, check_finite, clear_checkpoint_marker, clear_finished_marker,
+    load_module, load_optimizer, save_module_atomic, save_optimizer_atomic,
+};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
-use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 /// What the DQN stage reads besides its config.
 pub struct DqnInputs<'a> {
@@ -106,7 +110,7 @@ pub struct DqnReport {
     pub best_validation_map: f64,
     /// The starting policy's validation mAP before any update.
     pub start_validation_map: f64,
-    /// Wall time in seconds.
+    /// Wall time in seconds (of a resumed run: up to its checkpoint, and since).
     pub seconds: f64,
     /// Updates per second.
     pub updates_per_s: f64,
@@ -331,30 +335,49 @@ pub fn learn<M: QModel>(
     (online, UpdateFigures { parts, max_q })
 }
 
+/// How a DQN run starts, stops and is checked (the stage's flags and what it reads).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DqnOptions {
+    /// Continue from the checkpoint in the run's folder, if there is one (its config checked
+    /// against [`DQN_RESUME`], what it was trained from against `made_from`).
+    pub resume: bool,
+    /// Stop after this many updates. The schedule (epsilon's decay) stays that of
+    /// `dqn.updates`, so a stopped run is the start of the whole one and `resume` continues it.
+    pub max_updates: Option<usize>,
+    /// What the run trains from, each input's identity (the cache, the held-out environment,
+    /// the starting policy's weights), kept in the checkpoint; empty for none.
+    pub made_from: BTreeMap<String, String>,
+}
+
 /// Trains `start` (the behaviour-cloning policy, or a fresh one for RL only, on the training
 /// device) by Double DQN with `spec`'s reward and loss; returns the best checkpoint's policy
-/// (plain device) and the report.
+/// (plain device) and the report. Every evaluation (each `dqn.eval_every_steps` and the last
+/// update) is also a checkpoint that `opts.resume` continues from, to the bit of an
+/// uninterrupted run.
 pub fn train_dqn(
     cfg: &ExperimentConfig,
     start: Policy,
     spec: &RlSpec,
     inputs: &DqnInputs,
     files: &PolicyFiles,
-    max_updates: Option<usize>,
+    opts: &DqnOptions,
     quiet: bool,
 ) -> Result<(Policy, DqnReport)> {
     let _ftz = crate::backend::FlushSubnormals::on();
     let plain = crate::backend::device(cfg.detector.backend, cfg.seed);
-    let run = Run { cfg, spec, inputs, files, max_updates, quiet, plain: &plain };
+    let run = Run { cfg, spec, inputs, files, opts, quiet, plain: &plain };
+    let device = start.devices().into_iter().next().context("the policy has parameters")?;
+    let table = inputs.table;
+    let fresh = || Policy::for_grid(&table.level_channels(), table.box_values, inputs.grid, &device);
     if cfg.dqn.finetune_encoder {
-        run_dqn(&run, start, &|p: &Policy| p.clone(), None)
+        run_dqn(&run, start, &|p: &Policy| p.clone(), &fresh, None)
     } else {
         // NOTE: the embeddings come from the starting encoder in eval mode and stay valid all run.
         let embeddings = embed_all(&start.valid(), inputs.table, &plain);
         let (encoder, heads) = start.into_parts();
         let encoder = encoder.valid();
         let assemble = |h: &PolicyHeads| Policy::from_parts(encoder.clone(), h.clone());
-        run_dqn(&run, heads, &assemble, Some(&embeddings))
+        run_dqn(&run, heads, &assemble, &|| fresh().into_parts().1, Some(&embeddings))
     }
 }
 
@@ -403,29 +426,107 @@ struct Run<'a> {
     spec: &'a RlSpec,
     inputs: &'a DqnInputs<'a>,
     files: &'a PolicyFiles,
-    max_updates: Option<usize>,
+    opts: &'a DqnOptions,
     quiet: bool,
     plain: &'a Device,
 }
 
+/// What a resumed DQN run's config may change ([`ExperimentConfig::check_resume`]): the other
+/// policies' sections (behaviour cloning's only through the starting policy, whose weights the
+/// checkpoint names in its `made_from`), where the run folder is, and what applies after
+/// training. `dqn.updates` may not grow: epsilon decays over it.
+pub const DQN_RESUME: ResumeRules =
+    ResumeRules { free: &["name", "runs_dir", "bc", "dccl", "ablate", "record", "eval"], may_grow: &[] };
+
+/// An episode under way and its return so far.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EpisodeUnderWay {
+    episode: EnvState,
+    #[serde(with = "f64_bits")]
+    ret: f64,
+}
+
+/// A DQN checkpoint's progress (`state.json`, written after the online and target networks,
+/// Adam's state and the replay buffer it completes): everything else of the loop, floats as
+/// their bits. The per-row sums and returns are not in it: a checkpoint follows a log row,
+/// which empties them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DqnState {
+    /// Updates done.
+    update: usize,
+    /// The generator's state ([`rng_state`]).
+    rng: Vec<u8>,
+    /// The `dqn.n_envs` episodes under way.
+    envs: Vec<EpisodeUnderWay>,
+    /// Environment steps taken.
+    env_steps: usize,
+    /// The running mean of `stop_baseline: running`.
+    #[serde(with = "f64_bits")]
+    stop_mean: f64,
+    /// The best validation figure so far and its update (its policy is `policy.bpk`).
+    #[serde(with = "f64_bits")]
+    best_value: f64,
+    best_at: usize,
+    /// The starting policy's validation figure.
+    #[serde(with = "f64_bits")]
+    start_validation_map: f64,
+    /// Wall time so far.
+    seconds: f64,
+    /// What the run trains from ([`DqnOptions::made_from`]).
+    made_from: BTreeMap<String, String>,
+}
+
 /// The Double DQN loop over any [`QModel`]; `to_policy` turns an eval-mode copy of the trained
-/// module into the whole policy (for the protocol and the checkpoint).
+/// module into the whole policy (for the protocol and the checkpoint); `fresh` makes a module
+/// of the same shape to load a saved target network into.
 fn run_dqn<M: QModel>(
     run: &Run,
     online: M,
     to_policy: &dyn Fn(&M) -> Policy,
+    fresh: &dyn Fn() -> M,
     emb: Option<&[f32]>,
 ) -> Result<(Policy, DqnReport)> {
-    let Run { cfg, spec, inputs, files, max_updates, quiet, plain } = *run;
+    let Run { cfg, spec, inputs, files, opts, quiet, plain } = *run;
     let q = &cfg.dqn;
     if inputs.train.is_empty() || inputs.validation.is_empty() {
         bail!("DQN needs training and validation scenarios (the split's `train` and `val`)");
     }
+    let total = q.updates.min(opts.max_updates.unwrap_or(usize::MAX));
+    let resume = opts.resume && files.state().exists();
+    let saved: Option<DqnState> = if resume {
+        // Checked before anything is written: a refused resume leaves the folder as it was.
+        cfg.check_resume(&files.dir, &DQN_RESUME)?;
+        let st: DqnState = crate::fsutil::read_json_file(&files.state())?;
+        check_made_from(&files.state(), &st.made_from, &opts.made_from)?;
+        if st.update > total {
+            bail!(
+                "{}: the checkpoint is at update {}, past the {total} updates asked for (--max-steps): pass \
+                 --max-steps {} or more, or leave it out",
+                files.state().display(),
+                st.update,
+                st.update
+            );
+        }
+        if st.envs.len() != q.n_envs {
+            bail!(
+                "{}: {} episodes under way, expected dqn.n_envs = {}",
+                files.state().display(),
+                st.envs.len(),
+                q.n_envs
+            );
+        }
+        Some(st)
+    } else {
+        None
+    };
     clear_finished_marker(&files.metrics())?; // a killed run must not look finished
+    if !resume {
+        clear_checkpoint_marker(&files.state())?; // nor leave an earlier run's checkpoint to resume
+    }
     std::fs::create_dir_all(&files.dir).with_context(|| format!("creating {}", files.dir.display()))?;
-    crate::fsutil::write_json_atomic(&files.config(), cfg)?;
     let device = online.devices().into_iter().next().context("the policy has parameters")?;
-    let mut rng = StdRng::seed_from_u64(mix_seed(&[cfg.seed, DQN_DEVICE, DQN_DRAWS]));
     let grid = inputs.grid;
     let env = ViewEnv::new(grid, &spec.signal, spec.reward, q);
     let mut online = online;
@@ -436,7 +537,6 @@ fn run_dqn<M: QModel>(
     let train_records: Vec<usize> = inputs.train.iter().flat_map(|&k| k * n..(k + 1) * n).collect();
     let target_records =
         if emb.is_none() && train_records.len() < q.target_every_steps * q.batch_size { train_records } else { vec![] };
-    let mut target = TargetNet::sync(&online, inputs.table, &target_records, plain);
     let mut optim = dqn_optimizer(q.weight_decay);
     let learner = Learner {
         view: Features { table: inputs.table, grid },
@@ -447,33 +547,62 @@ fn run_dqn<M: QModel>(
         device: &device,
         plain,
     };
-    let mut replay = ReplayBuffer::new(q.replay_capacity);
     // The checkpoint is chosen by the protocol's own figure (mAP@0.5 of the set of final images)
     // on the val scenarios, which nothing trained on; the test split is logged beside it for the
     // curve, never used to choose.
     let val_metric = ImageMetric::Map50;
-
-    // The start (update 0) is a candidate too: behaviour cloning never saw the val scenarios.
-    let start = to_policy(&online.valid());
-    let start_validation_map =
-        protocol_map(start.clone(), inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
-    let mut best = BestCheckpoint::default();
-    best.offer(start_validation_map, 0, start, &files.weights())?;
-    let mut log = MetricsLog::create(&files.log(), &LOG_COLUMNS, "update")?;
-
-    let total = q.updates.min(max_updates.unwrap_or(usize::MAX));
-    let pb = crate::progress::bar(total as u64, "dqn", quiet);
-    let started = std::time::Instant::now();
-    let new_episode = |rng: &mut StdRng| -> EnvState {
+    let new_episode = |rng: &mut LoopRng| -> EnvState {
         let k = inputs.train[rng.random_range(0..inputs.train.len())];
         env.reset(k, grid.state_at(rng.random_range(0..grid.len())).expect("on the grid"))
     };
-    let mut envs: Vec<(EnvState, f64)> = (0..q.n_envs).map(|_| (new_episode(&mut rng), 0.0)).collect();
-    let (mut env_steps, mut returns, mut sums) = (0usize, Vec::<f64>::new(), [0.0f64; 4]);
-    let mut counted = 0usize;
-    for update in 1..=total {
-        // Act: epsilon-greedy over the valid actions, all environments in one forward.
-        let frac = (update as f64 / (q.epsilon_decay_fraction * total as f64).max(1.0)).min(1.0);
+    let mut best = BestCheckpoint::default();
+    let (mut rng, mut replay, mut target, mut log, st) = if let Some(st) = saved {
+        online = load_module(online, &files.online())?;
+        let target = TargetNet::sync(&load_module(fresh(), &files.target())?, inputs.table, &target_records, plain);
+        optim = load_optimizer(optim, &files.optimizer())?;
+        let replay = load_replay(&files.replay(), q.replay_capacity)?;
+        let rng = rng_from_state(&st.rng, &files.state())?;
+        best = BestCheckpoint { value: st.best_value, at: st.best_at };
+        env.mean.set(RunningMean { mu: st.stop_mean, ..env.mean.get() });
+        // Rows a killed run logged after this checkpoint are dropped.
+        let log = MetricsLog::resume(&files.log(), &LOG_COLUMNS, "update", st.update)?;
+        (rng, replay, target, log, st)
+    } else {
+        let mut rng = LoopRng::seed_from_u64(mix_seed(&[cfg.seed, DQN_DEVICE, DQN_DRAWS]));
+        let target = TargetNet::sync(&online, inputs.table, &target_records, plain);
+        // The start (update 0) is a candidate too: behaviour cloning never saw the val scenarios.
+        let start = to_policy(&online.valid());
+        let start_validation_map =
+            protocol_map(start.clone(), inputs, emb, &inputs.validation, q.max_steps, val_metric, plain);
+        best.offer(start_validation_map, 0, start, &files.weights())?;
+        let log = MetricsLog::create(&files.log(), &LOG_COLUMNS, "update")?;
+        let envs = (0..q.n_envs).map(|_| EpisodeUnderWay { episode: new_episode(&mut rng), ret: 0.0 }).collect();
+        let st = DqnState {
+            update: 0,
+            rng: rng_state(&rng),
+            envs,
+            env_steps: 0,
+            stop_mean: env.mean.get().mu,
+            best_value: best.value,
+            best_at: best.at,
+            start_validation_map,
+            seconds: 0.0,
+            made_from: opts.made_from.clone(),
+        };
+        (rng, ReplayBuffer::new(q.replay_capacity), target, log, st)
+    };
+    crate::fsutil::write_json_atomic(&files.config(), cfg)?;
+    let mut envs: Vec<(EnvState, f64)> = st.envs.iter().map(|e| (e.episode.clone(), e.ret)).collect();
+    let mut env_steps = st.env_steps;
+
+    let pb = crate::progress::bar((total - st.update) as u64, "dqn", quiet);
+    let started = std::time::Instant::now();
+    let elapsed = |started: &std::time::Instant| st.seconds + started.elapsed().as_secs_f64();
+    let (mut returns, mut sums, mut counted) = (Vec::<f64>::new(), [0.0f64; 4], 0usize);
+    for update in st.update + 1..=total {
+        // Act: epsilon-greedy over the valid actions, all environments in one forward. Epsilon
+        // decays over the whole run (`dqn.updates`), also when `--max-steps` stops it early.
+        let frac = (update as f64 / (q.epsilon_decay_fraction * q.updates as f64).max(1.0)).min(1.0);
         let epsilon = q.epsilon_start + frac * (q.epsilon_end - q.epsilon_start);
         let online_eval = online.valid();
         let obs: Vec<Observation> = envs.iter().map(|(s, _)| env.observe(s)).collect();
@@ -561,16 +690,37 @@ fn run_dqn<M: QModel>(
                 ret.into(),
                 val.into(),
                 test.into(),
-                Cell::fixed(started.elapsed().as_secs_f64(), 1),
+                Cell::fixed(elapsed(&started), 1),
             ])?;
             pb.set_message(format!("loss {:.3} Q {:.2}", sums[0] / c, sums[3] / c));
             (sums, counted) = ([0.0; 4], 0);
             returns.clear();
+            if evaluate {
+                // Checkpoint: the networks, Adam and the replay, then the state that says they
+                // are complete.
+                save_module_atomic(online.clone(), &files.online())?;
+                save_module_atomic(target.net.clone(), &files.target())?;
+                save_optimizer_atomic(&optim, &files.optimizer())?;
+                save_replay(&replay, &files.replay())?;
+                let state = DqnState {
+                    update,
+                    rng: rng_state(&rng),
+                    envs: envs.iter().map(|(e, r)| EpisodeUnderWay { episode: e.clone(), ret: *r }).collect(),
+                    env_steps,
+                    stop_mean: env.mean.get().mu,
+                    best_value: best.value,
+                    best_at: best.at,
+                    start_validation_map: st.start_validation_map,
+                    seconds: elapsed(&started),
+                    made_from: opts.made_from.clone(),
+                };
+                crate::fsutil::write_json_atomic(&files.state(), &state)?;
+            }
         }
         pb.inc(1);
     }
     pb.finish_and_clear();
-    let seconds = started.elapsed().as_secs_f64();
+    let seconds = elapsed(&started);
     let fresh = Policy::for_grid(&inputs.table.level_channels(), inputs.table.box_values, grid, plain);
     let best_policy = load_module(fresh, &files.weights())?;
     let report = DqnReport {
@@ -584,7 +734,7 @@ fn run_dqn<M: QModel>(
         validation_metric: val_metric.label().into(),
         best_update: best.at,
         best_validation_map: best.value,
-        start_validation_map,
+        start_validation_map: st.start_validation_map,
         seconds,
         updates_per_s: total as f64 / seconds.max(1e-9),
     };
@@ -753,7 +903,7 @@ pub(crate) mod tests {
         let dir = tempfile::tempdir().unwrap();
         let files = PolicyFiles::new(dir.path());
         let spec = RlSpec::paper(&cfg, &inputs.world);
-        let (policy, report) = train_dqn(&cfg, bc, &spec, &inputs, &files, None, true).unwrap();
+        let (policy, report) = train_dqn(&cfg, bc, &spec, &inputs, &files, &DqnOptions::default(), true).unwrap();
         assert!(files.weights().exists() && files.log().exists());
         assert_eq!((report.updates, report.finetune_encoder), (updates, false));
         let plain = crate::backend::device(cfg.detector.backend, 0);
@@ -804,5 +954,196 @@ pub(crate) mod tests {
         };
         assert_eq!(grid.n_actions(), 9);
         assert_eq!(greedy_after_training_on_a_row(&grid, 1000).0, Action::Brighter);
+    }
+}
+
+#[cfg(test)]
+mod resume_tests {
+    //! `--resume` of DQN: a run stopped at a checkpoint and resumed ends as an uninterrupted
+    //! one (weights, best checkpoint, log, state and report), with the encoder frozen and
+    //! fine-tuned (whose BatchNorm statistics and target embeddings must come back too); a
+    //! changed setting or starting policy is refused, and a fresh start leaves no earlier
+    //! checkpoint to resume.
+
+    use super::tests::{one_hit_at_the_end, row_of_four};
+    use super::*;
+    use crate::config::StopBaseline;
+    use crate::metrics::GtBox;
+    use crate::training::tensor_digest;
+
+    /// Four views in a row, M rising along it, each record's features carrying its index.
+    struct Toy {
+        grid: ViewGrid,
+        table: FeatureTable,
+        gts: Vec<Vec<GtBox>>,
+        dets: Vec<Vec<crate::metrics::Detection>>,
+        m: Vec<f64>,
+    }
+
+    impl Toy {
+        fn new() -> Self {
+            let m = vec![0.0, 0.3, 0.6, 0.9];
+            let (c, h, w) = (2, 4, 4);
+            let features: Vec<f32> =
+                (0..4).flat_map(|r| (0..c * h * w).map(move |i| (r as f32 - 1.5) * (i % 3) as f32)).collect();
+            let gt = GtBox { class: 0, bbox: [0.0, 0.0, 10.0, 10.0], crowd: false };
+            Self {
+                grid: row_of_four(),
+                table: FeatureTable::from_parts((c, h, w), 100, features, vec![0.0; 400]),
+                gts: vec![vec![gt]; 4],
+                dets: one_hit_at_the_end(&m),
+                m,
+            }
+        }
+
+        fn inputs(&self) -> DqnInputs<'_> {
+            let grid = &self.grid;
+            DqnInputs {
+                table: &self.table,
+                grid,
+                world: EvalWorld { grid, gts: &self.gts, dets: &self.dets, matrix: &self.m, n_classes: 1 },
+                train: vec![0],
+                validation: vec![0],
+                test: vec![0],
+                policy: crate::config::PolicyConfig::default(),
+                levels: &[crate::cache::LevelShape { stride: 8, channels: 2, height: 4, width: 4 }],
+            }
+        }
+
+        /// `updates` updates from the fourth (48 transitions from 16 episodes at a time), the
+        /// target synced every 70, an evaluation every 100; a replay buffer that wraps; the
+        /// running-mean stop baseline from 0 at a rate that keeps it moving all run (it takes
+        /// in about 20 values an update), so a resumed run that lost it would reward otherwise.
+        fn config(updates: usize, finetune_encoder: bool) -> ExperimentConfig {
+            let mut cfg = ExperimentConfig::default();
+            let q = &mut cfg.dqn;
+            (q.updates, q.learning_starts, q.target_every_steps, q.eval_every_steps) = (updates, 48, 70, 100);
+            (q.replay_capacity, q.max_steps, q.finetune_encoder) = (2000, 5, finetune_encoder);
+            (q.stop_baseline, q.stop_mean_start, q.stop_mean_rate) = (StopBaseline::Running, 0.0, 0.0005);
+            q.epsilon_start = 0.5;
+            cfg.environment.metric = ImageMetric::Map50;
+            cfg
+        }
+
+        /// DQN from a fresh policy (the same for every call with `cfg`'s seed).
+        fn train(&self, cfg: &ExperimentConfig, files: &PolicyFiles, opts: &DqnOptions) -> Result<DqnReport> {
+            let dev = crate::backend::training_device(cfg.detector.backend, cfg.seed + 3);
+            let start = Policy::for_grid(&[2], 100, &self.grid, &dev);
+            let inputs = self.inputs();
+            let spec = RlSpec::paper(cfg, &inputs.world);
+            train_dqn(cfg, start, &spec, &inputs, files, opts, true).map(|(_, r)| r)
+        }
+    }
+
+    /// The log without its timing column (the last one).
+    fn log_without_seconds(files: &PolicyFiles) -> Vec<String> {
+        let text = std::fs::read_to_string(files.log()).unwrap();
+        text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
+    }
+
+    /// What a report says, without its timing.
+    fn figures(r: &DqnReport) -> String {
+        serde_json::to_string(&DqnReport { seconds: 0.0, updates_per_s: 0.0, ..r.clone() }).unwrap()
+    }
+
+    fn made_from(start: &str) -> BTreeMap<String, String> {
+        BTreeMap::from([("cache".to_string(), "c".to_string()), ("start".to_string(), start.to_string())])
+    }
+
+    /// Stops a run at the checkpoint of update 100, kills it after a row more and half another,
+    /// checks the refusals, resumes it and compares it with an uninterrupted run.
+    fn stopped_and_resumed_matches_uninterrupted(finetune_encoder: bool, updates: usize) {
+        let _rng = crate::backend::rng_lock();
+        let toy = Toy::new();
+        let cfg = Toy::config(updates, finetune_encoder);
+        let dir = tempfile::tempdir().unwrap();
+        let files = |name: &str| PolicyFiles::new(&dir.path().join(name));
+        let opts = |resume, max_updates| DqnOptions { resume, max_updates, made_from: made_from("s1") };
+        let whole = files("whole");
+        let uninterrupted = toy.train(&cfg, &whole, &opts(false, None)).unwrap();
+        assert_eq!(uninterrupted.finetune_encoder, finetune_encoder);
+
+        // At update 100 the target is 30 updates old (synced at 70): it must come from its file.
+        let killed = files("killed");
+        toy.train(&cfg, &killed, &opts(false, Some(100))).unwrap();
+        let mut log = std::fs::OpenOptions::new().append(true).open(killed.log()).unwrap();
+        std::io::Write::write_all(&mut log, b"200,3200,0.1,1,1,0,1,0.5,,,1.0\n300,48").unwrap();
+        drop(log);
+        std::fs::write(killed.metrics(), "{}").unwrap(); // stands for a finished marker
+
+        // Refused, naming why, and nothing in the folder moves: a setting that changes the
+        // result, a longer run (epsilon decays over dqn.updates), a budget short of the
+        // checkpoint, another starting policy.
+        let names = ["config.json", "state.json", "train_log.csv", "metrics.json", "replay.json", "online.bpk"];
+        let before: Vec<Vec<u8>> = names.iter().map(|f| std::fs::read(killed.dir.join(f)).unwrap()).collect();
+        let mut changed = cfg.clone();
+        changed.dqn.learning_rate = 2.0 * cfg.dqn.learning_rate;
+        changed.environment.metric = ImageMetric::Map50To95;
+        let err = toy.train(&changed, &killed, &opts(true, None)).unwrap_err().to_string();
+        assert!(err.starts_with(&format!("cannot resume {}: ", killed.dir.display())), "{err}");
+        assert!(err.contains("dqn.learning_rate was") && err.contains("environment.metric was"), "{err}");
+        let mut longer = cfg.clone();
+        longer.dqn.updates = updates + 100;
+        let err = toy.train(&longer, &killed, &opts(true, None)).unwrap_err().to_string();
+        assert!(err.contains(&format!("dqn.updates was {updates} when the checkpoint was made")), "{err}");
+        let err = toy.train(&cfg, &killed, &opts(true, Some(50))).unwrap_err().to_string();
+        assert!(err.contains("the checkpoint is at update 100, past the 50 updates asked for"), "{err}");
+        let other = DqnOptions { made_from: made_from("s2"), ..opts(true, None) };
+        let err = toy.train(&cfg, &killed, &other).unwrap_err().to_string();
+        assert!(err.contains("trained from start s1") && err.contains("start s2 now"), "{err}");
+        for (f, bytes) in names.iter().zip(&before) {
+            assert_eq!(&std::fs::read(killed.dir.join(f)).unwrap(), bytes, "{f} changed by a refused resume");
+        }
+
+        // Another policy's setting does not matter: resumed, the run ends as the uninterrupted one.
+        let mut later = cfg.clone();
+        (later.bc.learning_rate, later.dccl.learning_rate) = (0.5, 0.5);
+        let resumed = toy.train(&later, &killed, &opts(true, None)).unwrap();
+        assert_eq!(figures(&resumed), figures(&uninterrupted));
+        assert_eq!(log_without_seconds(&killed), log_without_seconds(&whole), "the log holds one run's rows");
+        for (f, w) in [(killed.weights(), whole.weights()), (killed.online(), whole.online())] {
+            assert_eq!(tensor_digest(&f).unwrap(), tensor_digest(&w).unwrap(), "{}", f.display());
+        }
+        let state = |files: &PolicyFiles| {
+            let s: DqnState = crate::fsutil::read_json_file(&files.state()).unwrap();
+            DqnState { seconds: 0.0, ..s }
+        };
+        assert_eq!(state(&killed), state(&whole));
+        assert_eq!(std::fs::read(killed.replay()).unwrap(), std::fs::read(whole.replay()).unwrap());
+    }
+
+    #[test]
+    fn a_stopped_run_resumed_matches_an_uninterrupted_one_and_a_changed_setting_or_start_is_refused() {
+        stopped_and_resumed_matches_uninterrupted(false, 300);
+    }
+
+    #[test]
+    fn a_fine_tuned_run_resumed_matches_an_uninterrupted_one() {
+        // Evaluations at 100 and 150, syncs at 70 and 140.
+        stopped_and_resumed_matches_uninterrupted(true, 150);
+    }
+
+    #[test]
+    fn a_fresh_start_stopped_before_its_first_checkpoint_leaves_no_earlier_checkpoint_to_resume() {
+        let _rng = crate::backend::rng_lock();
+        let toy = Toy::new();
+        let mut cfg = Toy::config(100, false);
+        let dir = tempfile::tempdir().unwrap();
+        let files = PolicyFiles::new(&dir.path().join("dqn"));
+        let run = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, max_updates| {
+            figures(&toy.train(cfg, files, &DqnOptions { resume, max_updates, ..DqnOptions::default() }).unwrap())
+        };
+        let earlier = run(&cfg, &files, false, None);
+        assert!(files.state().exists());
+        // A new run from the beginning in the same folder (of another seed: what a changed
+        // cache gives when nothing names it), stopped before its first checkpoint as a kill
+        // would stop it: the earlier run's marker must be gone.
+        cfg.seed = 7;
+        run(&cfg, &files, false, Some(0));
+        assert!(!files.state().exists(), "the earlier run's checkpoint marker is still there to resume");
+        let continued = run(&cfg, &files, true, None);
+        let fresh = run(&cfg, &PolicyFiles::new(&dir.path().join("fresh")), false, None);
+        assert_eq!(continued, fresh);
+        assert_ne!(continued, earlier);
     }
 }

@@ -29,7 +29,8 @@ pub fn paper_sign(x: f64) -> f64 {
 }
 
 /// One episode in progress.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EnvState {
     /// The scenario's position in the cache.
     pub scenario: usize,
@@ -39,7 +40,8 @@ pub struct EnvState {
     pub history: [Option<Action>; HISTORY],
     /// Moves taken so far.
     pub step: usize,
-    /// m_0..m_t of the episode so far.
+    /// m_0..m_t of the episode so far (their bits in a checkpoint).
+    #[serde(with = "super::checkpoint::f64_vec_bits")]
     pub maps: Vec<f64>,
 }
 

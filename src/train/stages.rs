@@ -5,7 +5,7 @@
 use super::bc::{BcReport, expert_samples, train_bc};
 use super::data::RlData;
 use super::dccl::{DcclInputs, DcclReport, train_dccl};
-use super::dqn::{DqnReport, RlSpec, train_dqn};
+use super::dqn::{DqnOptions, DqnReport, RlSpec, train_dqn};
 use crate::artifacts::{MAKE_EXPERTS, PolicyFiles, TrainedPolicy};
 use crate::cache::FeatureCache;
 use crate::cache::checked_cache;
@@ -31,8 +31,7 @@ use std::path::{Path, PathBuf};
 pub struct TrainOptions {
     /// The stage's folder; `None`: the run folder's.
     pub out: Option<PathBuf>,
-    /// Continue from the last checkpoint (the detector, behaviour cloning and DCCL; an error for
-    /// DQN, which starts over).
+    /// Continue from the last checkpoint.
     pub resume: bool,
     /// Stop after this many optimizer steps.
     pub max_steps: Option<usize>,
@@ -142,7 +141,6 @@ pub fn bc_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Res
 /// `aod train --stage dqn`: Double DQN from the finished behaviour-cloning policy over the
 /// environment; returns the report and the metrics file.
 pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Result<(DqnReport, PathBuf)> {
-    refuse_resume(opts, "dqn")?;
     check_dqn_budget(cfg, opts)?;
     let bc = cfg.run().policy(TrainedPolicy::Bc);
     bc.require_finished(TrainedPolicy::Bc.make_with())?;
@@ -160,17 +158,6 @@ pub fn dqn_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> Re
     let start_digest = made.weights;
     let (files, _lock) = opts.begin(&cfg, TrainedPolicy::Dqn)?;
     rl_stage(&cfg, &rl, &table, start, RlSpec::paper, &files, opts, Some(start_digest), quiet)
-}
-
-/// DQN keeps no optimizer or replay checkpoint: `--resume` would silently start over.
-fn refuse_resume(opts: &TrainOptions, stage: &str) -> Result<()> {
-    if opts.resume {
-        anyhow::bail!(
-            "--resume applies to the detector, folds, bc and dccl stages: {stage} starts over each time (it keeps \
-             no optimizer or replay checkpoint); leave out --resume"
-        );
-    }
-    Ok(())
 }
 
 /// Refuses, before any work, a `--max-steps` that stops DQN before its first learning update
@@ -206,10 +193,15 @@ fn rl_stage(
 ) -> Result<(DqnReport, PathBuf)> {
     let inputs = rl.inputs(table, &cfg.policy);
     let spec = spec(cfg, &inputs.world);
-    let (_, report) = train_dqn(cfg, start, &spec, &inputs, files, opts.max_steps, quiet)?;
     let heldout = if cfg.heldout.folds > 0 { heldout_id(&cfg.run()) } else { "none".to_string() };
     let mut made_from = vec![("cache", rl.cache.header.id()), ("heldout", heldout)];
     made_from.extend(start_digest.map(|d| ("start", d)));
+    let dqn = DqnOptions {
+        resume: opts.resume,
+        max_updates: opts.max_steps,
+        made_from: made_from.iter().map(|(k, v)| (k.to_string(), v.clone())).collect(),
+    };
+    let (_, report) = train_dqn(cfg, start, &spec, &inputs, files, &dqn, quiet)?;
     crate::provenance::record(&files.dir, &files.weights(), &made_from)?;
     let metrics = with_scenarios(&report, &rl.names(&rl.train), &rl.names(&rl.validation))?;
     crate::fsutil::write_json_atomic(&files.metrics(), &metrics)?;

@@ -13,7 +13,6 @@ mod layering;
 mod map;
 mod pipeline;
 mod policy;
-mod resume;
 mod safety;
 mod space;
 mod table2;

@@ -157,6 +157,18 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
         aod::training::tensor_digest(&td.join("runs/smoke/policy-dccl/online.bpk")).unwrap(),
         "DCCL resumed at step 100"
     );
+    // DQN the same: stopped at update 200 (a checkpoint, epsilon still decaying over the 400 of
+    // dqn.updates), resumed, its network ends as the run's.
+    let stopped = ["--config", SMOKE, "-q", "train", "--stage", "dqn", "--out", "dqn-x"];
+    td.aod(&[&stopped[..], &["--max-steps", "200"]].concat()).success();
+    assert_eq!(json(&td, "dqn-x/state.json")["update"].as_u64(), Some(200));
+    let out = td.aod(&[&stopped[..], &["--resume"]].concat()).success().to_string();
+    assert!(out.contains("dqn: 400 updates"), "{out}");
+    assert_eq!(
+        aod::training::tensor_digest(&td.join("dqn-x/online.bpk")).unwrap(),
+        aod::training::tensor_digest(&td.join("runs/smoke/policy-dqn/online.bpk")).unwrap(),
+        "DQN resumed at update 200"
+    );
 
     // An output deleted by hand is not current: its stage runs again, and what reads it.
     std::fs::remove_file(td.join("runs/smoke/report/report.md")).unwrap();
