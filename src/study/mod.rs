@@ -23,7 +23,8 @@ use crate::policy::input::FeatureTable;
 use crate::policy::{Agent, AodAgent, Policy, load_policy};
 use crate::seeds::{BC, RL_ONLY_DEVICE, mix_seed};
 use crate::train::bc::{expert_samples, train_bc};
-use crate::train::dqn::{DqnOptions, RlSpec, train_dqn};
+use crate::train::checkpoint::LoopOptions;
+use crate::train::dqn::{RlSpec, train_dqn};
 use crate::train::{RlData, read_experts};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
@@ -314,13 +315,13 @@ fn make_row(
             let start = Policy::for_grid(&table.level_channels(), table.box_values, grid, &device);
             let inputs = rl.inputs(&table, &cfg.policy);
             let spec = RlSpec { prediction_loss, ..RlSpec::paper(cfg, &inputs.world) };
-            Some(train_dqn(cfg, start, &spec, &inputs, &files.row_policy(&plan.key), &DqnOptions::default(), quiet)?.0)
+            Some(train_dqn(cfg, start, &spec, &inputs, &files.row_policy(&plan.key), &LoopOptions::default(), quiet)?.0)
         }
         Recipe::BcThenDqn => {
             let bc = shared_bc(cfg, rl, &table, experts_path, files, quiet)?;
             let inputs = rl.inputs(&table, &cfg.policy);
             let spec = RlSpec::paper(cfg, &inputs.world);
-            Some(train_dqn(cfg, bc, &spec, &inputs, &files.row_policy(&plan.key), &DqnOptions::default(), quiet)?.0)
+            Some(train_dqn(cfg, bc, &spec, &inputs, &files.row_policy(&plan.key), &LoopOptions::default(), quiet)?.0)
         }
     };
     let agent = policy.map(|p| AodAgent::new(p, &table, &cfg.policy, &rl.cache.header.levels));

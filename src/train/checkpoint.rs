@@ -45,6 +45,21 @@ pub fn load_replay(path: &Path, capacity: usize) -> Result<ReplayBuffer> {
     Ok(replay)
 }
 
+/// How an RL loop (DQN, DCCL) starts, stops and is checked: the stage's flags and what it reads.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LoopOptions {
+    /// Continue from the checkpoint in the run's folder, if there is one (its config checked
+    /// against the loop's resume rules, what it was trained from against `made_from`).
+    pub resume: bool,
+    /// Stop after this many of the loop's steps (DQN's updates, DCCL's environment steps). The
+    /// schedules stay those of the config's whole run, so a stopped run is the start of the
+    /// whole one, and `resume` continues it.
+    pub stop_after: Option<usize>,
+    /// What the run trains from, each input's identity (the cache, the held-out environment,
+    /// a starting policy's weights), kept in the checkpoint; empty for none.
+    pub made_from: BTreeMap<String, String>,
+}
+
 /// Refuses to resume from the checkpoint `state` when what it was trained from (`saved`: each
 /// input's identity, as [`crate::provenance`] records them) is not what the run reads now
 /// (`now`): the config can be unchanged while the cache or the starting policy was made again.

@@ -26,7 +26,9 @@
 //! the exploration are configurable (`dccl` section); and the checkpoint is chosen on the
 //! val scenarios by the protocol's mAP@0.5, exactly as for our DQN (DCCL keeps its last).
 
-use super::checkpoint::{LoopRng, f64_bits, load_replay, rng_from_state, rng_state, save_replay};
+use super::checkpoint::{
+    LoopOptions, LoopRng, check_made_from, f64_bits, load_replay, rng_from_state, rng_state, save_replay,
+};
 pub use super::env::RunningMean;
 use super::env::paper_sign;
 use super::replay::{ReplayBuffer, Transition};
@@ -49,6 +51,7 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 /// `stop` at a view at least as good as the running mean.
 pub const STOP_BONUS: f64 = 2.0;
@@ -339,20 +342,24 @@ struct DcclState {
     /// Wall time so far, and of it in the update steps.
     seconds: f64,
     update_seconds: f64,
+    /// What the run trains from ([`LoopOptions::made_from`]); absent in the checkpoints of
+    /// builds before it was kept, which are resumed unchecked.
+    #[serde(default)]
+    made_from: Option<BTreeMap<String, String>>,
 }
 
 /// Trains `net` (fresh, on the training device) as DCCL's code does over `inputs`; returns the
-/// best checkpoint's network (plain device) and the report. `max_steps` stops it early. Every
-/// evaluation (each `dccl.eval_every_steps` and the last step) is also a checkpoint: with
-/// `resume` and a checkpoint in `files`, training continues from it (the config checked
-/// against [`DCCL_RESUME`]) and ends where an uninterrupted run would, to the bit.
+/// best checkpoint's network (plain device) and the report. `opts.stop_after` stops it early.
+/// Every evaluation (each `dccl.eval_every_steps` and the last step) is also a checkpoint: with
+/// `opts.resume` and a checkpoint in `files`, training continues from it (the config checked
+/// against [`DCCL_RESUME`], what it was trained from against `opts.made_from`) and ends where
+/// an uninterrupted run would, to the bit.
 pub fn train_dccl(
     cfg: &ExperimentConfig,
     net: DcclNet,
     inputs: &DcclInputs,
     files: &PolicyFiles,
-    resume: bool,
-    max_steps: Option<usize>,
+    opts: &LoopOptions,
     quiet: bool,
 ) -> Result<(DcclNet, DcclReport)> {
     let _ftz = crate::backend::FlushSubnormals::on();
@@ -362,12 +369,15 @@ pub fn train_dccl(
     if inputs.train.is_empty() || inputs.validation.is_empty() {
         bail!("DCCL needs training and validation scenarios (the split's `train` and `val`)");
     }
-    let total = c.steps.min(max_steps.unwrap_or(usize::MAX));
-    let resume = resume && files.state().exists();
+    let total = c.steps.min(opts.stop_after.unwrap_or(usize::MAX));
+    let resume = opts.resume && files.state().exists();
     let saved: Option<DcclState> = if resume {
         // Checked before anything is written: a refused resume leaves the folder as it was.
         cfg.check_resume(&files.dir, &DCCL_RESUME)?;
         let st: DcclState = crate::fsutil::read_json_file(&files.state())?;
+        if let Some(made_from) = &st.made_from {
+            check_made_from(&files.state(), made_from, &opts.made_from)?;
+        }
         if st.step > total {
             bail!(
                 "{}: the checkpoint is at step {}, past the {total} steps asked for (--max-steps): pass --max-steps \
@@ -441,6 +451,7 @@ pub fn train_dccl(
             start_validation_map,
             seconds: 0.0,
             update_seconds: 0.0,
+            made_from: Some(opts.made_from.clone()),
         };
         (rng, ReplayBuffer::new(c.replay_capacity), target, log, st)
     };
@@ -567,6 +578,7 @@ pub fn train_dccl(
                     start_validation_map: st.start_validation_map,
                     seconds: elapsed(&started),
                     update_seconds: update_time.as_secs_f64(),
+                    made_from: Some(opts.made_from.clone()),
                 };
                 crate::fsutil::write_json_atomic(&files.state(), &state)?;
             }
@@ -753,7 +765,7 @@ mod tests {
         let cfg = Toy::config(1500, 200, 100, 500);
         let dir = tempfile::tempdir().unwrap();
         let files = PolicyFiles::new(dir.path());
-        let (net, report) = train_dccl(&cfg, toy.net(&cfg), &inputs, &files, false, None, true).unwrap();
+        let (net, report) = train_dccl(&cfg, toy.net(&cfg), &inputs, &files, &LoopOptions::default(), true).unwrap();
         assert!(files.weights().exists() && files.log().exists());
         assert_eq!((report.steps, report.updates), (1500, 1300));
         // The running mean moved toward the benefits it saw.
@@ -795,6 +807,10 @@ mod resume_tests {
         serde_json::to_string(&r).unwrap()
     }
 
+    fn made_from(cache: &str) -> BTreeMap<String, String> {
+        BTreeMap::from([("cache".to_string(), cache.to_string())])
+    }
+
     #[test]
     fn a_stopped_run_resumed_matches_an_uninterrupted_one_and_a_changed_setting_is_refused() {
         let _rng = crate::backend::rng_lock();
@@ -806,7 +822,8 @@ mod resume_tests {
         let dir = tempfile::tempdir().unwrap();
         let files = |name: &str| PolicyFiles::new(&dir.path().join(name));
         let dccl = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, max_steps| {
-            train_dccl(cfg, toy.net(cfg), &inputs, files, resume, max_steps, true).map(|(_, r)| r)
+            let opts = LoopOptions { resume, stop_after: max_steps, made_from: made_from("c1") };
+            train_dccl(cfg, toy.net(cfg), &inputs, files, &opts, true).map(|(_, r)| r)
         };
         let whole = files("whole");
         let uninterrupted = dccl(&cfg, &whole, false, None).unwrap();
@@ -836,6 +853,10 @@ mod resume_tests {
         // A budget short of the checkpoint too.
         let err = dccl(&cfg, &killed, true, Some(100)).unwrap_err().to_string();
         assert!(err.contains("the checkpoint is at step 150, past the 100 steps asked for"), "{err}");
+        // Another cache than the checkpoint was trained on.
+        let other = LoopOptions { resume: true, stop_after: None, made_from: made_from("c2") };
+        let err = train_dccl(&cfg, toy.net(&cfg), &inputs, &killed, &other, true).unwrap_err().to_string();
+        assert!(err.contains("trained from cache c1") && err.contains("cache c2 now"), "{err}");
         for (f, bytes) in names.iter().zip(&before) {
             assert_eq!(&std::fs::read(killed.dir.join(f)).unwrap(), bytes, "{f} changed by a refused resume");
         }
@@ -855,6 +876,10 @@ mod resume_tests {
         };
         assert_eq!(state(&killed), state(&whole));
         assert_eq!(std::fs::read(killed.replay()).unwrap(), std::fs::read(whole.replay()).unwrap());
+        // A checkpoint of a build that kept no `made_from` still reads (and resumes unchecked).
+        let mut old: serde_json::Value = crate::fsutil::read_json_file(&whole.state()).unwrap();
+        old.as_object_mut().unwrap().remove("made_from").unwrap();
+        assert_eq!(serde_json::from_value::<DcclState>(old).unwrap().made_from, None);
 
         // Training longer: a grown step count resumes from the finished run.
         let mut longer = cfg.clone();
@@ -874,7 +899,8 @@ mod resume_tests {
         let dir = tempfile::tempdir().unwrap();
         let files = PolicyFiles::new(&dir.path().join("dccl"));
         let dccl = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, max_steps| {
-            train_dccl(cfg, toy.net(cfg), &inputs, files, resume, max_steps, true).map(|(_, r)| figures(&r)).unwrap()
+            let opts = LoopOptions { resume, stop_after: max_steps, ..LoopOptions::default() };
+            train_dccl(cfg, toy.net(cfg), &inputs, files, &opts, true).map(|(_, r)| figures(&r)).unwrap()
         };
         let earlier = dccl(&cfg, &files, false, None);
         assert!(files.state().exists());
@@ -882,7 +908,8 @@ mod resume_tests {
         // cache gives, which the config check cannot see), stopped before its first checkpoint
         // as a kill would stop it: the earlier run's marker must be gone.
         cfg.seed = 7;
-        train_dccl(&cfg, toy.net(&cfg), &inputs, &files, false, Some(0), true).unwrap();
+        let stopped = LoopOptions { stop_after: Some(0), ..LoopOptions::default() };
+        train_dccl(&cfg, toy.net(&cfg), &inputs, &files, &stopped, true).unwrap();
         assert!(!files.state().exists(), "the earlier run's checkpoint marker is still there to resume");
         // Continued, it trains the new run from its start, not the earlier run's checkpoint.
         let continued = dccl(&cfg, &files, true, None);

@@ -20,7 +20,9 @@
 //! curve, never used to choose.
 
 use super::bc::PolicyFiles;
-use super::checkpoint::{LoopRng, check_made_from, f64_bits, load_replay, rng_from_state, rng_state, save_replay};
+use super::checkpoint::{
+    LoopOptions, LoopRng, check_made_from, f64_bits, load_replay, rng_from_state, rng_state, save_replay,
+};
 use super::env::{EnvState, Reward, RunningMean, ViewEnv};
 use super::replay::{ReplayBuffer, Transition};
 use super::{actions_one_hot, cross_entropy};
@@ -335,32 +337,20 @@ pub fn learn<M: QModel>(
     (online, UpdateFigures { parts, max_q })
 }
 
-/// How a DQN run starts, stops and is checked (the stage's flags and what it reads).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct DqnOptions {
-    /// Continue from the checkpoint in the run's folder, if there is one (its config checked
-    /// against [`DQN_RESUME`], what it was trained from against `made_from`).
-    pub resume: bool,
-    /// Stop after this many updates. The schedule (epsilon's decay) stays that of
-    /// `dqn.updates`, so a stopped run is the start of the whole one and `resume` continues it.
-    pub max_updates: Option<usize>,
-    /// What the run trains from, each input's identity (the cache, the held-out environment,
-    /// the starting policy's weights), kept in the checkpoint; empty for none.
-    pub made_from: BTreeMap<String, String>,
-}
-
 /// Trains `start` (the behaviour-cloning policy, or a fresh one for RL only, on the training
 /// device) by Double DQN with `spec`'s reward and loss; returns the best checkpoint's policy
 /// (plain device) and the report. Every evaluation (each `dqn.eval_every_steps` and the last
-/// update) is also a checkpoint that `opts.resume` continues from, to the bit of an
-/// uninterrupted run.
+/// update) is also a checkpoint that `opts.resume` continues from (the config checked against
+/// [`DQN_RESUME`], what it was trained from against `opts.made_from`), to the bit of an
+/// uninterrupted run. `opts.stop_after` stops it early, epsilon still decaying over
+/// `dqn.updates`, so that a stopped run is the start of the whole one.
 pub fn train_dqn(
     cfg: &ExperimentConfig,
     start: Policy,
     spec: &RlSpec,
     inputs: &DqnInputs,
     files: &PolicyFiles,
-    opts: &DqnOptions,
+    opts: &LoopOptions,
     quiet: bool,
 ) -> Result<(Policy, DqnReport)> {
     let _ftz = crate::backend::FlushSubnormals::on();
@@ -426,7 +416,7 @@ struct Run<'a> {
     spec: &'a RlSpec,
     inputs: &'a DqnInputs<'a>,
     files: &'a PolicyFiles,
-    opts: &'a DqnOptions,
+    opts: &'a LoopOptions,
     quiet: bool,
     plain: &'a Device,
 }
@@ -474,7 +464,7 @@ struct DqnState {
     start_validation_map: f64,
     /// Wall time so far.
     seconds: f64,
-    /// What the run trains from ([`DqnOptions::made_from`]).
+    /// What the run trains from ([`LoopOptions::made_from`]).
     made_from: BTreeMap<String, String>,
 }
 
@@ -493,7 +483,7 @@ fn run_dqn<M: QModel>(
     if inputs.train.is_empty() || inputs.validation.is_empty() {
         bail!("DQN needs training and validation scenarios (the split's `train` and `val`)");
     }
-    let total = q.updates.min(opts.max_updates.unwrap_or(usize::MAX));
+    let total = q.updates.min(opts.stop_after.unwrap_or(usize::MAX));
     let resume = opts.resume && files.state().exists();
     let saved: Option<DqnState> = if resume {
         // Checked before anything is written: a refused resume leaves the folder as it was.
@@ -903,7 +893,7 @@ pub(crate) mod tests {
         let dir = tempfile::tempdir().unwrap();
         let files = PolicyFiles::new(dir.path());
         let spec = RlSpec::paper(&cfg, &inputs.world);
-        let (policy, report) = train_dqn(&cfg, bc, &spec, &inputs, &files, &DqnOptions::default(), true).unwrap();
+        let (policy, report) = train_dqn(&cfg, bc, &spec, &inputs, &files, &LoopOptions::default(), true).unwrap();
         assert!(files.weights().exists() && files.log().exists());
         assert_eq!((report.updates, report.finetune_encoder), (updates, false));
         let plain = crate::backend::device(cfg.detector.backend, 0);
@@ -1026,7 +1016,7 @@ mod resume_tests {
         }
 
         /// DQN from a fresh policy (the same for every call with `cfg`'s seed).
-        fn train(&self, cfg: &ExperimentConfig, files: &PolicyFiles, opts: &DqnOptions) -> Result<DqnReport> {
+        fn train(&self, cfg: &ExperimentConfig, files: &PolicyFiles, opts: &LoopOptions) -> Result<DqnReport> {
             let dev = crate::backend::training_device(cfg.detector.backend, cfg.seed + 3);
             let start = Policy::for_grid(&[2], 100, &self.grid, &dev);
             let inputs = self.inputs();
@@ -1058,7 +1048,7 @@ mod resume_tests {
         let cfg = Toy::config(updates, finetune_encoder);
         let dir = tempfile::tempdir().unwrap();
         let files = |name: &str| PolicyFiles::new(&dir.path().join(name));
-        let opts = |resume, max_updates| DqnOptions { resume, max_updates, made_from: made_from("s1") };
+        let opts = |resume, stop_after| LoopOptions { resume, stop_after, made_from: made_from("s1") };
         let whole = files("whole");
         let uninterrupted = toy.train(&cfg, &whole, &opts(false, None)).unwrap();
         assert_eq!(uninterrupted.finetune_encoder, finetune_encoder);
@@ -1088,7 +1078,7 @@ mod resume_tests {
         assert!(err.contains(&format!("dqn.updates was {updates} when the checkpoint was made")), "{err}");
         let err = toy.train(&cfg, &killed, &opts(true, Some(50))).unwrap_err().to_string();
         assert!(err.contains("the checkpoint is at update 100, past the 50 updates asked for"), "{err}");
-        let other = DqnOptions { made_from: made_from("s2"), ..opts(true, None) };
+        let other = LoopOptions { made_from: made_from("s2"), ..opts(true, None) };
         let err = toy.train(&cfg, &killed, &other).unwrap_err().to_string();
         assert!(err.contains("trained from start s1") && err.contains("start s2 now"), "{err}");
         for (f, bytes) in names.iter().zip(&before) {
@@ -1130,8 +1120,8 @@ mod resume_tests {
         let mut cfg = Toy::config(100, false);
         let dir = tempfile::tempdir().unwrap();
         let files = PolicyFiles::new(&dir.path().join("dqn"));
-        let run = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, max_updates| {
-            figures(&toy.train(cfg, files, &DqnOptions { resume, max_updates, ..DqnOptions::default() }).unwrap())
+        let run = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, stop_after| {
+            figures(&toy.train(cfg, files, &LoopOptions { resume, stop_after, ..LoopOptions::default() }).unwrap())
         };
         let earlier = run(&cfg, &files, false, None);
         assert!(files.state().exists());

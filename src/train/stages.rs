@@ -3,9 +3,10 @@
 //! writes `metrics.json` last (the finished marker) into its folder.
 
 use super::bc::{BcReport, expert_samples, train_bc};
+use super::checkpoint::LoopOptions;
 use super::data::RlData;
 use super::dccl::{DcclInputs, DcclReport, train_dccl};
-use super::dqn::{DqnOptions, DqnReport, RlSpec, train_dqn};
+use super::dqn::{DqnReport, RlSpec, train_dqn};
 use crate::artifacts::{MAKE_EXPERTS, PolicyFiles, TrainedPolicy};
 use crate::cache::FeatureCache;
 use crate::cache::checked_cache;
@@ -196,9 +197,9 @@ fn rl_stage(
     let heldout = if cfg.heldout.folds > 0 { heldout_id(&cfg.run()) } else { "none".to_string() };
     let mut made_from = vec![("cache", rl.cache.header.id()), ("heldout", heldout)];
     made_from.extend(start_digest.map(|d| ("start", d)));
-    let dqn = DqnOptions {
+    let dqn = LoopOptions {
         resume: opts.resume,
-        max_updates: opts.max_steps,
+        stop_after: opts.max_steps,
         made_from: made_from.iter().map(|(k, v)| (k.to_string(), v.clone())).collect(),
     };
     let (_, report) = train_dqn(cfg, start, &spec, &inputs, files, &dqn, quiet)?;
@@ -246,9 +247,15 @@ pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> R
     };
     let device = crate::backend::training_device(cfg.detector.backend, mix_seed(&[cfg.seed, DCCL_DEVICE]));
     let net = DcclNet::new(&table.shapes, grid.camera_values(), grid.n_actions(), &device);
-    let (_, report) = train_dccl(cfg, net, &inputs, &files, opts.resume, opts.max_steps, quiet)?;
     let heldout = if cfg.heldout.folds > 0 { heldout_id(&cfg.run()) } else { "none".to_string() };
-    crate::provenance::record(&files.dir, &files.weights(), &[("cache", rl.cache.header.id()), ("heldout", heldout)])?;
+    let made_from = [("cache", rl.cache.header.id()), ("heldout", heldout)];
+    let dccl = LoopOptions {
+        resume: opts.resume,
+        stop_after: opts.max_steps,
+        made_from: made_from.iter().map(|(k, v)| (k.to_string(), v.clone())).collect(),
+    };
+    let (_, report) = train_dccl(cfg, net, &inputs, &files, &dccl, quiet)?;
+    crate::provenance::record(&files.dir, &files.weights(), &made_from)?;
     let metrics = with_scenarios(&report, &rl.names(&rl.train), &rl.names(&rl.validation))?;
     crate::fsutil::write_json_atomic(&files.metrics(), &metrics)?;
     Ok((report, files.metrics()))
