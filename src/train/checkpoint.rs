@@ -58,6 +58,9 @@ pub struct LoopOptions {
     /// What the run trains from, each input's identity (the cache, the held-out environment,
     /// a starting policy's weights), kept in the checkpoint; empty for none.
     pub made_from: BTreeMap<String, String>,
+    /// Write a checkpoint at every evaluation: the stages do; an ablation row, which is never
+    /// resumed, does not (a default DQN's replay buffer alone is about 26 MB).
+    pub checkpoints: bool,
 }
 
 /// Refuses to resume from the checkpoint `state` when what it was trained from (`saved`: each

@@ -556,7 +556,7 @@ pub fn train_dccl(
             pb.set_message(format!("loss {:.3} Q {:.2} mu {:.3}", sums[0] / k, sums[1] / k, env.mean.mu));
             (sums, counted, stops, acted) = ([0.0; 2], 0, 0, 0);
             returns.clear();
-            if evaluate {
+            if evaluate && opts.checkpoints {
                 // Checkpoint: the networks, Adam and the replay, then the state that says they
                 // are complete.
                 save_module_atomic(online.clone(), &files.online())?;
@@ -822,7 +822,7 @@ mod resume_tests {
         let dir = tempfile::tempdir().unwrap();
         let files = |name: &str| PolicyFiles::new(&dir.path().join(name));
         let dccl = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, max_steps| {
-            let opts = LoopOptions { resume, stop_after: max_steps, made_from: made_from("c1") };
+            let opts = LoopOptions { resume, stop_after: max_steps, made_from: made_from("c1"), checkpoints: true };
             train_dccl(cfg, toy.net(cfg), &inputs, files, &opts, true).map(|(_, r)| r)
         };
         let whole = files("whole");
@@ -854,7 +854,7 @@ mod resume_tests {
         let err = dccl(&cfg, &killed, true, Some(100)).unwrap_err().to_string();
         assert!(err.contains("the checkpoint is at step 150, past the 100 steps asked for"), "{err}");
         // Another cache than the checkpoint was trained on.
-        let other = LoopOptions { resume: true, stop_after: None, made_from: made_from("c2") };
+        let other = LoopOptions { resume: true, stop_after: None, made_from: made_from("c2"), checkpoints: true };
         let err = train_dccl(&cfg, toy.net(&cfg), &inputs, &killed, &other, true).unwrap_err().to_string();
         assert!(err.contains("trained from cache c1") && err.contains("cache c2 now"), "{err}");
         for (f, bytes) in names.iter().zip(&before) {
@@ -899,7 +899,7 @@ mod resume_tests {
         let dir = tempfile::tempdir().unwrap();
         let files = PolicyFiles::new(&dir.path().join("dccl"));
         let dccl = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, max_steps| {
-            let opts = LoopOptions { resume, stop_after: max_steps, ..LoopOptions::default() };
+            let opts = LoopOptions { resume, stop_after: max_steps, checkpoints: true, ..LoopOptions::default() };
             train_dccl(cfg, toy.net(cfg), &inputs, files, &opts, true).map(|(_, r)| figures(&r)).unwrap()
         };
         let earlier = dccl(&cfg, &files, false, None);
@@ -908,7 +908,7 @@ mod resume_tests {
         // cache gives, which the config check cannot see), stopped before its first checkpoint
         // as a kill would stop it: the earlier run's marker must be gone.
         cfg.seed = 7;
-        let stopped = LoopOptions { stop_after: Some(0), ..LoopOptions::default() };
+        let stopped = LoopOptions { stop_after: Some(0), checkpoints: true, ..LoopOptions::default() };
         train_dccl(&cfg, toy.net(&cfg), &inputs, &files, &stopped, true).unwrap();
         assert!(!files.state().exists(), "the earlier run's checkpoint marker is still there to resume");
         // Continued, it trains the new run from its start, not the earlier run's checkpoint.

@@ -685,7 +685,7 @@ fn run_dqn<M: QModel>(
             pb.set_message(format!("loss {:.3} Q {:.2}", sums[0] / c, sums[3] / c));
             (sums, counted) = ([0.0; 4], 0);
             returns.clear();
-            if evaluate {
+            if evaluate && opts.checkpoints {
                 // Checkpoint: the networks, Adam and the replay, then the state that says they
                 // are complete.
                 save_module_atomic(online.clone(), &files.online())?;
@@ -1048,7 +1048,8 @@ mod resume_tests {
         let cfg = Toy::config(updates, finetune_encoder);
         let dir = tempfile::tempdir().unwrap();
         let files = |name: &str| PolicyFiles::new(&dir.path().join(name));
-        let opts = |resume, stop_after| LoopOptions { resume, stop_after, made_from: made_from("s1") };
+        let opts =
+            |resume, stop_after| LoopOptions { resume, stop_after, made_from: made_from("s1"), checkpoints: true };
         let whole = files("whole");
         let uninterrupted = toy.train(&cfg, &whole, &opts(false, None)).unwrap();
         assert_eq!(uninterrupted.finetune_encoder, finetune_encoder);
@@ -1121,7 +1122,14 @@ mod resume_tests {
         let dir = tempfile::tempdir().unwrap();
         let files = PolicyFiles::new(&dir.path().join("dqn"));
         let run = |cfg: &ExperimentConfig, files: &PolicyFiles, resume, stop_after| {
-            figures(&toy.train(cfg, files, &LoopOptions { resume, stop_after, ..LoopOptions::default() }).unwrap())
+            figures(
+                &toy.train(
+                    cfg,
+                    files,
+                    &LoopOptions { resume, stop_after, checkpoints: true, ..LoopOptions::default() },
+                )
+                .unwrap(),
+            )
         };
         let earlier = run(&cfg, &files, false, None);
         assert!(files.state().exists());

@@ -201,6 +201,7 @@ fn rl_stage(
         resume: opts.resume,
         stop_after: opts.max_steps,
         made_from: made_from.iter().map(|(k, v)| (k.to_string(), v.clone())).collect(),
+        checkpoints: true,
     };
     let (_, report) = train_dqn(cfg, start, &spec, &inputs, files, &dqn, quiet)?;
     crate::provenance::record(&files.dir, &files.weights(), &made_from)?;
@@ -253,6 +254,7 @@ pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> R
         resume: opts.resume,
         stop_after: opts.max_steps,
         made_from: made_from.iter().map(|(k, v)| (k.to_string(), v.clone())).collect(),
+        checkpoints: true,
     };
     let (_, report) = train_dccl(cfg, net, &inputs, &files, &dccl, quiet)?;
     crate::provenance::record(&files.dir, &files.weights(), &made_from)?;
