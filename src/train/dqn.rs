@@ -17,7 +17,8 @@
 //! Every `eval_every_steps` updates the protocol's figure (mAP@0.5 of the set of final images) is
 //! measured on the val scenarios, which nothing trains on, and the best checkpoint is kept (the
 //! starting policy at update 0 among them); the test split's mAP@0.5 is logged beside it for the
-//! curve, never used to choose.
+//! curve, never used to choose. Each evaluation is also a checkpoint (the networks, Adam, the
+//! replay buffer and the loop's state, `DqnState`) that `--resume` continues from, to the bit.
 
 use super::bc::PolicyFiles;
 use super::checkpoint::{

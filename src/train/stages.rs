@@ -46,6 +46,16 @@ impl TrainOptions {
         self.out.as_deref().map_or_else(|| cfg.run().policy(policy), PolicyFiles::new)
     }
 
+    /// An RL loop's options for these flags, checkpointing, trained from `made_from`.
+    fn loop_options(&self, made_from: &[(&str, String)]) -> LoopOptions {
+        LoopOptions {
+            resume: self.resume,
+            stop_after: self.max_steps,
+            made_from: made_from.iter().map(|(k, v)| (k.to_string(), v.clone())).collect(),
+            checkpoints: true,
+        }
+    }
+
     /// `policy`'s folder checked, made and locked (see [`crate::outputs`]); hold the lock while writing.
     fn begin(&self, cfg: &ExperimentConfig, policy: TrainedPolicy) -> Result<(PolicyFiles, WriterLock)> {
         let files = self.policy_files(cfg, policy);
@@ -197,12 +207,7 @@ fn rl_stage(
     let heldout = if cfg.heldout.folds > 0 { heldout_id(&cfg.run()) } else { "none".to_string() };
     let mut made_from = vec![("cache", rl.cache.header.id()), ("heldout", heldout)];
     made_from.extend(start_digest.map(|d| ("start", d)));
-    let dqn = LoopOptions {
-        resume: opts.resume,
-        stop_after: opts.max_steps,
-        made_from: made_from.iter().map(|(k, v)| (k.to_string(), v.clone())).collect(),
-        checkpoints: true,
-    };
+    let dqn = opts.loop_options(&made_from);
     let (_, report) = train_dqn(cfg, start, &spec, &inputs, files, &dqn, quiet)?;
     crate::provenance::record(&files.dir, &files.weights(), &made_from)?;
     let metrics = with_scenarios(&report, &rl.names(&rl.train), &rl.names(&rl.validation))?;
@@ -250,12 +255,7 @@ pub fn dccl_stage(cfg: &ExperimentConfig, opts: &TrainOptions, quiet: bool) -> R
     let net = DcclNet::new(&table.shapes, grid.camera_values(), grid.n_actions(), &device);
     let heldout = if cfg.heldout.folds > 0 { heldout_id(&cfg.run()) } else { "none".to_string() };
     let made_from = [("cache", rl.cache.header.id()), ("heldout", heldout)];
-    let dccl = LoopOptions {
-        resume: opts.resume,
-        stop_after: opts.max_steps,
-        made_from: made_from.iter().map(|(k, v)| (k.to_string(), v.clone())).collect(),
-        checkpoints: true,
-    };
+    let dccl = opts.loop_options(&made_from);
     let (_, report) = train_dccl(cfg, net, &inputs, &files, &dccl, quiet)?;
     crate::provenance::record(&files.dir, &files.weights(), &made_from)?;
     let metrics = with_scenarios(&report, &rl.names(&rl.train), &rl.names(&rl.validation))?;
