@@ -126,6 +126,38 @@ pub mod f32_bits {
     }
 }
 
+/// What the resume tests of the training loops (BC, DQN, DCCL) share.
+#[cfg(test)]
+pub(crate) mod test_support {
+    use crate::artifacts::PolicyFiles;
+
+    /// The log without its timing column (the last one).
+    pub fn log_without_seconds(files: &PolicyFiles) -> Vec<String> {
+        let text = std::fs::read_to_string(files.log()).unwrap();
+        text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
+    }
+
+    /// What a kill after the last checkpoint leaves in `files`: `tail` (rows logged after it,
+    /// the last one cut short) appended to the log, and a finished marker that must not count.
+    pub fn kill_after_checkpoint(files: &PolicyFiles, tail: &[u8]) {
+        let mut log = std::fs::OpenOptions::new().append(true).open(files.log()).unwrap();
+        std::io::Write::write_all(&mut log, tail).unwrap();
+        std::fs::write(files.metrics(), "{}").unwrap();
+    }
+
+    /// The bytes of the files `names` of `files`' folder, for [`assert_unchanged`].
+    pub fn snapshot(files: &PolicyFiles, names: &[&str]) -> Vec<(String, Vec<u8>)> {
+        names.iter().map(|f| (f.to_string(), std::fs::read(files.dir.join(f)).unwrap())).collect()
+    }
+
+    /// Every file of `before` still holds what it held (a refused resume moves nothing).
+    pub fn assert_unchanged(files: &PolicyFiles, before: &[(String, Vec<u8>)]) {
+        for (f, bytes) in before {
+            assert_eq!(&std::fs::read(files.dir.join(f)).unwrap(), bytes, "{f} changed by a refused resume");
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -793,13 +793,10 @@ mod resume_tests {
 
     use super::tests::Toy;
     use super::*;
+    use crate::train::checkpoint::test_support::{
+        assert_unchanged, kill_after_checkpoint, log_without_seconds, snapshot,
+    };
     use crate::training::tensor_digest;
-
-    /// The log without its timing column (the last one).
-    fn log_without_seconds(files: &PolicyFiles) -> Vec<String> {
-        let text = std::fs::read_to_string(files.log()).unwrap();
-        text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
-    }
 
     /// What a report says, without its timing.
     fn figures(r: &DcclReport) -> String {
@@ -832,14 +829,11 @@ mod resume_tests {
         // half another.
         let killed = files("killed");
         dccl(&cfg, &killed, false, Some(150)).unwrap();
-        let mut log = std::fs::OpenOptions::new().append(true).open(killed.log()).unwrap();
-        std::io::Write::write_all(&mut log, b"200,0.1,1,1,1,0.5,0.1,,,1.0\n300,0.1").unwrap();
-        drop(log);
-        std::fs::write(killed.metrics(), "{}").unwrap(); // stands for a finished marker
+        kill_after_checkpoint(&killed, b"200,0.1,1,1,1,0.5,0.1,,,1.0\n300,0.1");
 
         // A setting that changes the result: refused, naming it, and nothing in the folder moves.
         let names = ["config.json", "state.json", "train_log.csv", "metrics.json", "replay.json", "online.bpk"];
-        let before: Vec<Vec<u8>> = names.iter().map(|f| std::fs::read(killed.dir.join(f)).unwrap()).collect();
+        let before = snapshot(&killed, &names);
         let mut changed = cfg.clone();
         changed.dccl.learning_rate = 2.0 * cfg.dccl.learning_rate;
         changed.dqn.max_steps = 4;
@@ -857,9 +851,7 @@ mod resume_tests {
         let other = LoopOptions { resume: true, stop_after: None, made_from: made_from("c2"), checkpoints: true };
         let err = train_dccl(&cfg, toy.net(&cfg), &inputs, &killed, &other, true).unwrap_err().to_string();
         assert!(err.contains("trained from cache c1") && err.contains("cache c2 now"), "{err}");
-        for (f, bytes) in names.iter().zip(&before) {
-            assert_eq!(&std::fs::read(killed.dir.join(f)).unwrap(), bytes, "{f} changed by a refused resume");
-        }
+        assert_unchanged(&killed, &before);
 
         // Another policy's setting does not matter: resumed, the run ends as the uninterrupted one.
         let mut later = cfg.clone();

@@ -960,6 +960,9 @@ mod resume_tests {
     use super::*;
     use crate::config::StopBaseline;
     use crate::metrics::GtBox;
+    use crate::train::checkpoint::test_support::{
+        assert_unchanged, kill_after_checkpoint, log_without_seconds, snapshot,
+    };
     use crate::training::tensor_digest;
 
     /// Four views in a row, M rising along it, each record's features carrying its index.
@@ -1026,12 +1029,6 @@ mod resume_tests {
         }
     }
 
-    /// The log without its timing column (the last one).
-    fn log_without_seconds(files: &PolicyFiles) -> Vec<String> {
-        let text = std::fs::read_to_string(files.log()).unwrap();
-        text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
-    }
-
     /// What a report says, without its timing.
     fn figures(r: &DqnReport) -> String {
         serde_json::to_string(&DqnReport { seconds: 0.0, updates_per_s: 0.0, ..r.clone() }).unwrap()
@@ -1058,16 +1055,13 @@ mod resume_tests {
         // At update 100 the target is 30 updates old (synced at 70): it must come from its file.
         let killed = files("killed");
         toy.train(&cfg, &killed, &opts(false, Some(100))).unwrap();
-        let mut log = std::fs::OpenOptions::new().append(true).open(killed.log()).unwrap();
-        std::io::Write::write_all(&mut log, b"200,3200,0.1,1,1,0,1,0.5,,,1.0\n300,48").unwrap();
-        drop(log);
-        std::fs::write(killed.metrics(), "{}").unwrap(); // stands for a finished marker
+        kill_after_checkpoint(&killed, b"200,3200,0.1,1,1,0,1,0.5,,,1.0\n300,48");
 
         // Refused, naming why, and nothing in the folder moves: a setting that changes the
         // result, a longer run (epsilon decays over dqn.updates), a budget short of the
         // checkpoint, another starting policy.
         let names = ["config.json", "state.json", "train_log.csv", "metrics.json", "replay.json", "online.bpk"];
-        let before: Vec<Vec<u8>> = names.iter().map(|f| std::fs::read(killed.dir.join(f)).unwrap()).collect();
+        let before = snapshot(&killed, &names);
         let mut changed = cfg.clone();
         changed.dqn.learning_rate = 2.0 * cfg.dqn.learning_rate;
         changed.environment.metric = ImageMetric::Map50To95;
@@ -1083,9 +1077,7 @@ mod resume_tests {
         let other = LoopOptions { made_from: made_from("s2"), ..opts(true, None) };
         let err = toy.train(&cfg, &killed, &other).unwrap_err().to_string();
         assert!(err.contains("trained from start s1") && err.contains("start s2 now"), "{err}");
-        for (f, bytes) in names.iter().zip(&before) {
-            assert_eq!(&std::fs::read(killed.dir.join(f)).unwrap(), bytes, "{f} changed by a refused resume");
-        }
+        assert_unchanged(&killed, &before);
 
         // Another policy's setting does not matter: resumed, the run ends as the uninterrupted one.
         let mut later = cfg.clone();

@@ -144,31 +144,24 @@ fn run_makes_every_stage_skips_them_again_and_continues_after_a_kill() {
     assert_eq!(aod::training::tensor_digest(&dccl).unwrap(), beside, "DCCL alone on one thread");
     assert_eq!(figures(&td), first, "the same results one stage after another");
 
-    // DCCL stopped at a checkpoint (`--max-steps` ends at one) and resumed: its network ends as
-    // the run's did (`online.bpk`; its best may differ, the stop adding a candidate at step 100).
-    let stopped = ["--config", SMOKE, "-q", "train", "--stage", "dccl", "--out", "dccl-x"];
-    td.aod(&[&stopped[..], &["--max-steps", "100"]].concat()).success();
-    let state = json(&td, "dccl-x/state.json");
-    assert_eq!(state["step"].as_u64(), Some(100));
-    let out = td.aod(&[&stopped[..], &["--resume"]].concat()).success().to_string();
-    assert!(out.contains("dccl: 160 steps"), "{out}");
-    assert_eq!(
-        aod::training::tensor_digest(&td.join("dccl-x/online.bpk")).unwrap(),
-        aod::training::tensor_digest(&td.join("runs/smoke/policy-dccl/online.bpk")).unwrap(),
-        "DCCL resumed at step 100"
-    );
-    // DQN the same: stopped at update 200 (a checkpoint, epsilon still decaying over the 400 of
-    // dqn.updates), resumed, its network ends as the run's.
-    let stopped = ["--config", SMOKE, "-q", "train", "--stage", "dqn", "--out", "dqn-x"];
-    td.aod(&[&stopped[..], &["--max-steps", "200"]].concat()).success();
-    assert_eq!(json(&td, "dqn-x/state.json")["update"].as_u64(), Some(200));
-    let out = td.aod(&[&stopped[..], &["--resume"]].concat()).success().to_string();
-    assert!(out.contains("dqn: 400 updates"), "{out}");
-    assert_eq!(
-        aod::training::tensor_digest(&td.join("dqn-x/online.bpk")).unwrap(),
-        aod::training::tensor_digest(&td.join("runs/smoke/policy-dqn/online.bpk")).unwrap(),
-        "DQN resumed at update 200"
-    );
+    // DCCL and DQN stopped at a checkpoint (`--max-steps` ends at one; DQN's epsilon still
+    // decays over the 400 of dqn.updates) and resumed: the network ends as the run's did
+    // (`online.bpk`; the best may differ, the stop adding a candidate).
+    for (stage, stop, counter, summary) in
+        [("dccl", 100, "step", "dccl: 160 steps"), ("dqn", 200, "update", "dqn: 400 updates")]
+    {
+        let out_dir = format!("{stage}-x");
+        let stopped = ["--config", SMOKE, "-q", "train", "--stage", stage, "--out", &out_dir];
+        td.aod(&[&stopped[..], &["--max-steps", &stop.to_string()]].concat()).success();
+        assert_eq!(json(&td, &format!("{out_dir}/state.json"))[counter].as_u64(), Some(stop), "{stage}");
+        let out = td.aod(&[&stopped[..], &["--resume"]].concat()).success().to_string();
+        assert!(out.contains(summary), "{out}");
+        assert_eq!(
+            aod::training::tensor_digest(&td.join(format!("{out_dir}/online.bpk"))).unwrap(),
+            aod::training::tensor_digest(&td.join(format!("runs/smoke/policy-{stage}/online.bpk"))).unwrap(),
+            "{stage} resumed at {counter} {stop}"
+        );
+    }
 
     // An output deleted by hand is not current: its stage runs again, and what reads it.
     std::fs::remove_file(td.join("runs/smoke/report/report.md")).unwrap();

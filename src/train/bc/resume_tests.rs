@@ -4,13 +4,8 @@
 
 use super::tests::toy;
 use super::*;
+use crate::train::checkpoint::test_support::{assert_unchanged, kill_after_checkpoint, log_without_seconds, snapshot};
 use crate::training::tensor_digest;
-
-/// The log without its timing column (the last one).
-fn log_without_seconds(files: &PolicyFiles) -> Vec<String> {
-    let text = std::fs::read_to_string(files.log()).unwrap();
-    text.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect()
-}
 
 #[test]
 fn a_killed_run_resumed_matches_an_uninterrupted_one_and_a_changed_setting_is_refused() {
@@ -33,16 +28,10 @@ fn a_killed_run_resumed_matches_an_uninterrupted_one_and_a_changed_setting_is_re
     let killed = files("killed");
     bc(&cfg, &killed, false, Some(6)).unwrap();
     assert_eq!(log_without_seconds(&killed).len(), 1 + 6);
-    let mut log = std::fs::OpenOptions::new().append(true).open(killed.log()).unwrap();
-    std::io::Write::write_all(&mut log, b"1,7,0.5").unwrap();
-    drop(log);
-    std::fs::write(killed.metrics(), "{}").unwrap(); // stands for a finished marker
+    kill_after_checkpoint(&killed, b"1,7,0.5");
 
     // A setting that changes the result: refused, naming it, and nothing in the folder moves.
-    let before: Vec<(String, Vec<u8>)> = ["config.json", "state.json", "train_log.csv", "metrics.json"]
-        .iter()
-        .map(|f| (f.to_string(), std::fs::read(killed.dir.join(f)).unwrap()))
-        .collect();
+    let before = snapshot(&killed, &["config.json", "state.json", "train_log.csv", "metrics.json"]);
     let mut changed = cfg.clone();
     changed.bc.learning_rate = 2.0 * cfg.bc.learning_rate;
     let err = bc(&changed, &killed, true, None).unwrap_err().to_string();
@@ -67,9 +56,7 @@ fn a_killed_run_resumed_matches_an_uninterrupted_one_and_a_changed_setting_is_re
         ),
         "{err}"
     );
-    for (f, bytes) in &before {
-        assert_eq!(&std::fs::read(killed.dir.join(f)).unwrap(), bytes, "{f} changed by a refused resume");
-    }
+    assert_unchanged(&killed, &before);
 
     // A later stage's setting does not matter: resumed, the run ends as the uninterrupted one.
     let mut later = cfg.clone();
