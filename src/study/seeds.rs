@@ -9,7 +9,9 @@
 //! `eval/results.json`, and `seed.json` written last), and the study's `summary.json` and
 //! `table.md`. A seed whose `seed.json` holds the same fingerprint (its config, what it shares
 //! and [`SEED_FORMAT`]) is kept, so a killed study continues seed by seed; within a seed, a
-//! policy that finished with the same config is kept too. Seeds still to make run side by side
+//! policy that finished with the same config is kept too, and one killed before it finished
+//! continues from its last checkpoint when the attempt killed was the same one (`attempt.json`:
+//! the seed's fingerprint and the build; otherwise, or with `--force`, it starts over). Seeds still to make run side by side
 //! in child processes on one thread each (`--jobs`, default: the thread count), each in its own
 //! folder under its own lock.
 
@@ -382,10 +384,14 @@ pub fn make_seed(
             let rel = p.strip_prefix(&parent.dir).context("shared artifacts lie in the run folder")?;
             link_tree(&p, &run.dir.join(rel))?;
         }
-        let opts = TrainOptions { out: None, resume: false, max_steps: None, force };
+        let resume = begin_attempt(&run, &fingerprint, force)?;
+        let opts = TrainOptions { out: None, resume, max_steps: None, force };
         for policy in [TrainedPolicy::Bc, TrainedPolicy::Dqn, TrainedPolicy::Dccl] {
             if finished_with(&c, policy) {
                 continue;
+            }
+            if resume && !quiet && run.policy(policy).state().exists() {
+                eprintln!("seed {seed}: {} continues from its last checkpoint", policy.name());
             }
             // The run's own policy is this seed's when it was trained with this very config.
             let own = parent.policy(policy);
@@ -427,6 +433,27 @@ pub fn make_seed(
         file.seconds
     );
     Ok(file)
+}
+
+/// A seed's attempt under way (`attempt.json` in its folder): the seed's fingerprint and the
+/// build that makes it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct SeedAttempt {
+    fingerprint: String,
+    build: String,
+}
+
+/// Begins an attempt at the seed of `run` with `fingerprint`: whether its training stages
+/// continue from their checkpoints, which they do when the attempt before, killed, was this
+/// one (the same fingerprint, so the same config and upstream artifacts, and the same build,
+/// so the same arithmetic) and `force` is off; each stage still checks its own checkpoint
+/// against the config and its inputs, and refuses one made from others. Then it is this one.
+fn begin_attempt(run: &RunDir, fingerprint: &str, force: bool) -> Result<bool> {
+    let path = run.dir.join("attempt.json");
+    let attempt = SeedAttempt { fingerprint: fingerprint.to_string(), build: crate::pipeline::BUILD_ID.to_string() };
+    let resume = !force && crate::fsutil::read_json_file::<SeedAttempt>(&path).is_ok_and(|a| a == attempt);
+    crate::fsutil::write_json_atomic(&path, &attempt)?;
+    Ok(resume)
 }
 
 /// `aod --seed <seed> run --out <run_dir>` on the study's config (`dir/config.json`), in a

@@ -1005,13 +1005,17 @@ mod resume_tests {
         }
 
         /// `updates` updates from the fourth (48 transitions from 16 episodes at a time), the
-        /// target synced every 70, an evaluation every 100; a replay buffer that wraps; the
+        /// target synced every 70, an evaluation every 100 (a fine-tuned encoder's update costs
+        /// far more: every 28 and 40); a replay buffer that wraps; the
         /// running-mean stop baseline from 0 at a rate that keeps it moving all run (it takes
         /// in about 20 values an update), so a resumed run that lost it would reward otherwise.
         fn config(updates: usize, finetune_encoder: bool) -> ExperimentConfig {
             let mut cfg = ExperimentConfig::default();
             let q = &mut cfg.dqn;
-            (q.updates, q.learning_starts, q.target_every_steps, q.eval_every_steps) = (updates, 48, 70, 100);
+            let (target, eval) = if finetune_encoder { (28, 40) } else { (70, 100) };
+            (q.updates, q.learning_starts, q.target_every_steps, q.eval_every_steps) = (updates, 48, target, eval);
+            // A fine-tuned update runs the encoder's backward pass: 8 transitions keep it short.
+            q.batch_size = if finetune_encoder { 8 } else { q.batch_size };
             (q.replay_capacity, q.max_steps, q.finetune_encoder) = (2000, 5, finetune_encoder);
             (q.stop_baseline, q.stop_mean_start, q.stop_mean_rate) = (StopBaseline::Running, 0.0, 0.0005);
             q.epsilon_start = 0.5;
@@ -1038,7 +1042,7 @@ mod resume_tests {
         BTreeMap::from([("cache".to_string(), "c".to_string()), ("start".to_string(), start.to_string())])
     }
 
-    /// Stops a run at the checkpoint of update 100, kills it after a row more and half another,
+    /// Stops a run at its first checkpoint, kills it after a row more and half another,
     /// checks the refusals, resumes it and compares it with an uninterrupted run.
     fn stopped_and_resumed_matches_uninterrupted(finetune_encoder: bool, updates: usize) {
         let _rng = crate::backend::rng_lock();
@@ -1052,9 +1056,11 @@ mod resume_tests {
         let uninterrupted = toy.train(&cfg, &whole, &opts(false, None)).unwrap();
         assert_eq!(uninterrupted.finetune_encoder, finetune_encoder);
 
-        // At update 100 the target is 30 updates old (synced at 70): it must come from its file.
+        // At the first checkpoint the target is 30 updates old (12 fine-tuned): it must come
+        // from its file.
+        let at = cfg.dqn.eval_every_steps;
         let killed = files("killed");
-        toy.train(&cfg, &killed, &opts(false, Some(100))).unwrap();
+        toy.train(&cfg, &killed, &opts(false, Some(at))).unwrap();
         kill_after_checkpoint(&killed, b"200,3200,0.1,1,1,0,1,0.5,,,1.0\n300,48");
 
         // Refused, naming why, and nothing in the folder moves: a setting that changes the
@@ -1072,8 +1078,9 @@ mod resume_tests {
         longer.dqn.updates = updates + 100;
         let err = toy.train(&longer, &killed, &opts(true, None)).unwrap_err().to_string();
         assert!(err.contains(&format!("dqn.updates was {updates} when the checkpoint was made")), "{err}");
-        let err = toy.train(&cfg, &killed, &opts(true, Some(50))).unwrap_err().to_string();
-        assert!(err.contains("the checkpoint is at update 100, past the 50 updates asked for"), "{err}");
+        let err = toy.train(&cfg, &killed, &opts(true, Some(at / 2))).unwrap_err().to_string();
+        let past = format!("the checkpoint is at update {at}, past the {} updates asked for", at / 2);
+        assert!(err.contains(&past), "{err}");
         let other = LoopOptions { made_from: made_from("s2"), ..opts(true, None) };
         let err = toy.train(&cfg, &killed, &other).unwrap_err().to_string();
         assert!(err.contains("trained from start s1") && err.contains("start s2 now"), "{err}");
@@ -1103,8 +1110,8 @@ mod resume_tests {
 
     #[test]
     fn a_fine_tuned_run_resumed_matches_an_uninterrupted_one() {
-        // Evaluations at 100 and 150, syncs at 70 and 140.
-        stopped_and_resumed_matches_uninterrupted(true, 150);
+        // Evaluations at 40 and 60, syncs at 28 and 56.
+        stopped_and_resumed_matches_uninterrupted(true, 60);
     }
 
     #[test]

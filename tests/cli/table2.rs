@@ -52,6 +52,28 @@ fn table2_runs_each_cell_and_its_seeds_and_keeps_them() {
         let log = std::fs::read_to_string(td.join(format!("runs/{cell}/seeds/seed-1.log"))).unwrap();
         assert!(log.lines().last().is_some_and(|l| l.starts_with("seed 1:")), "{cell}: {log}");
     }
+    // A seed killed in its DCCL (its finished marker not yet written, its last checkpoint in
+    // place) continues from the checkpoint when the attempt killed was this one, and starts
+    // over when it was another (here: another build's); either way the figures are the same.
+    let seed1 = td.join("runs/tiny/seeds/seed-1");
+    let seed1_figures = json(&td, "runs/tiny/seeds/seed-1/seed.json")["policies"].clone();
+    let not_quiet: Vec<&str> = again.iter().copied().filter(|a| *a != "-q").collect();
+    let continues = "seed 1: dccl continues from its last checkpoint";
+    for (build, resumed) in [(None, true), (Some("another build"), false)] {
+        std::fs::remove_file(seed1.join("seed.json")).unwrap();
+        std::fs::remove_file(seed1.join("policy-dccl/metrics.json")).unwrap();
+        assert!(seed1.join("policy-dccl/state.json").exists(), "DCCL's last step is a checkpoint");
+        if let Some(b) = build {
+            let mut attempt = json(&td, "runs/tiny/seeds/seed-1/attempt.json");
+            attempt["build"] = json!(b);
+            std::fs::write(seed1.join("attempt.json"), attempt.to_string()).unwrap();
+        }
+        td.aod(&not_quiet).success();
+        let log = std::fs::read_to_string(td.join("runs/tiny/seeds/seed-1.log")).unwrap();
+        assert_eq!(log.contains(continues), resumed, "{log}");
+        assert_eq!(json(&td, "runs/tiny/seeds/seed-1/seed.json")["policies"], seed1_figures);
+        assert_eq!(std::fs::read(td.join("runs/table2/table2.json")).unwrap(), before);
+    }
     // One cell alone is made in this process (here: found made): the same figures.
     let one = ["--config", "tiny.json", "-q", "study", "table2", "--heads", "fcos", "--seeds", "2", "--out", "t-one"];
     td.aod(&one).success();
