@@ -450,7 +450,7 @@ struct SeedAttempt {
 /// against the config and its inputs, and refuses one made from others. Then it is this one.
 fn begin_attempt(run: &RunDir, fingerprint: &str, force: bool) -> Result<bool> {
     let path = run.dir.join("attempt.json");
-    let attempt = SeedAttempt { fingerprint: fingerprint.to_string(), build: crate::pipeline::BUILD_ID.to_string() };
+    let attempt = SeedAttempt { fingerprint: fingerprint.to_string(), build: env!("AOD_BUILD_ID").to_string() };
     let resume = !force && crate::fsutil::read_json_file::<SeedAttempt>(&path).is_ok_and(|a| a == attempt);
     crate::fsutil::write_json_atomic(&path, &attempt)?;
     Ok(resume)
