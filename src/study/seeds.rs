@@ -11,9 +11,9 @@
 //! and [`SEED_FORMAT`]) is kept, so a killed study continues seed by seed; within a seed, a
 //! policy that finished with the same config is kept too, and one killed before it finished
 //! continues from its last checkpoint when the attempt killed was the same one (`attempt.json`:
-//! the seed's fingerprint and the build; otherwise, or with `--force`, it starts over). Seeds still to make run side by side
-//! in child processes on one thread each (`--jobs`, default: the thread count), each in its own
-//! folder under its own lock.
+//! the seed's fingerprint and the build; otherwise, or with `--force`, it starts over). Seeds
+//! still to make run side by side in child processes on one thread each (`--jobs`, default: the
+//! thread count), each in its own folder under its own lock.
 
 use super::summary::{SeedSummary, summarise};
 use crate::artifacts::{RunDir, TrainedPolicy};
