@@ -390,15 +390,15 @@ pub fn make_seed(
             if finished_with(&c, policy) {
                 continue;
             }
-            if resume && !quiet && run.policy(policy).state().exists() {
-                eprintln!("seed {seed}: {} continues from its last checkpoint", policy.name());
-            }
             // The run's own policy is this seed's when it was trained with this very config.
             let own = parent.policy(policy);
             if !force && seed == cfg.seed && own.is_finished() && same_config(&own.config(), &c, policy) {
                 let _ = std::fs::remove_dir_all(run.policy(policy).dir);
                 link_tree(&own.dir, &run.policy(policy).dir)?;
                 continue;
+            }
+            if resume && !quiet && run.policy(policy).state().exists() {
+                eprintln!("seed {seed}: {} continues from its last checkpoint", policy.name());
             }
             match policy {
                 TrainedPolicy::Bc => bc_stage(&c, &opts, quiet).map(|_| ())?,
